@@ -1,0 +1,1 @@
+//! uhp-daemon library (work in progress).

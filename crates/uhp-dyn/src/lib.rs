@@ -1,0 +1,29 @@
+//! # uhp-dyn: dynamics, estimator and simulator of the UHP (wrist mode)
+//!
+//! `#![no_std]`, no `alloc`. Builds on `uhp-kin`:
+//! - [`sea`]: cable tensions with pretension and slack, F_Tr (Eq. 10), spring
+//!   torques (corrected Eq. 12), the motor model (Eq. 11) both ways and the
+//!   paper's test-2 virtual sensor;
+//! - [`pantograph`]: M, c, g in q = (alpha, beta), inverse and forward
+//!   dynamics, the generalized contact force and the minimum-norm F_Cn;
+//! - [`observer`]: the generalized-momentum observer;
+//! - [`estimator`]: the streaming, fixed-size estimator;
+//! - [`sim`]: a deterministic simulator of the whole robot.
+#![no_std]
+#![forbid(unsafe_code)]
+
+pub mod pantograph;
+pub mod sea;
+pub mod types;
+
+pub use pantograph::{
+    contact_force_min_norm, coriolis, coriolis_matrix, dynamics_terms, f_cn_observable,
+    f_tr_tangent, f_tr_tangent_from_contact, forward_dynamics, gravity, inverse_dynamics,
+    kinetic_energy, mass_matrix, mass_matrix_derivative, potential_energy, DynTerms,
+};
+pub use sea::{
+    elongation_from_motor_torque, motor_torque, spring_torque_from_motor, spring_torques, tensions,
+    transmission_force,
+};
+pub use types::{Estimate, Flags, Sample};
+pub use uhp_kin;

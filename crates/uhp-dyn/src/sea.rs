@@ -1,0 +1,102 @@
+//! Dynamics of the drive system (spec Sec. 2, paper Eqs. 9-12).
+use nalgebra::{Vector2, Vector3};
+use uhp_kin::sea::{A, B, C, D};
+use uhp_kin::{cable_directions, cable_lengths, KinError, Params};
+
+/// Cable tensions with pretension, T_i = k_i (n0_i + d_i) (spec departure 2).
+/// A cable that would push is slack: tension 0 and its flag set.
+pub fn tensions(p: &Params, elongation: &[f64; 4]) -> ([f64; 4], [bool; 4]) {
+    let mut t = [0.0; 4];
+    let mut slack = [false; 4];
+    for i in 0..4 {
+        let v = p.k_s[i] * (p.n0[i] + elongation[i]);
+        if v > 0.0 {
+            t[i] = v;
+        } else {
+            slack[i] = true;
+        }
+    }
+    (t, slack)
+}
+
+/// F_Tr = sum_i T_i u_i (Eqs. 9-10): the force of the cables on the pantograph.
+pub fn transmission_force(p: &Params, x_tr: &Vector3<f64>, tension: &[f64; 4]) -> Vector3<f64> {
+    let u = cable_directions(p, x_tr);
+    (0..4).fold(Vector3::zeros(), |f, i| f + u[i] * tension[i])
+}
+
+/// Spring torques on the drums, corrected Eq. 12 (spec departure 1):
+/// tau_S1 = r_m1 (T_A - T_C), tau_S2 = r_m2 (T_B - T_D).
+pub fn spring_torques(p: &Params, tension: &[f64; 4]) -> Vector2<f64> {
+    Vector2::new(
+        p.r_m[0] * (tension[A] - tension[C]),
+        p.r_m[1] * (tension[B] - tension[D]),
+    )
+}
+
+/// The friction and inertia part of Eq. 11 for motor j:
+/// I q'' + B q' + F_c tanh(beta q').
+pub fn motor_load(p: &Params, j: usize, qd_m: f64, qdd_m: f64) -> f64 {
+    p.i_m[j] * qdd_m + p.b_m[j] * qd_m + p.f_c[j] * libm::tanh(p.beta[j] * qd_m)
+}
+
+/// Eq. 11 forward: the motor torque that produces the motion against the springs,
+/// tau_m = tau_S + I q'' + B q' + F_c tanh(beta q').
+pub fn motor_torque(
+    p: &Params,
+    qd_m: &Vector2<f64>,
+    qdd_m: &Vector2<f64>,
+    tau_s: &Vector2<f64>,
+) -> Vector2<f64> {
+    Vector2::new(
+        tau_s[0] + motor_load(p, 0, qd_m[0], qdd_m[0]),
+        tau_s[1] + motor_load(p, 1, qd_m[1], qdd_m[1]),
+    )
+}
+
+/// Eq. 11 backward: the spring torque from the measured motor torque and motion,
+/// tau_S = tau_m - I q'' - B q' - F_c tanh(beta q').
+pub fn spring_torque_from_motor(
+    p: &Params,
+    tau_m: &Vector2<f64>,
+    qd_m: &Vector2<f64>,
+    qdd_m: &Vector2<f64>,
+) -> Vector2<f64> {
+    Vector2::new(
+        tau_m[0] - motor_load(p, 0, qd_m[0], qdd_m[0]),
+        tau_m[1] - motor_load(p, 1, qd_m[1], qdd_m[1]),
+    )
+}
+
+/// The paper's test-2 virtual sensor (spec Sec. 5): dA, dB predicted from
+/// motor torque and motion through the motor model, without the potentiometers.
+///
+/// tau_S from Eq. 11, T_A - T_C = tau_S1 / r_m1 (corrected Eq. 12), closed with
+/// the geometry dA + dC = l_A + l_C - l1 - l2 (the drum angle cancels), then
+/// dA = T_A / k_A - n0_A; likewise B with D. Valid while no cable is slack.
+pub fn elongation_from_motor_torque(
+    p: &Params,
+    x_tr: &Vector3<f64>,
+    tau_m: &Vector2<f64>,
+    qd_m: &Vector2<f64>,
+    qdd_m: &Vector2<f64>,
+) -> Result<Vector2<f64>, KinError> {
+    let all = x_tr
+        .iter()
+        .chain(tau_m.iter())
+        .chain(qd_m.iter())
+        .chain(qdd_m.iter());
+    if !all.into_iter().all(|v| v.is_finite()) {
+        return Err(KinError::NotFinite);
+    }
+    let tau_s = spring_torque_from_motor(p, tau_m, qd_m, qdd_m);
+    let l = cable_lengths(p, x_tr);
+    let pair = |up: usize, low: usize, j: usize| {
+        let dt = tau_s[j] / p.r_m[j]; // T_up - T_low
+        let sum = l[up] + l[low] - p.l1 - p.l2; // d_up + d_low
+        let (ku, kl) = (p.k_s[up], p.k_s[low]);
+        // ku (n0u + du) - kl (n0l + sum - du) = dt
+        (dt - ku * p.n0[up] + kl * (p.n0[low] + sum)) / (ku + kl)
+    };
+    Ok(Vector2::new(pair(A, C, 0), pair(B, D, 1)))
+}

@@ -1,0 +1,207 @@
+//! The estimator's input sample, its output estimate and the status flags.
+//!
+//! `Estimate` is `#[repr(C)]` and all-f64 (plus flags) so that the daemon can
+//! publish it zero-copy and Python can map it with a `ctypes.Structure`.
+
+/// One sensor sample, as a controller sees it every millisecond.
+///
+/// Optional channels are `None`, or `Some` holding NaN for a channel that is
+/// present but invalid: both degrade the estimate and set a flag, neither
+/// poisons the state.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Sample {
+    /// Time (s), strictly increasing.
+    pub t: f64,
+    /// Drum angles q_m1, q_m2 (rad).
+    pub q_m: [f64; 2],
+    /// Potentiometer elongations dA, dB of the upper springs (m).
+    pub d_ab: [f64; 2],
+    /// Inclinometer (roll, pitch) of the actuated bar (rad), spec Sec. 4.
+    pub inclinometer: Option<[f64; 2]>,
+    /// Motor torques at the drum shaft tau_m1, tau_m2 (N m).
+    pub tau_m: Option<[f64; 2]>,
+    /// Measured contact force F_Cn (N), validation only.
+    pub f_cn: Option<[f64; 3]>,
+}
+
+impl Sample {
+    /// A sample with only the always-present channels.
+    pub fn new(t: f64, q_m: [f64; 2], d_ab: [f64; 2]) -> Self {
+        Self {
+            t,
+            q_m,
+            d_ab,
+            inclinometer: None,
+            tau_m: None,
+            f_cn: None,
+        }
+    }
+}
+
+/// Status flags of an [`Estimate`], a bit set.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
+#[repr(transparent)]
+pub struct Flags(pub u32);
+
+impl Flags {
+    /// At least one cable is slack (its tension would be <= 0).
+    pub const SLACK: Flags = Flags(1 << 0);
+    /// The bar is within `near_singular_margin` of the workspace edge.
+    pub const NEAR_SINGULAR: Flags = Flags(1 << 1);
+    /// The measured pose is beyond the workspace edge, or SEA forward
+    /// kinematics has no solution: kinematic outputs are NaN.
+    pub const OUT_OF_WORKSPACE: Flags = Flags(1 << 2);
+    /// A channel was absent or NaN in this sample.
+    pub const MISSING_INPUT: Flags = Flags(1 << 3);
+    /// A channel was older than the stale limit (set by the caller that
+    /// assembles samples, e.g. the daemon).
+    pub const STALE_INPUT: Flags = Flags(1 << 4);
+    /// The potentiometers disagree with the motor-torque prediction (spec
+    /// Sec. 2 motor model) or with the inclinometer beyond the threshold.
+    pub const SENSOR_DISAGREEMENT: Flags = Flags(1 << 5);
+    /// No pose measurement this sample: the filter only predicted.
+    pub const PREDICTED_ONLY: Flags = Flags(1 << 6);
+    /// Time did not increase, or jumped: the filter was reset or held.
+    pub const TIME_JUMP: Flags = Flags(1 << 7);
+    /// The filter is still converging after a (re)start.
+    pub const WARMING_UP: Flags = Flags(1 << 8);
+    /// A sensor value was outside its physical range and was rejected.
+    pub const OUT_OF_RANGE: Flags = Flags(1 << 9);
+    /// The dynamic outputs (tau_c, F_Cn) could not be computed.
+    pub const DYNAMICS_INVALID: Flags = Flags(1 << 10);
+    /// Set by the daemon: the cycle is missing frames or closed by timeout.
+    pub const INCOMPLETE_CYCLE: Flags = Flags(1 << 11);
+    /// Slack mask: bit 16 + i for spring i (A, B, C, D).
+    pub const SLACK_A: Flags = Flags(1 << 16);
+
+    pub const fn empty() -> Self {
+        Flags(0)
+    }
+    pub const fn contains(self, o: Flags) -> bool {
+        self.0 & o.0 == o.0
+    }
+    pub const fn intersects(self, o: Flags) -> bool {
+        self.0 & o.0 != 0
+    }
+    pub fn insert(&mut self, o: Flags) {
+        self.0 |= o.0;
+    }
+    pub fn set(&mut self, o: Flags, on: bool) {
+        if on {
+            self.0 |= o.0
+        } else {
+            self.0 &= !o.0
+        }
+    }
+    /// The slack flag of spring i (0..4 = A..D).
+    pub const fn slack(i: usize) -> Flags {
+        Flags(1 << (16 + i))
+    }
+    /// The flags that make an estimate untrustworthy for control.
+    pub const UNTRUSTED: Flags = Flags(
+        Self::OUT_OF_WORKSPACE.0
+            | Self::MISSING_INPUT.0
+            | Self::STALE_INPUT.0
+            | Self::SENSOR_DISAGREEMENT.0
+            | Self::PREDICTED_ONLY.0
+            | Self::TIME_JUMP.0
+            | Self::OUT_OF_RANGE.0
+            | Self::DYNAMICS_INVALID.0
+            | Self::INCOMPLETE_CYCLE.0,
+    );
+}
+
+impl core::ops::BitOr for Flags {
+    type Output = Flags;
+    fn bitor(self, o: Flags) -> Flags {
+        Flags(self.0 | o.0)
+    }
+}
+
+/// One estimate per sample. Quantities that could not be computed are NaN and
+/// a flag says why (never a silent NaN).
+#[derive(Clone, Copy, Debug, PartialEq)]
+#[repr(C)]
+pub struct Estimate {
+    /// Sample time (s).
+    pub t: f64,
+    /// Transmission point x_Tr (m).
+    pub x_tr: [f64; 3],
+    /// Generalized coordinates q = (alpha, beta) (rad), filtered.
+    pub q: [f64; 2],
+    /// q' (rad/s).
+    pub qd: [f64; 2],
+    /// q'' (rad/s^2).
+    pub qdd: [f64; 2],
+    /// Contact point x_Cn (m), Eq. 14.
+    pub x_cn: [f64; 3],
+    /// Contact-point velocity x_Cn' = J_Cn q' (m/s).
+    pub x_cn_dot: [f64; 3],
+    /// Spring elongations dA..dD (m).
+    pub elongation: [f64; 4],
+    /// Cable tensions T_A..T_D (N), zero when slack.
+    pub tension: [f64; 4],
+    /// Force of the cables on the pantograph at P_Tr, Eq. 10 (N).
+    pub f_tr: [f64; 3],
+    /// Spring torques on the drums, corrected Eq. 12 (N m).
+    pub tau_s: [f64; 2],
+    /// Generalized contact force by inverse dynamics, tau_c = M q'' + c + g - J_Tr^T F_Tr.
+    pub tau_c: [f64; 2],
+    /// Minimum-norm F_Cn from tau_c (N): the observable part.
+    pub f_cn: [f64; 3],
+    /// Generalized contact force by the momentum observer.
+    pub tau_c_observer: [f64; 2],
+    /// Minimum-norm F_Cn from the observer (N).
+    pub f_cn_observer: [f64; 3],
+    /// Unit normal of the plane the handle moves in: the direction of F_Cn
+    /// that no model can see.
+    pub f_cn_unobservable: [f64; 3],
+    /// Spring elongations dA, dB predicted from motor torque through Eqs. 11-12
+    /// (the paper's test-2 virtual sensor); NaN without motor torques.
+    pub d_ab_from_torque: [f64; 2],
+    /// Tangential F_Tr from the pantograph model and a measured F_Cn (the
+    /// paper's test 3); NaN without a force sensor.
+    pub f_tr_tangent_from_f_cn: [f64; 3],
+    /// Tangential part of the SEA model's F_Tr, J_Tr (J_Tr^T J_Tr)^-1 J_Tr^T F_Tr.
+    pub f_tr_tangent: [f64; 3],
+    /// Tilt of the actuated bar (rad).
+    pub tilt: f64,
+    /// Status bits, see [`Flags`].
+    pub flags: u32,
+    /// Reserved, zero (keeps the struct 8-byte aligned without padding).
+    pub reserved: u32,
+}
+
+impl Estimate {
+    /// An estimate with every quantity NaN and the given flags.
+    pub const fn invalid(t: f64, flags: Flags) -> Self {
+        const N: f64 = f64::NAN;
+        Estimate {
+            t,
+            x_tr: [N; 3],
+            q: [N; 2],
+            qd: [N; 2],
+            qdd: [N; 2],
+            x_cn: [N; 3],
+            x_cn_dot: [N; 3],
+            elongation: [N; 4],
+            tension: [N; 4],
+            f_tr: [N; 3],
+            tau_s: [N; 2],
+            tau_c: [N; 2],
+            f_cn: [N; 3],
+            tau_c_observer: [N; 2],
+            f_cn_observer: [N; 3],
+            f_cn_unobservable: [N; 3],
+            d_ab_from_torque: [N; 2],
+            f_tr_tangent_from_f_cn: [N; 3],
+            f_tr_tangent: [N; 3],
+            tilt: N,
+            flags: flags.0,
+            reserved: 0,
+        }
+    }
+    pub fn flags(&self) -> Flags {
+        Flags(self.flags)
+    }
+}

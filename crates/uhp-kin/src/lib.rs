@@ -1,0 +1,33 @@
+//! # uhp-kin: kinematics of the Universal Haptic Pantograph (wrist mode)
+//!
+//! `#![no_std]`, no `alloc`. The model is the binding specification of the
+//! project (`docs/model.md`): the SEA cable kinematics (paper Eqs. 1-8 with
+//! the corrected lower-spring sign) and the pantograph linkage (Eqs. 13-17)
+//! in the generalized coordinates q = (alpha, beta).
+//!
+//! Every formula is written once, generic over [`Real`]; derivatives come
+//! from evaluating it on [`Dual`] numbers.
+#![no_std]
+#![forbid(unsafe_code)]
+
+pub mod dual;
+pub mod error;
+pub mod pantograph;
+pub mod params;
+pub mod real;
+pub mod sea;
+pub mod vec3;
+
+pub use dual::Dual;
+pub use error::KinError;
+pub use pantograph::{
+    contact_velocity, inclinometer_from_q, jacobian_x, linkage, pose, q_from_inclinometer,
+    q_from_x_tr, slider_d1, tilt, x_cn_from_q, x_cn_from_x_tr, x_tr_from_q, Linkage, Pose,
+};
+pub use params::{Inertia, ParamError, Params, GRAVITY};
+pub use real::Real;
+pub use sea::{
+    cable_directions, cable_lengths, sea_forward_kinematics, sea_inverse_kinematics,
+    spring_elongation,
+};
+pub use vec3::V3;

@@ -1,0 +1,116 @@
+//! Kinematics of the drive system: two SEAs, four cables (spec Sec. 2,
+//! paper Eqs. 1-8).
+use crate::error::KinError;
+use crate::params::Params;
+use crate::real::Real;
+use crate::vec3::V3;
+use nalgebra::{Vector2, Vector3};
+
+/// Spring indices in every `[_; 4]` array.
+pub const A: usize = 0;
+pub const B: usize = 1;
+pub const C: usize = 2;
+pub const D: usize = 3;
+
+/// Cable anchor points P_A = (-l1,0,0), P_B = (0,l1,0), P_C = (l2,0,0),
+/// P_D = (0,-l2,0).
+pub fn anchors<T: Real>(p: &Params) -> [V3<T>; 4] {
+    [
+        V3::cst(-p.l1, 0.0, 0.0),
+        V3::cst(0.0, p.l1, 0.0),
+        V3::cst(p.l2, 0.0, 0.0),
+        V3::cst(0.0, -p.l2, 0.0),
+    ]
+}
+
+/// Cable lengths l_i = |x_Tr - P_i| (Eqs. 3, 7), generic in the scalar.
+pub fn cable_lengths_g<T: Real>(p: &Params, x_tr: V3<T>) -> [T; 4] {
+    anchors::<T>(p).map(|a| (x_tr - a).norm())
+}
+
+/// Cable lengths l_A..l_D (Eqs. 3, 7).
+pub fn cable_lengths(p: &Params, x_tr: &Vector3<f64>) -> [f64; 4] {
+    cable_lengths_g(p, V3::from_na(x_tr))
+}
+
+/// Unit vectors u_i = (P_i - x_Tr) / l_i, from P_Tr toward each anchor.
+pub fn cable_directions(p: &Params, x_tr: &Vector3<f64>) -> [Vector3<f64>; 4] {
+    let x = V3::from_na(x_tr);
+    anchors::<f64>(p).map(|a| {
+        let d = a - x;
+        (d * (1.0 / d.norm())).re()
+    })
+}
+
+/// Spring elongations dA..dD relative to the equilibrium reading, with the
+/// corrected loop sign of the lower springs (spec Sec. 2, departure 1):
+/// dA = l_A - l1 + r_m1 q_m1, dC = l_C - l2 - r_m1 q_m1, likewise B, D.
+pub fn spring_elongations_g<T: Real>(p: &Params, x_tr: V3<T>, q_m: [T; 2]) -> [T; 4] {
+    let l = cable_lengths_g(p, x_tr);
+    let w1 = q_m[0] * p.r_m[0];
+    let w2 = q_m[1] * p.r_m[1];
+    [
+        l[A] - p.l1 + w1,
+        l[B] - p.l1 + w2,
+        l[C] - p.l2 - w1,
+        l[D] - p.l2 - w2,
+    ]
+}
+
+/// Spring elongations dA..dD (m) for x_Tr and the drum angles q_m (rad).
+pub fn spring_elongation(p: &Params, x_tr: &Vector3<f64>, q_m: &Vector2<f64>) -> [f64; 4] {
+    spring_elongations_g(p, V3::from_na(x_tr), [q_m[0], q_m[1]])
+}
+
+/// Closed-form SEA forward kinematics (Eqs. 5-6): x_Tr from the drum angles
+/// and the two measured elongations dA, dB. No iteration.
+///
+/// With the sphere x^2 + y^2 + z^2 = 2 l3 z, x and y are linear in z and the
+/// sphere gives a quadratic in z; the root continuous with z = 0 at
+/// equilibrium is the smaller one, computed in the cancellation-free form.
+/// The result is checked against the workspace (spec Sec. 3).
+pub fn sea_forward_kinematics(
+    p: &Params,
+    q_m: &Vector2<f64>,
+    d_ab: &Vector2<f64>,
+) -> Result<Vector3<f64>, KinError> {
+    if !(q_m.iter().all(|v| v.is_finite()) && d_ab.iter().all(|v| v.is_finite())) {
+        return Err(KinError::NotFinite);
+    }
+    let la = d_ab[0] + p.l1 - p.r_m[0] * q_m[0];
+    let lb = d_ab[1] + p.l1 - p.r_m[1] * q_m[1];
+    if la <= 0.0 || lb <= 0.0 {
+        return Err(KinError::InvalidCableLength);
+    }
+    let (l1, l3) = (p.l1, p.l3);
+    // x = a0 + a1 z, y = b0 + b1 z
+    let a0 = (la * la - l1 * l1) / (2.0 * l1);
+    let a1 = -l3 / l1;
+    let b0 = (l1 * l1 - lb * lb) / (2.0 * l1);
+    let b1 = l3 / l1;
+    let qa = a1 * a1 + b1 * b1 + 1.0;
+    let qb = 2.0 * (a0 * a1 + b0 * b1) - 2.0 * l3;
+    let qc = a0 * a0 + b0 * b0;
+    let disc = qb * qb - 4.0 * qa * qc;
+    if disc < 0.0 || qb >= 0.0 {
+        return Err(KinError::NoRealRoot);
+    }
+    // smaller root of qa z^2 + qb z + qc with qb < 0: 2 qc / (-qb + sqrt(disc))
+    let z = 2.0 * qc / (-qb + libm::sqrt(disc));
+    if z > p.max_z_tr() {
+        return Err(KinError::OutOfWorkspace);
+    }
+    let x = Vector3::new(a0 + a1 * z, b0 + b1 * z, z);
+    if x.iter().all(|v| v.is_finite()) {
+        Ok(x)
+    } else {
+        Err(KinError::NoRealRoot)
+    }
+}
+
+/// The inverse of [`sea_forward_kinematics`]: the (dA, dB) a calibrated
+/// potentiometer pair reads at x_Tr with drum angles q_m.
+pub fn sea_inverse_kinematics(p: &Params, x_tr: &Vector3<f64>, q_m: &Vector2<f64>) -> Vector2<f64> {
+    let d = spring_elongation(p, x_tr, q_m);
+    Vector2::new(d[A], d[B])
+}
