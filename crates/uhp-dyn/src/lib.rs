@@ -12,10 +12,17 @@
 #![no_std]
 #![forbid(unsafe_code)]
 
+pub mod estimator;
+pub mod filter;
+pub mod observer;
 pub mod pantograph;
+pub mod rng;
 pub mod sea;
+pub mod sim;
 pub mod types;
 
+pub use estimator::{Estimator, EstimatorConfig, EstimatorError, InclinometerKind, PoseSource};
+pub use observer::MomentumObserver;
 pub use pantograph::{
     contact_force_min_norm, coriolis, coriolis_matrix, dynamics_terms, f_cn_observable,
     f_tr_tangent, f_tr_tangent_from_contact, forward_dynamics, gravity, inverse_dynamics,
@@ -25,5 +32,6 @@ pub use sea::{
     elongation_from_motor_torque, motor_torque, spring_torque_from_motor, spring_torques, tensions,
     transmission_force,
 };
+pub use sim::{SimConfig, SimError, SimStep, Simulator, Truth};
 pub use types::{Estimate, Flags, Sample};
 pub use uhp_kin;

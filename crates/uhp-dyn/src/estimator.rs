@@ -1,0 +1,470 @@
+//! The streaming estimator: one [`Sample`] in, one [`Estimate`] out, fixed
+//! size, no allocation.
+//!
+//! Pipeline per sample:
+//! 1. q from the SEA (closed-form forward kinematics of q_m, dA, dB, then
+//!    q from x_Tr) and/or from the inclinometer (exact roll/pitch inverse);
+//! 2. a constant-acceleration Kalman filter per coordinate gives q, q', q''
+//!    (and one per drum gives q_m', q_m'' for the motor model);
+//! 3. the cables: elongations, tensions (slack detected), F_Tr, tau_S;
+//! 4. the pantograph dynamics at (q, q'): tau_c by inverse dynamics and by the
+//!    momentum observer, each mapped to the minimum-norm F_Cn;
+//! 5. the checks: workspace, near-singular, slack, missing or out-of-range
+//!    channels, and the potentiometers against the motor-torque prediction.
+use crate::filter::KalmanCa;
+use crate::observer::MomentumObserver;
+use crate::pantograph::{
+    contact_force_min_norm, dynamics_terms, f_tr_tangent, f_tr_tangent_from_contact,
+};
+use crate::sea::{elongation_from_motor_torque, spring_torques, tensions, transmission_force};
+use crate::types::{Estimate, Flags, Sample};
+use nalgebra::{Vector2, Vector3};
+use uhp_kin::{
+    q_from_inclinometer, q_from_x_tr, sea_forward_kinematics, spring_elongation, KinError,
+    ParamError, Params,
+};
+
+/// Which measurements of q the filter uses.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(rename_all = "snake_case"))]
+pub enum PoseSource {
+    /// SEA forward kinematics only (q_m, dA, dB): the paper's test 1.
+    Sea,
+    /// The inclinometer only.
+    Inclinometer,
+    /// Both, weighted by their variances.
+    Fused,
+}
+
+/// How the inclinometer reports the bar's orientation.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(rename_all = "snake_case"))]
+pub enum InclinometerKind {
+    /// A gravity inclinometer: roll, pitch (spec Sec. 4), converted exactly.
+    RollPitch,
+    /// A sensor that reports (alpha, beta) directly.
+    AlphaBeta,
+}
+
+/// Every tuning knob of the estimator, with defaults for the spec's sensors.
+#[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(deny_unknown_fields, default))]
+pub struct EstimatorConfig {
+    pub pose_source: PoseSource,
+    pub inclinometer_kind: InclinometerKind,
+    /// Jerk spectral density of the q filter ((rad/s^3)^2 s).
+    pub q_jerk_psd: f64,
+    /// Standard deviation of q from the SEA kinematics (rad).
+    pub q_sea_sigma: f64,
+    /// Standard deviation of q from the inclinometer (rad).
+    pub q_inclinometer_sigma: f64,
+    /// Jerk spectral density of the drum-angle filter ((rad/s^3)^2 s).
+    pub q_m_jerk_psd: f64,
+    /// Standard deviation of a drum angle reading (rad).
+    pub q_m_sigma: f64,
+    /// Momentum observer bandwidth K_O (1/s).
+    pub observer_gain: [f64; 2],
+    /// Nominal sample period (s), used when time is unusable.
+    pub nominal_dt: f64,
+    /// A gap longer than this (s) restarts the filters.
+    pub max_gap: f64,
+    /// Samples after a (re)start that carry WARMING_UP.
+    pub warmup_samples: u32,
+    /// |measured - predicted from motor torque| above this flags SENSOR_DISAGREEMENT (m).
+    pub elongation_disagreement: f64,
+    /// |q from SEA - q from inclinometer| above this flags SENSOR_DISAGREEMENT (rad).
+    pub pose_disagreement: f64,
+    /// Valid range of a potentiometer elongation (m).
+    pub elongation_range: [f64; 2],
+    /// Largest |drum angle| accepted (rad).
+    pub q_m_limit: f64,
+    /// Largest |motor torque| accepted (N m).
+    pub tau_m_limit: f64,
+    /// Largest |inclinometer angle| accepted (rad).
+    pub inclinometer_limit: f64,
+    /// Largest |F_Cn component| accepted from a force sensor (N).
+    pub f_cn_limit: f64,
+}
+
+impl Default for EstimatorConfig {
+    fn default() -> Self {
+        Self {
+            pose_source: PoseSource::Fused,
+            inclinometer_kind: InclinometerKind::RollPitch,
+            q_jerk_psd: 2.0e3,
+            q_sea_sigma: 3.0e-4,
+            q_inclinometer_sigma: 9.0e-4,
+            q_m_jerk_psd: 1.0e4,
+            q_m_sigma: 1.2e-4,
+            observer_gain: [60.0, 60.0],
+            nominal_dt: 1e-3,
+            max_gap: 0.1,
+            warmup_samples: 100,
+            elongation_disagreement: 6e-3,
+            pose_disagreement: 1.0_f64.to_radians(),
+            elongation_range: [-0.06, 0.06],
+            q_m_limit: 1000.0,
+            tau_m_limit: 100.0,
+            inclinometer_limit: core::f64::consts::FRAC_PI_2,
+            f_cn_limit: 2000.0,
+        }
+    }
+}
+
+/// Why an estimator could not be built.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum EstimatorError {
+    Params(ParamError),
+    /// A tuning value is not finite or not positive.
+    Config(&'static str),
+}
+
+impl From<ParamError> for EstimatorError {
+    fn from(e: ParamError) -> Self {
+        EstimatorError::Params(e)
+    }
+}
+
+impl core::fmt::Display for EstimatorError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            EstimatorError::Params(e) => write!(f, "{e}"),
+            EstimatorError::Config(n) => {
+                write!(f, "estimator setting `{n}` must be finite and positive")
+            }
+        }
+    }
+}
+
+#[cfg(feature = "std")]
+extern crate std;
+#[cfg(feature = "std")]
+impl std::error::Error for EstimatorError {}
+
+impl EstimatorConfig {
+    pub fn validate(&self) -> Result<(), EstimatorError> {
+        let positive = [
+            ("q_jerk_psd", self.q_jerk_psd),
+            ("q_sea_sigma", self.q_sea_sigma),
+            ("q_inclinometer_sigma", self.q_inclinometer_sigma),
+            ("q_m_jerk_psd", self.q_m_jerk_psd),
+            ("q_m_sigma", self.q_m_sigma),
+            ("observer_gain[0]", self.observer_gain[0]),
+            ("observer_gain[1]", self.observer_gain[1]),
+            ("nominal_dt", self.nominal_dt),
+            ("max_gap", self.max_gap),
+            ("elongation_disagreement", self.elongation_disagreement),
+            ("pose_disagreement", self.pose_disagreement),
+            ("q_m_limit", self.q_m_limit),
+            ("tau_m_limit", self.tau_m_limit),
+            ("inclinometer_limit", self.inclinometer_limit),
+            ("f_cn_limit", self.f_cn_limit),
+        ];
+        for (name, v) in positive {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(EstimatorError::Config(name));
+            }
+        }
+        let [lo, hi] = self.elongation_range;
+        if !(lo.is_finite() && hi.is_finite() && lo < hi) {
+            return Err(EstimatorError::Config("elongation_range"));
+        }
+        if self.max_gap <= self.nominal_dt {
+            return Err(EstimatorError::Config("max_gap"));
+        }
+        Ok(())
+    }
+}
+
+/// The streaming estimator (fixed size; `step` never allocates).
+#[derive(Clone, Debug)]
+pub struct Estimator {
+    params: Params,
+    config: EstimatorConfig,
+    q_filter: [KalmanCa; 2],
+    q_m_filter: [KalmanCa; 2],
+    observer: MomentumObserver,
+    last_t: f64,
+    since_start: u32,
+}
+
+fn finite<const N: usize>(v: &[f64; N]) -> bool {
+    v.iter().all(|x| x.is_finite())
+}
+
+fn within<const N: usize>(v: &[f64; N], limit: f64) -> bool {
+    v.iter().all(|x| x.abs() <= limit)
+}
+
+/// A channel after the range checks: usable, absent, or rejected.
+enum Channel<T> {
+    Ok(T),
+    Missing,
+    OutOfRange,
+}
+
+impl Estimator {
+    pub fn new(params: Params, config: EstimatorConfig) -> Result<Self, EstimatorError> {
+        params.validate()?;
+        config.validate()?;
+        Ok(Self {
+            params,
+            config,
+            q_filter: [KalmanCa::new(config.q_jerk_psd); 2],
+            q_m_filter: [KalmanCa::new(config.q_m_jerk_psd); 2],
+            observer: MomentumObserver::new(config.observer_gain),
+            last_t: f64::NAN,
+            since_start: 0,
+        })
+    }
+
+    pub fn params(&self) -> &Params {
+        &self.params
+    }
+
+    pub fn config(&self) -> &EstimatorConfig {
+        &self.config
+    }
+
+    /// Restart the filters and the observer; the next sample initialises them.
+    pub fn reset(&mut self) {
+        for f in self.q_filter.iter_mut().chain(self.q_m_filter.iter_mut()) {
+            f.reset();
+        }
+        self.observer.reset();
+        self.last_t = f64::NAN;
+        self.since_start = 0;
+    }
+
+    fn check<const N: usize>(
+        v: Option<[f64; N]>,
+        ok: impl Fn(&[f64; N]) -> bool,
+    ) -> Channel<[f64; N]> {
+        match v {
+            None => Channel::Missing,
+            Some(x) if !finite(&x) => Channel::Missing,
+            Some(x) if !ok(&x) => Channel::OutOfRange,
+            Some(x) => Channel::Ok(x),
+        }
+    }
+
+    /// Estimate from one sample.
+    pub fn step(&mut self, s: &Sample) -> Estimate {
+        let cfg = self.config;
+        let p = self.params;
+        let mut flags = Flags::empty();
+        if !s.t.is_finite() {
+            return Estimate::invalid(
+                s.t,
+                Flags::TIME_JUMP | Flags::MISSING_INPUT | Flags::DYNAMICS_INVALID,
+            );
+        }
+
+        // Time: a non-increasing or too long step restarts the filters.
+        let mut dt = s.t - self.last_t;
+        if self.last_t.is_finite() && !(dt > 0.0 && dt <= cfg.max_gap) {
+            flags.insert(Flags::TIME_JUMP);
+            self.reset();
+        }
+        if !self.last_t.is_finite() {
+            dt = cfg.nominal_dt;
+        }
+
+        // Channels, each checked for presence and range.
+        let note = |c: &Channel<_>, flags: &mut Flags| match c {
+            Channel::Ok(_) => {}
+            Channel::Missing => flags.insert(Flags::MISSING_INPUT),
+            Channel::OutOfRange => flags.insert(Flags::OUT_OF_RANGE),
+        };
+        let q_m = Self::check(Some(s.q_m), |v| within(v, cfg.q_m_limit));
+        let [lo, hi] = cfg.elongation_range;
+        let d_ab = Self::check(Some(s.d_ab), |v| v.iter().all(|x| *x >= lo && *x <= hi));
+        let incl = Self::check(s.inclinometer, |v| within(v, cfg.inclinometer_limit));
+        let tau_m = Self::check(s.tau_m, |v| within(v, cfg.tau_m_limit));
+        let f_cn_meas = Self::check(s.f_cn, |v| within(v, cfg.f_cn_limit));
+        note(&q_m, &mut flags);
+        note(&d_ab, &mut flags);
+        if cfg.pose_source != PoseSource::Sea {
+            note(&incl, &mut flags);
+        }
+        if let Channel::OutOfRange = tau_m {
+            flags.insert(Flags::OUT_OF_RANGE);
+        }
+        if let Channel::OutOfRange = f_cn_meas {
+            flags.insert(Flags::OUT_OF_RANGE);
+        }
+
+        // Pose measurements.
+        let q_sea = match (&q_m, &d_ab) {
+            (Channel::Ok(qm), Channel::Ok(d)) => {
+                match sea_forward_kinematics(&p, &Vector2::from(*qm), &Vector2::from(*d))
+                    .and_then(|x| q_from_x_tr(&p, &x))
+                {
+                    Ok(q) => Some(q),
+                    Err(KinError::NotFinite) => {
+                        flags.insert(Flags::MISSING_INPUT);
+                        None
+                    }
+                    Err(_) => {
+                        flags.insert(Flags::OUT_OF_WORKSPACE);
+                        None
+                    }
+                }
+            }
+            _ => None,
+        };
+        let q_inc = match incl {
+            Channel::Ok(v) => match cfg.inclinometer_kind {
+                InclinometerKind::RollPitch => q_from_inclinometer(&Vector2::from(v)).ok(),
+                InclinometerKind::AlphaBeta => Some(Vector2::from(v)),
+            },
+            _ => None,
+        };
+        if let (Some(a), Some(b)) = (q_sea, q_inc) {
+            if (a - b).amax() > cfg.pose_disagreement {
+                flags.insert(Flags::SENSOR_DISAGREEMENT);
+            }
+        }
+        let measurements: [Option<(Vector2<f64>, f64)>; 2] = match cfg.pose_source {
+            PoseSource::Sea => [q_sea.map(|q| (q, cfg.q_sea_sigma)), None],
+            PoseSource::Inclinometer => [q_inc.map(|q| (q, cfg.q_inclinometer_sigma)), None],
+            PoseSource::Fused => [
+                q_sea.map(|q| (q, cfg.q_sea_sigma)),
+                q_inc.map(|q| (q, cfg.q_inclinometer_sigma)),
+            ],
+        };
+
+        // Filters: predict, then apply what was measured.
+        let mut measured = false;
+        for i in 0..2 {
+            let f = &mut self.q_filter[i];
+            if f.is_initialized() {
+                f.predict(dt);
+            }
+            for (q, sigma) in measurements.iter().flatten() {
+                let r = sigma * sigma;
+                if f.is_initialized() {
+                    f.update(q[i], r);
+                } else {
+                    f.init(q[i], r, 1.0, 100.0);
+                }
+                measured = true;
+            }
+            let g = &mut self.q_m_filter[i];
+            if g.is_initialized() {
+                g.predict(dt);
+            }
+            if let Channel::Ok(qm) = q_m {
+                let r = cfg.q_m_sigma * cfg.q_m_sigma;
+                if g.is_initialized() {
+                    g.update(qm[i], r);
+                } else {
+                    g.init(qm[i], r, 1.0, 100.0);
+                }
+            }
+        }
+        if !measured {
+            flags.insert(Flags::PREDICTED_ONLY);
+        }
+        self.last_t = s.t;
+        if !self.q_filter[0].is_initialized() {
+            return Estimate::invalid(s.t, flags | Flags::DYNAMICS_INVALID);
+        }
+        if self.since_start < cfg.warmup_samples {
+            flags.insert(Flags::WARMING_UP);
+            self.since_start += 1;
+        }
+        let [sa, sb] = [self.q_filter[0].state(), self.q_filter[1].state()];
+        let q = Vector2::new(sa[0], sb[0]);
+        let qd = Vector2::new(sa[1], sb[1]);
+        let qdd = Vector2::new(sa[2], sb[2]);
+        let mut e = Estimate::invalid(s.t, flags);
+        e.q = q.into();
+        e.qd = qd.into();
+        e.qdd = qdd.into();
+
+        let terms = match dynamics_terms(&p, &q, &qd) {
+            Ok(t) => t,
+            Err(_) => {
+                e.flags = (flags | Flags::OUT_OF_WORKSPACE | Flags::DYNAMICS_INVALID).0;
+                return e;
+            }
+        };
+        flags.set(Flags::NEAR_SINGULAR, terms.near_singular);
+        e.x_tr = terms.x_tr.into();
+        e.x_cn = terms.x_cn.into();
+        e.x_cn_dot = terms.x_cn_dot.into();
+        e.tilt = terms.tilt;
+
+        // Cables: the drum angles as measured (or as the filter predicts them).
+        let [ma, mb] = [self.q_m_filter[0].state(), self.q_m_filter[1].state()];
+        let q_m_now = match q_m {
+            Channel::Ok(v) => Vector2::from(v),
+            _ => Vector2::new(ma[0], mb[0]),
+        };
+        let elong = spring_elongation(&p, &terms.x_tr, &q_m_now);
+        let (tension, slack) = tensions(&p, &elong);
+        for (i, sl) in slack.iter().enumerate() {
+            if *sl {
+                flags.insert(Flags::SLACK | Flags::slack(i));
+            }
+        }
+        let f_tr = transmission_force(&p, &terms.x_tr, &tension);
+        e.elongation = elong;
+        e.tension = tension;
+        e.f_tr = f_tr.into();
+        e.tau_s = spring_torques(&p, &tension).into();
+        if let Ok(t) = f_tr_tangent(&terms.j_tr, &f_tr) {
+            e.f_tr_tangent = t.into();
+        }
+
+        // Contact force: inverse dynamics and the momentum observer.
+        let tau_tr = terms.j_tr.transpose() * f_tr;
+        let tau_c = terms.required_force(&qdd) - tau_tr;
+        let r = self
+            .observer
+            .step(dt, &(terms.m * qd), &tau_tr, &terms.observer_beta());
+        e.tau_c = tau_c.into();
+        e.tau_c_observer = r.into();
+        match (
+            contact_force_min_norm(&terms.j_cn, &tau_c),
+            contact_force_min_norm(&terms.j_cn, &r),
+        ) {
+            (Ok((f, n)), Ok((fo, _))) => {
+                e.f_cn = f.into();
+                e.f_cn_observer = fo.into();
+                e.f_cn_unobservable = n.into();
+            }
+            _ => flags.insert(Flags::DYNAMICS_INVALID),
+        }
+
+        // The paper's test 2: elongations from motor torque, and the check.
+        if let Channel::Ok(tm) = tau_m {
+            let qd_m = Vector2::new(ma[1], mb[1]);
+            let qdd_m = Vector2::new(ma[2], mb[2]);
+            if let Ok(d) =
+                elongation_from_motor_torque(&p, &terms.x_tr, &Vector2::from(tm), &qd_m, &qdd_m)
+            {
+                e.d_ab_from_torque = d.into();
+                if let Channel::Ok(meas) = d_ab {
+                    if (d - Vector2::from(meas)).amax() > cfg.elongation_disagreement
+                        && !flags.contains(Flags::SLACK)
+                    {
+                        flags.insert(Flags::SENSOR_DISAGREEMENT);
+                    }
+                }
+            }
+        }
+        // The paper's test 3: F_Tr from the pantograph model and a measured F_Cn.
+        if let Channel::Ok(f) = f_cn_meas {
+            if let Ok(t) = f_tr_tangent_from_contact(&terms, &qdd, &Vector3::from(f)) {
+                e.f_tr_tangent_from_f_cn = t.into();
+            }
+        }
+        e.flags = flags.0;
+        e
+    }
+}
