@@ -8,7 +8,8 @@
 #
 # Environment:
 #   UHP_VM_CACHE       cache dir (default $HOME/.cache/uhp-vm): debs/ and build-*/
-#   UHP_VM_KERNEL_PKG  kernel package (default: what linux-image-amd64 depends on)
+#   UHP_VM_KERNEL_PKG  kernel package (default: the cached one, else what
+#                      linux-image-amd64 depends on; empty the cache to move on)
 #
 # Exit codes: 0 built or cached; 3 packages could not be fetched (no mirror);
 # 1 any other error.
@@ -24,10 +25,13 @@ log() { echo "build-initramfs: $*" >&2; }
 die() { log "error: $*"; exit 1; }
 nomirror() { log "cannot fetch Debian packages: $*"; exit 3; }
 
-for tool in dpkg-deb xz od dd ldd find sha256sum; do
+for tool in flock dpkg-deb xz od dd ldd find sha256sum; do
     command -v "$tool" >/dev/null || die "host tool '$tool' is missing"
 done
 mkdir -p "$debs"
+# One builder at a time per cache (tests may start guests in parallel).
+exec 9>"$cache/lock"
+flock 9
 
 # Modules the guest loads, and everything in their dependency closure.
 modules=(vcan can-raw can-bcm can-gw 9p 9pnet_virtio virtio_pci)
@@ -44,10 +48,6 @@ apt_update_once() {
 }
 
 resolve_kernel_pkg() {
-    if [[ -n "${UHP_VM_KERNEL_PKG:-}" ]]; then
-        echo "$UHP_VM_KERNEL_PKG"
-        return
-    fi
     apt-cache depends linux-image-amd64 2>/dev/null \
         | sed -n 's/^ *Depends: \(linux-image-[0-9][^ ]*-amd64\)$/\1/p' | head -n1
 }
@@ -69,16 +69,18 @@ fetch() {
     [[ -n "$(cached_deb "$pkg")" ]] || die "apt-get download $pkg left no .deb in $debs"
 }
 
-kpkg="$(resolve_kernel_pkg)"
+# A cached kernel wins over asking apt (0.9 s per call) unless one is named.
+kpkg="${UHP_VM_KERNEL_PKG:-}"
 if [[ -z "$kpkg" ]]; then
-    # No package list yet: refresh it, or fall back to a cached kernel.
+    kdeb="$(ls -1 "$debs"/linux-image-*-amd64_*.deb 2>/dev/null | sort -V | tail -n1)"
+    [[ -n "$kdeb" ]] && kpkg="$(basename "$kdeb" | cut -d_ -f1)"
+fi
+[[ -n "$kpkg" ]] || kpkg="$(resolve_kernel_pkg)"
+if [[ -z "$kpkg" ]]; then
+    # No package list yet.
     if apt_update_once; then kpkg="$(resolve_kernel_pkg)"; fi
 fi
-if [[ -z "$kpkg" ]]; then
-    kdeb="$(ls -1 "$debs"/linux-image-6.1.0-*-amd64_*.deb 2>/dev/null | sort -V | tail -n1)"
-    [[ -n "$kdeb" ]] || nomirror "cannot resolve the kernel package (apt lists unavailable, none cached)"
-    kpkg="$(basename "$kdeb" | cut -d_ -f1)"
-fi
+[[ -n "$kpkg" ]] || nomirror "cannot resolve the kernel package (no apt package list)"
 case "$kpkg" in
     linux-image-*-cloud-amd64) die "$kpkg is the cloud flavour: no CAN, no 9p; use the generic -amd64" ;;
     linux-image-*-amd64) ;;
@@ -192,5 +194,6 @@ install -m 0755 "$here/init" "$rootfs/init"
 echo "$kver" > "$out/kver"
 echo "$kpkg" > "$out/kernel-package"
 touch "$out/done"
+for old in "$cache"/build-*; do [[ "$old" == "$out" ]] || rm -rf "$old"; done
 log "done: $(du -h "$out/vmlinux" | cut -f1) vmlinux, $(du -h "$out/initramfs.cpio" | cut -f1) initramfs, kernel $kver"
 echo "$out"

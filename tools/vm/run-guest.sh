@@ -55,7 +55,7 @@ mkdir -p "$share/.uhp-vm"
 
 console="$runtmp/console.log"
 output="$runtmp/output.log"
-append="console=ttyS0 panic=-1 oops=panic"
+append="console=ttyS0 panic=-1 oops=panic mitigations=off"
 [[ "${UHP_VM_VERBOSE:-0}" == 1 ]] || append+=" quiet loglevel=3"
 
 t0=$(date +%s.%N)
