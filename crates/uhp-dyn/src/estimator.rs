@@ -37,6 +37,19 @@ pub enum PoseSource {
     Fused,
 }
 
+/// The filter that gives q' and q''.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(rename_all = "snake_case"))]
+pub enum MotionFilter {
+    /// Constant-acceleration Kalman filter on q: model-free.
+    ConstantAcceleration,
+    /// The same filter driven by the model's acceleration
+    /// M^-1 (J_Tr^T F_Tr - c - g); its third state is the unmodelled
+    /// acceleration, so M times it is tau_c (default).
+    ModelAided,
+}
+
 /// How the inclinometer reports the bar's orientation.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
@@ -54,8 +67,10 @@ pub enum InclinometerKind {
 #[cfg_attr(feature = "serde", serde(deny_unknown_fields, default))]
 pub struct EstimatorConfig {
     pub pose_source: PoseSource,
+    pub motion_filter: MotionFilter,
     pub inclinometer_kind: InclinometerKind,
-    /// Jerk spectral density of the q filter ((rad/s^3)^2 s).
+    /// Spectral density of the q filter's third state rate ((rad/s^3)^2 s):
+    /// the jerk (constant-acceleration) or the unmodelled acceleration's rate.
     pub q_jerk_psd: f64,
     /// Standard deviation of q from the SEA kinematics (rad).
     pub q_sea_sigma: f64,
@@ -93,8 +108,9 @@ impl Default for EstimatorConfig {
     fn default() -> Self {
         Self {
             pose_source: PoseSource::Fused,
+            motion_filter: MotionFilter::ModelAided,
             inclinometer_kind: InclinometerKind::RollPitch,
-            q_jerk_psd: 0.3,
+            q_jerk_psd: 2.0,
             q_sea_sigma: 3.0e-4,
             q_inclinometer_sigma: 9.0e-4,
             q_m_jerk_psd: 1.0e4,
@@ -187,6 +203,10 @@ pub struct Estimator {
     q_filter: [KalmanCa; 2],
     q_m_filter: [KalmanCa; 2],
     observer: MomentumObserver,
+    /// The model's acceleration at the last estimate: the filter's input.
+    model_accel: Vector2<f64>,
+    /// -d(model_accel)/dq, diagonal: the cables' stiffness seen by each coordinate.
+    model_stiffness: Vector2<f64>,
     last_t: f64,
     since_start: u32,
 }
@@ -216,6 +236,8 @@ impl Estimator {
             q_filter: [KalmanCa::new(config.q_jerk_psd); 2],
             q_m_filter: [KalmanCa::new(config.q_m_jerk_psd); 2],
             observer: MomentumObserver::new(config.observer_gain),
+            model_accel: Vector2::zeros(),
+            model_stiffness: Vector2::zeros(),
             last_t: f64::NAN,
             since_start: 0,
         })
@@ -235,6 +257,8 @@ impl Estimator {
             f.reset();
         }
         self.observer.reset();
+        self.model_accel = Vector2::zeros();
+        self.model_stiffness = Vector2::zeros();
         self.last_t = f64::NAN;
         self.since_start = 0;
     }
@@ -342,7 +366,7 @@ impl Estimator {
         for i in 0..2 {
             let f = &mut self.q_filter[i];
             if f.is_initialized() {
-                f.predict(dt);
+                f.predict(dt, self.model_accel[i], self.model_stiffness[i]);
             }
             for (q, sigma) in measurements.iter().flatten() {
                 let r = sigma * sigma;
@@ -355,7 +379,7 @@ impl Estimator {
             }
             let g = &mut self.q_m_filter[i];
             if g.is_initialized() {
-                g.predict(dt);
+                g.predict(dt, 0.0, 0.0);
             }
             if let Channel::Ok(qm) = q_m {
                 let r = cfg.q_m_sigma * cfg.q_m_sigma;
@@ -380,7 +404,9 @@ impl Estimator {
         let [sa, sb] = [self.q_filter[0].state(), self.q_filter[1].state()];
         let q = Vector2::new(sa[0], sb[0]);
         let qd = Vector2::new(sa[1], sb[1]);
-        let qdd = Vector2::new(sa[2], sb[2]);
+        // The filter's third state: q'' itself, or the part the model misses.
+        let a_third = Vector2::new(sa[2], sb[2]);
+        let mut qdd = a_third + self.model_accel;
         let mut e = Estimate::invalid(s.t, flags);
         e.q = q.into();
         e.qd = qd.into();
@@ -389,6 +415,7 @@ impl Estimator {
         let terms = match dynamics_terms(&p, &q, &qd) {
             Ok(t) => t,
             Err(_) => {
+                self.model_accel = Vector2::zeros();
                 e.flags = (flags | Flags::OUT_OF_WORKSPACE | Flags::DYNAMICS_INVALID).0;
                 return e;
             }
@@ -423,6 +450,31 @@ impl Estimator {
 
         // Contact force: inverse dynamics and the momentum observer.
         let tau_tr = terms.j_tr.transpose() * f_tr;
+        if self.config.motion_filter == MotionFilter::ModelAided {
+            // The model's acceleration at this estimate drives the next
+            // prediction; q'' is re-expressed with it so that M q'' + c + g -
+            // J_Tr^T F_Tr = M a (the disturbance state) exactly.
+            match crate::pantograph::solve2(&terms.m, &(tau_tr - terms.c - terms.g)) {
+                Some(a) => {
+                    self.model_accel = a;
+                    let u = uhp_kin::cable_directions(&p, &terms.x_tr);
+                    let mut kc = nalgebra::Matrix3::zeros();
+                    for i in 0..4 {
+                        if !slack[i] {
+                            kc += u[i] * u[i].transpose() * p.k_s[i];
+                        }
+                    }
+                    let kq = terms.j_tr.transpose() * kc * terms.j_tr;
+                    if let Some(minv) = terms.m.try_inverse() {
+                        let s = minv * kq;
+                        self.model_stiffness = Vector2::new(s[(0, 0)], s[(1, 1)]);
+                    }
+                    qdd = a_third + a;
+                    e.qdd = qdd.into();
+                }
+                None => self.model_accel = Vector2::zeros(),
+            }
+        }
         let tau_c = terms.required_force(&qdd) - tau_tr;
         let r = self
             .observer

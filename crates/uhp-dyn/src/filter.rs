@@ -1,9 +1,14 @@
-//! A constant-acceleration Kalman filter per coordinate: the stated, tunable
-//! source of velocities and accelerations for the estimator.
+//! A Kalman filter per coordinate with state (x, x', a) and a known
+//! acceleration input u: x'' = u + a, with a driven by white noise of
+//! spectral density `jerk_psd`.
 //!
-//! State (x, x', x''), white jerk of spectral density `jerk_psd`, scalar
-//! position measurements of variance `r` applied one after another (so a
-//! missing channel is simply not applied). Fixed-size, no allocation.
+//! With u = 0 it is the classic constant-acceleration filter (a = x'').
+//! With u the model's acceleration M^-1 (J_Tr^T F_Tr - c - g) it is a
+//! model-aided filter whose third state is the unmodelled acceleration, so
+//! that M a estimates the generalized contact force (a Kalman disturbance
+//! observer). Scalar position measurements of variance `r` are applied one
+//! after another, so a missing channel is simply not applied. Fixed-size, no
+//! allocation.
 use nalgebra::{Matrix3, Vector3};
 
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -33,7 +38,7 @@ impl KalmanCa {
         *self = Self::new(self.jerk_psd);
     }
 
-    /// (x, x', x'').
+    /// (x, x', a).
     pub fn state(&self) -> Vector3<f64> {
         self.x
     }
@@ -46,9 +51,16 @@ impl KalmanCa {
         self.initialized = true;
     }
 
-    /// Propagate by `dt` seconds.
-    pub fn predict(&mut self, dt: f64) {
+    /// Propagate by `dt` seconds under the known acceleration input `u`.
+    ///
+    /// `stiffness` is -du/dx (1/s^2), the input's dependence on the position,
+    /// so that the covariance follows the same dynamics as the mean.
+    pub fn predict(&mut self, dt: f64, u: f64, stiffness: f64) {
         let f = Matrix3::new(1.0, dt, 0.5 * dt * dt, 0.0, 1.0, dt, 0.0, 0.0, 1.0);
+        // The mean's input already carries the stiffness; the covariance needs
+        // it in the transition.
+        let w = stiffness * dt;
+        let fc = Matrix3::new(1.0 - 0.5 * w * dt, dt, 0.5 * dt * dt, -w, 1.0, dt, 0.0, 0.0, 1.0);
         let (d2, d3) = (dt * dt, dt * dt * dt);
         let (d4, d5) = (d3 * dt, d3 * d2);
         let q = Matrix3::new(
@@ -62,8 +74,8 @@ impl KalmanCa {
             d2 / 2.0,
             dt,
         ) * self.jerk_psd;
-        self.x = f * self.x;
-        self.p = f * self.p * f.transpose() + q;
+        self.x = f * self.x + Vector3::new(0.5 * dt * dt * u, dt * u, 0.0);
+        self.p = fc * self.p * fc.transpose() + q;
     }
 
     /// The innovation z - x of a position measurement, before updating.
