@@ -38,7 +38,7 @@ modules=(vcan can-raw can-bcm can-gw 9p 9pnet_virtio virtio_pci)
 # Userland packages; the kernel package is resolved below.
 user_pkgs=(busybox-static kmod can-utils)
 
-apt_updated=0
+apt_updated="${UHP_VM_APT_UPDATED:-0}"  # set by run-all.sh after its own update
 apt_update_once() {
     if [[ $apt_updated == 0 ]]; then
         apt_updated=1
@@ -49,12 +49,12 @@ apt_update_once() {
 
 resolve_kernel_pkg() {
     apt-cache depends linux-image-amd64 2>/dev/null \
-        | sed -n 's/^ *Depends: \(linux-image-[0-9][^ ]*-amd64\)$/\1/p' | head -n1
+        | sed -n 's/^ *Depends: \(linux-image-[0-9][^ ]*-amd64\)$/\1/p' | head -n1 || true
 }
 
 # Newest cached deb of a package, or nothing.
 cached_deb() {
-    ls -1 "$debs/$1"_*.deb 2>/dev/null | sort -V | tail -n1
+    ls -1 "$debs/$1"_*.deb 2>/dev/null | sort -V | tail -n1 || true
 }
 
 # Ensure a deb is in the cache; apt-get download needs a current package list.
@@ -72,7 +72,7 @@ fetch() {
 # A cached kernel wins over asking apt (0.9 s per call) unless one is named.
 kpkg="${UHP_VM_KERNEL_PKG:-}"
 if [[ -z "$kpkg" ]]; then
-    kdeb="$(ls -1 "$debs"/linux-image-*-amd64_*.deb 2>/dev/null | sort -V | tail -n1)"
+    kdeb="$(ls -1 "$debs"/linux-image-*-amd64_*.deb 2>/dev/null | sort -V | tail -n1 || true)"
     [[ -n "$kdeb" ]] && kpkg="$(basename "$kdeb" | cut -d_ -f1)"
 fi
 [[ -n "$kpkg" ]] || kpkg="$(resolve_kernel_pkg)"
