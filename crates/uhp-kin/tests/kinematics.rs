@@ -1,0 +1,249 @@
+//! Kinematics against finite differences, round trips, the paper's equations
+//! and the spec's numbers.
+use nalgebra::{Matrix3x2, Vector2, Vector3};
+use uhp_kin::pantograph::x_cn_eq14;
+use uhp_kin::*;
+
+const DEG: f64 = core::f64::consts::PI / 180.0;
+
+/// q over the workspace: tilts up to 17 deg in every direction.
+fn grid() -> Vec<Vector2<f64>> {
+    let p = Params::default();
+    let mut out = vec![];
+    for i in 0..=12 {
+        for j in 0..=12 {
+            let q = Vector2::new((-17.0 + i as f64 * 34.0 / 12.0) * DEG, (-17.0 + j as f64 * 34.0 / 12.0) * DEG);
+            if tilt(&q) < p.max_tilt() - 0.3 * DEG {
+                out.push(q);
+            }
+        }
+    }
+    assert!(out.len() > 100);
+    out
+}
+
+fn rel_err(a: f64, b: f64, scale: f64) -> f64 {
+    (a - b).abs() / scale.max(1e-12)
+}
+
+#[test]
+fn equilibrium() {
+    let p = Params::default();
+    let pose = pose(&p, &Vector2::zeros()).unwrap();
+    assert!(pose.d1.abs() < 1e-15, "d1 = {}", pose.d1);
+    assert!((pose.x_cn - Vector3::new(0.0, 0.0, 0.574)).norm() < 1e-12, "{:?}", pose.x_cn);
+    assert!((pose.p_f - Vector3::new(0.0, 0.0, p.l5)).norm() < 1e-12);
+    assert!(pose.x_tr.norm() < 1e-15);
+    assert!(!pose.near_singular);
+    let x = sea_forward_kinematics(&p, &Vector2::zeros(), &Vector2::zeros()).unwrap();
+    assert!(x.norm() < 1e-15);
+}
+
+#[test]
+fn workspace_edge() {
+    let p = Params::default();
+    let edge = p.max_tilt();
+    assert!((edge / DEG - 17.77).abs() < 0.01, "edge {} deg", edge / DEG);
+    assert!((p.max_z_tr() - 8.58e-3).abs() < 0.01e-3);
+    for dir in [0.0, 30.0, 45.0, 90.0, 200.0] {
+        let (s, c) = (dir * DEG).sin_cos();
+        // Tilt theta along direction dir: choose (alpha, beta) with that tilt.
+        let q_at = |theta: f64| {
+            // u_a = (sin b, -sin a cos b, cos a cos b) = (sin t c, sin t s, cos t)
+            let u = Vector3::new(theta.sin() * c, theta.sin() * s, theta.cos());
+            Vector2::new((-u.y).atan2(u.z), u.x.asin())
+        };
+        let past = q_at(edge + 1e-6);
+        assert_eq!(pose(&p, &past).unwrap_err(), KinError::OutOfWorkspace);
+        assert_eq!(x_cn_from_q(&p, &past).unwrap_err(), KinError::OutOfWorkspace);
+        let x = x_tr_from_q(&p, &past);
+        assert_eq!(q_from_x_tr(&p, &x).unwrap_err(), KinError::OutOfWorkspace);
+        let near = q_at(edge - 1e-4);
+        let ok = pose(&p, &near).unwrap();
+        assert!(ok.near_singular);
+        let inside = q_at(edge - p.near_singular_margin - 1e-3);
+        assert!(!pose(&p, &inside).unwrap().near_singular);
+    }
+}
+
+/// Condition numbers quoted in spec Sec. 3.
+#[test]
+fn condition_numbers_match_the_spec() {
+    let p = Params::default();
+    let cond = |m: &nalgebra::DMatrix<f64>| {
+        let sv = m.clone().svd(false, false).singular_values;
+        sv.max() / sv.min()
+    };
+    let q_tilt = |theta: f64| Vector2::new(0.0, -theta);
+    let jcn = |q: Vector2<f64>| nalgebra::DMatrix::from_column_slice(3, 2, pose(&p, &q).unwrap().j_cn.as_slice());
+    let jx = |q: Vector2<f64>| {
+        nalgebra::DMatrix::from_column_slice(3, 3, jacobian_x(&p, &x_tr_from_q(&p, &q)).unwrap().as_slice())
+    };
+    assert!((cond(&jcn(Vector2::zeros())) - 1.0).abs() < 0.01);
+    let c15 = cond(&jcn(q_tilt(15.0 * DEG)));
+    assert!((1.85..=2.0).contains(&c15), "cond J_Cn at 15 deg {c15}");
+    let c177 = cond(&jcn(q_tilt(17.7 * DEG)));
+    assert!((11.5..=12.6).contains(&c177), "cond J_Cn at 17.7 deg {c177}");
+    let x0 = cond(&jx(Vector2::zeros()));
+    assert!((x0 - 2.28).abs() < 0.01, "cond J_x at 0: {x0}");
+    let x15 = cond(&jx(q_tilt(15.0 * DEG)));
+    assert!((x15 - 5.51).abs() < 0.05, "cond J_x at 15: {x15}");
+    let x177 = cond(&jx(q_tilt(17.7 * DEG)));
+    assert!((x177 - 39.6).abs() < 0.5, "cond J_x at 17.7: {x177}");
+}
+
+#[test]
+fn q_x_tr_round_trip() {
+    let p = Params::default();
+    for q in grid() {
+        let x = x_tr_from_q(&p, &q);
+        let q2 = q_from_x_tr(&p, &x).unwrap();
+        assert!((q - q2).norm() < 1e-12, "{q:?} -> {q2:?}");
+        assert!((x_tr_from_q(&p, &q2) - x).norm() < 1e-9);
+    }
+}
+
+#[test]
+fn sea_forward_inverse_round_trip() {
+    let p = Params::default();
+    for q in grid() {
+        for q_m in [Vector2::new(0.0, 0.0), Vector2::new(0.7, -0.4), Vector2::new(-1.3, 2.1)] {
+            let x = x_tr_from_q(&p, &q);
+            let d = sea_inverse_kinematics(&p, &x, &q_m);
+            let x2 = sea_forward_kinematics(&p, &q_m, &d).unwrap();
+            assert!((x - x2).norm() < 1e-9, "q {q:?} q_m {q_m:?}: {x:?} vs {x2:?}");
+            let e = spring_elongation(&p, &x, &q_m);
+            assert_eq!([e[0], e[1]], [d[0], d[1]]);
+        }
+    }
+}
+
+#[test]
+fn lower_springs_have_the_corrected_sign() {
+    // Winding drum 1 at x_Tr = 0 stretches S_A and relaxes S_C by the same amount.
+    let p = Params::default();
+    let e = spring_elongation(&p, &Vector3::zeros(), &Vector2::new(0.1, 0.0));
+    assert!((e[0] - p.r_m[0] * 0.1).abs() < 1e-15);
+    assert!((e[2] + p.r_m[0] * 0.1).abs() < 1e-15);
+    assert_eq!(e[1], 0.0);
+    assert_eq!(e[3], 0.0);
+}
+
+#[test]
+fn sea_forward_kinematics_errors() {
+    let p = Params::default();
+    assert_eq!(
+        sea_forward_kinematics(&p, &Vector2::new(f64::NAN, 0.0), &Vector2::zeros()).unwrap_err(),
+        KinError::NotFinite
+    );
+    // Cable lengths that cannot meet the sphere.
+    assert!(sea_forward_kinematics(&p, &Vector2::zeros(), &Vector2::new(0.5, 0.5)).is_err());
+    assert_eq!(
+        sea_forward_kinematics(&p, &Vector2::zeros(), &Vector2::new(-1.0, 0.0)).unwrap_err(),
+        KinError::InvalidCableLength
+    );
+    // A pose just past the edge, measured consistently, is out of the workspace.
+    let q = Vector2::new(0.0, -(p.max_tilt() + 0.2 * DEG));
+    let x = x_tr_from_q(&p, &q);
+    let d = sea_inverse_kinematics(&p, &x, &Vector2::zeros());
+    assert_eq!(sea_forward_kinematics(&p, &Vector2::zeros(), &d).unwrap_err(), KinError::OutOfWorkspace);
+    assert_eq!(q_from_x_tr(&p, &Vector3::new(0.01, 0.0, 0.0)).unwrap_err(), KinError::OffSphere);
+}
+
+/// Eq. 14 (with Eq. 16) against the geometric construction of spec Sec. 3.
+#[test]
+fn eq14_matches_the_geometric_construction() {
+    let p = Params::default();
+    for q in grid() {
+        let x = x_tr_from_q(&p, &q);
+        let a = x_cn_from_x_tr(&p, &x).unwrap();
+        let b = x_cn_from_q(&p, &q).unwrap();
+        assert!((a - b).norm() < 1e-12, "{a:?} vs {b:?}");
+        // |P_G P_F| = l6 and P_Cn on the line P_G P_F at l8.
+        let pose = pose(&p, &q).unwrap();
+        let pg = Vector3::new(0.0, 0.0, p.l3 + p.l10);
+        assert!(((pose.p_f - pg).norm() - p.l6).abs() < 1e-12);
+        assert!(((pose.x_cn - pg).norm() - p.l8).abs() < 1e-12);
+        assert!((slider_d1(&p, &x).unwrap() - pose.d1).abs() < 1e-12);
+    }
+}
+
+fn fd_check(analytic: &Matrix3x2<f64>, f: impl Fn(&Vector2<f64>) -> Vector3<f64>, q: &Vector2<f64>) {
+    let h = 1e-6;
+    let scale = analytic.amax();
+    for j in 0..2 {
+        let mut e = Vector2::zeros();
+        e[j] = h;
+        let col = (f(&(q + e)) - f(&(q - e))) / (2.0 * h);
+        for i in 0..3 {
+            let r = rel_err(analytic[(i, j)], col[i], scale);
+            assert!(r < 1e-6, "q {q:?} ({i},{j}): {} vs {} rel {r}", analytic[(i, j)], col[i]);
+        }
+    }
+}
+
+#[test]
+fn jacobians_against_central_differences() {
+    let p = Params::default();
+    for q in grid() {
+        let pose = pose(&p, &q).unwrap();
+        fd_check(&pose.j_tr, |q| x_tr_from_q(&p, q), &q);
+        fd_check(&pose.j_cn, |q| x_cn_from_q(&p, q).unwrap(), &q);
+        // J_x in all three components of x_Tr (Eq. 17).
+        let x = x_tr_from_q(&p, &q);
+        let jx = jacobian_x(&p, &x).unwrap();
+        let h = 1e-7;
+        for j in 0..3 {
+            let mut e = Vector3::zeros();
+            e[j] = h;
+            let f = |x: Vector3<f64>| x_cn_eq14(&p, V3::from_na(&x)).unwrap().re();
+            let col = (f(x + e) - f(x - e)) / (2.0 * h);
+            for i in 0..3 {
+                let r = rel_err(jx[(i, j)], col[i], jx.amax());
+                assert!(r < 1e-6, "J_x q {q:?} ({i},{j}) {} vs {}", jx[(i, j)], col[i]);
+            }
+        }
+        // On the sphere, J_Cn = J_x J_Tr (the chain rule through x_Tr).
+        assert!((jx * pose.j_tr - pose.j_cn).amax() < 1e-9 * pose.j_cn.amax());
+        let qd = Vector2::new(0.3, -0.2);
+        assert!((contact_velocity(&p, &q, &qd).unwrap() - pose.j_cn * qd).norm() < 1e-15);
+    }
+}
+
+#[test]
+fn inclinometer_round_trip_and_offset() {
+    for q in grid() {
+        let rp = inclinometer_from_q(&q);
+        let q2 = q_from_inclinometer(&rp).unwrap();
+        assert!((q - q2).norm() < 1e-12);
+    }
+    // The spec: roll/pitch differ from (alpha, beta) by 0.15 deg at (10, 10).
+    let q = Vector2::new(10.0 * DEG, 10.0 * DEG);
+    let rp = inclinometer_from_q(&q);
+    let diff = (rp - q).amax() / DEG;
+    assert!((0.1..0.2).contains(&diff), "{diff}");
+    assert_eq!(q_from_inclinometer(&Vector2::new(f64::NAN, 0.0)).unwrap_err(), KinError::NotFinite);
+}
+
+#[test]
+fn params_validation() {
+    let ok = Params::default();
+    assert_eq!(ok.validate(), Ok(()));
+    let check = |f: fn(&mut Params), e: ParamError| {
+        let mut p = Params::default();
+        f(&mut p);
+        assert_eq!(p.validate(), Err(e));
+    };
+    check(|p| p.l3 = 0.0, ParamError::NotPositive("l3"));
+    check(|p| p.m_e2 = -1.0, ParamError::NotPositive("m_e2"));
+    check(|p| p.l8 = f64::NAN, ParamError::NotFinite("l8"));
+    check(|p| p.l6 = p.l10, ParamError::L6NotBelowL10);
+    check(|p| p.i_e3.y = 0.0, ParamError::InertiaNotPositiveDefinite("i_e3"));
+    check(|p| p.i_et.x = 1.0, ParamError::InertiaNotPhysical("i_et"));
+    check(|p| p.n0[2] = -0.01, ParamError::Negative("n0[2]"));
+    check(|p| p.k_s[1] = 0.0, ParamError::NotPositive("k_s[1]"));
+    check(|p| p.f_c[0] = -0.1, ParamError::Negative("f_c[0]"));
+    check(|p| p.c_e2 = f64::INFINITY, ParamError::NotFinite("c_e2"));
+    check(|p| p.near_singular_margin = 1.0, ParamError::MarginTooLarge);
+    check(|p| p.l2 = 0.6, ParamError::L2NotBelowL1);
+}
