@@ -60,7 +60,17 @@ impl KalmanCa {
         // The mean's input already carries the stiffness; the covariance needs
         // it in the transition.
         let w = stiffness * dt;
-        let fc = Matrix3::new(1.0 - 0.5 * w * dt, dt, 0.5 * dt * dt, -w, 1.0, dt, 0.0, 0.0, 1.0);
+        let fc = Matrix3::new(
+            1.0 - 0.5 * w * dt,
+            dt,
+            0.5 * dt * dt,
+            -w,
+            1.0,
+            dt,
+            0.0,
+            0.0,
+            1.0,
+        );
         let (d2, d3) = (dt * dt, dt * dt * dt);
         let (d4, d5) = (d3 * dt, d3 * d2);
         let q = Matrix3::new(

@@ -21,7 +21,9 @@ pub mod sea;
 pub mod sim;
 pub mod types;
 
-pub use estimator::{Estimator, EstimatorConfig, EstimatorError, InclinometerKind, MotionFilter, PoseSource};
+pub use estimator::{
+    Estimator, EstimatorConfig, EstimatorError, InclinometerKind, MotionFilter, PoseSource,
+};
 pub use observer::MomentumObserver;
 pub use pantograph::{
     contact_force_min_norm, coriolis, coriolis_matrix, dynamics_terms, f_cn_observable,

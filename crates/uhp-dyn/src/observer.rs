@@ -1,6 +1,8 @@
 //! The generalized-momentum observer (De Luca; spec Sec. 4, beyond the paper).
 //!
-//!     p = M q',   r = K_O [ p - p(0) - integral( J_Tr^T F_Tr - beta + r ) ]
+//! ```text
+//! p = M q',   r = K_O [ p - p(0) - integral( J_Tr^T F_Tr - beta + r ) ]
+//! ```
 //!
 //! with beta = g - dT/dq. r tracks tau_c = J_Cn^T F_Cn through a first-order
 //! filter of bandwidth K_O, with no q'' and no differentiated noise.

@@ -1,6 +1,8 @@
 //! Dynamics of the pantograph in q = (alpha, beta) (spec Sec. 4, paper Eqs. 18-23):
 //!
-//!     M(q) q'' + c(q, q') + g(q) = J_Tr^T F_Tr + J_Cn^T F_Cn
+//! ```text
+//! M(q) q'' + c(q, q') + g(q) = J_Tr^T F_Tr + J_Cn^T F_Cn
+//! ```
 //!
 //! One evaluation of the generic linkage of `uhp_kin` on the nested dual
 //! `Dual<Dual<f64, 1>, 2>` gives every body centre with its Jacobian, its

@@ -12,7 +12,10 @@ fn grid() -> Vec<Vector2<f64>> {
     let mut out = vec![];
     for i in 0..=12 {
         for j in 0..=12 {
-            let q = Vector2::new((-17.0 + i as f64 * 34.0 / 12.0) * DEG, (-17.0 + j as f64 * 34.0 / 12.0) * DEG);
+            let q = Vector2::new(
+                (-17.0 + i as f64 * 34.0 / 12.0) * DEG,
+                (-17.0 + j as f64 * 34.0 / 12.0) * DEG,
+            );
             if tilt(&q) < p.max_tilt() - 0.3 * DEG {
                 out.push(q);
             }
@@ -31,7 +34,11 @@ fn equilibrium() {
     let p = Params::default();
     let pose = pose(&p, &Vector2::zeros()).unwrap();
     assert!(pose.d1.abs() < 1e-15, "d1 = {}", pose.d1);
-    assert!((pose.x_cn - Vector3::new(0.0, 0.0, 0.574)).norm() < 1e-12, "{:?}", pose.x_cn);
+    assert!(
+        (pose.x_cn - Vector3::new(0.0, 0.0, 0.574)).norm() < 1e-12,
+        "{:?}",
+        pose.x_cn
+    );
     assert!((pose.p_f - Vector3::new(0.0, 0.0, p.l5)).norm() < 1e-12);
     assert!(pose.x_tr.norm() < 1e-15);
     assert!(!pose.near_singular);
@@ -55,7 +62,10 @@ fn workspace_edge() {
         };
         let past = q_at(edge + 1e-6);
         assert_eq!(pose(&p, &past).unwrap_err(), KinError::OutOfWorkspace);
-        assert_eq!(x_cn_from_q(&p, &past).unwrap_err(), KinError::OutOfWorkspace);
+        assert_eq!(
+            x_cn_from_q(&p, &past).unwrap_err(),
+            KinError::OutOfWorkspace
+        );
         let x = x_tr_from_q(&p, &past);
         assert_eq!(q_from_x_tr(&p, &x).unwrap_err(), KinError::OutOfWorkspace);
         let near = q_at(edge - 1e-4);
@@ -75,15 +85,24 @@ fn condition_numbers_match_the_spec() {
         sv.max() / sv.min()
     };
     let q_tilt = |theta: f64| Vector2::new(0.0, -theta);
-    let jcn = |q: Vector2<f64>| nalgebra::DMatrix::from_column_slice(3, 2, pose(&p, &q).unwrap().j_cn.as_slice());
+    let jcn = |q: Vector2<f64>| {
+        nalgebra::DMatrix::from_column_slice(3, 2, pose(&p, &q).unwrap().j_cn.as_slice())
+    };
     let jx = |q: Vector2<f64>| {
-        nalgebra::DMatrix::from_column_slice(3, 3, jacobian_x(&p, &x_tr_from_q(&p, &q)).unwrap().as_slice())
+        nalgebra::DMatrix::from_column_slice(
+            3,
+            3,
+            jacobian_x(&p, &x_tr_from_q(&p, &q)).unwrap().as_slice(),
+        )
     };
     assert!((cond(&jcn(Vector2::zeros())) - 1.0).abs() < 0.01);
     let c15 = cond(&jcn(q_tilt(15.0 * DEG)));
     assert!((1.85..=2.0).contains(&c15), "cond J_Cn at 15 deg {c15}");
     let c177 = cond(&jcn(q_tilt(17.7 * DEG)));
-    assert!((11.5..=12.6).contains(&c177), "cond J_Cn at 17.7 deg {c177}");
+    assert!(
+        (11.5..=12.6).contains(&c177),
+        "cond J_Cn at 17.7 deg {c177}"
+    );
     let x0 = cond(&jx(Vector2::zeros()));
     assert!((x0 - 2.28).abs() < 0.01, "cond J_x at 0: {x0}");
     let x15 = cond(&jx(q_tilt(15.0 * DEG)));
@@ -107,11 +126,18 @@ fn q_x_tr_round_trip() {
 fn sea_forward_inverse_round_trip() {
     let p = Params::default();
     for q in grid() {
-        for q_m in [Vector2::new(0.0, 0.0), Vector2::new(0.7, -0.4), Vector2::new(-1.3, 2.1)] {
+        for q_m in [
+            Vector2::new(0.0, 0.0),
+            Vector2::new(0.7, -0.4),
+            Vector2::new(-1.3, 2.1),
+        ] {
             let x = x_tr_from_q(&p, &q);
             let d = sea_inverse_kinematics(&p, &x, &q_m);
             let x2 = sea_forward_kinematics(&p, &q_m, &d).unwrap();
-            assert!((x - x2).norm() < 1e-9, "q {q:?} q_m {q_m:?}: {x:?} vs {x2:?}");
+            assert!(
+                (x - x2).norm() < 1e-9,
+                "q {q:?} q_m {q_m:?}: {x:?} vs {x2:?}"
+            );
             let e = spring_elongation(&p, &x, &q_m);
             assert_eq!([e[0], e[1]], [d[0], d[1]]);
         }
@@ -146,8 +172,14 @@ fn sea_forward_kinematics_errors() {
     let q = Vector2::new(0.0, -(p.max_tilt() + 0.2 * DEG));
     let x = x_tr_from_q(&p, &q);
     let d = sea_inverse_kinematics(&p, &x, &Vector2::zeros());
-    assert_eq!(sea_forward_kinematics(&p, &Vector2::zeros(), &d).unwrap_err(), KinError::OutOfWorkspace);
-    assert_eq!(q_from_x_tr(&p, &Vector3::new(0.01, 0.0, 0.0)).unwrap_err(), KinError::OffSphere);
+    assert_eq!(
+        sea_forward_kinematics(&p, &Vector2::zeros(), &d).unwrap_err(),
+        KinError::OutOfWorkspace
+    );
+    assert_eq!(
+        q_from_x_tr(&p, &Vector3::new(0.01, 0.0, 0.0)).unwrap_err(),
+        KinError::OffSphere
+    );
 }
 
 /// Eq. 14 (with Eq. 16) against the geometric construction of spec Sec. 3.
@@ -168,7 +200,11 @@ fn eq14_matches_the_geometric_construction() {
     }
 }
 
-fn fd_check(analytic: &Matrix3x2<f64>, f: impl Fn(&Vector2<f64>) -> Vector3<f64>, q: &Vector2<f64>) {
+fn fd_check(
+    analytic: &Matrix3x2<f64>,
+    f: impl Fn(&Vector2<f64>) -> Vector3<f64>,
+    q: &Vector2<f64>,
+) {
     let h = 1e-6;
     let scale = analytic.amax();
     for j in 0..2 {
@@ -177,7 +213,12 @@ fn fd_check(analytic: &Matrix3x2<f64>, f: impl Fn(&Vector2<f64>) -> Vector3<f64>
         let col = (f(&(q + e)) - f(&(q - e))) / (2.0 * h);
         for i in 0..3 {
             let r = rel_err(analytic[(i, j)], col[i], scale);
-            assert!(r < 1e-6, "q {q:?} ({i},{j}): {} vs {} rel {r}", analytic[(i, j)], col[i]);
+            assert!(
+                r < 1e-6,
+                "q {q:?} ({i},{j}): {} vs {} rel {r}",
+                analytic[(i, j)],
+                col[i]
+            );
         }
     }
 }
@@ -200,7 +241,12 @@ fn jacobians_against_central_differences() {
             let col = (f(x + e) - f(x - e)) / (2.0 * h);
             for i in 0..3 {
                 let r = rel_err(jx[(i, j)], col[i], jx.amax());
-                assert!(r < 1e-6, "J_x q {q:?} ({i},{j}) {} vs {}", jx[(i, j)], col[i]);
+                assert!(
+                    r < 1e-6,
+                    "J_x q {q:?} ({i},{j}) {} vs {}",
+                    jx[(i, j)],
+                    col[i]
+                );
             }
         }
         // On the sphere, J_Cn = J_x J_Tr (the chain rule through x_Tr).
@@ -222,7 +268,10 @@ fn inclinometer_round_trip_and_offset() {
     let rp = inclinometer_from_q(&q);
     let diff = (rp - q).amax() / DEG;
     assert!((0.1..0.2).contains(&diff), "{diff}");
-    assert_eq!(q_from_inclinometer(&Vector2::new(f64::NAN, 0.0)).unwrap_err(), KinError::NotFinite);
+    assert_eq!(
+        q_from_inclinometer(&Vector2::new(f64::NAN, 0.0)).unwrap_err(),
+        KinError::NotFinite
+    );
 }
 
 #[test]
@@ -238,7 +287,10 @@ fn params_validation() {
     check(|p| p.m_e2 = -1.0, ParamError::NotPositive("m_e2"));
     check(|p| p.l8 = f64::NAN, ParamError::NotFinite("l8"));
     check(|p| p.l6 = p.l10, ParamError::L6NotBelowL10);
-    check(|p| p.i_e3.y = 0.0, ParamError::InertiaNotPositiveDefinite("i_e3"));
+    check(
+        |p| p.i_e3.y = 0.0,
+        ParamError::InertiaNotPositiveDefinite("i_e3"),
+    );
     check(|p| p.i_et.x = 1.0, ParamError::InertiaNotPhysical("i_et"));
     check(|p| p.n0[2] = -0.01, ParamError::Negative("n0[2]"));
     check(|p| p.k_s[1] = 0.0, ParamError::NotPositive("k_s[1]"));

@@ -1,0 +1,210 @@
+//! The streaming estimator on the simulated robot, and its handling of bad
+//! and missing input.
+use uhp_dyn::*;
+use uhp_kin::Params;
+
+fn sim(human: bool, noise: bool) -> Simulator {
+    let mut cfg = SimConfig::default();
+    cfg.human.enabled = human;
+    cfg.sensors.noise = noise;
+    Simulator::new(Params::default(), cfg).unwrap()
+}
+
+fn xy_err(e: &Estimate, t: &Truth) -> f64 {
+    (e.x_cn[0] - t.x_cn[0]).hypot(e.x_cn[1] - t.x_cn[1])
+}
+
+fn f_err(e: &Estimate, t: &Truth) -> f64 {
+    (0..3)
+        .map(|i| (e.f_cn[i] - t.f_cn_observable[i]).powi(2))
+        .sum::<f64>()
+        .sqrt()
+}
+
+#[test]
+fn tracks_the_simulated_robot() {
+    let p = Params::default();
+    let mut sim = sim(true, true);
+    let mut est = Estimator::new(p, EstimatorConfig::default()).unwrap();
+    let (mut x, mut f2, mut n) = (0.0, 0.0, 0);
+    for k in 0..5000 {
+        let s = sim.step();
+        let e = est.step(&s.sample);
+        if k < 500 {
+            continue;
+        }
+        assert!(
+            !e.flags().intersects(Flags::UNTRUSTED),
+            "flags {:#x} at {k}",
+            e.flags
+        );
+        x += xy_err(&e, &s.truth);
+        f2 += f_err(&e, &s.truth).powi(2);
+        n += 1;
+        assert!(e.f_cn_unobservable.iter().all(|v| v.is_finite()));
+    }
+    let (x, f) = (x / n as f64, (f2 / n as f64).sqrt());
+    assert!(x < 0.2e-3, "x_Cn mean error {x}");
+    assert!(f < 2.0, "F_Cn rmse {f}");
+}
+
+#[test]
+fn a_missing_channel_degrades_and_does_not_poison() {
+    let p = Params::default();
+    let cfg = EstimatorConfig {
+        pose_source: PoseSource::Sea,
+        ..Default::default()
+    };
+    let mut sim = sim(false, true);
+    let mut est = Estimator::new(p, cfg).unwrap();
+    for _ in 0..1000 {
+        est.step(&sim.step().sample);
+    }
+    for _ in 0..20 {
+        let mut s = sim.step();
+        s.sample.d_ab[0] = f64::NAN;
+        let e = est.step(&s.sample);
+        assert!(e
+            .flags()
+            .contains(Flags::MISSING_INPUT | Flags::PREDICTED_ONLY));
+        assert!(e.x_cn.iter().all(|v| v.is_finite()), "prediction continues");
+        assert!(xy_err(&e, &s.truth) < 2e-3);
+    }
+    for k in 0..200 {
+        let s = sim.step();
+        let e = est.step(&s.sample);
+        if k > 50 {
+            assert!(!e.flags().intersects(Flags::UNTRUSTED));
+            assert!(
+                xy_err(&e, &s.truth) < 0.5e-3,
+                "recovered: {}",
+                xy_err(&e, &s.truth)
+            );
+        }
+    }
+}
+
+#[test]
+fn out_of_range_values_and_time_jumps_are_flagged() {
+    let p = Params::default();
+    let mut sim = sim(false, true);
+    let mut est = Estimator::new(p, EstimatorConfig::default()).unwrap();
+    let mut last = sim.step();
+    for _ in 0..200 {
+        last = sim.step();
+        est.step(&last.sample);
+    }
+    let mut bad = last.sample;
+    bad.t += 1e-3;
+    bad.d_ab[1] = 1.0;
+    let e = est.step(&bad);
+    assert!(e.flags().contains(Flags::OUT_OF_RANGE));
+    let mut back = bad;
+    back.t -= 0.5;
+    assert!(est.step(&back).flags().contains(Flags::TIME_JUMP));
+    let mut inf = bad;
+    inf.t = f64::INFINITY;
+    let e = est.step(&inf);
+    assert!(e
+        .flags()
+        .contains(Flags::TIME_JUMP | Flags::DYNAMICS_INVALID));
+    let mut torque = last.sample;
+    torque.t += 10.0;
+    torque.tau_m = Some([1e6, 0.0]);
+    assert!(est.step(&torque).flags().contains(Flags::OUT_OF_RANGE));
+}
+
+#[test]
+fn a_pose_beyond_the_edge_is_flagged_not_nan() {
+    let p = Params::default();
+    let mut est = Estimator::new(
+        p,
+        EstimatorConfig {
+            pose_source: PoseSource::Sea,
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    // Potentiometers that put P_Tr far past the edge.
+    let s = Sample::new(0.0, [-1.0, 0.0], [0.02, 0.0]);
+    let e = est.step(&s);
+    assert!(e.flags().contains(Flags::OUT_OF_WORKSPACE));
+    assert!(
+        e.x_cn.iter().all(|v| v.is_nan()),
+        "no pose yet: outputs NaN and flagged"
+    );
+}
+
+#[test]
+fn the_potentiometer_is_checked_against_the_motor_model() {
+    let p = Params::default();
+    let mut sim = sim(false, true);
+    let mut est = Estimator::new(p, EstimatorConfig::default()).unwrap();
+    let mut disagreements = 0;
+    for k in 0..3000 {
+        let mut s = sim.step();
+        if k >= 2000 {
+            s.sample.d_ab[0] += 0.01; // a potentiometer that slipped by 10 mm
+        }
+        let e = est.step(&s.sample);
+        if k >= 1000 && k < 2000 {
+            assert!(
+                !e.flags().contains(Flags::SENSOR_DISAGREEMENT),
+                "false alarm at {k}"
+            );
+        }
+        if k >= 2100 && e.flags().contains(Flags::SENSOR_DISAGREEMENT) {
+            disagreements += 1;
+        }
+    }
+    assert!(disagreements > 800, "{disagreements}");
+}
+
+#[test]
+fn inclinometer_only_and_fused() {
+    let p = Params::default();
+    for source in [PoseSource::Inclinometer, PoseSource::Fused] {
+        let mut sim = sim(false, true);
+        let mut est = Estimator::new(
+            p,
+            EstimatorConfig {
+                pose_source: source,
+                ..Default::default()
+            },
+        )
+        .unwrap();
+        let mut x = 0.0;
+        for k in 0..3000 {
+            let s = sim.step();
+            let e = est.step(&s.sample);
+            if k >= 500 {
+                x += xy_err(&e, &s.truth);
+            }
+        }
+        assert!(x / 2500.0 < 0.5e-3, "{source:?}: {}", x / 2500.0);
+    }
+}
+
+#[test]
+fn bad_configs_are_errors() {
+    let p = Params::default();
+    let bad = EstimatorConfig {
+        q_jerk_psd: -1.0,
+        ..Default::default()
+    };
+    assert_eq!(
+        Estimator::new(p, bad).unwrap_err(),
+        EstimatorError::Config("q_jerk_psd")
+    );
+    let bad = EstimatorConfig {
+        elongation_range: [0.1, -0.1],
+        ..Default::default()
+    };
+    assert!(Estimator::new(p, bad).is_err());
+    let mut bp = p;
+    bp.m_e1 = 0.0;
+    assert!(matches!(
+        Estimator::new(bp, EstimatorConfig::default()),
+        Err(EstimatorError::Params(_))
+    ));
+}

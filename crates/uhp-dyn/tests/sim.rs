@@ -1,0 +1,186 @@
+//! The simulator: the stiff Coulomb term, determinism, sensors, the lock.
+use uhp_dyn::sim::drum_velocity_step;
+use uhp_dyn::*;
+use uhp_kin::Params;
+
+#[test]
+fn a_drum_with_no_torque_sticks() {
+    let p = Params::default();
+    let h = 1e-4;
+    for j in 0..2 {
+        let mut w = 0.5;
+        let mut at_1ms = f64::NAN;
+        for k in 1..=500 {
+            w = drum_velocity_step(&p, j, w, 0.0, h);
+            if k == 10 {
+                at_1ms = w;
+            }
+        }
+        assert!(
+            w.abs() < 1e-6,
+            "drum {j} still turns at {w} rad/s after 50 ms"
+        );
+        // Before it stops it decelerates at F_c / I, not faster.
+        let expected = 0.5 - p.f_c[j] / p.i_m[j] * 1e-3;
+        assert!(
+            (at_1ms - expected).abs() < 0.02 * expected.abs().max(0.01),
+            "{at_1ms} vs {expected}"
+        );
+    }
+    // Below the Coulomb torque the tanh model creeps at atanh(tau / F_c) / beta, no faster.
+    let mut w = 0.0;
+    for _ in 0..5000 {
+        w = drum_velocity_step(&p, 0, w, 0.5 * p.f_c[0], h);
+    }
+    let creep = libm::atanh(0.5) / p.beta[0];
+    assert!((w - creep).abs() < 1e-3 * creep, "{w} vs {creep}");
+}
+
+#[test]
+fn the_full_robot_sticks_without_a_controller() {
+    let p = Params::default();
+    let cfg = SimConfig {
+        controller: sim::ControllerConfig {
+            enabled: false,
+            ..Default::default()
+        },
+        lock_pantograph: true,
+        initial_qd_m: [0.5, -0.4],
+        ..Default::default()
+    };
+    let mut sim = Simulator::new(p, cfg).unwrap();
+    let mut last = sim.step();
+    for _ in 0..49 {
+        last = sim.step();
+    }
+    for j in 0..2 {
+        // The springs' torque makes the tanh model creep back at most this fast.
+        let bound = libm::atanh(last.truth.tau_s[j].abs() / p.f_c[j]) / p.beta[j];
+        assert!(
+            last.truth.qd_m[j].abs() <= 1.01 * bound + 1e-9,
+            "drum {j}: {} > {bound}",
+            last.truth.qd_m[j]
+        );
+        assert!(bound < 1e-4);
+    }
+}
+
+#[test]
+fn deterministic_per_seed() {
+    let p = Params::default();
+    let run = |seed| {
+        let mut cfg = SimConfig {
+            seed,
+            ..Default::default()
+        };
+        cfg.human.enabled = true;
+        let mut sim = Simulator::new(p, cfg).unwrap();
+        (0..300).map(|_| sim.step()).collect::<Vec<_>>()
+    };
+    assert_eq!(run(7), run(7));
+    assert_ne!(run(7), run(8));
+}
+
+#[test]
+fn sensors_follow_spec_section_6() {
+    let p = Params::default();
+    let mut cfg = SimConfig::default();
+    cfg.sensors.noise = false;
+    let mut sim = Simulator::new(p, cfg).unwrap();
+    let enc = 2.0 * core::f64::consts::PI / 16384.0;
+    for _ in 0..2000 {
+        let s = sim.step();
+        for j in 0..2 {
+            let counts = s.sample.q_m[j] / enc;
+            assert!((counts - counts.round()).abs() < 1e-6);
+            assert!((s.sample.q_m[j] - s.truth.q_m[j]).abs() <= enc / 2.0 + 1e-12);
+            assert!((s.sample.d_ab[j] - s.truth.elongation[j]).abs() <= 0.5e-6 + 1e-12);
+        }
+        assert_eq!(s.sample.tau_m.unwrap(), s.truth.tau_m);
+    }
+    // With noise the potentiometer error is 0.05 mm rms.
+    let mut sim = Simulator::new(p, SimConfig::default()).unwrap();
+    let n = 5000;
+    let rms = ((0..n)
+        .map(|_| {
+            let s = sim.step();
+            (s.sample.d_ab[0] - s.truth.elongation[0]).powi(2)
+        })
+        .sum::<f64>()
+        / n as f64)
+        .sqrt();
+    assert!((rms - 5e-5).abs() < 0.3e-5, "{rms}");
+}
+
+#[test]
+fn the_lock_holds_the_pantograph() {
+    let p = Params::default();
+    let cfg = SimConfig {
+        lock_pantograph: true,
+        ..Default::default()
+    };
+    let mut sim = Simulator::new(p, cfg).unwrap();
+    for _ in 0..3000 {
+        let s = sim.step();
+        assert_eq!(s.truth.q, [0.0, 0.0]);
+        assert!(s.truth.x_tr.iter().all(|v| v.abs() < 1e-15));
+    }
+}
+
+#[test]
+fn bad_configs_are_errors() {
+    let p = Params::default();
+    assert!(matches!(
+        Simulator::new(
+            p,
+            SimConfig {
+                substeps: 0,
+                ..Default::default()
+            }
+        ),
+        Err(SimError::Config(_))
+    ));
+    assert!(matches!(
+        Simulator::new(
+            p,
+            SimConfig {
+                sample_period: -1.0,
+                ..Default::default()
+            }
+        ),
+        Err(SimError::Config(_))
+    ));
+    assert!(matches!(
+        Simulator::new(
+            p,
+            SimConfig {
+                initial_q: [0.0, 0.5],
+                ..Default::default()
+            }
+        ),
+        Err(SimError::Kinematics(_))
+    ));
+    let mut bad = p;
+    bad.l3 = -1.0;
+    assert!(matches!(
+        Simulator::new(bad, SimConfig::default()),
+        Err(SimError::Params(_))
+    ));
+}
+
+#[test]
+fn the_end_stop_keeps_the_robot_inside_the_workspace() {
+    let p = Params::default();
+    let mut cfg = SimConfig::default();
+    cfg.motors.amplitude = [1.6, 1.6];
+    cfg.motors.period = [2.0, 2.0];
+    let mut sim = Simulator::new(p, cfg).unwrap();
+    let mut engaged = false;
+    for _ in 0..4000 {
+        let s = sim.step();
+        engaged |= s.truth.end_stop;
+        assert!(uhp_kin::tilt(&s.truth.q.into()) < p.max_tilt());
+        assert!(s.truth.x_cn.iter().all(|v| v.is_finite()));
+    }
+    assert!(engaged);
+}
