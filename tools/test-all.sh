@@ -1,0 +1,77 @@
+#!/usr/bin/env bash
+# Every test of the project, Rust and Python, on a fresh machine: installs what
+# it needs (the bare-metal Rust target, a Python venv with the test packages,
+# QEMU for the SocketCAN guest), then runs the suites and prints one summary
+# line "N passed, N failed". Exit status: 0 only if every suite passed.
+set -uo pipefail
+cd "$(dirname "$0")/.."
+ROOT=$(pwd)
+export CARGO_TERM_COLOR=never
+PY=${PYTHON:-python3}
+VENV=${UHP_VENV:-$ROOT/.venv}
+LOG_DIR=${UHP_TEST_LOG:-$ROOT/target/test-logs}
+mkdir -p "$LOG_DIR"
+passed=0
+failed=0
+failures=()
+t0=$(date +%s)
+
+step() { printf '\n=== %s (%ss)\n' "$1" "$(( $(date +%s) - t0 ))"; }
+record() { # name status
+  if [ "$2" -eq 0 ]; then passed=$((passed + 1)); echo "--- $1: ok"; else failed=$((failed + 1)); failures+=("$1"); echo "--- $1: FAILED ($2)"; fi
+}
+
+step "Rust: cargo test --workspace"
+cargo test --workspace 2>&1 | tee "$LOG_DIR/cargo-test.log"
+record "cargo test --workspace" "${PIPESTATUS[0]}"
+
+step "Rust: model crates for a bare-metal target (thumbv7em-none-eabihf, no_std, no alloc)"
+if rustup target list --installed 2>/dev/null | grep -qx thumbv7em-none-eabihf || rustup target add thumbv7em-none-eabihf; then
+  cargo build -p uhp-kin -p uhp-dyn --target thumbv7em-none-eabihf 2>&1 | tail -3
+  record "no_std build for thumbv7em-none-eabihf" "${PIPESTATUS[0]}"
+else
+  echo "!!! the thumbv7em-none-eabihf target could not be installed here: bare-metal build NOT checked"
+  record "install thumbv7em-none-eabihf" 1
+fi
+
+step "Python: venv, test packages, uhp-py"
+if [ ! -x "$VENV/bin/python" ]; then "$PY" -m venv "$VENV" || { record "python venv" 1; }; fi
+if [ -x "$VENV/bin/python" ]; then
+  "$VENV/bin/python" -m pip install -q --upgrade pip >/dev/null 2>&1
+  reqs=(tests/python/requirements*.txt)
+  ok=0
+  if [ -e "${reqs[0]}" ]; then
+    for r in "${reqs[@]}"; do "$VENV/bin/python" -m pip install -q -r "$r" || ok=1; done
+  else
+    "$VENV/bin/python" -m pip install -q pytest || ok=1
+  fi
+  record "pip install test requirements" $ok
+  if [ -f crates/uhp-py/pyproject.toml ]; then
+    "$VENV/bin/python" -m pip install -q ./crates/uhp-py 2>&1 | tail -5
+    record "pip install ./crates/uhp-py" "${PIPESTATUS[0]}"
+  fi
+  if [ -d crates/uhp-daemon/src ] && grep -q '\[\[bin\]\]\|src/main.rs' <(ls crates/uhp-daemon/src; cat crates/uhp-daemon/Cargo.toml); then
+    cargo build --release -p uhp-daemon 2>&1 | tail -2
+    record "cargo build --release -p uhp-daemon" "${PIPESTATUS[0]}"
+    export UHP_DAEMON_BIN="$ROOT/target/release/uhp-daemon"
+  fi
+  if ls tests/python/test_*.py >/dev/null 2>&1; then
+    step "Python: pytest tests/python"
+    "$VENV/bin/python" -m pytest -q tests/python 2>&1 | tee "$LOG_DIR/pytest.log"
+    rc=${PIPESTATUS[0]}
+    [ "$rc" -eq 5 ] && { echo "!!! pytest collected no test"; rc=1; }
+    record "pytest tests/python" "$rc"
+  fi
+fi
+
+if [ -x tests/vm/run-all.sh ]; then
+  step "SocketCAN in a QEMU guest (tests/vm/run-all.sh)"
+  tests/vm/run-all.sh 2>&1 | tee "$LOG_DIR/vm.log"
+  record "SocketCAN VM tests" "${PIPESTATUS[0]}"
+fi
+
+step "Summary"
+for f in "${failures[@]}"; do echo "failed: $f"; done
+echo "total time $(( $(date +%s) - t0 )) s"
+echo "suites: $passed passed, $failed failed"
+[ "$failed" -eq 0 ]
