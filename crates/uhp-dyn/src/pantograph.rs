@@ -44,75 +44,102 @@ fn jac_time_dual(f: Jet, i: usize) -> TimeDual {
     f.eps[i]
 }
 
-/// Diagonal inertia in the gimbal frame of the four bodies.
-fn gimbal_inertias(p: &Params) -> [[f64; 3]; 4] {
-    [
-        p.i_e1.gimbal_diag(),
-        p.i_e2.gimbal_diag(),
-        p.i_e3.gimbal_diag(),
-        p.i_et.gimbal_diag(),
-    ]
-}
-
 fn masses(p: &Params) -> [f64; 4] {
     [p.m_e1, p.m_e2, p.m_e3, p.m_et]
 }
 
-/// Rotational metric of a gimbal Rx(a) Ry(b) body with gimbal-frame inertia
-/// diag(Jx, Jy, Jz): its body-frame angular velocity is (a' cos b, b', a' sin b),
-/// so T_rot = 1/2 (Jx cos^2 b + Jz sin^2 b) a'^2 + 1/2 Jy b'^2.
-#[inline(always)]
-fn gimbal_metric<S: Real>(j: &[f64; 3], b: S) -> (S, f64) {
-    let (sb, cb) = b.sin_cos();
-    (cb * cb * j[0] + sb * sb * j[2], j[1])
+/// Gimbal-frame diagonal inertia of the bodies turning with each gimbal:
+/// E1 + E2 with the bar, E3 + ET with the transverse line.
+fn group_inertias(p: &Params) -> [[f64; 3]; 2] {
+    let add = |a: [f64; 3], b: [f64; 3]| [a[0] + b[0], a[1] + b[1], a[2] + b[2]];
+    [
+        add(p.i_e1.gimbal_diag(), p.i_e2.gimbal_diag()),
+        add(p.i_e3.gimbal_diag(), p.i_et.gimbal_diag()),
+    ]
 }
 
-/// Kinetic energy of the four bodies (Eq. 19), generic in the scalar.
-///
-/// `v[k]` is the mass-centre velocity of body k; `(b, ad, bd)` are the second
-/// gimbal angle and the two angle rates of the bar (k = E1, E2) and of the
-/// transverse line (k = E3, ET).
-fn kinetic_energy_g<S: Real>(p: &Params, v: &[V3<S>; 4], bar: [S; 3], tr: [S; 3]) -> S {
-    let (m, j) = (masses(p), gimbal_inertias(p));
+/// The a'^2 coefficient of a gimbal body's rotational energy. A gimbal
+/// Rx(a) Ry(b) with gimbal-frame inertia diag(Jx, Jy, Jz) has body-frame
+/// angular velocity (a' cos b, b', a' sin b), so
+/// T_rot = 1/2 (Jx cos^2 b + Jz sin^2 b) a'^2 + 1/2 Jy b'^2, and with the up
+/// axis u = (sin b, ...) cos^2 b = 1 - u_x^2: no trigonometry needed.
+#[inline(always)]
+fn gimbal_metric<S: Real>(j: &[f64; 3], u_x: S) -> S {
+    let s2 = u_x * u_x;
+    (S::cst(1.0) - s2) * j[0] + s2 * j[2]
+}
+
+/// Gimbal angle rates from the up axis u and its rate (or any derivative) du:
+/// a' = (u_y du_z - u_z du_y) / (u_y^2 + u_z^2), b' = du_x / sqrt(u_y^2 + u_z^2),
+/// the derivatives of a = atan2(-u_y, u_z), b = asin(u_x).
+#[inline(always)]
+fn gimbal_rates<S: Real>(u: V3<S>, inv_c2: S, inv_c: S, du: V3<S>) -> [S; 2] {
+    [(u.y * du.z - u.z * du.y) * inv_c2, du.x * inv_c]
+}
+
+/// 1 / cos^2 b and 1 / cos b of a gimbal's second angle from its up axis.
+#[inline(always)]
+fn inv_cos<S: Real>(u: V3<S>) -> (S, S) {
+    let c2 = u.y * u.y + u.z * u.z;
+    let inv_c = c2.sqrt().recip();
+    (inv_c * inv_c, inv_c)
+}
+
+/// Kinetic energy of the four bodies (Eq. 19), generic in the scalar:
+/// translation of each mass centre (`v[k]`) plus the rotation of the bar
+/// (angle rates q', second angle from `u_a`) and of the transverse line
+/// (rates from its axis `u_t` and the axis rate `du_t`).
+fn kinetic_energy_g<S: Real>(
+    p: &Params,
+    v: &[V3<S>; 4],
+    qd: [S; 2],
+    u_a: V3<S>,
+    u_t: V3<S>,
+    du_t: V3<S>,
+) -> S {
+    let m = masses(p);
+    let [jb, jt] = group_inertias(p);
     let mut t = S::cst(0.0);
     for k in 0..4 {
-        let [b, ad, bd] = if k < E3 { bar } else { tr };
-        let (ja, jb) = gimbal_metric(&j[k], b);
-        t += v[k].dot(v[k]) * (0.5 * m[k]) + (ja * ad * ad + bd * bd * jb) * 0.5;
+        t += v[k].dot(v[k]) * m[k];
     }
-    t
+    t += gimbal_metric(&jb, u_a.x) * qd[0] * qd[0] + qd[1] * qd[1] * jb[1];
+    let (ic2, ic) = inv_cos(u_t);
+    let [gd, dd] = gimbal_rates(u_t, ic2, ic, du_t);
+    t += gimbal_metric(&jt, u_t.x) * gd * gd + dd * dd * jt[1];
+    t * 0.5
 }
 
 /// Mass matrix (Eq. 19 as T = 1/2 q'^T M q'), generic in the scalar:
-/// M = sum_k m_k Jv_k^T Jv_k + Jang_k^T diag(gimbal metric) Jang_k.
-///
-/// `jv[k][i]` is column i of body k's centre Jacobian; the bar's angle
-/// Jacobian is the identity, the transverse line's is `jang_t[angle][i]`.
+/// M = sum_k m_k Jv_k^T Jv_k + the two gimbals' rotational metrics pulled
+/// back to q (the bar's angles are q itself; the transverse line's follow
+/// from its axis Jacobian `ju_t`).
 fn mass_matrix_g<S: Real>(
     p: &Params,
     jv: &[[V3<S>; 2]; 4],
-    beta: S,
-    delta: S,
-    jang_t: [[S; 2]; 2],
+    u_a_x: S,
+    u_t: V3<S>,
+    ju_t: [V3<S>; 2],
 ) -> [[S; 2]; 2] {
-    let (m, j) = (masses(p), gimbal_inertias(p));
+    let m = masses(p);
+    let [jb, jt] = group_inertias(p);
+    let (ic2, ic) = inv_cos(u_t);
+    let r0 = gimbal_rates(u_t, ic2, ic, ju_t[0]);
+    let r1 = gimbal_rates(u_t, ic2, ic, ju_t[1]);
+    let jang = [[r0[0], r1[0]], [r0[1], r1[1]]]; // [angle][q_i]
+    let a_t = gimbal_metric(&jt, u_t.x);
     let mut out = [[S::cst(0.0); 2]; 2];
-    for k in 0..4 {
-        let (ja, jb) = gimbal_metric(&j[k], if k < E3 { beta } else { delta });
-        for r in 0..2 {
-            for c in r..2 {
-                let mut v = jv[k][r].dot(jv[k][c]) * m[k];
-                if k < E3 {
-                    if r == c {
-                        v += if r == 0 { ja } else { S::cst(jb) };
-                    }
-                } else {
-                    v += ja * jang_t[0][r] * jang_t[0][c] + jang_t[1][r] * jang_t[1][c] * jb;
-                }
-                out[r][c] += v;
+    for r in 0..2 {
+        for c in r..2 {
+            let mut v = a_t * jang[0][r] * jang[0][c] + jang[1][r] * jang[1][c] * jt[1];
+            for k in 0..4 {
+                v += jv[k][r].dot(jv[k][c]) * m[k];
             }
+            out[r][c] = v;
         }
     }
+    out[0][0] += gimbal_metric(&jb, u_a_x);
+    out[1][1] += S::cst(jb[1]);
     out[1][0] = out[0][1];
     out
 }
@@ -178,19 +205,26 @@ pub fn dynamics_terms(
     let jv: [[V3<TimeDual>; 2]; 4] = core::array::from_fn(|k| {
         core::array::from_fn(|i| l.centres[k].map(|f| jac_time_dual(f, i)))
     });
-    let jang_t = [
-        [jac_time_dual(l.gamma, 0), jac_time_dual(l.gamma, 1)],
-        [jac_time_dual(l.delta, 0), jac_time_dual(l.delta, 1)],
+    let time = |v: V3<Jet>| v.map(|f| f.re);
+    let ju_t = [
+        l.u_t.map(|f| jac_time_dual(f, 0)),
+        l.u_t.map(|f| jac_time_dual(f, 1)),
     ];
-    let mm = mass_matrix_g(p, &jv, l.beta.re, l.delta.re, jang_t);
+    let mm = mass_matrix_g(p, &jv, l.u_a.x.re, time(l.u_t), ju_t);
     let m = Matrix2::from_fn(|r, c| mm[r][c].re);
     let m_dot = Matrix2::from_fn(|r, c| mm[r][c].eps[0]);
 
     // Kinetic energy as a function of q (q' held): its gradient is dT/dq.
     let v: [V3<QDual>; 4] = core::array::from_fn(|k| l.centres[k].map(rate_q_dual));
-    let bar = [q_dual(l.beta), rate_q_dual(l.alpha), rate_q_dual(l.beta)];
-    let tr = [q_dual(l.delta), rate_q_dual(l.gamma), rate_q_dual(l.delta)];
-    let t = kinetic_energy_g(p, &v, bar, tr);
+    let qd_c = [QDual::cst(qd[0]), QDual::cst(qd[1])];
+    let t = kinetic_energy_g(
+        p,
+        &v,
+        qd_c,
+        l.u_a.map(q_dual),
+        l.u_t.map(q_dual),
+        l.u_t.map(rate_q_dual),
+    );
     let dt_dq = Vector2::new(t.eps[0], t.eps[1]);
 
     // Potential energy (Eq. 20, every body including ET) and its gradient.
@@ -212,7 +246,10 @@ pub fn dynamics_terms(
         j_tr,
         j_cn,
         d1: val(l.s) - p.l4,
-        gamma_delta: Vector2::new(val(l.gamma), val(l.delta)),
+        gamma_delta: {
+            let (g, d) = uhp_kin::pantograph::gimbal_angles(l.u_t.map(val));
+            Vector2::new(g, d)
+        },
         m,
         m_dot,
         c: m_dot * qd - dt_dq,

@@ -32,11 +32,9 @@ pub struct Linkage<T> {
     pub s: T,
     /// P_F = P_E + s u_a.
     pub p_f: V3<T>,
-    /// Up axis of the transverse line, (P_G - P_F) / l6.
+    /// Up axis of the transverse line, (P_G - P_F) / l6; its gimbal angles
+    /// (gamma, delta) are [`gimbal_angles`] of it.
     pub u_t: V3<T>,
-    /// Transverse line gimbal angles at P_G.
-    pub gamma: T,
-    pub delta: T,
     /// Contact point P_Cn = P_G - l8 u_t.
     pub x_cn: V3<T>,
     /// Mass centres of E1, E2, E3, ET (spec Sec. 4 table).
@@ -85,7 +83,6 @@ pub fn linkage<T: Real>(p: &Params, alpha: T, beta: T) -> Result<Linkage<T>, Kin
     let s = c * p.l10 - disc.sqrt();
     let p_f = p_e + u_a.scale(s);
     let u_t = (p_g - p_f) * (1.0 / p.l6);
-    let (gamma, delta) = gimbal_angles(u_t);
     let x_cn = p_g - u_t * p.l8;
     let centres = [
         p_e + u_a * p.c_e1,
@@ -101,8 +98,6 @@ pub fn linkage<T: Real>(p: &Params, alpha: T, beta: T) -> Result<Linkage<T>, Kin
         s,
         p_f,
         u_t,
-        gamma,
-        delta,
         x_cn,
         centres,
     })
@@ -228,7 +223,10 @@ pub fn pose(p: &Params, q: &Vector2<f64>) -> Result<Pose, KinError> {
         d1: l.s.re - p.l4,
         p_f: l.p_f.re(),
         x_cn,
-        gamma_delta: Vector2::new(l.gamma.re, l.delta.re),
+        gamma_delta: {
+            let (g, d) = gimbal_angles(l.u_t.map(|v| v.re));
+            Vector2::new(g, d)
+        },
         j_tr,
         j_cn,
         tilt: t,

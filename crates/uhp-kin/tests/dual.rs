@@ -156,8 +156,8 @@ fn first_derivatives_agree_with_num_dual() {
                 (ours.x_cn.x, theirs.x_cn.x),
                 (ours.x_cn.y, theirs.x_cn.y),
                 (ours.x_cn.z, theirs.x_cn.z),
-                (ours.gamma, theirs.gamma),
-                (ours.delta, theirs.delta),
+                (ours.u_t.x, theirs.u_t.x),
+                (ours.u_t.y, theirs.u_t.y),
                 (ours.centres[2].z, theirs.centres[2].z),
             ] {
                 assert!((o.re - t.0.re).abs() < 1e-14);
@@ -183,7 +183,7 @@ fn nested_duals_give_the_second_derivatives_of_hyperdual() {
     for (o, t) in [
         (ours.x_cn.x, theirs.x_cn.x),
         (ours.x_cn.z, theirs.x_cn.z),
-        (ours.delta, theirs.delta),
+        (ours.u_t.y, theirs.u_t.y),
     ] {
         let d = t.0.eps1eps2;
         assert!(
