@@ -1,0 +1,117 @@
+"""uhp: the Universal Haptic Pantograph (wrist mode) model in Python.
+
+The model, estimator and simulator are the project's Rust crates (uhp-kin,
+uhp-dyn) compiled into ``uhp._uhp``; this package re-exports them and adds
+the pure-Python helpers (records to pandas, flag names).
+
+Conventions of every model function:
+
+* the first argument is a :class:`Params` (if the Rust function takes one);
+* each array argument is one sample (shape ``(k,)``, e.g. ``(3,)`` for x_Tr)
+  or N samples (shape ``(N, k)``); a single sample broadcasts against a
+  batch; the loop over N runs in Rust with the GIL released;
+* bad shapes, non-numeric dtypes, NaN or infinite inputs raise ValueError;
+* a function whose Rust version can fail (``Result``) returns its value(s)
+  followed by a boolean ``ok`` mask; rows the model cannot answer (out of
+  workspace, off the sphere, no real root) are NaN with ``ok`` False.
+"""
+from __future__ import annotations
+
+from . import _uhp
+from ._uhp import (
+    ESTIMATE_DTYPE,
+    GRAVITY,
+    SAMPLE_DTYPE,
+    TRUTH_DTYPE,
+    Estimator,
+    MomentumObserver,
+    Params,
+    Simulator,
+    cable_directions,
+    cable_lengths,
+    contact_force_min_norm,
+    contact_velocity,
+    coriolis,
+    coriolis_matrix,
+    dynamics_terms,
+    elongation_from_motor_torque,
+    f_cn_observable,
+    f_tr_tangent,
+    f_tr_tangent_from_contact,
+    forward_dynamics,
+    gravity,
+    inclinometer_from_q,
+    inverse_dynamics,
+    jacobian_x,
+    kinetic_energy,
+    mass_matrix,
+    mass_matrix_derivative,
+    motor_torque,
+    pose,
+    potential_energy,
+    q_from_inclinometer,
+    q_from_x_tr,
+    sea_forward_kinematics,
+    sea_inverse_kinematics,
+    slider_d1,
+    spring_elongation,
+    spring_torque_from_motor,
+    spring_torques,
+    tensions,
+    tilt,
+    transmission_force,
+    x_cn_from_q,
+    x_cn_from_x_tr,
+    x_tr_from_q,
+)
+from .records import FLAGS, flag_names, to_dataframe
+
+__all__ = [
+    "ESTIMATE_DTYPE",
+    "FLAGS",
+    "GRAVITY",
+    "SAMPLE_DTYPE",
+    "TRUTH_DTYPE",
+    "Estimator",
+    "MomentumObserver",
+    "Params",
+    "Simulator",
+    "cable_directions",
+    "cable_lengths",
+    "contact_force_min_norm",
+    "contact_velocity",
+    "coriolis",
+    "coriolis_matrix",
+    "dynamics_terms",
+    "elongation_from_motor_torque",
+    "f_cn_observable",
+    "f_tr_tangent",
+    "f_tr_tangent_from_contact",
+    "flag_names",
+    "forward_dynamics",
+    "gravity",
+    "inclinometer_from_q",
+    "inverse_dynamics",
+    "jacobian_x",
+    "kinetic_energy",
+    "mass_matrix",
+    "mass_matrix_derivative",
+    "motor_torque",
+    "pose",
+    "potential_energy",
+    "q_from_inclinometer",
+    "q_from_x_tr",
+    "sea_forward_kinematics",
+    "sea_inverse_kinematics",
+    "slider_d1",
+    "spring_elongation",
+    "spring_torque_from_motor",
+    "spring_torques",
+    "tensions",
+    "tilt",
+    "to_dataframe",
+    "transmission_force",
+    "x_cn_from_q",
+    "x_cn_from_x_tr",
+    "x_tr_from_q",
+]

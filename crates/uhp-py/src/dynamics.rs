@@ -1,0 +1,573 @@
+//! uhp_dyn in Python: SEA and pantograph dynamics (spec Sec. 2 and 4).
+//! Same conventions as `kin`: one sample or N, `ok` mask for `Result`s.
+use crate::array::{arg, common_n, mask_to_py, outs_to_py, pair, run_batch, Arg};
+use crate::kin::{fields_dict, put_m2, put_m32};
+use crate::params::PyParams;
+use nalgebra::{Vector2, Vector3};
+use pyo3::prelude::*;
+use uhp_kin::Params;
+
+/// Cable tensions with pretension, T_i = k_i (n0_i + d_i) (spec departure 2).
+/// A cable that would push is slack: tension 0 and its flag set.
+///
+/// elongation (4,)|(N, 4) -> (tension (4,)|(N, 4), slack bool (4,)|(N, 4)).
+#[pyfunction]
+pub fn tensions<'py>(
+    py: Python<'py>,
+    params: PyRef<'py, PyParams>,
+    elongation: &Bound<'py, PyAny>,
+) -> PyResult<Bound<'py, PyAny>> {
+    let p = params.inner;
+    let d = arg(py, elongation, "elongation", &[4])?;
+    let n = common_n(&[("elongation", &d)])?;
+    let (outs, _) = run_batch(py, n, [&[4], &[4]], |i, [t, s]| {
+        let (tv, sv) = uhp_dyn::tensions(&p, &d.a::<4>(i));
+        t.copy_from_slice(&tv);
+        for k in 0..4 {
+            s[k] = if sv[k] { 1.0 } else { 0.0 };
+        }
+        true
+    });
+    let [t, s] = outs;
+    let slack: Vec<bool> = s.data.iter().map(|x| *x == 1.0).collect();
+    pair(
+        py,
+        crate::array::out_to_py(py, n, t)?,
+        crate::array::bools_to_py(py, n, &[4], slack)?,
+    )
+}
+
+/// F_Tr = sum_i T_i u_i (Eqs. 9-10): the force of the cables on the pantograph.
+///
+/// x_tr (3,)|(N, 3), tension (4,)|(N, 4) -> (3,)|(N, 3).
+#[pyfunction]
+pub fn transmission_force<'py>(
+    py: Python<'py>,
+    params: PyRef<'py, PyParams>,
+    x_tr: &Bound<'py, PyAny>,
+    tension: &Bound<'py, PyAny>,
+) -> PyResult<Bound<'py, PyAny>> {
+    let p = params.inner;
+    let x = arg(py, x_tr, "x_tr", &[3])?;
+    let t = arg(py, tension, "tension", &[4])?;
+    let n = common_n(&[("x_tr", &x), ("tension", &t)])?;
+    let (outs, _) = run_batch(py, n, [&[3]], |i, [o]| {
+        o.copy_from_slice(uhp_dyn::transmission_force(&p, &x.v3(i), &t.a::<4>(i)).as_slice());
+        true
+    });
+    outs_to_py(py, n, outs, None)
+}
+
+/// Spring torques on the drums, corrected Eq. 12 (spec departure 1):
+/// tau_S1 = r_m1 (T_A - T_C), tau_S2 = r_m2 (T_B - T_D).
+///
+/// tension (4,)|(N, 4) -> (2,)|(N, 2).
+#[pyfunction]
+pub fn spring_torques<'py>(
+    py: Python<'py>,
+    params: PyRef<'py, PyParams>,
+    tension: &Bound<'py, PyAny>,
+) -> PyResult<Bound<'py, PyAny>> {
+    let p = params.inner;
+    let t = arg(py, tension, "tension", &[4])?;
+    let n = common_n(&[("tension", &t)])?;
+    let (outs, _) = run_batch(py, n, [&[2]], |i, [o]| {
+        o.copy_from_slice(uhp_dyn::spring_torques(&p, &t.a::<4>(i)).as_slice());
+        true
+    });
+    outs_to_py(py, n, outs, None)
+}
+
+/// Eq. 11 forward: the motor torque that produces the motion against the
+/// springs, tau_m = tau_S + I q'' + B q' + F_c tanh(beta q').
+///
+/// qd_m, qdd_m, tau_s (2,)|(N, 2) -> (2,)|(N, 2).
+#[pyfunction]
+pub fn motor_torque<'py>(
+    py: Python<'py>,
+    params: PyRef<'py, PyParams>,
+    qd_m: &Bound<'py, PyAny>,
+    qdd_m: &Bound<'py, PyAny>,
+    tau_s: &Bound<'py, PyAny>,
+) -> PyResult<Bound<'py, PyAny>> {
+    let p = params.inner;
+    let a = arg(py, qd_m, "qd_m", &[2])?;
+    let b = arg(py, qdd_m, "qdd_m", &[2])?;
+    let c = arg(py, tau_s, "tau_s", &[2])?;
+    let n = common_n(&[("qd_m", &a), ("qdd_m", &b), ("tau_s", &c)])?;
+    let (outs, _) = run_batch(py, n, [&[2]], |i, [o]| {
+        o.copy_from_slice(uhp_dyn::motor_torque(&p, &a.v2(i), &b.v2(i), &c.v2(i)).as_slice());
+        true
+    });
+    outs_to_py(py, n, outs, None)
+}
+
+/// Eq. 11 backward: the spring torque from the measured motor torque and
+/// motion, tau_S = tau_m - I q'' - B q' - F_c tanh(beta q').
+///
+/// tau_m, qd_m, qdd_m (2,)|(N, 2) -> (2,)|(N, 2).
+#[pyfunction]
+pub fn spring_torque_from_motor<'py>(
+    py: Python<'py>,
+    params: PyRef<'py, PyParams>,
+    tau_m: &Bound<'py, PyAny>,
+    qd_m: &Bound<'py, PyAny>,
+    qdd_m: &Bound<'py, PyAny>,
+) -> PyResult<Bound<'py, PyAny>> {
+    let p = params.inner;
+    let a = arg(py, tau_m, "tau_m", &[2])?;
+    let b = arg(py, qd_m, "qd_m", &[2])?;
+    let c = arg(py, qdd_m, "qdd_m", &[2])?;
+    let n = common_n(&[("tau_m", &a), ("qd_m", &b), ("qdd_m", &c)])?;
+    let (outs, _) = run_batch(py, n, [&[2]], |i, [o]| {
+        o.copy_from_slice(
+            uhp_dyn::spring_torque_from_motor(&p, &a.v2(i), &b.v2(i), &c.v2(i)).as_slice(),
+        );
+        true
+    });
+    outs_to_py(py, n, outs, None)
+}
+
+/// The paper's test-2 virtual sensor (spec Sec. 5): dA, dB predicted from
+/// motor torque and motion through the motor model, without the
+/// potentiometers. Valid while no cable is slack.
+///
+/// x_tr (3,)|(N, 3), tau_m, qd_m, qdd_m (2,)|(N, 2) -> (d_ab (2,)|(N, 2), ok).
+#[pyfunction]
+pub fn elongation_from_motor_torque<'py>(
+    py: Python<'py>,
+    params: PyRef<'py, PyParams>,
+    x_tr: &Bound<'py, PyAny>,
+    tau_m: &Bound<'py, PyAny>,
+    qd_m: &Bound<'py, PyAny>,
+    qdd_m: &Bound<'py, PyAny>,
+) -> PyResult<Bound<'py, PyAny>> {
+    let p = params.inner;
+    let x = arg(py, x_tr, "x_tr", &[3])?;
+    let a = arg(py, tau_m, "tau_m", &[2])?;
+    let b = arg(py, qd_m, "qd_m", &[2])?;
+    let c = arg(py, qdd_m, "qdd_m", &[2])?;
+    let n = common_n(&[("x_tr", &x), ("tau_m", &a), ("qd_m", &b), ("qdd_m", &c)])?;
+    let (outs, ok) = run_batch(py, n, [&[2]], |i, [o]| {
+        match uhp_dyn::elongation_from_motor_torque(&p, &x.v3(i), &a.v2(i), &b.v2(i), &c.v2(i)) {
+            Ok(d) => {
+                o.copy_from_slice(d.as_slice());
+                true
+            }
+            Err(_) => false,
+        }
+    });
+    outs_to_py(py, n, outs, Some(ok))
+}
+
+/// Shared body of the functions of (q) or (q, q') returning one array.
+fn of_q<'py>(
+    py: Python<'py>,
+    p: Params,
+    q: &Bound<'py, PyAny>,
+    qd: Option<&Bound<'py, PyAny>>,
+    tail: &'static [usize],
+    f: impl Fn(&Params, &Vector2<f64>, &Vector2<f64>, &mut [f64]) -> bool + Send + Sync,
+) -> PyResult<Bound<'py, PyAny>> {
+    let qa = arg(py, q, "q", &[2])?;
+    let qda: Option<Arg> = match qd {
+        Some(v) => Some(arg(py, v, "qd", &[2])?),
+        None => None,
+    };
+    let mut named: Vec<(&str, &Arg)> = vec![("q", &qa)];
+    if let Some(a) = &qda {
+        named.push(("qd", a));
+    }
+    let n = common_n(&named)?;
+    let (outs, ok) = run_batch(py, n, [tail], |i, [o]| {
+        let v = qda.as_ref().map(|a| a.v2(i)).unwrap_or_else(Vector2::zeros);
+        f(&p, &qa.v2(i), &v, o)
+    });
+    outs_to_py(py, n, outs, Some(ok))
+}
+
+/// M(q), symmetric positive definite inside the workspace.
+///
+/// q (2,)|(N, 2) -> (M (2, 2)|(N, 2, 2), ok).
+#[pyfunction]
+pub fn mass_matrix<'py>(
+    py: Python<'py>,
+    params: PyRef<'py, PyParams>,
+    q: &Bound<'py, PyAny>,
+) -> PyResult<Bound<'py, PyAny>> {
+    of_q(py, params.inner, q, None, &[2, 2], |p, q, _, o| match uhp_dyn::mass_matrix(p, q) {
+        Ok(m) => {
+            put_m2(o, &m);
+            true
+        }
+        Err(_) => false,
+    })
+}
+
+/// dM/dq_k for k = 0, 1 (the directional derivative of M along e_k).
+///
+/// q (2,)|(N, 2) -> (dM (2, 2, 2)|(N, 2, 2, 2) indexed [k, i, j], ok).
+#[pyfunction]
+pub fn mass_matrix_derivative<'py>(
+    py: Python<'py>,
+    params: PyRef<'py, PyParams>,
+    q: &Bound<'py, PyAny>,
+) -> PyResult<Bound<'py, PyAny>> {
+    of_q(py, params.inner, q, None, &[2, 2, 2], |p, q, _, o| {
+        match uhp_dyn::mass_matrix_derivative(p, q) {
+            Ok(dm) => {
+                put_m2(&mut o[0..4], &dm[0]);
+                put_m2(&mut o[4..8], &dm[1]);
+                true
+            }
+            Err(_) => false,
+        }
+    })
+}
+
+/// The Coriolis/centrifugal vector c(q, q').
+///
+/// q, qd (2,)|(N, 2) -> (c (2,)|(N, 2), ok).
+#[pyfunction]
+pub fn coriolis<'py>(
+    py: Python<'py>,
+    params: PyRef<'py, PyParams>,
+    q: &Bound<'py, PyAny>,
+    qd: &Bound<'py, PyAny>,
+) -> PyResult<Bound<'py, PyAny>> {
+    of_q(py, params.inner, q, Some(qd), &[2], |p, q, qd, o| match uhp_dyn::coriolis(p, q, qd) {
+        Ok(c) => {
+            o.copy_from_slice(c.as_slice());
+            true
+        }
+        Err(_) => false,
+    })
+}
+
+/// The Christoffel-form Coriolis matrix C(q, q') with C q' = c and
+/// dM/dt - 2C skew-symmetric.
+///
+/// q, qd (2,)|(N, 2) -> (C (2, 2)|(N, 2, 2), ok).
+#[pyfunction]
+pub fn coriolis_matrix<'py>(
+    py: Python<'py>,
+    params: PyRef<'py, PyParams>,
+    q: &Bound<'py, PyAny>,
+    qd: &Bound<'py, PyAny>,
+) -> PyResult<Bound<'py, PyAny>> {
+    of_q(py, params.inner, q, Some(qd), &[2, 2], |p, q, qd, o| {
+        match uhp_dyn::coriolis_matrix(p, q, qd) {
+            Ok(c) => {
+                put_m2(o, &c);
+                true
+            }
+            Err(_) => false,
+        }
+    })
+}
+
+/// The gravity vector g(q) = dU/dq.
+///
+/// q (2,)|(N, 2) -> (g (2,)|(N, 2), ok).
+#[pyfunction]
+pub fn gravity<'py>(
+    py: Python<'py>,
+    params: PyRef<'py, PyParams>,
+    q: &Bound<'py, PyAny>,
+) -> PyResult<Bound<'py, PyAny>> {
+    of_q(py, params.inner, q, None, &[2], |p, q, _, o| match uhp_dyn::gravity(p, q) {
+        Ok(g) => {
+            o.copy_from_slice(g.as_slice());
+            true
+        }
+        Err(_) => false,
+    })
+}
+
+/// Kinetic energy T(q, q') (J).
+///
+/// q, qd (2,)|(N, 2) -> (T float|(N,), ok).
+#[pyfunction]
+pub fn kinetic_energy<'py>(
+    py: Python<'py>,
+    params: PyRef<'py, PyParams>,
+    q: &Bound<'py, PyAny>,
+    qd: &Bound<'py, PyAny>,
+) -> PyResult<Bound<'py, PyAny>> {
+    of_q(py, params.inner, q, Some(qd), &[], |p, q, qd, o| match uhp_dyn::kinetic_energy(p, q, qd) {
+        Ok(t) => {
+            o[0] = t;
+            true
+        }
+        Err(_) => false,
+    })
+}
+
+/// Potential energy U(q) = sum_k m_k g z_k (J), zero at z = 0.
+///
+/// q (2,)|(N, 2) -> (U float|(N,), ok).
+#[pyfunction]
+pub fn potential_energy<'py>(
+    py: Python<'py>,
+    params: PyRef<'py, PyParams>,
+    q: &Bound<'py, PyAny>,
+) -> PyResult<Bound<'py, PyAny>> {
+    of_q(py, params.inner, q, None, &[], |p, q, _, o| match uhp_dyn::potential_energy(p, q) {
+        Ok(u) => {
+            o[0] = u;
+            true
+        }
+        Err(_) => false,
+    })
+}
+
+/// The generalized contact force by inverse dynamics,
+/// tau_c = M q'' + c + g - J_Tr^T F_Tr at (q, q', q'') (spec Sec. 4).
+///
+/// q, qd, qdd (2,)|(N, 2), f_tr (3,)|(N, 3) -> (tau_c (2,)|(N, 2), ok).
+#[pyfunction]
+pub fn inverse_dynamics<'py>(
+    py: Python<'py>,
+    params: PyRef<'py, PyParams>,
+    q: &Bound<'py, PyAny>,
+    qd: &Bound<'py, PyAny>,
+    qdd: &Bound<'py, PyAny>,
+    f_tr: &Bound<'py, PyAny>,
+) -> PyResult<Bound<'py, PyAny>> {
+    let p = params.inner;
+    let a = arg(py, q, "q", &[2])?;
+    let b = arg(py, qd, "qd", &[2])?;
+    let c = arg(py, qdd, "qdd", &[2])?;
+    let f = arg(py, f_tr, "f_tr", &[3])?;
+    let n = common_n(&[("q", &a), ("qd", &b), ("qdd", &c), ("f_tr", &f)])?;
+    let (outs, ok) = run_batch(py, n, [&[2]], |i, [o]| {
+        match uhp_dyn::inverse_dynamics(&p, &a.v2(i), &b.v2(i), &c.v2(i), &f.v3(i)) {
+            Ok(t) => {
+                o.copy_from_slice(t.as_slice());
+                true
+            }
+            Err(_) => false,
+        }
+    });
+    outs_to_py(py, n, outs, Some(ok))
+}
+
+/// q'' under the cable force F_Tr and the contact force F_Cn:
+/// q'' = M^-1 (J_Tr^T F_Tr + J_Cn^T F_Cn - c - g).
+///
+/// q, qd (2,)|(N, 2), f_tr, f_cn (3,)|(N, 3) -> (qdd (2,)|(N, 2), ok).
+#[pyfunction]
+pub fn forward_dynamics<'py>(
+    py: Python<'py>,
+    params: PyRef<'py, PyParams>,
+    q: &Bound<'py, PyAny>,
+    qd: &Bound<'py, PyAny>,
+    f_tr: &Bound<'py, PyAny>,
+    f_cn: &Bound<'py, PyAny>,
+) -> PyResult<Bound<'py, PyAny>> {
+    let p = params.inner;
+    let a = arg(py, q, "q", &[2])?;
+    let b = arg(py, qd, "qd", &[2])?;
+    let f = arg(py, f_tr, "f_tr", &[3])?;
+    let g = arg(py, f_cn, "f_cn", &[3])?;
+    let n = common_n(&[("q", &a), ("qd", &b), ("f_tr", &f), ("f_cn", &g)])?;
+    let (outs, ok) = run_batch(py, n, [&[2]], |i, [o]| {
+        match uhp_dyn::forward_dynamics(&p, &a.v2(i), &b.v2(i), &f.v3(i), &g.v3(i)) {
+            Ok(t) => {
+                o.copy_from_slice(t.as_slice());
+                true
+            }
+            Err(_) => false,
+        }
+    });
+    outs_to_py(py, n, outs, Some(ok))
+}
+
+/// The minimum-norm contact force for a generalized contact force:
+/// F_Cn = J_Cn (J_Cn^T J_Cn)^-1 tau_c, with the unit normal of the plane the
+/// handle moves in (the unobservable direction).
+///
+/// j_cn (3, 2)|(N, 3, 2), tau_c (2,)|(N, 2) -> (f_cn, normal, ok), each
+/// vector (3,)|(N, 3).
+#[pyfunction]
+pub fn contact_force_min_norm<'py>(
+    py: Python<'py>,
+    j_cn: &Bound<'py, PyAny>,
+    tau_c: &Bound<'py, PyAny>,
+) -> PyResult<Bound<'py, PyAny>> {
+    let j = arg(py, j_cn, "j_cn", &[3, 2])?;
+    let t = arg(py, tau_c, "tau_c", &[2])?;
+    let n = common_n(&[("j_cn", &j), ("tau_c", &t)])?;
+    let (outs, ok) = run_batch(py, n, [&[3], &[3]], |i, [f, nrm]| {
+        match uhp_dyn::contact_force_min_norm(&j.m32(i), &t.v2(i)) {
+            Ok((fv, nv)) => {
+                f.copy_from_slice(fv.as_slice());
+                nrm.copy_from_slice(nv.as_slice());
+                true
+            }
+            Err(_) => false,
+        }
+    });
+    outs_to_py(py, n, outs, Some(ok))
+}
+
+type Projection =
+    fn(&nalgebra::Matrix3x2<f64>, &Vector3<f64>) -> Result<Vector3<f64>, uhp_kin::KinError>;
+
+/// Shared body of the two projections J (J^T J)^-1 J^T v.
+fn projection<'py>(
+    py: Python<'py>,
+    j: &Bound<'py, PyAny>,
+    v: &Bound<'py, PyAny>,
+    names: [&str; 2],
+    f: Projection,
+) -> PyResult<Bound<'py, PyAny>> {
+    let ja = arg(py, j, names[0], &[3, 2])?;
+    let va = arg(py, v, names[1], &[3])?;
+    let n = common_n(&[(names[0], &ja), (names[1], &va)])?;
+    let (outs, ok) = run_batch(py, n, [&[3]], |i, [o]| match f(&ja.m32(i), &va.v3(i)) {
+        Ok(x) => {
+            o.copy_from_slice(x.as_slice());
+            true
+        }
+        Err(_) => false,
+    });
+    outs_to_py(py, n, outs, Some(ok))
+}
+
+/// The part of F_Tr tangent to the sphere of P_Tr,
+/// J_Tr (J_Tr^T J_Tr)^-1 J_Tr^T F_Tr: the part the pantograph model
+/// determines (spec Sec. 4, paper test 3).
+///
+/// j_tr (3, 2)|(N, 3, 2), f_tr (3,)|(N, 3) -> (f_tr_tangent (3,)|(N, 3), ok).
+#[pyfunction]
+pub fn f_tr_tangent<'py>(
+    py: Python<'py>,
+    j_tr: &Bound<'py, PyAny>,
+    f_tr: &Bound<'py, PyAny>,
+) -> PyResult<Bound<'py, PyAny>> {
+    projection(py, j_tr, f_tr, ["j_tr", "f_tr"], uhp_dyn::f_tr_tangent)
+}
+
+/// The observable part of a contact force, J_Cn (J_Cn^T J_Cn)^-1 J_Cn^T F_Cn.
+///
+/// j_cn (3, 2)|(N, 3, 2), f_cn (3,)|(N, 3) -> (f_cn_observable (3,)|(N, 3), ok).
+#[pyfunction]
+pub fn f_cn_observable<'py>(
+    py: Python<'py>,
+    j_cn: &Bound<'py, PyAny>,
+    f_cn: &Bound<'py, PyAny>,
+) -> PyResult<Bound<'py, PyAny>> {
+    projection(py, j_cn, f_cn, ["j_cn", "f_cn"], uhp_dyn::f_cn_observable)
+}
+
+/// Paper test 3, pantograph path: the tangential F_Tr that the pantograph
+/// model predicts from the motion and a measured F_Cn,
+/// J_Tr (J_Tr^T J_Tr)^-1 (M q'' + c + g - J_Cn^T F_Cn).
+///
+/// The Rust function takes the `DynTerms` at (q, q'); this one computes
+/// them from q and qd. q, qd, qdd (2,)|(N, 2), f_cn (3,)|(N, 3) ->
+/// (f_tr_tangent (3,)|(N, 3), ok).
+#[pyfunction]
+pub fn f_tr_tangent_from_contact<'py>(
+    py: Python<'py>,
+    params: PyRef<'py, PyParams>,
+    q: &Bound<'py, PyAny>,
+    qd: &Bound<'py, PyAny>,
+    qdd: &Bound<'py, PyAny>,
+    f_cn: &Bound<'py, PyAny>,
+) -> PyResult<Bound<'py, PyAny>> {
+    let p = params.inner;
+    let a = arg(py, q, "q", &[2])?;
+    let b = arg(py, qd, "qd", &[2])?;
+    let c = arg(py, qdd, "qdd", &[2])?;
+    let f = arg(py, f_cn, "f_cn", &[3])?;
+    let n = common_n(&[("q", &a), ("qd", &b), ("qdd", &c), ("f_cn", &f)])?;
+    let (outs, ok) = run_batch(py, n, [&[3]], |i, [o]| {
+        let r = uhp_dyn::dynamics_terms(&p, &a.v2(i), &b.v2(i))
+            .and_then(|t| uhp_dyn::f_tr_tangent_from_contact(&t, &c.v2(i), &f.v3(i)));
+        match r {
+            Ok(x) => {
+                o.copy_from_slice(x.as_slice());
+                true
+            }
+            Err(_) => false,
+        }
+    });
+    outs_to_py(py, n, outs, Some(ok))
+}
+
+/// Per-sample outputs of `dynamics_terms`, in the order of `uhp_dyn::DynTerms`.
+const TERMS_FIELDS: [(&str, &[usize]); 20] = [
+    ("q", &[2]),
+    ("qd", &[2]),
+    ("x_tr", &[3]),
+    ("x_cn", &[3]),
+    ("x_cn_dot", &[3]),
+    ("j_tr", &[3, 2]),
+    ("j_cn", &[3, 2]),
+    ("d1", &[]),
+    ("gamma_delta", &[2]),
+    ("m", &[2, 2]),
+    ("m_dot", &[2, 2]),
+    ("c", &[2]),
+    ("g", &[2]),
+    ("dt_dq", &[2]),
+    ("kinetic", &[]),
+    ("potential", &[]),
+    ("tilt", &[]),
+    ("near_singular", &[]),
+    // DynTerms::observer_beta(): the momentum observer's beta = g - dT/dq.
+    ("observer_beta", &[2]),
+    // Not a DynTerms field: M q' (the observer's momentum p).
+    ("momentum", &[2]),
+];
+
+/// Every term of the dynamics at (q, q'), from one evaluation.
+///
+/// q, qd (2,)|(N, 2) -> (dict, ok). The dict holds the fields of the Rust
+/// `DynTerms` (q, qd, x_tr, x_cn, x_cn_dot, j_tr, j_cn, d1, gamma_delta, m,
+/// m_dot, c, g, dt_dq, kinetic, potential, tilt, near_singular) plus
+/// observer_beta = g - dT/dq and momentum = M q', each with a leading N axis
+/// for a batch.
+#[pyfunction]
+pub fn dynamics_terms<'py>(
+    py: Python<'py>,
+    params: PyRef<'py, PyParams>,
+    q: &Bound<'py, PyAny>,
+    qd: &Bound<'py, PyAny>,
+) -> PyResult<Bound<'py, PyAny>> {
+    let p = params.inner;
+    let a = arg(py, q, "q", &[2])?;
+    let b = arg(py, qd, "qd", &[2])?;
+    let n = common_n(&[("q", &a), ("qd", &b)])?;
+    let tails = TERMS_FIELDS.map(|f| f.1);
+    let (outs, ok) = run_batch(py, n, tails, |i, o| match uhp_dyn::dynamics_terms(&p, &a.v2(i), &b.v2(i)) {
+        Ok(t) => {
+            o[0].copy_from_slice(t.q.as_slice());
+            o[1].copy_from_slice(t.qd.as_slice());
+            o[2].copy_from_slice(t.x_tr.as_slice());
+            o[3].copy_from_slice(t.x_cn.as_slice());
+            o[4].copy_from_slice(t.x_cn_dot.as_slice());
+            put_m32(o[5], &t.j_tr);
+            put_m32(o[6], &t.j_cn);
+            o[7][0] = t.d1;
+            o[8].copy_from_slice(t.gamma_delta.as_slice());
+            put_m2(o[9], &t.m);
+            put_m2(o[10], &t.m_dot);
+            o[11].copy_from_slice(t.c.as_slice());
+            o[12].copy_from_slice(t.g.as_slice());
+            o[13].copy_from_slice(t.dt_dq.as_slice());
+            o[14][0] = t.kinetic;
+            o[15][0] = t.potential;
+            o[16][0] = t.tilt;
+            o[17][0] = if t.near_singular { 1.0 } else { 0.0 };
+            o[18].copy_from_slice(t.observer_beta().as_slice());
+            o[19].copy_from_slice((t.m * t.qd).as_slice());
+            true
+        }
+        Err(_) => false,
+    });
+    let d = fields_dict(py, n, &TERMS_FIELDS.map(|f| f.0), outs, &["near_singular"])?;
+    pair(py, d.into_any(), mask_to_py(py, n, ok)?)
+}

@@ -1,0 +1,405 @@
+//! The record types as numpy structured dtypes: `SAMPLE_DTYPE` (the
+//! estimator's input, NaN = channel absent), `ESTIMATE_DTYPE` (byte for
+//! byte the `#[repr(C)]` uhp_dyn::Estimate, the layout the daemon publishes)
+//! and `TRUTH_DTYPE` (the simulator's true state).
+//!
+//! Records are built in Rust as rows of f64 words (bool and u32 fields
+//! packed into words) and handed to numpy as one f64 buffer viewed with the
+//! dtype: no copy, no unsafe.
+use crate::array::{arg_opts, common_n, Arg};
+use core::mem::{offset_of, size_of};
+use numpy::PyArray1;
+use pyo3::exceptions::PyValueError;
+use pyo3::prelude::*;
+use pyo3::types::{PyDict, PyList, PyTuple};
+use uhp_dyn::{Estimate, Sample, Truth};
+
+/// Element type of a record field.
+#[derive(Clone, Copy, PartialEq, Eq)]
+pub enum Kind {
+    F64,
+    U32,
+    Bool,
+}
+
+/// One field: name, element type, element count (1 = scalar), byte offset.
+#[derive(Clone, Copy)]
+pub struct Field {
+    pub name: &'static str,
+    pub kind: Kind,
+    pub count: usize,
+    pub offset: usize,
+}
+
+/// A record layout; `itemsize` is a multiple of 8.
+pub struct Layout {
+    pub fields: Vec<Field>,
+    pub itemsize: usize,
+}
+
+impl Layout {
+    /// f64 fields packed in order, then bool fields packed in the last word(s).
+    fn packed(f64s: &[(&'static str, usize)], bools: &[(&'static str, usize)]) -> Layout {
+        let mut fields = Vec::new();
+        let mut off = 0;
+        for (name, count) in f64s {
+            fields.push(Field { name, kind: Kind::F64, count: *count, offset: off });
+            off += 8 * count;
+        }
+        for (name, count) in bools {
+            fields.push(Field { name, kind: Kind::Bool, count: *count, offset: off });
+            off += count;
+        }
+        Layout { fields, itemsize: off.div_ceil(8) * 8 }
+    }
+
+    pub fn words(&self) -> usize {
+        self.itemsize / 8
+    }
+
+    pub fn field(&self, name: &str) -> &Field {
+        self.fields.iter().find(|f| f.name == name).expect("known field")
+    }
+
+    /// The numpy dtype (native byte order, explicit offsets).
+    pub fn dtype<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+        let np = py.import("numpy")?;
+        let names = PyList::new(py, self.fields.iter().map(|f| f.name))?;
+        let formats = PyList::empty(py);
+        for f in &self.fields {
+            let base = match f.kind {
+                Kind::F64 => "f8",
+                Kind::U32 => "u4",
+                Kind::Bool => "?",
+            };
+            if f.count == 1 {
+                formats.append(base)?;
+            } else {
+                formats.append(PyTuple::new(py, [base.into_pyobject(py)?.into_any(), (f.count,).into_pyobject(py)?.into_any()])?)?;
+            }
+        }
+        let offsets = PyList::new(py, self.fields.iter().map(|f| f.offset))?;
+        let spec = PyDict::new(py);
+        spec.set_item("names", names)?;
+        spec.set_item("formats", formats)?;
+        spec.set_item("offsets", offsets)?;
+        spec.set_item("itemsize", self.itemsize)?;
+        np.call_method1("dtype", (spec,))
+    }
+}
+
+/// Rows of f64 words being filled, one record per row.
+pub struct Rows<'a> {
+    layout: &'a Layout,
+    pub buf: Vec<f64>,
+}
+
+impl<'a> Rows<'a> {
+    pub fn new(layout: &'a Layout, n: usize) -> Self {
+        Rows { layout, buf: vec![0.0; n * layout.words()] }
+    }
+
+    fn word(&mut self, row: usize, byte_offset: usize) -> &mut f64 {
+        &mut self.buf[row * self.layout.words() + byte_offset / 8]
+    }
+
+    pub fn f64s(&mut self, row: usize, name: &str, v: &[f64]) {
+        let f = *self.layout.field(name);
+        debug_assert!(f.kind == Kind::F64 && f.count == v.len());
+        for (k, x) in v.iter().enumerate() {
+            *self.word(row, f.offset + 8 * k) = *x;
+        }
+    }
+
+    /// Store bytes at an arbitrary byte offset, inside the row's words.
+    fn bytes(&mut self, row: usize, offset: usize, b: &[u8]) {
+        for (k, byte) in b.iter().enumerate() {
+            let at = offset + k;
+            let w = self.word(row, at);
+            let mut bytes = w.to_ne_bytes();
+            bytes[at % 8] = *byte;
+            *w = f64::from_ne_bytes(bytes);
+        }
+    }
+
+    pub fn bools(&mut self, row: usize, name: &str, v: &[bool]) {
+        let f = *self.layout.field(name);
+        debug_assert!(f.kind == Kind::Bool && f.count == v.len());
+        let b: Vec<u8> = v.iter().map(|x| *x as u8).collect();
+        self.bytes(row, f.offset, &b);
+    }
+
+    pub fn u32(&mut self, row: usize, name: &str, v: u32) {
+        let f = *self.layout.field(name);
+        debug_assert!(f.kind == Kind::U32);
+        self.bytes(row, f.offset, &v.to_ne_bytes());
+    }
+
+    /// The records as a numpy structured array of shape (n,).
+    pub fn into_py<'py>(self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+        let dtype = self.layout.dtype(py)?;
+        PyArray1::from_vec(py, self.buf).call_method1("view", (dtype,))
+    }
+}
+
+/// The estimator's input: f64 fields, NaN = channel absent.
+pub fn sample_layout() -> Layout {
+    Layout::packed(
+        &[("t", 1), ("q_m", 2), ("d_ab", 2), ("inclinometer", 2), ("tau_m", 2), ("f_cn", 3)],
+        &[],
+    )
+}
+
+macro_rules! estimate_fields {
+    ($($f:ident : $k:expr),* $(,)?) => {
+        /// The f64 fields of `Estimate` with their element counts, in order.
+        const ESTIMATE_F64: &[(&str, usize, usize)] =
+            &[$((stringify!($f), $k, offset_of!(Estimate, $f))),*];
+        fn write_estimate(rows: &mut Rows<'_>, row: usize, e: &Estimate) {
+            $( rows.f64s(row, stringify!($f), F64s::as_f64s(&e.$f)); )*
+            rows.u32(row, "flags", e.flags);
+            rows.u32(row, "reserved", e.reserved);
+        }
+        // Every byte of Estimate is covered: a field added to the Rust struct
+        // and not listed here fails to compile.
+        const _: () = assert!(
+            0 $(+ 8 * $k)* + 2 * size_of::<u32>() == size_of::<Estimate>()
+        );
+    };
+}
+
+trait F64s {
+    fn as_f64s(&self) -> &[f64];
+}
+impl F64s for f64 {
+    fn as_f64s(&self) -> &[f64] {
+        core::slice::from_ref(self)
+    }
+}
+impl<const N: usize> F64s for [f64; N] {
+    fn as_f64s(&self) -> &[f64] {
+        self
+    }
+}
+
+estimate_fields!(
+    t: 1,
+    x_tr: 3,
+    q: 2,
+    qd: 2,
+    qdd: 2,
+    x_cn: 3,
+    x_cn_dot: 3,
+    elongation: 4,
+    tension: 4,
+    f_tr: 3,
+    tau_s: 2,
+    tau_c: 2,
+    f_cn: 3,
+    tau_c_observer: 2,
+    f_cn_observer: 3,
+    f_cn_unobservable: 3,
+    d_ab_from_torque: 2,
+    f_tr_tangent_from_f_cn: 3,
+    f_tr_tangent: 3,
+    tilt: 1,
+);
+
+/// `Estimate` exactly as laid out by rustc (`#[repr(C)]`).
+pub fn estimate_layout() -> Layout {
+    let mut fields: Vec<Field> = ESTIMATE_F64
+        .iter()
+        .map(|(name, count, offset)| Field { name, kind: Kind::F64, count: *count, offset: *offset })
+        .collect();
+    fields.push(Field { name: "flags", kind: Kind::U32, count: 1, offset: offset_of!(Estimate, flags) });
+    fields.push(Field {
+        name: "reserved",
+        kind: Kind::U32,
+        count: 1,
+        offset: offset_of!(Estimate, reserved),
+    });
+    Layout { fields, itemsize: size_of::<Estimate>() }
+}
+
+pub fn estimates_to_py<'py>(py: Python<'py>, es: &[Estimate]) -> PyResult<Bound<'py, PyAny>> {
+    let layout = estimate_layout();
+    let mut rows = Rows::new(&layout, es.len());
+    for (i, e) in es.iter().enumerate() {
+        write_estimate(&mut rows, i, e);
+    }
+    rows.into_py(py)
+}
+
+pub fn samples_to_py<'py>(py: Python<'py>, ss: &[Sample]) -> PyResult<Bound<'py, PyAny>> {
+    let layout = sample_layout();
+    let mut rows = Rows::new(&layout, ss.len());
+    const N: f64 = f64::NAN;
+    for (i, s) in ss.iter().enumerate() {
+        rows.f64s(i, "t", &[s.t]);
+        rows.f64s(i, "q_m", &s.q_m);
+        rows.f64s(i, "d_ab", &s.d_ab);
+        rows.f64s(i, "inclinometer", &s.inclinometer.unwrap_or([N; 2]));
+        rows.f64s(i, "tau_m", &s.tau_m.unwrap_or([N; 2]));
+        rows.f64s(i, "f_cn", &s.f_cn.unwrap_or([N; 3]));
+    }
+    rows.into_py(py)
+}
+
+pub fn truth_layout() -> Layout {
+    Layout::packed(
+        &[
+            ("t", 1),
+            ("q_m", 2),
+            ("qd_m", 2),
+            ("qdd_m", 2),
+            ("q_m_ref", 2),
+            ("tau_m", 2),
+            ("q", 2),
+            ("qd", 2),
+            ("qdd", 2),
+            ("x_tr", 3),
+            ("x_cn", 3),
+            ("x_cn_dot", 3),
+            ("elongation", 4),
+            ("tension", 4),
+            ("f_tr", 3),
+            ("tau_s", 2),
+            ("f_cn", 3),
+            ("f_cn_observable", 3),
+            ("tau_c", 2),
+        ],
+        &[("slack", 4), ("end_stop", 1)],
+    )
+}
+
+pub fn truths_to_py<'py>(py: Python<'py>, ts: &[Truth]) -> PyResult<Bound<'py, PyAny>> {
+    let layout = truth_layout();
+    let mut rows = Rows::new(&layout, ts.len());
+    for (i, t) in ts.iter().enumerate() {
+        // Destructured so that a new Truth field is a compile error here.
+        let Truth {
+            t: time,
+            q_m,
+            qd_m,
+            qdd_m,
+            q_m_ref,
+            tau_m,
+            q,
+            qd,
+            qdd,
+            x_tr,
+            x_cn,
+            x_cn_dot,
+            elongation,
+            tension,
+            slack,
+            f_tr,
+            tau_s,
+            f_cn,
+            f_cn_observable,
+            tau_c,
+            end_stop,
+        } = *t;
+        rows.f64s(i, "t", &[time]);
+        rows.f64s(i, "q_m", &q_m);
+        rows.f64s(i, "qd_m", &qd_m);
+        rows.f64s(i, "qdd_m", &qdd_m);
+        rows.f64s(i, "q_m_ref", &q_m_ref);
+        rows.f64s(i, "tau_m", &tau_m);
+        rows.f64s(i, "q", &q);
+        rows.f64s(i, "qd", &qd);
+        rows.f64s(i, "qdd", &qdd);
+        rows.f64s(i, "x_tr", &x_tr);
+        rows.f64s(i, "x_cn", &x_cn);
+        rows.f64s(i, "x_cn_dot", &x_cn_dot);
+        rows.f64s(i, "elongation", &elongation);
+        rows.f64s(i, "tension", &tension);
+        rows.f64s(i, "f_tr", &f_tr);
+        rows.f64s(i, "tau_s", &tau_s);
+        rows.f64s(i, "f_cn", &f_cn);
+        rows.f64s(i, "f_cn_observable", &f_cn_observable);
+        rows.f64s(i, "tau_c", &tau_c);
+        rows.bools(i, "slack", &slack);
+        rows.bools(i, "end_stop", &[end_stop]);
+    }
+    rows.into_py(py)
+}
+
+/// The field names of a record-like object: a structured array or record
+/// (`dtype.names`) or a mapping (`keys()`).
+fn field_names(obj: &Bound<'_, PyAny>) -> PyResult<Vec<String>> {
+    if let Ok(dt) = obj.getattr("dtype") {
+        let names = dt.getattr("names")?;
+        if names.is_none() {
+            return Err(PyValueError::new_err(
+                "samples: a numpy array must be a structured array with the fields of uhp.SAMPLE_DTYPE",
+            ));
+        }
+        return names.extract();
+    }
+    if obj.hasattr("keys")? {
+        return obj.call_method0("keys")?.try_iter()?.map(|k| k?.extract()).collect();
+    }
+    Err(PyValueError::new_err(
+        "samples: expected a dict of arrays, a record or a structured array of uhp.SAMPLE_DTYPE",
+    ))
+}
+
+/// Samples from a dict (of one sample's values or of N-sample arrays), a
+/// record or a structured array. t, q_m and d_ab are required; the
+/// optional channels may be missing, None or NaN (absent). Returns the
+/// batch size (None for one sample) and the samples.
+pub fn samples_from_py(py: Python<'_>, obj: &Bound<'_, PyAny>) -> PyResult<(Option<usize>, Vec<Sample>)> {
+    let names = field_names(obj)?;
+    let known = ["t", "q_m", "d_ab", "inclinometer", "tau_m", "f_cn"];
+    if let Some(u) = names.iter().find(|n| !known.contains(&n.as_str())) {
+        return Err(PyValueError::new_err(format!(
+            "samples: unknown field `{u}` (expected {})",
+            known.join(", ")
+        )));
+    }
+    let get = |name: &str, width: usize, required: bool| -> PyResult<Option<Arg>> {
+        if !names.iter().any(|n| n == name) {
+            if required {
+                return Err(PyValueError::new_err(format!("samples: missing field `{name}`")));
+            }
+            return Ok(None);
+        }
+        let v = obj.get_item(name)?;
+        if v.is_none() && !required {
+            return Ok(None);
+        }
+        let tail: &[usize] = if width == 1 { &[] } else { std::slice::from_ref(&width) };
+        Ok(Some(arg_opts(py, &v, name, tail, true)?))
+    };
+    let t = get("t", 1, true)?.expect("required");
+    let q_m = get("q_m", 2, true)?.expect("required");
+    let d_ab = get("d_ab", 2, true)?.expect("required");
+    let inc = get("inclinometer", 2, false)?;
+    let tau = get("tau_m", 2, false)?;
+    let f = get("f_cn", 3, false)?;
+    let mut named: Vec<(&str, &Arg)> = vec![("t", &t), ("q_m", &q_m), ("d_ab", &d_ab)];
+    for (name, a) in [("inclinometer", &inc), ("tau_m", &tau), ("f_cn", &f)] {
+        if let Some(a) = a {
+            named.push((name, a));
+        }
+    }
+    let n = common_n(&named)?;
+    if n.is_some() && t.n().is_none() {
+        return Err(PyValueError::new_err("samples: `t` must have one time per sample"));
+    }
+    let opt = |a: &Option<Arg>, i: usize, k: usize| -> Option<Vec<f64>> {
+        a.as_ref().map(|a| a.row(i)[..k].to_vec())
+    };
+    let samples = (0..n.unwrap_or(1))
+        .map(|i| Sample {
+            t: t.row(i)[0],
+            q_m: q_m.a::<2>(i),
+            d_ab: d_ab.a::<2>(i),
+            inclinometer: opt(&inc, i, 2).map(|v| [v[0], v[1]]),
+            tau_m: opt(&tau, i, 2).map(|v| [v[0], v[1]]),
+            f_cn: opt(&f, i, 3).map(|v| [v[0], v[1], v[2]]),
+        })
+        .collect();
+    Ok((n, samples))
+}
