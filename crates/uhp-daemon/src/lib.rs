@@ -1,1 +1,25 @@
-//! uhp-daemon library (work in progress).
+//! # uhp-daemon: CAN in, estimates out over iceoryx2, everything logged to MCAP
+//!
+//! Small modules behind narrow seams:
+//! - [`config`]: the one TOML file;
+//! - [`frame`], [`source`]: the [`source::CanSource`] trait and its SocketCAN,
+//!   candump, MCAP-replay and simulated-robot implementations;
+//! - [`dbc`], [`mapping`]: decoding by the DBC, signals to estimator inputs;
+//! - [`assembly`]: frames to cycles to `uhp_dyn::Sample`s;
+//! - [`payload`], [`publish`]: the `#[repr(C)]` message and iceoryx2;
+//! - [`cdr`], [`mcap_log`]: MCAP logging on a writer thread;
+//! - [`daemon`]: the estimation loop that ties them together.
+
+pub mod assembly;
+pub mod cdr;
+pub mod config;
+pub mod daemon;
+pub mod dbc;
+pub mod diag;
+pub mod frame;
+pub mod mapping;
+pub mod mcap_log;
+pub mod notify;
+pub mod payload;
+pub mod publish;
+pub mod source;

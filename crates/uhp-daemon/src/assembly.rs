@@ -1,0 +1,601 @@
+//! Cycle assembly: frames after SYNC k belong to cycle k. A cycle closes at
+//! SYNC k+1, at its timeout, or as soon as every expected message is in,
+//! whichever is first. Missing messages hold their last value for a few
+//! cycles (flagged stale), then go missing (NaN / None, flagged). Without
+//! SYNC, cycles are fixed periods of the frame clock.
+//!
+//! Everything is driven by frame timestamps, plus `on_idle(now)` from live
+//! sources, so replaying a log closes the same cycles as the live run.
+//! No allocation after `new`.
+
+use crate::config::BusConfig;
+use crate::dbc::{Dbc, Decoded};
+use crate::diag::{cycle_flags as cf, Counters};
+use crate::frame::CanFrame;
+use crate::mapping::{Channel, Mapping, CHANNELS, STATUSWORD_FAULT};
+use uhp_dyn::{Flags, Sample};
+
+/// One closed cycle, ready for the estimator.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Cycle {
+    pub seq: u64,
+    /// SYNC counter, if the SYNC carried one.
+    pub sync_counter: Option<u8>,
+    /// SYNC (or period start) timestamp, ns since the epoch.
+    pub t_start_ns: u64,
+    /// Timestamp of the last frame of the cycle.
+    pub t_last_ns: u64,
+    pub frames: u32,
+    pub sample: Sample,
+    /// To OR into the estimate's flags (MISSING_INPUT, STALE_INPUT, INCOMPLETE_CYCLE, OUT_OF_RANGE).
+    pub input_flags: Flags,
+    /// Daemon cycle flags (diag::cycle_flags).
+    pub cycle_flags: u32,
+    /// Bit i: DBC message i expected but missing / stale.
+    pub missing_messages: u32,
+    pub stale_messages: u32,
+}
+
+#[derive(Clone, Copy, Debug)]
+struct Open {
+    seq: u64,
+    sync_counter: Option<u8>,
+    t_start_ns: u64,
+    t_last_ns: u64,
+    /// Period index in no-SYNC mode.
+    period: u64,
+    seen: u64,
+    frames: u32,
+    out_of_range: bool,
+}
+
+const NEVER: u64 = u64::MAX;
+
+pub struct Assembler {
+    dbc: Dbc,
+    map: Mapping,
+    sync: bool,
+    sync_message: Option<usize>,
+    sync_slot: Option<usize>,
+    counter_max: u32,
+    period_ns: u64,
+    timeout_ns: u64,
+    close_when_complete: bool,
+    max_hold: u64,
+    silent_ns: u64,
+    values: Vec<f64>,
+    last_cycle_of: Vec<u64>,
+    open: Option<Open>,
+    next_seq: u64,
+    origin_ns: Option<u64>,
+    last_counter: Option<u8>,
+    last_sync_ns: Option<u64>,
+    last_closed_period: Option<u64>,
+    last_frame_ns: Option<u64>,
+    silent: bool,
+    /// Flags of events that happened while no cycle was open: go to the next cycle.
+    pending_flags: u32,
+    pub counters: Counters,
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum AssemblyError {
+    #[error("bus.sync_counter: `{0}` is not a signal of the DBC")]
+    NoSyncSignal(String),
+}
+
+impl Assembler {
+    pub fn new(dbc: Dbc, map: Mapping, bus: &BusConfig) -> Result<Assembler, AssemblyError> {
+        let (sync_message, sync_slot) = if bus.sync {
+            let (m, s) = dbc
+                .find(&bus.sync_counter)
+                .ok_or_else(|| AssemblyError::NoSyncSignal(bus.sync_counter.clone()))?;
+            (Some(m), Some(s))
+        } else {
+            (None, None)
+        };
+        let n = dbc.messages.len();
+        let slots = dbc.slots();
+        Ok(Assembler {
+            dbc,
+            map,
+            sync: bus.sync,
+            sync_message,
+            sync_slot,
+            counter_max: bus.sync_counter_max,
+            period_ns: bus.period_us as u64 * 1000,
+            timeout_ns: bus.cycle_timeout_us as u64 * 1000,
+            close_when_complete: bus.close_when_complete,
+            max_hold: bus.max_hold_cycles as u64,
+            silent_ns: bus.silent_after_ms as u64 * 1_000_000,
+            values: vec![f64::NAN; slots],
+            last_cycle_of: vec![NEVER; n],
+            open: None,
+            next_seq: 0,
+            origin_ns: None,
+            last_counter: None,
+            last_sync_ns: None,
+            last_closed_period: None,
+            last_frame_ns: None,
+            silent: false,
+            pending_flags: 0,
+            counters: Counters::default(),
+        })
+    }
+
+    pub fn dbc(&self) -> &Dbc {
+        &self.dbc
+    }
+
+    pub fn mapping(&self) -> &Mapping {
+        &self.map
+    }
+
+    pub fn bus_silent(&self) -> bool {
+        self.silent
+    }
+
+    /// Flag the next closed cycle (events seen by the caller, e.g. malformed input).
+    pub fn flag_next(&mut self, flags: u32) {
+        self.pending_flags |= flags;
+    }
+
+    /// Feed one frame; closed cycles go to `emit`.
+    pub fn on_frame(&mut self, f: &CanFrame, emit: &mut dyn FnMut(&Cycle)) {
+        self.counters.frames += 1;
+        if let Some(last) = self.last_frame_ns {
+            if f.t_ns < last {
+                self.counters.time_backwards += 1;
+                self.pending_flags |= cf::TIME_BACKWARDS;
+            } else if f.t_ns - last > self.silent_ns {
+                if !self.silent {
+                    self.counters.silent_events += 1;
+                }
+                self.pending_flags |= cf::AFTER_SILENCE;
+            }
+        }
+        self.silent = false;
+        self.last_frame_ns = Some(self.last_frame_ns.map_or(f.t_ns, |l| l.max(f.t_ns)));
+
+        // Time-based close before this frame is placed.
+        if let Some(o) = self.open {
+            if self.sync {
+                if f.t_ns > o.t_start_ns.saturating_add(self.timeout_ns) {
+                    self.close(cf::TIMEOUT, emit);
+                }
+            } else if f.t_ns >= self.period_end(o.period) {
+                self.close(cf::NO_SYNC, emit);
+            }
+        }
+
+        if f.error {
+            self.counters.error_frames += 1;
+            for (i, c) in self.counters.error_classes.iter_mut().enumerate() {
+                if f.id & (1 << i) != 0 {
+                    *c += 1;
+                }
+            }
+            self.pending_flags |= cf::ERROR_FRAME;
+            return;
+        }
+
+        let Some(mi) = self.dbc.message_index(f.id, f.extended) else {
+            self.counters.unknown_id += 1;
+            self.pending_flags |= cf::UNKNOWN_ID;
+            return;
+        };
+
+        if self.sync && Some(mi) == self.sync_message && !f.rtr {
+            self.on_sync(f, mi, emit);
+            return;
+        }
+
+        if !self.sync && self.open.is_none() {
+            self.open_period(f.t_ns);
+        }
+
+        let Some(mut o) = self.open else {
+            // Decode anyway (keeps held values and counters honest) but belongs to no cycle.
+            self.counters.outside_cycle += 1;
+            self.decode_into(f, None);
+            return;
+        };
+        if o.seen & (1 << mi) != 0 {
+            self.counters.duplicates += 1;
+            self.pending_flags |= cf::DUPLICATE;
+            return;
+        }
+        if self.decode_into(f, Some(&mut o)) {
+            o.seen |= 1 << mi;
+            self.last_cycle_of[mi] = o.seq;
+        }
+        o.frames += 1;
+        o.t_last_ns = o.t_last_ns.max(f.t_ns);
+        self.open = Some(o);
+        if self.close_when_complete && o.seen & self.map.expected == self.map.expected {
+            self.close(if self.sync { 0 } else { cf::NO_SYNC }, emit);
+        }
+    }
+
+    /// A live source had no frame until `now_ns`: close a cycle whose time is up.
+    pub fn on_idle(&mut self, now_ns: u64, emit: &mut dyn FnMut(&Cycle)) {
+        if let Some(o) = self.open {
+            if self.sync {
+                if now_ns > o.t_start_ns.saturating_add(self.timeout_ns) {
+                    self.close(cf::TIMEOUT, emit);
+                }
+            } else if now_ns >= self.period_end(o.period) {
+                self.close(cf::NO_SYNC, emit);
+            }
+        }
+        if let Some(last) = self.last_frame_ns {
+            if !self.silent && now_ns.saturating_sub(last) > self.silent_ns {
+                self.silent = true;
+                self.counters.silent_events += 1;
+            }
+        }
+    }
+
+    /// The source ended: close what is open.
+    pub fn finish(&mut self, emit: &mut dyn FnMut(&Cycle)) {
+        if self.open.is_some() {
+            self.close(cf::END_OF_STREAM, emit);
+        }
+    }
+
+    /// Time by which the open cycle closes at the latest (for the source's wait).
+    pub fn deadline_ns(&self) -> Option<u64> {
+        let o = self.open?;
+        Some(if self.sync {
+            o.t_start_ns.saturating_add(self.timeout_ns) + 1
+        } else {
+            self.period_end(o.period)
+        })
+    }
+
+    fn period_end(&self, period: u64) -> u64 {
+        self.origin_ns.unwrap_or(0) + (period + 1) * self.period_ns
+    }
+
+    fn open_period(&mut self, t_ns: u64) {
+        let origin = *self.origin_ns.get_or_insert(t_ns);
+        let period = t_ns.saturating_sub(origin) / self.period_ns;
+        if self.last_closed_period.is_some_and(|p| period <= p) {
+            return; // this period was closed already (complete): frame is outside
+        }
+        self.open = Some(Open {
+            seq: self.next_seq,
+            sync_counter: None,
+            t_start_ns: origin + period * self.period_ns,
+            t_last_ns: t_ns,
+            period,
+            seen: 0,
+            frames: 0,
+            out_of_range: false,
+        });
+        self.next_seq += 1;
+    }
+
+    fn on_sync(&mut self, f: &CanFrame, mi: usize, emit: &mut dyn FnMut(&Cycle)) {
+        self.counters.sync_frames += 1;
+        if self.open.is_some() {
+            self.close(0, emit);
+        }
+        let counter = match f.dlc {
+            0 => None,
+            d if d == self.dbc.messages[mi].dlc => {
+                self.decode_into(f, None);
+                let v = self.values[self.sync_slot.unwrap_or(0)];
+                if v.is_finite() && v >= 1.0 && v <= self.counter_max as f64 {
+                    Some(v as u8)
+                } else {
+                    self.pending_flags |= cf::OUT_OF_RANGE;
+                    None
+                }
+            }
+            _ => {
+                self.counters.wrong_dlc += 1;
+                self.pending_flags |= cf::WRONG_DLC;
+                None
+            }
+        };
+        let mut lost = 0u64;
+        match (counter, self.last_counter) {
+            (Some(c), Some(p)) => {
+                let expected = if p as u32 >= self.counter_max { 1 } else { p as u32 + 1 };
+                lost = (c as i64 - expected as i64).rem_euclid(self.counter_max as i64) as u64;
+            }
+            _ => {
+                if let Some(prev) = self.last_sync_ns {
+                    let dt = f.t_ns.saturating_sub(prev);
+                    if dt > self.period_ns + self.period_ns / 2 {
+                        lost = ((dt + self.period_ns / 2) / self.period_ns).saturating_sub(1);
+                    }
+                }
+            }
+        }
+        if lost > 0 {
+            self.counters.lost_sync += lost;
+            self.pending_flags |= cf::SYNC_GAP;
+        }
+        if counter.is_some() {
+            self.last_counter = counter;
+        }
+        self.last_sync_ns = Some(f.t_ns);
+        self.origin_ns.get_or_insert(f.t_ns);
+        self.open = Some(Open {
+            seq: self.next_seq,
+            sync_counter: counter,
+            t_start_ns: f.t_ns,
+            t_last_ns: f.t_ns,
+            period: 0,
+            seen: 0,
+            frames: 1,
+            out_of_range: false,
+        });
+        self.next_seq += 1;
+    }
+
+    /// Decode a non-SYNC frame into the value slots. True if its data is usable.
+    fn decode_into(&mut self, f: &CanFrame, open: Option<&mut Open>) -> bool {
+        match self.dbc.decode(f, &mut self.values) {
+            Decoded::Ok { message, out_of_range } => {
+                self.counters.frames_decoded += 1;
+                if out_of_range > 0 {
+                    self.counters.out_of_range_values += out_of_range as u64;
+                    self.pending_flags |= cf::OUT_OF_RANGE;
+                    if let Some(o) = open {
+                        o.out_of_range = true;
+                    }
+                }
+                for sw in self.map.statusword.iter().flatten() {
+                    if sw.0 == message {
+                        let v = self.values[sw.1];
+                        if v.is_finite() && (v as u16) & STATUSWORD_FAULT != 0 {
+                            self.counters.drive_faults += 1;
+                            self.pending_flags |= cf::DRIVE_FAULT;
+                        }
+                    }
+                }
+                true
+            }
+            Decoded::WrongDlc { .. } => {
+                self.counters.wrong_dlc += 1;
+                self.pending_flags |= cf::WRONG_DLC;
+                false
+            }
+            Decoded::Remote { .. } => {
+                self.counters.remote_frames += 1;
+                self.pending_flags |= cf::REMOTE_FRAME;
+                false
+            }
+            Decoded::Unknown => {
+                self.counters.unknown_id += 1;
+                self.pending_flags |= cf::UNKNOWN_ID;
+                false
+            }
+            Decoded::ErrorFrame => false,
+        }
+    }
+
+    fn close(&mut self, reason: u32, emit: &mut dyn FnMut(&Cycle)) {
+        let Some(o) = self.open.take() else { return };
+        if !self.sync {
+            self.last_closed_period = Some(o.period);
+        }
+        let mut cycle_flags = reason | core::mem::take(&mut self.pending_flags);
+        let mut input = Flags::empty();
+        let mut missing = 0u32;
+        let mut stale = 0u32;
+        let mut si = [f64::NAN; CHANNELS];
+        let mut present = [false; CHANNELS];
+        for (i, ch) in self.map.channels.iter().enumerate() {
+            let Some(l) = ch else { continue };
+            let bit = 1u64 << l.message;
+            if o.seen & bit != 0 {
+                si[i] = l.to_si(self.values[l.slot]);
+                present[i] = true;
+            } else {
+                let last = self.last_cycle_of[l.message];
+                if last != NEVER && o.seq - last <= self.max_hold {
+                    si[i] = l.to_si(self.values[l.slot]);
+                    present[i] = true;
+                    stale |= 1 << l.message;
+                } else {
+                    missing |= 1 << l.message;
+                }
+            }
+        }
+        if missing != 0 {
+            cycle_flags |= cf::MISSING_MESSAGE;
+            input.insert(Flags::MISSING_INPUT);
+            self.counters.missing_messages += missing.count_ones() as u64;
+        }
+        if stale != 0 {
+            cycle_flags |= cf::STALE_MESSAGE;
+            input.insert(Flags::STALE_INPUT);
+            self.counters.stale_messages += stale.count_ones() as u64;
+        }
+        if o.seen & self.map.expected != self.map.expected {
+            input.insert(Flags::INCOMPLETE_CYCLE);
+            self.counters.cycles_incomplete += 1;
+        }
+        if o.out_of_range {
+            input.insert(Flags::OUT_OF_RANGE);
+        }
+        if reason & cf::TIMEOUT != 0 {
+            self.counters.cycles_timeout += 1;
+        }
+        let origin = self.origin_ns.unwrap_or(o.t_start_ns);
+        let t = o.t_start_ns.saturating_sub(origin) as f64 * 1e-9;
+        let pair = |a: Channel, b: Channel| [si[a as usize], si[b as usize]];
+        let group2 = |a: Channel, b: Channel| {
+            (present[a as usize] && present[b as usize]).then(|| pair(a, b))
+        };
+        let sample = Sample {
+            t,
+            q_m: pair(Channel::QM1, Channel::QM2),
+            d_ab: pair(Channel::DA, Channel::DB),
+            inclinometer: if self.map.has_inclinometer { group2(Channel::Roll, Channel::Pitch) } else { None },
+            tau_m: group2(Channel::Tau1, Channel::Tau2),
+            f_cn: if self.map.has_force
+                && present[Channel::Fx as usize]
+                && present[Channel::Fy as usize]
+                && present[Channel::Fz as usize]
+            {
+                Some([si[Channel::Fx as usize], si[Channel::Fy as usize], si[Channel::Fz as usize]])
+            } else {
+                None
+            },
+        };
+        self.counters.cycles += 1;
+        emit(&Cycle {
+            seq: o.seq,
+            sync_counter: o.sync_counter,
+            t_start_ns: o.t_start_ns,
+            t_last_ns: o.t_last_ns,
+            frames: o.frames,
+            sample,
+            input_flags: input,
+            cycle_flags,
+            missing_messages: missing,
+            stale_messages: stale,
+        });
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::MappingConfig;
+
+    fn asm(bus: BusConfig) -> Assembler {
+        let dbc = Dbc::parse(include_str!("../../../config/uhp.dbc")).unwrap();
+        let map = Mapping::resolve(&MappingConfig::default(), &dbc).unwrap();
+        Assembler::new(dbc, map, &bus).unwrap()
+    }
+
+    fn frames_of_cycle(a: &Assembler, k: u8, t0: u64, skip: Option<u32>) -> Vec<CanFrame> {
+        let dbc = a.dbc();
+        let vals = vec![1.0; dbc.slots()];
+        let mut out = vec![CanFrame::data(t0, 0x080, &[k])];
+        for (mi, m) in dbc.messages.iter().enumerate().skip(1) {
+            if Some(m.id) == skip {
+                continue;
+            }
+            out.push(dbc.encode(mi, &vals, t0 + 100_000 * mi as u64).0);
+        }
+        out
+    }
+
+    fn run(a: &mut Assembler, frames: &[CanFrame]) -> Vec<Cycle> {
+        let mut v = Vec::new();
+        for f in frames {
+            a.on_frame(f, &mut |c| v.push(*c));
+        }
+        v
+    }
+
+    #[test]
+    fn complete_cycles_close_early_and_carry_every_channel() {
+        let mut a = asm(BusConfig::default());
+        let mut fr = frames_of_cycle(&a, 1, 1_000_000_000, None);
+        fr.extend(frames_of_cycle(&a, 2, 1_001_000_000, None));
+        let c = run(&mut a, &fr);
+        assert_eq!(c.len(), 2);
+        assert_eq!(c[0].cycle_flags, 0);
+        assert_eq!(c[0].input_flags, Flags::empty());
+        assert_eq!(c[0].frames, 7);
+        assert_eq!(c[1].sample.t, 1e-3);
+        assert!(c[0].sample.inclinometer.is_some() && c[0].sample.f_cn.is_some());
+        assert_eq!(a.counters.lost_sync, 0);
+    }
+
+    #[test]
+    fn a_missing_message_is_held_then_missing() {
+        let mut a = asm(BusConfig::default());
+        let mut fr = frames_of_cycle(&a, 1, 0, None);
+        for k in 0..4u8 {
+            fr.extend(frames_of_cycle(&a, 2 + k, (k as u64 + 1) * 1_000_000, Some(0x190)));
+        }
+        fr.push(CanFrame::data(5_000_000, 0x080, &[6]));
+        let c = run(&mut a, &fr);
+        assert_eq!(c.len(), 5);
+        let bit = 1 << 5; // INCLINOMETER_TPDO1
+        assert_eq!(c[1].stale_messages, bit);
+        assert!(c[1].input_flags.contains(Flags::STALE_INPUT | Flags::INCOMPLETE_CYCLE));
+        assert!(c[1].sample.inclinometer.is_some());
+        assert_eq!(c[3].missing_messages, bit);
+        assert!(c[3].input_flags.contains(Flags::MISSING_INPUT));
+        assert!(c[3].sample.inclinometer.is_none());
+        assert!(c[3].cycle_flags & cf::MISSING_MESSAGE != 0);
+        // The timeout (950 us) comes before the next SYNC (1000 us).
+        assert!(c[1].cycle_flags & cf::TIMEOUT != 0);
+    }
+
+    #[test]
+    fn sync_gap_counts_lost_syncs_with_wrap() {
+        let mut a = asm(BusConfig::default());
+        let mut fr = Vec::new();
+        for (i, k) in [239u8, 240, 3].iter().enumerate() {
+            fr.extend(frames_of_cycle(&a, *k, i as u64 * 1_000_000, None));
+        }
+        let c = run(&mut a, &fr);
+        assert_eq!(a.counters.lost_sync, 2); // 1 and 2 lost after the wrap 240 -> 1
+        assert!(c[2].cycle_flags & cf::SYNC_GAP != 0);
+        assert!(c[1].cycle_flags & cf::SYNC_GAP == 0);
+    }
+
+    #[test]
+    fn timeout_and_silence() {
+        let mut a = asm(BusConfig::default());
+        let fr = frames_of_cycle(&a, 1, 0, Some(0x1A0));
+        let c = run(&mut a, &fr);
+        assert!(c.is_empty());
+        let mut v = Vec::new();
+        a.on_idle(900_000, &mut |c| v.push(*c));
+        assert!(v.is_empty());
+        a.on_idle(2_000_000, &mut |c| v.push(*c));
+        assert_eq!(v.len(), 1);
+        assert!(v[0].cycle_flags & cf::TIMEOUT != 0);
+        a.on_idle(500_000_000, &mut |c| v.push(*c));
+        assert!(a.bus_silent());
+        assert_eq!(a.counters.silent_events, 1);
+    }
+
+    #[test]
+    fn bad_frames_are_counted_and_flag_the_cycle() {
+        let mut a = asm(BusConfig::default());
+        let mut fr = frames_of_cycle(&a, 1, 0, Some(0x181));
+        fr.insert(1, CanFrame::data(10, 0x181, &[1, 2, 3])); // truncated
+        fr.insert(2, CanFrame::data(20, 0x7FF, &[0; 8])); // unknown
+        let mut e = CanFrame::data(30, crate::frame::err_class::BUS_OFF, &[0; 8]);
+        e.error = true;
+        fr.insert(3, e);
+        fr.push(CanFrame::data(1_000_000, 0x080, &[2]));
+        let c = run(&mut a, &fr);
+        assert_eq!(c.len(), 1);
+        let f = c[0].cycle_flags;
+        assert!(f & cf::WRONG_DLC != 0 && f & cf::UNKNOWN_ID != 0 && f & cf::ERROR_FRAME != 0);
+        assert_eq!(a.counters.wrong_dlc, 1);
+        assert_eq!(a.counters.unknown_id, 1);
+        assert_eq!(a.counters.error_classes[6], 1);
+        assert!(c[0].sample.q_m[0].is_nan());
+        assert!(c[0].input_flags.contains(Flags::MISSING_INPUT));
+    }
+
+    #[test]
+    fn no_sync_mode_closes_on_the_period() {
+        let bus = BusConfig { sync: false, close_when_complete: false, ..BusConfig::default() };
+        let mut a = asm(bus);
+        let mut fr = Vec::new();
+        for k in 0..3u64 {
+            fr.extend(frames_of_cycle(&a, 1, k * 1_000_000 + 50_000, None).into_iter().skip(1));
+        }
+        let c = run(&mut a, &fr);
+        assert_eq!(c.len(), 2);
+        assert!(c[0].cycle_flags & cf::NO_SYNC != 0);
+        assert_eq!(c[1].sample.t, 1e-3);
+        assert_eq!(c[0].input_flags, Flags::empty());
+    }
+}

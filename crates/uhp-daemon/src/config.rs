@@ -1,0 +1,491 @@
+//! The daemon's one TOML configuration file.
+//!
+//! Unknown keys and bad values are errors that name the file, the line and
+//! the key: syntax and type errors come from toml's own spans, range checks
+//! done after parsing are located with the document's spans.
+
+use serde::Deserialize;
+use std::path::{Path, PathBuf};
+use uhp_dyn::estimator::EstimatorConfig;
+use uhp_dyn::sim::SimConfig;
+use uhp_kin::Params;
+
+/// A configuration problem, located in the file when possible.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ConfigError {
+    pub file: String,
+    /// 1-based line, when the key is in the file.
+    pub line: Option<usize>,
+    /// Dotted key, e.g. `mapping.pot_mm_per_mv`.
+    pub key: String,
+    pub message: String,
+}
+
+impl std::fmt::Display for ConfigError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self.line {
+            Some(l) => write!(f, "{}:{}: `{}`: {}", self.file, l, self.key, self.message),
+            None => write!(f, "{}: `{}`: {}", self.file, self.key, self.message),
+        }
+    }
+}
+impl std::error::Error for ConfigError {}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum SourceKind {
+    /// The built-in simulated robot (uhp_dyn::sim).
+    #[default]
+    Sim,
+    /// A SocketCAN interface, listen-only.
+    Socketcan,
+    /// A `candump -L` log file.
+    Candump,
+    /// An MCAP log written by this daemon (file or directory).
+    Mcap,
+}
+
+/// How fast a sim or replay source delivers frames.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum Pacing {
+    /// At the recorded (or simulated) rate, on the wall clock.
+    #[default]
+    Realtime,
+    /// As fast as possible; outputs block instead of dropping.
+    Fast,
+}
+
+#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SourceConfig {
+    pub kind: SourceKind,
+    /// SocketCAN interface (kind = "socketcan").
+    pub interface: String,
+    /// Log file or directory (kind = "candump" / "mcap").
+    pub path: Option<PathBuf>,
+    pub pacing: Pacing,
+    /// Bus bit rate (bit/s): the simulated robot spaces its frames by it.
+    pub bitrate: u32,
+    /// Socket receive buffer (bytes) for SocketCAN; 0 keeps the kernel default.
+    pub rx_buffer_bytes: u32,
+}
+
+impl Default for SourceConfig {
+    fn default() -> Self {
+        Self {
+            kind: SourceKind::Sim,
+            interface: "can0".into(),
+            path: None,
+            pacing: Pacing::Realtime,
+            bitrate: 1_000_000,
+            rx_buffer_bytes: 0,
+        }
+    }
+}
+
+/// Cycle assembly.
+#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct BusConfig {
+    /// DBC file, relative to the configuration file.
+    pub dbc: PathBuf,
+    /// Cycles start at SYNC; false closes cycles on a fixed period instead.
+    pub sync: bool,
+    /// The SYNC message (`MESSAGE.signal` of its counter).
+    pub sync_counter: String,
+    /// The SYNC counter runs 1..=this (CANopen overflow value).
+    pub sync_counter_max: u32,
+    /// Nominal cycle period (us).
+    pub period_us: u32,
+    /// A cycle closes this long after its SYNC if the next SYNC has not come (us).
+    pub cycle_timeout_us: u32,
+    /// Close as soon as every mapped message has arrived (lowest latency).
+    pub close_when_complete: bool,
+    /// A message missing from a cycle holds its last value (flagged stale) for
+    /// at most this many cycles; after that its channels are missing.
+    pub max_hold_cycles: u32,
+    /// No frame for this long (ms) counts a silent-bus event.
+    pub silent_after_ms: u32,
+}
+
+impl Default for BusConfig {
+    fn default() -> Self {
+        Self {
+            dbc: "uhp.dbc".into(),
+            sync: true,
+            sync_counter: "SYNC.counter".into(),
+            sync_counter_max: 240,
+            period_us: 1000,
+            cycle_timeout_us: 950,
+            close_when_complete: true,
+            max_hold_cycles: 2,
+            silent_after_ms: 100,
+        }
+    }
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum TorqueSource {
+    /// Current actual value x torque per mA.
+    #[default]
+    Current,
+    /// Torque actual value (per mille of the rated torque).
+    TorqueActual,
+}
+
+/// DBC signals to estimator inputs, with unit conversions. The simulated
+/// robot encodes its samples with the same mapping.
+#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct MappingConfig {
+    /// Drum encoder position of motor 1, 2 (`MESSAGE.signal`, increments).
+    pub position: [String; 2],
+    /// Motor current of motor 1, 2 (mA).
+    pub current: [String; 2],
+    /// Torque actual value of motor 1, 2 (per mille of rated torque).
+    pub torque_actual: [String; 2],
+    /// Drive statuswords (bit 3 = fault).
+    pub statusword: [String; 2],
+    /// Potentiometers of S_A, S_B (mV).
+    pub potentiometer: [String; 2],
+    /// Inclinometer roll, pitch; empty to disable.
+    pub inclinometer: Vec<String>,
+    /// Force sensor x, y, z; empty to disable (validation only).
+    pub force: Vec<String>,
+    pub torque_source: TorqueSource,
+    /// Encoder increments per drum revolution.
+    pub encoder_increments_per_rev: f64,
+    /// Encoder reading at q_m = 0 (increments).
+    pub encoder_zero: [f64; 2],
+    /// Drum torque per mA of motor current (N m / mA).
+    pub torque_per_ma: f64,
+    /// Rated torque at the drum for the torque actual value (N m).
+    pub rated_torque_nm: f64,
+    /// Potentiometer gain (mm per mV).
+    pub pot_mm_per_mv: f64,
+    /// Potentiometer reading at zero elongation (mm).
+    pub pot_offset_mm: [f64; 2],
+    /// Inclinometer DBC unit to rad (the DBC gives degrees at 0.01 deg per bit).
+    pub inclinometer_rad_per_unit: f64,
+    /// Force DBC unit to N.
+    pub force_n_per_unit: f64,
+}
+
+impl Default for MappingConfig {
+    fn default() -> Self {
+        let pair = |a: &str, b: &str| [a.to_string(), b.to_string()];
+        Self {
+            position: pair("DRIVE1_TPDO1.position_actual", "DRIVE2_TPDO1.position_actual"),
+            current: pair("DRIVE1_TPDO1.current_actual_avg", "DRIVE2_TPDO1.current_actual_avg"),
+            torque_actual: pair("DRIVE1_TPDO2.torque_actual", "DRIVE2_TPDO2.torque_actual"),
+            statusword: pair("DRIVE1_TPDO2.statusword", "DRIVE2_TPDO2.statusword"),
+            potentiometer: pair("DRIVE1_TPDO2.analog_input_1", "DRIVE2_TPDO2.analog_input_1"),
+            inclinometer: vec!["INCLINOMETER_TPDO1.roll".into(), "INCLINOMETER_TPDO1.pitch".into()],
+            force: vec![
+                "FORCE_TPDO1.force_x".into(),
+                "FORCE_TPDO1.force_y".into(),
+                "FORCE_TPDO1.force_z".into(),
+            ],
+            torque_source: TorqueSource::Current,
+            encoder_increments_per_rev: 16384.0,
+            encoder_zero: [0.0; 2],
+            torque_per_ma: 0.001,
+            rated_torque_nm: 10.0,
+            pot_mm_per_mv: 0.001,
+            pot_offset_mm: [0.0; 2],
+            inclinometer_rad_per_unit: std::f64::consts::PI / 180.0,
+            force_n_per_unit: 1.0,
+        }
+    }
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum Compression {
+    #[default]
+    Zstd,
+    None,
+}
+
+#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct OutputsConfig {
+    /// iceoryx2 publish-subscribe service (and event service) name.
+    pub service: String,
+    /// Samples a subscriber can queue before the oldest is overwritten.
+    pub subscriber_buffer: usize,
+    pub max_subscribers: usize,
+    /// Write MCAP logs.
+    pub mcap: bool,
+    /// MCAP directory, relative to the working directory.
+    pub mcap_dir: PathBuf,
+    pub mcap_prefix: String,
+    pub compression: Compression,
+    /// Uncompressed chunk size (bytes).
+    pub chunk_bytes: u64,
+    /// Start a new file after this many MiB ...
+    pub rotate_mib: u64,
+    /// ... or this many seconds.
+    pub rotate_s: u64,
+    /// Close the current chunk and flush to the OS this often (ms).
+    pub flush_ms: u64,
+    /// Also fsync on each flush (survives power loss, costs disk writes).
+    pub fsync: bool,
+    /// Records queued for the writer thread before new ones are dropped.
+    pub log_queue: usize,
+    /// Status line on stderr every this many ms; 0 disables it.
+    pub status_ms: u64,
+}
+
+impl Default for OutputsConfig {
+    fn default() -> Self {
+        Self {
+            service: "uhp/estimate".into(),
+            subscriber_buffer: 1024,
+            max_subscribers: 8,
+            mcap: true,
+            mcap_dir: "logs".into(),
+            mcap_prefix: "uhp".into(),
+            compression: Compression::Zstd,
+            chunk_bytes: 4 << 20,
+            rotate_mib: 1024,
+            rotate_s: 3600,
+            flush_ms: 1000,
+            fsync: false,
+            log_queue: 32768,
+            status_ms: 1000,
+        }
+    }
+}
+
+#[derive(Clone, Debug, PartialEq, Deserialize, Default)]
+#[serde(deny_unknown_fields, default)]
+pub struct SystemConfig {
+    /// SCHED_FIFO priority of the estimation thread (1..=99); 0 keeps SCHED_OTHER.
+    pub realtime_priority: i32,
+    /// mlockall(MCL_CURRENT | MCL_FUTURE) at start.
+    pub lock_memory: bool,
+}
+
+/// The whole file.
+#[derive(Clone, Debug, PartialEq, Deserialize, Default)]
+#[serde(deny_unknown_fields, default)]
+pub struct Config {
+    /// Robot model parameters (uhp_kin::Params, Table 1 by default).
+    pub params: Params,
+    pub estimator: EstimatorConfig,
+    pub source: SourceConfig,
+    /// Simulated robot (kind = "sim"); its true parameters are `[params]`.
+    pub sim: SimConfig,
+    pub bus: BusConfig,
+    pub mapping: MappingConfig,
+    pub outputs: OutputsConfig,
+    pub system: SystemConfig,
+    /// Directory of the configuration file (relative paths resolve against it).
+    #[serde(skip)]
+    pub base_dir: PathBuf,
+}
+
+impl Config {
+    pub fn load(path: &Path) -> Result<Config, ConfigError> {
+        let file = path.display().to_string();
+        let text = std::fs::read_to_string(path).map_err(|e| ConfigError {
+            file: file.clone(),
+            line: None,
+            key: String::new(),
+            message: format!("cannot read: {e}"),
+        })?;
+        let mut c = Config::parse(&text, &file)?;
+        c.base_dir = path.parent().map(Path::to_path_buf).unwrap_or_default();
+        Ok(c)
+    }
+
+    pub fn parse(text: &str, file: &str) -> Result<Config, ConfigError> {
+        let c: Config = toml::from_str(text).map_err(|e| {
+            let line = e.span().map(|s| line_of_offset(text, s.start));
+            ConfigError {
+                file: file.to_string(),
+                line,
+                key: key_at(text, e.span().map(|s| s.start)),
+                message: e.message().trim().to_string(),
+            }
+        })?;
+        c.validate().map_err(|(key, message)| ConfigError {
+            file: file.to_string(),
+            line: locate(text, &key),
+            key,
+            message,
+        })?;
+        Ok(c)
+    }
+
+    pub fn dbc_path(&self) -> PathBuf {
+        self.base_dir.join(&self.bus.dbc)
+    }
+
+    pub fn source_path(&self) -> Option<PathBuf> {
+        self.source.path.as_ref().map(|p| self.base_dir.join(p))
+    }
+
+    /// Range checks that serde cannot express. Returns (dotted key, problem).
+    fn validate(&self) -> Result<(), (String, String)> {
+        if let Err(e) = self.params.validate() {
+            return Err((format!("params.{}", param_key(&e)), e.to_string()));
+        }
+        if let Err(e) = self.estimator.validate() {
+            let key = match e {
+                uhp_dyn::estimator::EstimatorError::Config(n) => format!("estimator.{n}"),
+                uhp_dyn::estimator::EstimatorError::Params(p) => format!("params.{}", param_key(&p)),
+            };
+            return Err((key, e.to_string()));
+        }
+        let m = &self.mapping;
+        let positive = [
+            ("mapping.encoder_increments_per_rev", m.encoder_increments_per_rev),
+            ("mapping.torque_per_ma", m.torque_per_ma),
+            ("mapping.rated_torque_nm", m.rated_torque_nm),
+            ("mapping.pot_mm_per_mv", m.pot_mm_per_mv),
+            ("mapping.inclinometer_rad_per_unit", m.inclinometer_rad_per_unit),
+            ("mapping.force_n_per_unit", m.force_n_per_unit),
+        ];
+        for (k, v) in positive {
+            if !(v.is_finite() && v > 0.0) {
+                return Err((k.into(), format!("must be finite and positive, got {v}")));
+            }
+        }
+        for (k, v) in [("mapping.encoder_zero", m.encoder_zero), ("mapping.pot_offset_mm", m.pot_offset_mm)] {
+            if !v.iter().all(|x| x.is_finite()) {
+                return Err((k.into(), "must be finite".into()));
+            }
+        }
+        if !(m.inclinometer.is_empty() || m.inclinometer.len() == 2) {
+            return Err(("mapping.inclinometer".into(), "needs 2 signals (roll, pitch) or none".into()));
+        }
+        if !(m.force.is_empty() || m.force.len() == 3) {
+            return Err(("mapping.force".into(), "needs 3 signals (x, y, z) or none".into()));
+        }
+        let b = &self.bus;
+        if b.period_us == 0 {
+            return Err(("bus.period_us".into(), "must be positive".into()));
+        }
+        if b.cycle_timeout_us == 0 {
+            return Err(("bus.cycle_timeout_us".into(), "must be positive".into()));
+        }
+        if !(2..=255).contains(&b.sync_counter_max) {
+            return Err(("bus.sync_counter_max".into(), "must be in 2..=255".into()));
+        }
+        let o = &self.outputs;
+        if o.service.is_empty() {
+            return Err(("outputs.service".into(), "must not be empty".into()));
+        }
+        if o.subscriber_buffer == 0 || o.max_subscribers == 0 || o.log_queue == 0 {
+            return Err(("outputs.subscriber_buffer".into(), "buffers and counts must be positive".into()));
+        }
+        if o.flush_ms == 0 {
+            return Err(("outputs.flush_ms".into(), "must be positive".into()));
+        }
+        if o.rotate_mib == 0 || o.rotate_s == 0 {
+            return Err(("outputs.rotate_mib".into(), "rotation limits must be positive".into()));
+        }
+        if !(0..=99).contains(&self.system.realtime_priority) {
+            return Err(("system.realtime_priority".into(), "must be in 0..=99".into()));
+        }
+        match self.source.kind {
+            SourceKind::Candump | SourceKind::Mcap if self.source.path.is_none() => {
+                return Err(("source.path".into(), "a replay source needs a path".into()));
+            }
+            SourceKind::Socketcan if self.source.interface.is_empty() => {
+                return Err(("source.interface".into(), "must name an interface".into()));
+            }
+            _ => {}
+        }
+        if self.source.bitrate == 0 {
+            return Err(("source.bitrate".into(), "must be positive".into()));
+        }
+        Ok(())
+    }
+}
+
+fn param_key(e: &uhp_kin::ParamError) -> String {
+    use uhp_kin::ParamError::*;
+    match *e {
+        NotPositive(n) | Negative(n) | NotFinite(n) | InertiaNotPositiveDefinite(n) | InertiaNotPhysical(n) => {
+            n.to_string()
+        }
+        L6NotBelowL10 => "l6".into(),
+        NoEquilibrium => "l10".into(),
+        L2NotBelowL1 => "l2".into(),
+        MarginTooLarge => "near_singular_margin".into(),
+    }
+}
+
+fn line_of_offset(text: &str, offset: usize) -> usize {
+    text[..offset.min(text.len())].bytes().filter(|&b| b == b'\n').count() + 1
+}
+
+/// The key written on the line of `offset`, for toml's own errors.
+fn key_at(text: &str, offset: Option<usize>) -> String {
+    let Some(o) = offset else { return String::new() };
+    let start = text[..o.min(text.len())].rfind('\n').map(|i| i + 1).unwrap_or(0);
+    let line = text[start..].lines().next().unwrap_or("");
+    line.split('=').next().unwrap_or("").trim().trim_matches(['[', ']']).to_string()
+}
+
+/// Line of a dotted key (`section.key`, array index and sub-keys ignored)
+/// in the document, or of its section header.
+pub fn locate(text: &str, dotted: &str) -> Option<usize> {
+    let doc = toml::de::DeTable::parse(text).ok()?;
+    let mut table = doc.get_ref();
+    let mut found = None;
+    for part in dotted.split('.') {
+        let part = part.split('[').next().unwrap_or(part);
+        let (k, v) = table.iter().find(|(k, _)| k.get_ref().as_ref() == part)?;
+        found = Some(k.span().start);
+        match v.get_ref() {
+            toml::de::DeValue::Table(t) => table = t,
+            _ => break,
+        }
+    }
+    found.map(|o| line_of_offset(text, o))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn empty_file_is_the_defaults() {
+        let c = Config::parse("", "x.toml").unwrap();
+        assert_eq!(c.mapping.encoder_increments_per_rev, 16384.0);
+        assert_eq!(c.params, Params::default());
+    }
+
+    #[test]
+    fn unknown_key_names_line_and_key() {
+        let e = Config::parse("[bus]\nperiod_us = 1000\nperiod_ms = 1\n", "x.toml").unwrap_err();
+        assert_eq!(e.line, Some(3), "{e}");
+        assert_eq!(e.key, "period_ms");
+        assert!(e.message.contains("unknown field"), "{e}");
+    }
+
+    #[test]
+    fn wrong_type_names_line() {
+        let e = Config::parse("[outputs]\n\nflush_ms = \"soon\"\n", "x.toml").unwrap_err();
+        assert_eq!(e.line, Some(3), "{e}");
+        assert_eq!(e.key, "flush_ms");
+    }
+
+    #[test]
+    fn bad_value_names_line_and_key() {
+        let e = Config::parse("[source]\nkind = \"sim\"\n[mapping]\n# gain\npot_mm_per_mv = -1.0\n", "x.toml")
+            .unwrap_err();
+        assert_eq!(e.line, Some(5), "{e}");
+        assert_eq!(e.key, "mapping.pot_mm_per_mv");
+        let e = Config::parse("[params]\nl6 = 0.0\n", "x.toml").unwrap_err();
+        assert_eq!((e.line, e.key.as_str()), (Some(2), "params.l6"), "{e}");
+        let e = Config::parse("[estimator]\n\nmax_gap = -1.0\n", "x.toml").unwrap_err();
+        assert_eq!((e.line, e.key.as_str()), (Some(3), "estimator.max_gap"), "{e}");
+    }
+}

@@ -1,0 +1,412 @@
+//! The estimation loop: source -> assembler -> estimator -> iceoryx2, with
+//! every frame, estimate and diagnostics record queued to the MCAP writer
+//! thread. Everything is set up before READY; in steady state a cycle makes
+//! no heap allocation and no string formatting (those happen once a second,
+//! for the status line, or on errors).
+
+use crate::assembly::{Assembler, AssemblyError, Cycle};
+use crate::config::{Config, ConfigError, SourceKind, SystemConfig};
+use crate::dbc::{Dbc, DbcError};
+use crate::diag::{cycle_flags as cf, Counters, Diagnostics};
+use crate::mapping::{Mapping, MappingError};
+use crate::mcap_log::{LogError, LogOptions, LogRecord, LogSummary, McapLogger};
+use crate::notify::Notifier;
+use crate::payload::EstimateMessage;
+use crate::publish::{EstimatePublisher, PublishError, Qos};
+use crate::source::candump::CandumpFeed;
+use crate::source::mcap_replay::McapFeed;
+use crate::source::sim::SimFeed;
+use crate::source::socketcan::SocketCanSource;
+use crate::source::{realtime_ns, CanSource, Paced, SourceError, SourceEvent};
+use std::collections::BTreeMap;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+use uhp_dyn::estimator::{Estimator, EstimatorError};
+use uhp_dyn::Flags;
+
+#[derive(Debug, thiserror::Error)]
+pub enum DaemonError {
+    #[error("{0}")]
+    Config(#[from] ConfigError),
+    #[error("{0}")]
+    Dbc(#[from] DbcError),
+    #[error("{0}")]
+    Mapping(#[from] MappingError),
+    #[error("{0}")]
+    Assembly(#[from] AssemblyError),
+    #[error("{0}")]
+    Source(#[from] SourceError),
+    #[error("estimator: {0}")]
+    Estimator(#[from] EstimatorError),
+    #[error("{0}")]
+    Publish(#[from] PublishError),
+    #[error("{0}")]
+    Log(#[from] LogError),
+    #[error("system: {0}")]
+    System(String),
+}
+
+/// The decoding side of a configuration, built once.
+pub struct Pipeline {
+    pub config: Config,
+    pub dbc: Dbc,
+    pub mapping: Mapping,
+}
+
+impl Pipeline {
+    pub fn new(config: Config) -> Result<Pipeline, DaemonError> {
+        let dbc = Dbc::load(&config.dbc_path())?;
+        let mapping = Mapping::resolve(&config.mapping, &dbc)?;
+        // Fail on a bad SYNC signal now rather than at run time.
+        Assembler::new(dbc.clone(), mapping.clone(), &config.bus)?;
+        Ok(Pipeline { config, dbc, mapping })
+    }
+
+    pub fn assembler(&self) -> Assembler {
+        Assembler::new(self.dbc.clone(), self.mapping.clone(), &self.config.bus).expect("checked in Pipeline::new")
+    }
+
+    /// Open the configured source.
+    pub fn open_source(&self) -> Result<Box<dyn CanSource>, DaemonError> {
+        let c = &self.config;
+        let pacing = c.source.pacing;
+        let path = c.source_path();
+        Ok(match c.source.kind {
+            SourceKind::Sim => Box::new(Paced::new(
+                SimFeed::new(c.params, c.sim, self.dbc.clone(), self.mapping.clone(), &c.bus, c.source.bitrate)?,
+                pacing,
+            )),
+            SourceKind::Socketcan => Box::new(SocketCanSource::open(&c.source.interface, c.source.rx_buffer_bytes)?),
+            SourceKind::Candump => {
+                Box::new(Paced::new(CandumpFeed::open(path.as_deref().expect("validated"))?, pacing))
+            }
+            SourceKind::Mcap => Box::new(Paced::new(McapFeed::open(path.as_deref().expect("validated"))?, pacing)),
+        })
+    }
+}
+
+/// How a run is bounded and reported.
+pub struct RunOptions {
+    /// Stop after this much time on the frame clock.
+    pub duration: Option<Duration>,
+    /// Set by SIGTERM/SIGINT (or a test) to stop cleanly.
+    pub stop: Arc<AtomicBool>,
+    /// Print the status line.
+    pub status: bool,
+    /// The configuration file's text, stored in each MCAP file.
+    pub config_text: String,
+}
+
+impl RunOptions {
+    pub fn new() -> RunOptions {
+        RunOptions { duration: None, stop: Arc::new(AtomicBool::new(false)), status: true, config_text: String::new() }
+    }
+}
+
+impl Default for RunOptions {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+#[derive(Clone, Debug)]
+pub struct RunSummary {
+    pub counters: Counters,
+    pub log: Option<LogSummary>,
+    pub source: String,
+}
+
+/// What happens to each closed cycle.
+struct Outputs<'a> {
+    estimator: Estimator,
+    publisher: &'a EstimatePublisher,
+    logger: Option<&'a McapLogger>,
+    block: bool,
+    published: u64,
+    publish_errors: u64,
+    log_dropped: u64,
+    untrusted: u64,
+    pending_flags: u32,
+    cycle_flags_seen: u32,
+    estimate_flags_seen: u32,
+    subscribers: u32,
+    last_publish_error: Option<String>,
+}
+
+impl Outputs<'_> {
+    fn log(&mut self, rec: LogRecord) {
+        if let Some(l) = self.logger {
+            if !l.log(rec, self.block) {
+                self.log_dropped += 1;
+                self.pending_flags |= cf::LOG_DROPPED;
+            }
+        }
+    }
+
+    fn on_cycle(&mut self, c: &Cycle) {
+        let mut est = self.estimator.step(&c.sample);
+        est.flags |= c.input_flags.0;
+        let mut msg = EstimateMessage::new(c, est, realtime_ns());
+        msg.header.cycle_flags |= core::mem::take(&mut self.pending_flags);
+        msg.header.t_publish_ns = realtime_ns();
+        match self.publisher.publish(&msg) {
+            Ok(n) => {
+                self.published += 1;
+                self.subscribers = n as u32;
+            }
+            Err(e) => {
+                self.publish_errors += 1;
+                if self.last_publish_error.is_none() {
+                    eprintln!("uhp-daemon: {e} (further publish errors are only counted)");
+                    self.last_publish_error = Some(e.to_string());
+                }
+            }
+        }
+        if est.flags().intersects(Flags::UNTRUSTED) {
+            self.untrusted += 1;
+        }
+        self.cycle_flags_seen |= msg.header.cycle_flags;
+        self.estimate_flags_seen |= est.flags;
+        self.log(LogRecord::Estimate(msg));
+    }
+
+    fn merge(&self, mut c: Counters) -> Counters {
+        c.published = self.published;
+        c.publish_errors = self.publish_errors;
+        c.log_dropped = self.log_dropped;
+        c.untrusted_estimates = self.untrusted;
+        c
+    }
+}
+
+fn apply_system(s: &SystemConfig) -> Result<(), DaemonError> {
+    if s.lock_memory {
+        // SAFETY: plain syscall with constant flags.
+        if unsafe { libc::mlockall(libc::MCL_CURRENT | libc::MCL_FUTURE) } != 0 {
+            return Err(DaemonError::System(format!(
+                "system.lock_memory: mlockall failed: {} (raise LimitMEMLOCK)",
+                std::io::Error::last_os_error()
+            )));
+        }
+    }
+    if s.realtime_priority > 0 {
+        let p = libc::sched_param { sched_priority: s.realtime_priority };
+        // SAFETY: valid sched_param; pid 0 = this thread.
+        if unsafe { libc::sched_setscheduler(0, libc::SCHED_FIFO, &p) } != 0 {
+            return Err(DaemonError::System(format!(
+                "system.realtime_priority: SCHED_FIFO {} failed: {} (raise LimitRTPRIO or grant CAP_SYS_NICE)",
+                s.realtime_priority,
+                std::io::Error::last_os_error()
+            )));
+        }
+    }
+    Ok(())
+}
+
+/// Run until the source ends, the duration is reached or `stop` is set.
+pub fn run(p: &Pipeline, mut source: Box<dyn CanSource>, opts: RunOptions) -> Result<RunSummary, DaemonError> {
+    let cfg = &p.config;
+    let mut asm = p.assembler();
+    let estimator = Estimator::new(cfg.params, cfg.estimator)?;
+    let qos = Qos { subscriber_buffer: cfg.outputs.subscriber_buffer, max_subscribers: cfg.outputs.max_subscribers };
+    let publisher = EstimatePublisher::new(&cfg.outputs.service, qos)?;
+    let description = source.describe();
+    let logger = if cfg.outputs.mcap {
+        let mut metadata = BTreeMap::new();
+        metadata.insert("version".into(), env!("CARGO_PKG_VERSION").into());
+        metadata.insert("source".into(), description.clone());
+        metadata.insert("config".into(), opts.config_text.clone());
+        metadata.insert("dbc".into(), std::fs::read_to_string(cfg.dbc_path()).unwrap_or_default());
+        let o = &cfg.outputs;
+        Some(McapLogger::start(LogOptions {
+            dir: o.mcap_dir.clone(),
+            prefix: o.mcap_prefix.clone(),
+            compression: o.compression == crate::config::Compression::Zstd,
+            chunk_bytes: o.chunk_bytes,
+            rotate_bytes: o.rotate_mib << 20,
+            rotate_after: Duration::from_secs(o.rotate_s),
+            flush_every: Duration::from_millis(o.flush_ms),
+            fsync: o.fsync,
+            queue: o.log_queue,
+            metadata,
+        })?)
+    } else {
+        None
+    };
+    // After the writer thread exists, so only this thread runs SCHED_FIFO.
+    apply_system(&cfg.system)?;
+    let fast = source.is_fast();
+    let mut out = Outputs {
+        estimator,
+        publisher: &publisher,
+        logger: logger.as_ref(),
+        block: fast,
+        published: 0,
+        publish_errors: 0,
+        log_dropped: 0,
+        untrusted: 0,
+        pending_flags: 0,
+        cycle_flags_seen: 0,
+        estimate_flags_seen: 0,
+        subscribers: 0,
+        last_publish_error: None,
+    };
+
+    let notifier = Notifier::from_env();
+    notifier.ready();
+    if opts.status {
+        let file = logger.as_ref().map(|l| l.first_file().display().to_string()).unwrap_or("off".into());
+        eprintln!(
+            "uhp-daemon: source {description}; publishing on iceoryx2 service `{}`; MCAP {file}",
+            cfg.outputs.service
+        );
+    }
+
+    let duration_ns = opts.duration.map(|d| d.as_nanos() as u64);
+    let second = 1_000_000_000u64;
+    let mut first_t: Option<u64> = None;
+    let mut src_t = 0u64;
+    let mut next_diag = u64::MAX;
+    let wall_start = Instant::now();
+    let status_every = Duration::from_millis(cfg.outputs.status_ms);
+    let mut next_status = wall_start + status_every;
+    let mut last_status_cycles = 0u64;
+    let mut next_kick = wall_start;
+    let mut malformed_reported = 0u64;
+    let max_idle = Duration::from_millis(100);
+
+    let diag = |asm: &Assembler, out: &Outputs, t_ns: u64, progress: Option<f64>| {
+        let mut c = out.merge(asm.counters);
+        c.encode_clamped = 0;
+        Diagnostics {
+            t_ns,
+            counters: c,
+            cycle_flags_seen: out.cycle_flags_seen,
+            estimate_flags_seen: out.estimate_flags_seen,
+            bus_silent: asm.bus_silent(),
+            subscribers: out.subscribers,
+            progress: progress.unwrap_or(-1.0),
+        }
+    };
+
+    loop {
+        if opts.stop.load(Ordering::Relaxed) {
+            break;
+        }
+        let now_src = source.now_ns();
+        let wait = match (asm.deadline_ns(), now_src) {
+            (Some(d), Some(now)) => Duration::from_nanos(d.saturating_sub(now)).min(max_idle),
+            _ => max_idle,
+        };
+        match source.next(wait)? {
+            SourceEvent::Frame(f) => {
+                let t0 = *first_t.get_or_insert_with(|| {
+                    next_diag = f.t_ns + second;
+                    f.t_ns
+                });
+                if duration_ns.is_some_and(|d| f.t_ns.saturating_sub(t0) >= d) {
+                    break;
+                }
+                src_t = src_t.max(f.t_ns);
+                out.log(LogRecord::Frame(f));
+                asm.on_frame(&f, &mut |c| out.on_cycle(c));
+            }
+            SourceEvent::Idle => {
+                if let Some(now) = source.now_ns() {
+                    src_t = src_t.max(now);
+                    asm.on_idle(now, &mut |c| out.on_cycle(c));
+                    if let (Some(d), Some(t0)) = (duration_ns, first_t) {
+                        if now.saturating_sub(t0) >= d {
+                            break;
+                        }
+                    }
+                }
+            }
+            SourceEvent::Malformed(why) => {
+                asm.counters.malformed_input += 1;
+                asm.flag_next(cf::MALFORMED_INPUT);
+                if malformed_reported < 10 {
+                    eprintln!("uhp-daemon: malformed input: {why}");
+                    malformed_reported += 1;
+                    if malformed_reported == 10 {
+                        eprintln!("uhp-daemon: further malformed input is only counted");
+                    }
+                }
+            }
+            SourceEvent::End => break,
+        }
+
+        if src_t >= next_diag {
+            let mut d = diag(&asm, &out, src_t, source.progress());
+            d.counters.encode_clamped = source.encode_clamped();
+            out.log(LogRecord::Diagnostics(d));
+            out.cycle_flags_seen = 0;
+            out.estimate_flags_seen = 0;
+            next_diag = next_diag.saturating_add(second).max(src_t + 1);
+        }
+        let now = Instant::now();
+        if let Some(iv) = notifier.watchdog {
+            if now >= next_kick {
+                notifier.watchdog();
+                next_kick = now + iv;
+            }
+        }
+        if opts.status && !status_every.is_zero() && now >= next_status {
+            let c = out.merge(asm.counters);
+            let rate = (c.cycles - last_status_cycles) as f64 / status_every.as_secs_f64();
+            last_status_cycles = c.cycles;
+            let line = status_line(&c, wall_start.elapsed(), rate, asm.bus_silent(), out.subscribers, source.progress());
+            eprintln!("{line}");
+            notifier.status(&line);
+            next_status = now + status_every;
+        }
+    }
+
+    asm.finish(&mut |c| out.on_cycle(c));
+    let mut d = diag(&asm, &out, src_t, source.progress());
+    d.counters.encode_clamped = source.encode_clamped();
+    out.log(LogRecord::Diagnostics(d));
+    notifier.stopping();
+    let counters = d.counters;
+    drop(out);
+    let log = match logger {
+        Some(l) => Some(l.finish()?),
+        None => None,
+    };
+    if opts.status {
+        let files = log.as_ref().map(|l| {
+            l.files.iter().map(|f| f.display().to_string()).collect::<Vec<_>>().join(", ")
+        });
+        eprintln!(
+            "{}\nuhp-daemon: stopped; MCAP: {}",
+            status_line(&counters, wall_start.elapsed(), f64::NAN, false, 0, None),
+            files.unwrap_or_else(|| "off".into())
+        );
+    }
+    Ok(RunSummary { counters, log, source: description })
+}
+
+/// The one-line status: cycles and every problem counter.
+pub fn status_line(c: &Counters, up: Duration, rate: f64, silent: bool, subs: u32, progress: Option<f64>) -> String {
+    let mut s = format!("uhp-daemon: {:.1} s | cycles {}", up.as_secs_f64(), c.cycles);
+    if rate.is_finite() {
+        s += &format!(" ({rate:.0}/s)");
+    }
+    s += &format!(
+        " | incomplete {} | lost SYNC {} | bad frames {} | out of range {} | bus errors {} | log drops {} | subscribers {subs}",
+        c.cycles_incomplete,
+        c.lost_sync,
+        c.bad_frames(),
+        c.out_of_range_values,
+        c.error_frames,
+        c.log_dropped
+    );
+    if silent {
+        s += " | BUS SILENT";
+    }
+    if let Some(p) = progress {
+        s += &format!(" | replay {:.1} %", 100.0 * p);
+    }
+    s
+}

@@ -1,0 +1,168 @@
+//! iceoryx2: one publish-subscribe service carrying [`EstimateMessage`] and
+//! an event service of the same name, notified after every publish, so that
+//! subscribers can wait instead of polling.
+
+use crate::payload::EstimateMessage;
+use iceoryx2::port::listener::Listener;
+use iceoryx2::port::notifier::Notifier;
+use iceoryx2::port::publisher::Publisher;
+use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::prelude::*;
+use std::time::Duration;
+
+/// Event id sent after each published estimate.
+pub const EVENT_NEW_ESTIMATE: usize = 1;
+
+#[derive(Debug, thiserror::Error)]
+#[error("iceoryx2 service `{service}`: {what}: {detail}")]
+pub struct PublishError {
+    pub service: String,
+    pub what: &'static str,
+    pub detail: String,
+}
+
+/// Quality of service, identical on both sides (the opener verifies it).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Qos {
+    pub subscriber_buffer: usize,
+    pub max_subscribers: usize,
+}
+
+type Pubsub = iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, EstimateMessage, ()>;
+type Event = iceoryx2::service::port_factory::event::PortFactory<ipc::Service>;
+
+struct Services {
+    node: Node<ipc::Service>,
+    pubsub: Pubsub,
+    event: Event,
+}
+
+fn open(service: &str, qos: Qos) -> Result<Services, PublishError> {
+    let err = |what: &'static str, e: &dyn std::fmt::Debug| PublishError {
+        service: service.to_string(),
+        what,
+        detail: format!("{e:?}"),
+    };
+    // iceoryx2 warns that it runs on its default configuration; that is intended.
+    set_log_level_from_env_or(LogLevel::Error);
+    let node = NodeBuilder::new()
+        // The daemon handles SIGTERM/SIGINT itself.
+        .signal_handling_mode(SignalHandlingMode::Disabled)
+        .create::<ipc::Service>()
+        .map_err(|e| err("cannot create node", &e))?;
+    let name: ServiceName = service.try_into().map_err(|e| err("bad service name", &e))?;
+    let pubsub = node
+        .service_builder(&name)
+        .publish_subscribe::<EstimateMessage>()
+        .subscriber_max_buffer_size(qos.subscriber_buffer)
+        .history_size(0)
+        .max_subscribers(qos.max_subscribers)
+        .max_publishers(2)
+        .open_or_create()
+        .map_err(|e| err("cannot open or create the publish-subscribe service", &e))?;
+    let event = node
+        .service_builder(&name)
+        .event()
+        .open_or_create()
+        .map_err(|e| err("cannot open or create the event service", &e))?;
+    Ok(Services { node, pubsub, event })
+}
+
+pub struct EstimatePublisher {
+    service: String,
+    publisher: Publisher<ipc::Service, EstimateMessage, ()>,
+    notifier: Notifier<ipc::Service>,
+    event_id: EventId,
+    _services: Services,
+}
+
+impl EstimatePublisher {
+    pub fn new(service: &str, qos: Qos) -> Result<EstimatePublisher, PublishError> {
+        let s = open(service, qos)?;
+        let err = |what: &'static str, e: &dyn std::fmt::Debug| PublishError {
+            service: service.to_string(),
+            what,
+            detail: format!("{e:?}"),
+        };
+        let publisher = s.pubsub.publisher_builder().create().map_err(|e| err("cannot create publisher", &e))?;
+        let notifier = s.event.notifier_builder().create().map_err(|e| err("cannot create notifier", &e))?;
+        Ok(EstimatePublisher {
+            service: service.to_string(),
+            publisher,
+            notifier,
+            event_id: EventId::new(EVENT_NEW_ESTIMATE),
+            _services: s,
+        })
+    }
+
+    /// Publish one message (zero-copy into shared memory) and notify;
+    /// returns how many subscribers received it.
+    pub fn publish(&self, msg: &EstimateMessage) -> Result<usize, PublishError> {
+        let err = |what: &'static str, e: &dyn std::fmt::Debug| PublishError {
+            service: self.service.clone(),
+            what,
+            detail: format!("{e:?}"),
+        };
+        let sample = self.publisher.loan_uninit().map_err(|e| err("loan failed", &e))?;
+        let n = sample.write_payload(*msg).send().map_err(|e| err("send failed", &e))?;
+        self.notifier
+            .notify_with_custom_event_id(self.event_id)
+            .map_err(|e| err("notify failed", &e))?;
+        Ok(n)
+    }
+}
+
+/// A subscriber that waits on the event (used by `echo`/`stats` and tests).
+pub struct EstimateSubscriber {
+    service: String,
+    subscriber: Subscriber<ipc::Service, EstimateMessage, ()>,
+    listener: Listener<ipc::Service>,
+    _services: Services,
+}
+
+impl EstimateSubscriber {
+    pub fn new(service: &str, qos: Qos) -> Result<EstimateSubscriber, PublishError> {
+        let s = open(service, qos)?;
+        let err = |what: &'static str, e: &dyn std::fmt::Debug| PublishError {
+            service: service.to_string(),
+            what,
+            detail: format!("{e:?}"),
+        };
+        let subscriber = s.pubsub.subscriber_builder().create().map_err(|e| err("cannot create subscriber", &e))?;
+        let listener = s.event.listener_builder().create().map_err(|e| err("cannot create listener", &e))?;
+        Ok(EstimateSubscriber { service: service.to_string(), subscriber, listener, _services: s })
+    }
+
+    /// Wait up to `timeout` for a notification, then hand every queued
+    /// message to `f`; returns how many there were.
+    pub fn wait_and_drain(&self, timeout: Duration, f: &mut dyn FnMut(&EstimateMessage)) -> Result<usize, PublishError> {
+        let err = |what: &'static str, e: &dyn std::fmt::Debug| PublishError {
+            service: self.service.clone(),
+            what,
+            detail: format!("{e:?}"),
+        };
+        let mut n = self.drain(f, &err)?;
+        if n == 0 {
+            self.listener.timed_wait(|_| {}, timeout).map_err(|e| err("wait failed", &e))?;
+            n = self.drain(f, &err)?;
+        }
+        Ok(n)
+    }
+
+    fn drain(
+        &self,
+        f: &mut dyn FnMut(&EstimateMessage),
+        err: &dyn Fn(&'static str, &dyn std::fmt::Debug) -> PublishError,
+    ) -> Result<usize, PublishError> {
+        let mut n = 0;
+        while let Some(s) = self.subscriber.receive().map_err(|e| err("receive failed", &e))? {
+            f(&s);
+            n += 1;
+        }
+        Ok(n)
+    }
+
+    pub fn node(&self) -> &Node<ipc::Service> {
+        &self._services.node
+    }
+}

@@ -1,0 +1,150 @@
+//! The built-in simulated robot: `uhp_dyn::sim::Simulator` at 1 kHz, each
+//! step encoded by the DBC and the `[mapping]` into exactly the frames a real
+//! UHP sends (SYNC, then the TPDOs in id order, spaced by their time on the
+//! wire), stamped on the wall clock in whole microseconds (as candump keeps them).
+
+use super::{realtime_ns, FrameFeed, SourceError};
+use crate::config::BusConfig;
+use crate::dbc::Dbc;
+use crate::frame::CanFrame;
+use crate::mapping::{Channel, Mapping, STATUSWORD_OPERATION_ENABLED};
+use uhp_dyn::sim::{SimConfig, Simulator};
+use uhp_kin::Params;
+
+pub struct SimFeed {
+    sim: Simulator,
+    dbc: Dbc,
+    map: Mapping,
+    values: Vec<f64>,
+    queue: [CanFrame; 16],
+    len: usize,
+    idx: usize,
+    t0_us: u64,
+    counter: u32,
+    counter_max: u32,
+    sync: Option<usize>,
+    bitrate: u32,
+    clamped: u64,
+}
+
+impl SimFeed {
+    pub fn new(
+        params: Params,
+        sim: SimConfig,
+        dbc: Dbc,
+        map: Mapping,
+        bus: &BusConfig,
+        bitrate: u32,
+    ) -> Result<SimFeed, SourceError> {
+        if (sim.sample_period * 1e6 - bus.period_us as f64).abs() > 1e-6 {
+            return Err(SourceError::Sim(format!(
+                "sim.sample_period {} s differs from bus.period_us {} us",
+                sim.sample_period, bus.period_us
+            )));
+        }
+        let sync = if bus.sync {
+            Some(dbc.find(&bus.sync_counter).map(|(m, _)| m).ok_or_else(|| {
+                SourceError::Sim(format!("bus.sync_counter `{}` is not in the DBC", bus.sync_counter))
+            })?)
+        } else {
+            None
+        };
+        let sim = Simulator::new(params, sim).map_err(|e| SourceError::Sim(e.to_string()))?;
+        let mut values = vec![0.0; dbc.slots()];
+        for (m, slot) in map.statusword.iter().flatten() {
+            let _ = m;
+            values[*slot] = STATUSWORD_OPERATION_ENABLED as f64;
+        }
+        Ok(SimFeed {
+            sim,
+            values,
+            dbc,
+            map,
+            queue: [CanFrame::default(); 16],
+            len: 0,
+            idx: 0,
+            t0_us: realtime_ns() / 1000,
+            counter: 0,
+            counter_max: bus.sync_counter_max,
+            sync,
+            bitrate,
+            clamped: 0,
+        })
+    }
+
+    fn set(&mut self, c: Channel, si: f64) {
+        if let Some(l) = self.map.get(c) {
+            self.values[l.slot] = l.to_physical(si);
+        }
+    }
+
+    fn step(&mut self) {
+        let s = self.sim.step().sample;
+        self.set(Channel::QM1, s.q_m[0]);
+        self.set(Channel::QM2, s.q_m[1]);
+        self.set(Channel::DA, s.d_ab[0]);
+        self.set(Channel::DB, s.d_ab[1]);
+        if let Some(t) = s.tau_m {
+            self.set(Channel::Tau1, t[0]);
+            self.set(Channel::Tau2, t[1]);
+            for j in 0..2 {
+                if let Some(l) = self.map.torque_other[j] {
+                    self.values[l.slot] = l.to_physical(t[j]);
+                }
+            }
+        }
+        if let Some([r, p]) = s.inclinometer {
+            self.set(Channel::Roll, r);
+            self.set(Channel::Pitch, p);
+        }
+        if let Some([x, y, z]) = s.f_cn {
+            self.set(Channel::Fx, x);
+            self.set(Channel::Fy, y);
+            self.set(Channel::Fz, z);
+        }
+        let mut t_ns = (self.t0_us + (s.t * 1e6).round() as u64) * 1000;
+        self.len = 0;
+        self.idx = 0;
+        if let Some(mi) = self.sync {
+            self.counter = if self.counter >= self.counter_max { 1 } else { self.counter + 1 };
+            let slot = self.dbc.messages[mi].signals[0].slot;
+            self.values[slot] = self.counter as f64;
+            self.push(mi, &mut t_ns);
+        }
+        for mi in 0..self.dbc.messages.len() {
+            if self.map.expected & (1 << mi) != 0 && Some(mi) != self.sync {
+                self.push(mi, &mut t_ns);
+            }
+        }
+    }
+
+    fn push(&mut self, mi: usize, t_ns: &mut u64) {
+        let (f, clamped) = self.dbc.encode(mi, &self.values, *t_ns);
+        self.clamped += clamped as u64;
+        let wire = CanFrame::wire_time_ns(f.dlc, f.extended, self.bitrate);
+        *t_ns += wire.div_ceil(1000) * 1000;
+        if self.len < self.queue.len() {
+            self.queue[self.len] = f;
+            self.len += 1;
+        }
+    }
+}
+
+impl FrameFeed for SimFeed {
+    fn next_frame(&mut self) -> Option<Result<CanFrame, &'static str>> {
+        if self.idx >= self.len {
+            self.step();
+        }
+        let f = self.queue[self.idx];
+        self.idx += 1;
+        Some(Ok(f))
+    }
+
+    fn encode_clamped(&self) -> u64 {
+        self.clamped
+    }
+
+    fn describe(&self) -> String {
+        format!("simulated robot (seed {})", self.sim.config().seed)
+    }
+}
