@@ -1,0 +1,143 @@
+//! Helpers shared by the integration tests: configs in a scratch directory,
+//! unique iceoryx2 service names, the daemon binary, reading logs back, and
+//! the reference computation (the library's assembler + Estimator::step).
+#![allow(dead_code)]
+
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::sync::atomic::{AtomicU32, Ordering};
+use uhp_daemon::assembly::Cycle;
+use uhp_daemon::config::Config;
+use uhp_daemon::daemon::Pipeline;
+use uhp_daemon::frame::CanFrame;
+use uhp_daemon::mcap_log::{log_files, LogReader, Logged};
+use uhp_daemon::payload::{estimate_f64_fields, EstimateMessage};
+use uhp_dyn::estimator::Estimator;
+use uhp_dyn::Estimate;
+
+pub fn bin() -> PathBuf {
+    PathBuf::from(env!("CARGO_BIN_EXE_uhp-daemon"))
+}
+
+pub fn dbc_path() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config/uhp.dbc")
+}
+
+/// A fresh scratch directory for one test.
+pub fn scratch(name: &str) -> PathBuf {
+    let d = Path::new(env!("CARGO_TARGET_TMPDIR")).join(format!("uhp-daemon-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+/// An iceoryx2 service name no other test or process uses.
+pub fn service(tag: &str) -> String {
+    static N: AtomicU32 = AtomicU32::new(0);
+    let nanos = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).unwrap().subsec_nanos();
+    format!("uhp-test/{tag}/{}-{}-{nanos}", std::process::id(), N.fetch_add(1, Ordering::Relaxed))
+}
+
+/// Write a config: `source` is the body of the [source] section, `extra`
+/// more sections (not [bus] or [outputs]).
+pub fn write_config(dir: &Path, service: &str, source: &str, outputs: &str, extra: &str) -> PathBuf {
+    let text = format!(
+        "[source]\n{source}\n\n[bus]\ndbc = \"{}\"\n\n[outputs]\nservice = \"{service}\"\nsubscriber_buffer = 16384\nmcap_dir = \"{}\"\nflush_ms = 200\nstatus_ms = 0\n{outputs}\n\n{extra}\n",
+        dbc_path().display(),
+        dir.join("logs").display()
+    );
+    let p = dir.join("uhp.toml");
+    std::fs::write(&p, text).unwrap();
+    p
+}
+
+pub fn spawn(args: &[&str]) -> Child {
+    Command::new(bin())
+        .args(args)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("start uhp-daemon")
+}
+
+pub fn run_ok(args: &[&str]) -> String {
+    let out = Command::new(bin()).args(args).output().expect("run uhp-daemon");
+    let stderr = String::from_utf8_lossy(&out.stderr).to_string();
+    assert!(out.status.success(), "uhp-daemon {args:?} failed: {stderr}");
+    stderr
+}
+
+pub fn only_log(dir: &Path) -> PathBuf {
+    let files = log_files(&dir.join("logs")).unwrap();
+    assert_eq!(files.len(), 1, "expected one MCAP file in {}: {files:?}", dir.display());
+    files[0].clone()
+}
+
+/// Everything in a log (cut tails tolerated; `errors` counts the cut).
+#[derive(Default)]
+pub struct Log {
+    pub frames: Vec<CanFrame>,
+    pub estimates: Vec<EstimateMessage>,
+    pub diagnostics: usize,
+    pub errors: usize,
+}
+
+pub fn read_log(path: &Path) -> Log {
+    let mut log = Log::default();
+    for item in LogReader::open(path).unwrap() {
+        match item {
+            Ok(Logged::Frame(f)) => log.frames.push(f),
+            Ok(Logged::Estimate(e)) => log.estimates.push(e),
+            Ok(Logged::Diagnostics) => log.diagnostics += 1,
+            Err(_) => log.errors += 1,
+        }
+    }
+    log
+}
+
+/// The reference: frames through the library's assembler, each cycle's
+/// sample through a fresh `Estimator::step`, the cycle's input flags ORed in.
+pub fn reference(config: &Path, frames: &[CanFrame]) -> Vec<(Cycle, Estimate)> {
+    let p = Pipeline::new(Config::load(config).unwrap()).unwrap();
+    let mut asm = p.assembler();
+    let mut est = Estimator::new(p.config.params, p.config.estimator).unwrap();
+    let mut out = Vec::new();
+    let mut on = |c: &Cycle| {
+        let mut e = est.step(&c.sample);
+        e.flags |= c.input_flags.0;
+        out.push((*c, e));
+    };
+    for f in frames {
+        asm.on_frame(f, &mut on);
+    }
+    asm.finish(&mut on);
+    out
+}
+
+/// Bit-for-bit equality of two estimates (NaN payloads included).
+pub fn same_bits(a: &Estimate, b: &Estimate) -> Result<(), String> {
+    for ((name, x), (_, y)) in estimate_f64_fields(a).iter().zip(estimate_f64_fields(b).iter()) {
+        for (i, (u, v)) in x.iter().zip(y.iter()).enumerate() {
+            if u.to_bits() != v.to_bits() {
+                return Err(format!("{name}[{i}]: {u:e} != {v:e}"));
+            }
+        }
+    }
+    if a.flags != b.flags {
+        return Err(format!("flags {:#x} != {:#x}", a.flags, b.flags));
+    }
+    Ok(())
+}
+
+/// Assert that two estimate streams agree bit for bit, cycle by cycle.
+pub fn assert_same_estimates(what: &str, got: &[EstimateMessage], want: &[EstimateMessage]) {
+    assert_eq!(got.len(), want.len(), "{what}: number of estimates");
+    for (g, w) in got.iter().zip(want) {
+        assert_eq!(g.header.sequence, w.header.sequence, "{what}: sequence");
+        assert_eq!(g.header.sync_counter, w.header.sync_counter, "{what}: sync counter at {}", g.header.sequence);
+        assert_eq!(g.header.t_first_frame_ns, w.header.t_first_frame_ns, "{what}: cycle time at {}", g.header.sequence);
+        if let Err(e) = same_bits(&g.estimate, &w.estimate) {
+            panic!("{what}: cycle {} differs: {e}", g.header.sequence);
+        }
+    }
+}
