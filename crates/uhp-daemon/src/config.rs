@@ -286,6 +286,11 @@ pub struct Config {
     /// Directory of the configuration file (relative paths resolve against it).
     #[serde(skip)]
     pub base_dir: PathBuf,
+    /// File name and text, to locate errors found later (DBC, mapping).
+    #[serde(skip)]
+    pub file: String,
+    #[serde(skip)]
+    pub text: String,
 }
 
 impl Config {
@@ -303,7 +308,7 @@ impl Config {
     }
 
     pub fn parse(text: &str, file: &str) -> Result<Config, ConfigError> {
-        let c: Config = toml::from_str(text).map_err(|e| {
+        let mut c: Config = toml::from_str(text).map_err(|e| {
             let line = e.span().map(|s| line_of_offset(text, s.start));
             ConfigError {
                 file: file.to_string(),
@@ -312,13 +317,15 @@ impl Config {
                 message: e.message().trim().to_string(),
             }
         })?;
-        c.validate().map_err(|(key, message)| ConfigError {
-            file: file.to_string(),
-            line: locate(text, &key),
-            key,
-            message,
-        })?;
+        c.file = file.to_string();
+        c.text = text.to_string();
+        c.validate().map_err(|(key, message)| c.error_at(&key, message))?;
         Ok(c)
+    }
+
+    /// An error about `key` (dotted), located in this file.
+    pub fn error_at(&self, key: &str, message: String) -> ConfigError {
+        ConfigError { file: self.file.clone(), line: locate(&self.text, key), key: key.to_string(), message }
     }
 
     pub fn dbc_path(&self) -> PathBuf {
@@ -332,7 +339,9 @@ impl Config {
     /// Range checks that serde cannot express. Returns (dotted key, problem).
     fn validate(&self) -> Result<(), (String, String)> {
         if let Err(e) = self.params.validate() {
-            return Err((format!("params.{}", param_key(&e)), e.to_string()));
+            let key = param_key(&e);
+            let key = if key.is_empty() { "params".to_string() } else { format!("params.{key}") };
+            return Err((key, e.to_string()));
         }
         if let Err(e) = self.estimator.validate() {
             let key = match e {
@@ -415,9 +424,11 @@ fn param_key(e: &uhp_kin::ParamError) -> String {
             n.to_string()
         }
         L6NotBelowL10 => "l6".into(),
-        NoEquilibrium => "l10".into(),
+        L5Inconsistent => "l5".into(),
         L2NotBelowL1 => "l2".into(),
         MarginTooLarge => "near_singular_margin".into(),
+        #[allow(unreachable_patterns)]
+        _ => String::new(),
     }
 }
 

@@ -56,10 +56,12 @@ pub struct Pipeline {
 
 impl Pipeline {
     pub fn new(config: Config) -> Result<Pipeline, DaemonError> {
-        let dbc = Dbc::load(&config.dbc_path())?;
-        let mapping = Mapping::resolve(&config.mapping, &dbc)?;
+        let dbc = Dbc::load(&config.dbc_path()).map_err(|e| config.error_at("bus.dbc", e.to_string()))?;
+        let mapping = Mapping::resolve(&config.mapping, &dbc)
+            .map_err(|e| config.error_at(&e.key, format!("`{}` is not a signal of the DBC", e.signal)))?;
         // Fail on a bad SYNC signal now rather than at run time.
-        Assembler::new(dbc.clone(), mapping.clone(), &config.bus)?;
+        Assembler::new(dbc.clone(), mapping.clone(), &config.bus)
+            .map_err(|e| config.error_at("bus.sync_counter", e.to_string()))?;
         Ok(Pipeline { config, dbc, mapping })
     }
 
