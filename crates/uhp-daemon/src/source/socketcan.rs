@@ -18,6 +18,11 @@ impl SocketCanSource {
         let open_err = |e: std::io::Error| SourceError::Open {
             iface: iface.to_string(),
             reason: match e.raw_os_error() {
+                // The name lookup fails before the socket is made: say why.
+                _ if !kernel_has_can() => format!(
+                    "{e}: this kernel has no CAN support (AF_CAN unavailable, errno {}; load the `can` and `can-raw` modules)",
+                    libc::EAFNOSUPPORT
+                ),
                 Some(libc::EAFNOSUPPORT) => format!(
                     "{e}: this kernel has no CAN support (AF_CAN unavailable; load the `can` and `can-raw` modules)"
                 ),
@@ -58,6 +63,16 @@ impl SocketCanSource {
         }
         Ok(r > 0)
     }
+}
+
+/// Whether AF_CAN raw sockets can be made at all.
+pub fn kernel_has_can() -> bool {
+    // SAFETY: plain socket syscall; the fd is closed right away.
+    let fd = unsafe { libc::socket(libc::AF_CAN, libc::SOCK_RAW, 1 /* CAN_RAW */) };
+    if fd >= 0 {
+        unsafe { libc::close(fd) };
+    }
+    fd >= 0
 }
 
 impl CanSource for SocketCanSource {
