@@ -117,9 +117,11 @@ pub fn arg_opts(
         )));
     };
     let ro = a.readonly();
+    // as_slice() also accepts Fortran order, whose memory order is not the
+    // logical one: only a C-contiguous array is copied as a slice.
     let data: Vec<f64> = match ro.as_slice() {
-        Ok(s) => s.to_vec(),
-        Err(_) => ro.as_array().iter().copied().collect(),
+        Ok(s) if a.is_c_contiguous() => s.to_vec(),
+        _ => ro.as_array().iter().copied().collect(),
     };
     if let Some(k) = data.iter().position(|v| !(v.is_finite() || allow_nan && v.is_nan())) {
         let width: usize = tail.iter().product::<usize>().max(1);

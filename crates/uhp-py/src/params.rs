@@ -82,8 +82,10 @@ impl PyParams {
         })?;
         let t: ParamsTable = toml::from_str(&text)
             .map_err(|e| PyValueError::new_err(format!("{}: {e}", path.display())))?;
-        validated(t.params)
-            .map_err(|e| PyValueError::new_err(format!("{}: {e}", path.display())))
+        t.params.validate().map_err(|e| {
+            PyValueError::new_err(format!("{}: invalid parameters: {e}", path.display()))
+        })?;
+        Ok(PyParams { inner: t.params })
     }
 
     /// Every parameter as a plain dict (a copy), the form `from_dict` reads.

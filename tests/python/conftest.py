@@ -1,0 +1,41 @@
+"""Shared pytest fixtures for tests/python (uhp-py and daemon tests).
+
+Nothing here is autouse: each fixture runs only for the tests that ask for it.
+"""
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[2]
+
+
+@pytest.fixture(scope="session")
+def repo_root() -> Path:
+    """The repository's root directory."""
+    return REPO
+
+
+def _cargo() -> str:
+    exe = shutil.which("cargo") or str(Path.home() / ".cargo" / "bin" / "cargo")
+    if not Path(exe).exists():
+        raise RuntimeError("cargo not found: the Rust reference values need the Rust toolchain")
+    return exe
+
+
+@pytest.fixture(scope="session")
+def uhp_rust_reference(tmp_path_factory) -> dict:
+    """Reference values computed by the Rust crates directly (not through the
+    Python bindings): crates/uhp-py/examples/reference_values.rs."""
+    out = tmp_path_factory.mktemp("uhp_reference") / "reference_values.json"
+    cmd = [_cargo(), "run", "--release", "-q", "-p", "uhp-py", "--example", "reference_values", "--", str(out)]
+    proc = subprocess.run(cmd, cwd=REPO, env=os.environ.copy(), capture_output=True, text=True, timeout=1800)
+    if proc.returncode != 0:
+        raise RuntimeError(f"{' '.join(cmd)} failed:\n{proc.stderr[-4000:]}")
+    with open(out) as f:
+        return json.load(f)
