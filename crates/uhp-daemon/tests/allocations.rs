@@ -1,0 +1,79 @@
+//! The estimation loop makes no heap allocation of its own per cycle in
+//! steady state: a 6 s run allocates (on the loop's thread) what a 1 s run
+//! does plus what iceoryx2 itself allocates per publish (measured here: one
+//! small Arc per loaned sample in iceoryx2 0.10), give or take a constant.
+//! Writer-thread allocations (compression) are not counted: that thread is
+//! not the 1 kHz loop.
+
+mod common;
+use common::*;
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::cell::Cell;
+use std::time::Duration;
+use uhp_daemon::config::Config;
+use uhp_daemon::daemon::{run, Pipeline, RunOptions};
+
+struct Counting;
+thread_local! {
+    static COUNT: Cell<Option<u64>> = const { Cell::new(None) };
+}
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, l: Layout) -> *mut u8 {
+        let _ = COUNT.try_with(|c| c.set(c.get().map(|n| n + 1)));
+        unsafe { System.alloc(l) }
+    }
+    unsafe fn dealloc(&self, p: *mut u8, l: Layout) {
+        unsafe { System.dealloc(p, l) }
+    }
+    unsafe fn realloc(&self, p: *mut u8, l: Layout, n: usize) -> *mut u8 {
+        let _ = COUNT.try_with(|c| c.set(c.get().map(|n| n + 1)));
+        unsafe { System.realloc(p, l, n) }
+    }
+}
+#[global_allocator]
+static A: Counting = Counting;
+
+fn allocations_of_a_run(seconds: u64) -> (u64, u64) {
+    let dir = scratch(&format!("alloc-{seconds}"));
+    let config = write_config(&dir, &service("alloc"), "kind = \"sim\"\npacing = \"fast\"", "", "");
+    let p = Pipeline::new(Config::load(&config).unwrap()).unwrap();
+    let source = p.open_source().unwrap();
+    let mut opts = RunOptions::new();
+    opts.status = false;
+    opts.duration = Some(Duration::from_secs(seconds));
+    COUNT.with(|c| c.set(Some(0)));
+    let s = run(&p, source, opts).unwrap();
+    let n = COUNT.with(|c| c.replace(None)).unwrap();
+    (n, s.counters.cycles)
+}
+
+/// Allocations of one iceoryx2 publish + notify, in steady state.
+fn iceoryx2_allocations_per_publish() -> f64 {
+    use uhp_daemon::publish::{EstimatePublisher, Qos};
+    let p = EstimatePublisher::new(&service("alloc-probe"), Qos { subscriber_buffer: 16, max_subscribers: 2 }).unwrap();
+    let m = uhp_daemon::payload::EstimateMessage {
+        header: Default::default(),
+        estimate: uhp_dyn::Estimate::invalid(0.0, uhp_dyn::Flags::empty()),
+    };
+    for _ in 0..10 {
+        p.publish(&m).unwrap();
+    }
+    COUNT.with(|c| c.set(Some(0)));
+    for _ in 0..1000 {
+        p.publish(&m).unwrap();
+    }
+    COUNT.with(|c| c.replace(None)).unwrap() as f64 / 1000.0
+}
+
+#[test]
+fn no_allocation_of_our_own_per_cycle_in_steady_state() {
+    let (short, c1) = allocations_of_a_run(1);
+    let (long, c6) = allocations_of_a_run(6);
+    assert_eq!((c1, c6), (1000, 6000));
+    let per_cycle = (long as f64 - short as f64) / (c6 - c1) as f64;
+    let iox = iceoryx2_allocations_per_publish();
+    assert!(
+        per_cycle <= iox + 0.005,
+        "{short} allocations in 1000 cycles, {long} in 6000: {per_cycle:.3} per cycle, iceoryx2 alone {iox:.3}"
+    );
+}
