@@ -496,15 +496,35 @@ pub enum Logged {
 /// power loss everything up to the last flushed chunk is returned). Yields
 /// `Err` once for the undecodable rest and then ends.
 pub struct LogReader {
-    inner: mcap::io::MessageReader<BufReader<File>>,
+    inner: mcap::io::MessageReader<BufReader<Counted>>,
+    read: std::rc::Rc<std::cell::Cell<u64>>,
     done: bool,
+}
+
+/// A file that counts the bytes read from it (for replay progress).
+pub struct Counted {
+    file: File,
+    read: std::rc::Rc<std::cell::Cell<u64>>,
+}
+impl std::io::Read for Counted {
+    fn read(&mut self, buf: &mut [u8]) -> std::io::Result<usize> {
+        let n = self.file.read(buf)?;
+        self.read.set(self.read.get() + n as u64);
+        Ok(n)
+    }
 }
 
 impl LogReader {
     pub fn open(path: &Path) -> std::io::Result<LogReader> {
-        let f = File::open(path)?;
+        let read = std::rc::Rc::new(std::cell::Cell::new(0));
+        let f = Counted { file: File::open(path)?, read: read.clone() };
         let opts = mcap::sans_io::LinearReaderOptions::default().with_skip_end_magic(true);
-        Ok(LogReader { inner: mcap::io::MessageReader::new_with_options(BufReader::new(f), opts), done: false })
+        Ok(LogReader { inner: mcap::io::MessageReader::new_with_options(BufReader::new(f), opts), read, done: false })
+    }
+
+    /// Bytes of the file consumed so far.
+    pub fn bytes_read(&self) -> u64 {
+        self.read.get()
     }
 }
 

@@ -64,9 +64,8 @@ impl FrameFeed for McapFeed {
     }
 
     fn progress(&self) -> Option<f64> {
-        // File granularity plus the position is not exposed by the reader:
-        // whole files done is an honest lower bound.
-        (self.total > 0).then(|| self.done_bytes as f64 / self.total as f64)
+        let current = self.reader.as_ref().map_or(0, LogReader::bytes_read);
+        (self.total > 0).then(|| ((self.done_bytes + current) as f64 / self.total as f64).min(1.0))
     }
 
     fn describe(&self) -> String {
