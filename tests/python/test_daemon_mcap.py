@@ -141,3 +141,28 @@ def test_a_sigkilled_log_reads_back_and_recovers(tmp_path):
         assert reader.get_summary() is not None
         got = [m.sequence for _, _, _, m in reader.iter_decoded_messages(topics=["/uhp/estimate"])]
     assert got == seq
+
+
+def test_foxglove_layout_plots_fields_that_exist(five_seconds):
+    import json
+    import re
+
+    layout = json.loads((ROOT / "packaging" / "foxglove" / "uhp-layout.json").read_text())
+    paths = [p["value"] for c in layout["configById"].values() for p in c.get("paths", [])]
+    topics = {c["topicPath"] for c in layout["configById"].values() if "topicPath" in c}
+    assert paths
+    first = {}
+    with open(five_seconds, "rb") as f:
+        reader = make_reader(f, decoder_factories=[DecoderFactory()])
+        for _, channel, _, msg in reader.iter_decoded_messages():
+            first.setdefault(channel.topic, msg)
+            if len(first) == 3:
+                break
+    assert topics <= set(first)
+    for p in paths:
+        topic, field = p.split(".", 1)
+        m = re.fullmatch(r"(\w+)(?:\[(\d+)\])?", field)
+        value = getattr(first[topic], m.group(1))
+        if m.group(2) is not None:
+            value = value[int(m.group(2))]
+        assert isinstance(value, (int, float)), p
