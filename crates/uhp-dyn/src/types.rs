@@ -48,8 +48,10 @@ impl Flags {
     pub const SLACK: Flags = Flags(1 << 0);
     /// The bar is within `near_singular_margin` of the workspace edge.
     pub const NEAR_SINGULAR: Flags = Flags(1 << 1);
-    /// The measured pose is beyond the workspace edge, or SEA forward
-    /// kinematics has no solution: kinematic outputs are NaN.
+    /// The measured pose is at or beyond the workspace edge, or SEA forward
+    /// kinematics has no solution. Before the filter has a pose the outputs
+    /// are NaN; once it runs it predicts, and the outputs are finite but rest
+    /// on the prediction (PREDICTED_ONLY is set too).
     pub const OUT_OF_WORKSPACE: Flags = Flags(1 << 2);
     /// A channel was absent or NaN in this sample.
     pub const MISSING_INPUT: Flags = Flags(1 << 3);

@@ -1,7 +1,7 @@
 //! # uhp-kin: kinematics of the Universal Haptic Pantograph (wrist mode)
 //!
-//! `#![no_std]`, no `alloc`. The model is the binding specification of the
-//! project (`docs/model.md`): the SEA cable kinematics (paper Eqs. 1-8 with
+//! `#![no_std]`, no `alloc`. The model follows the project's binding model
+//! specification (documented in `docs/model.md`): the SEA cable kinematics (paper Eqs. 1-8 with
 //! the corrected lower-spring sign) and the pantograph linkage (Eqs. 13-17)
 //! in the generalized coordinates q = (alpha, beta).
 //!

@@ -125,7 +125,7 @@ fn check_on_sphere(p: &Params, x_tr: &Vector3<f64>) -> Result<(), KinError> {
     if (r - p.l3).abs() > SPHERE_TOLERANCE {
         return Err(KinError::OffSphere);
     }
-    if x_tr.z > p.max_z_tr() {
+    if x_tr.z >= p.max_z_tr() {
         return Err(KinError::OutOfWorkspace);
     }
     Ok(())

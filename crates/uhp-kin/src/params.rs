@@ -5,6 +5,9 @@
 //! takes it by reference. Loading from a file is the `std` side's job (the
 //! daemon's TOML); here there is only the default and the validation.
 
+/// How far l5 may differ from l3 + l4 (m).
+pub const L5_TOLERANCE: f64 = 1e-6;
+
 /// Standard gravity used by the model (spec: g = 9.81 m/s^2 along -z).
 pub const GRAVITY: f64 = 9.81;
 
@@ -45,7 +48,7 @@ pub struct Params {
     pub l3: f64,
     /// |P_E P_F| at d1 = 0 (m).
     pub l4: f64,
-    /// Height of P_F at equilibrium (m); Table 1, used only as a check.
+    /// Height of P_F at equilibrium (m); Table 1, checked against l3 + l4.
     pub l5: f64,
     /// |P_G P_F|, the transverse line up to P_F (m).
     pub l6: f64,
@@ -223,10 +226,9 @@ impl Params {
         if self.l6 >= self.l10 {
             return Err(L6NotBelowL10);
         }
-        // The transverse line must reach P_F at equilibrium with a real slider
-        // length: l4 + d1 = l10 - l6 > 0.
-        if self.l10 - self.l6 <= 0.0 {
-            return Err(NoEquilibrium);
+        // l5 is the height of P_F at equilibrium, P_E + l4 e_z: a check of l3, l4.
+        if (self.l5 - (self.l3 + self.l4)).abs() > L5_TOLERANCE {
+            return Err(L5Inconsistent);
         }
         if self.l2 >= self.l1 {
             return Err(L2NotBelowL1);
@@ -278,8 +280,8 @@ pub enum ParamError {
     NotFinite(&'static str),
     /// l6 >= l10: the transverse line cannot close the loop.
     L6NotBelowL10,
-    /// l10 - l6 <= 0: no slider length reaches the equilibrium.
-    NoEquilibrium,
+    /// l5 differs from l3 + l4, the height of P_F at equilibrium.
+    L5Inconsistent,
     /// l2 >= l1: the lower anchors must be inside the upper ones.
     L2NotBelowL1,
     /// A principal moment of inertia is <= 0.
@@ -297,7 +299,10 @@ impl core::fmt::Display for ParamError {
             ParamError::Negative(n) => write!(f, "parameter `{n}` must not be negative"),
             ParamError::NotFinite(n) => write!(f, "parameter `{n}` must be finite"),
             ParamError::L6NotBelowL10 => write!(f, "l6 must be smaller than l10"),
-            ParamError::NoEquilibrium => write!(f, "l10 - l6 must be positive"),
+            ParamError::L5Inconsistent => write!(
+                f,
+                "l5 must equal l3 + l4 (the height of P_F at equilibrium)"
+            ),
             ParamError::L2NotBelowL1 => write!(f, "l2 must be smaller than l1"),
             ParamError::InertiaNotPositiveDefinite(n) => {
                 write!(f, "inertia `{n}` must have positive diagonal entries")

@@ -97,7 +97,7 @@ pub fn sea_forward_kinematics(
     }
     // smaller root of qa z^2 + qb z + qc with qb < 0: 2 qc / (-qb + sqrt(disc))
     let z = 2.0 * qc / (-qb + libm::sqrt(disc));
-    if z > p.max_z_tr() {
+    if z >= p.max_z_tr() {
         return Err(KinError::OutOfWorkspace);
     }
     let x = Vector3::new(a0 + a1 * z, b0 + b1 * z, z);

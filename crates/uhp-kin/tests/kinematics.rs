@@ -298,4 +298,5 @@ fn params_validation() {
     check(|p| p.c_e2 = f64::INFINITY, ParamError::NotFinite("c_e2"));
     check(|p| p.near_singular_margin = 1.0, ParamError::MarginTooLarge);
     check(|p| p.l2 = 0.6, ParamError::L2NotBelowL1);
+    check(|p| p.l5 = 5.0, ParamError::L5Inconsistent);
 }
