@@ -238,3 +238,44 @@ fn bad_inputs_are_errors() {
     .is_err());
     assert!(gravity(&p, &Vector2::new(0.0, 0.4)).is_err());
 }
+
+/// Reference values recomputed independently (positions and rotation
+/// matrices, kinetic energy by finite differences) when docs/model.md was
+/// written: a regression guard for the whole chain.
+#[test]
+fn mass_matrix_reference_values() {
+    let p = Params::default();
+    let m = mass_matrix(&p, &Vector2::zeros()).unwrap();
+    assert!(
+        (m[(0, 0)] - 0.681562).abs() < 1e-6 && (m[(1, 1)] - 0.612354).abs() < 1e-6,
+        "{m:?}"
+    );
+    assert!(m[(0, 1)].abs() < 1e-12);
+    assert!(gravity(&p, &Vector2::zeros()).unwrap().norm() < 1e-12);
+}
+
+/// The paper's test 3 both ways: the tangential F_Tr from the SEA side equals
+/// the one the pantograph model predicts from the motion and the true F_Cn.
+#[test]
+fn test3_tangential_f_tr_both_ways_agree() {
+    let p = Params::default();
+    let q = Vector2::new(0.08, -0.12);
+    let qd = Vector2::new(0.4, 0.2);
+    let f_tr = Vector3::new(12.0, -7.0, -40.0);
+    let f_cn = Vector3::new(-5.0, 9.0, 2.0);
+    let terms = dynamics_terms(&p, &q, &qd).unwrap();
+    let qdd = terms.acceleration(&f_tr, &f_cn).unwrap();
+    let from_sea = f_tr_tangent(&terms.j_tr, &f_tr).unwrap();
+    let from_pantograph = f_tr_tangent_from_contact(&terms, &qdd, &f_cn).unwrap();
+    assert!(
+        (from_sea - from_pantograph).norm() < 1e-9,
+        "{from_sea:?} vs {from_pantograph:?}"
+    );
+    // The tangent part is orthogonal to the sphere's normal at P_Tr.
+    let normal = (terms.x_tr - Vector3::new(0.0, 0.0, p.l3)).normalize();
+    assert!(from_sea.dot(&normal).abs() < 1e-9);
+    assert!(
+        (f_tr - from_sea).cross(&normal).norm() < 1e-9,
+        "the rest is radial"
+    );
+}

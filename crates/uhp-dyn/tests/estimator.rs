@@ -208,3 +208,109 @@ fn bad_configs_are_errors() {
         Err(EstimatorError::Params(_))
     ));
 }
+
+#[test]
+fn constant_acceleration_filter_and_alpha_beta_inclinometer() {
+    let p = Params::default();
+    let cfg = EstimatorConfig {
+        motion_filter: MotionFilter::ConstantAcceleration,
+        pose_source: PoseSource::Inclinometer,
+        inclinometer_kind: InclinometerKind::AlphaBeta,
+        ..Default::default()
+    };
+    let mut sim = sim(true, false);
+    let mut est = Estimator::new(p, cfg).unwrap();
+    let mut x = 0.0;
+    for k in 0..3000 {
+        let mut s = sim.step();
+        // A sensor that reports (alpha, beta) directly.
+        s.sample.inclinometer = Some(s.truth.q);
+        let e = est.step(&s.sample);
+        if k >= 500 {
+            x += xy_err(&e, &s.truth);
+        }
+    }
+    assert!(x / 2500.0 < 0.3e-3, "{}", x / 2500.0);
+}
+
+#[test]
+fn near_singular_and_slack_are_flagged() {
+    let p = Params::default();
+    let mut est = Estimator::new(
+        p,
+        EstimatorConfig {
+            pose_source: PoseSource::Sea,
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    // A steady pose at 16.5 deg of tilt (within the 2 deg margin of 17.77).
+    let q = nalgebra::Vector2::new(0.0, -16.5_f64.to_radians());
+    let x = uhp_kin::x_tr_from_q(&p, &q);
+    // Drums wound so that the springs sit near their equilibrium reading.
+    let q_m = nalgebra::Vector2::new(-x[0] / p.r_m[0], x[1] / p.r_m[1]);
+    let d = uhp_kin::sea_inverse_kinematics(&p, &x, &q_m);
+    let mut last = Estimate::invalid(0.0, Flags::empty());
+    for k in 0..200 {
+        last = est.step(&Sample::new(
+            k as f64 * 1e-3,
+            [q_m[0], q_m[1]],
+            [d[0], d[1]],
+        ));
+    }
+    assert!(
+        last.flags().contains(Flags::NEAR_SINGULAR),
+        "{:#x}",
+        last.flags
+    );
+    assert!((last.tilt - 16.5_f64.to_radians()).abs() < 1e-6);
+    // Wind drum 1 far enough that S_C goes slack.
+    let q_m = nalgebra::Vector2::new(-0.9, 0.0);
+    let x = nalgebra::Vector3::zeros();
+    let d = uhp_kin::sea_inverse_kinematics(&p, &x, &q_m);
+    let mut est = Estimator::new(
+        p,
+        EstimatorConfig {
+            pose_source: PoseSource::Sea,
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    for k in 0..50 {
+        last = est.step(&Sample::new(
+            k as f64 * 1e-3,
+            [q_m[0], q_m[1]],
+            [d[0], d[1]],
+        ));
+    }
+    assert!(
+        last.flags().contains(Flags::SLACK | Flags::slack(0)),
+        "{:#x} tensions {:?}",
+        last.flags,
+        last.tension
+    );
+    assert_eq!(last.tension[0], 0.0);
+}
+
+#[test]
+fn test2_virtual_sensor_and_observer_on_the_locked_robot() {
+    let p = Params::default();
+    let cfg = SimConfig {
+        lock_pantograph: true,
+        ..Default::default()
+    };
+    let mut sim = Simulator::new(p, cfg).unwrap();
+    let mut est = Estimator::new(p, EstimatorConfig::default()).unwrap();
+    let (mut err, mut n) = (0.0, 0);
+    for k in 0..6000 {
+        let s = sim.step();
+        let e = est.step(&s.sample);
+        if k >= 500 {
+            err += (e.d_ab_from_torque[0] - s.truth.elongation[0]).abs()
+                + (e.d_ab_from_torque[1] - s.truth.elongation[1]).abs();
+            n += 2;
+        }
+    }
+    let mean = err / n as f64;
+    assert!(mean < 0.5e-3, "test-2 mean error {mean}");
+}
