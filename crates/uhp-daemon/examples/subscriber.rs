@@ -12,9 +12,19 @@ use uhp_daemon::publish::{EstimateSubscriber, Qos};
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut args = std::env::args().skip(1);
     let service = args.next().unwrap_or_else(|| "uhp/estimate".into());
-    let count: u64 = args.next().map(|s| s.parse()).transpose()?.unwrap_or(u64::MAX);
+    let count: u64 = args
+        .next()
+        .map(|s| s.parse())
+        .transpose()?
+        .unwrap_or(u64::MAX);
     // The same QoS as the daemon's defaults ([outputs] subscriber_buffer, max_subscribers).
-    let sub = EstimateSubscriber::new(&service, Qos { subscriber_buffer: 1024, max_subscribers: 8 })?;
+    let sub = EstimateSubscriber::new(
+        &service,
+        Qos {
+            subscriber_buffer: 1024,
+            max_subscribers: 8,
+        },
+    )?;
     println!("waiting for estimates on `{service}`");
     let (mut n, mut last) = (0u64, None::<u64>);
     while n < count {

@@ -302,7 +302,11 @@ impl Assembler {
         let mut lost = 0u64;
         match (counter, self.last_counter) {
             (Some(c), Some(p)) => {
-                let expected = if p as u32 >= self.counter_max { 1 } else { p as u32 + 1 };
+                let expected = if p as u32 >= self.counter_max {
+                    1
+                } else {
+                    p as u32 + 1
+                };
                 lost = (c as i64 - expected as i64).rem_euclid(self.counter_max as i64) as u64;
             }
             _ => {
@@ -339,7 +343,10 @@ impl Assembler {
     /// Decode a non-SYNC frame into the value slots. True if its data is usable.
     fn decode_into(&mut self, f: &CanFrame, open: Option<&mut Open>) -> bool {
         match self.dbc.decode(f, &mut self.values) {
-            Decoded::Ok { message, out_of_range } => {
+            Decoded::Ok {
+                message,
+                out_of_range,
+            } => {
                 self.counters.frames_decoded += 1;
                 if out_of_range > 0 {
                     self.counters.out_of_range_values += out_of_range as u64;
@@ -436,14 +443,22 @@ impl Assembler {
             t,
             q_m: pair(Channel::QM1, Channel::QM2),
             d_ab: pair(Channel::DA, Channel::DB),
-            inclinometer: if self.map.has_inclinometer { group2(Channel::Roll, Channel::Pitch) } else { None },
+            inclinometer: if self.map.has_inclinometer {
+                group2(Channel::Roll, Channel::Pitch)
+            } else {
+                None
+            },
             tau_m: group2(Channel::Tau1, Channel::Tau2),
             f_cn: if self.map.has_force
                 && present[Channel::Fx as usize]
                 && present[Channel::Fy as usize]
                 && present[Channel::Fz as usize]
             {
-                Some([si[Channel::Fx as usize], si[Channel::Fy as usize], si[Channel::Fz as usize]])
+                Some([
+                    si[Channel::Fx as usize],
+                    si[Channel::Fy as usize],
+                    si[Channel::Fz as usize],
+                ])
             } else {
                 None
             },
@@ -516,14 +531,21 @@ mod tests {
         let mut a = asm(BusConfig::default());
         let mut fr = frames_of_cycle(&a, 1, 0, None);
         for k in 0..4u8 {
-            fr.extend(frames_of_cycle(&a, 2 + k, (k as u64 + 1) * 1_000_000, Some(0x190)));
+            fr.extend(frames_of_cycle(
+                &a,
+                2 + k,
+                (k as u64 + 1) * 1_000_000,
+                Some(0x190),
+            ));
         }
         fr.push(CanFrame::data(5_000_000, 0x080, &[6]));
         let c = run(&mut a, &fr);
         assert_eq!(c.len(), 5);
         let bit = 1 << 5; // INCLINOMETER_TPDO1
         assert_eq!(c[1].stale_messages, bit);
-        assert!(c[1].input_flags.contains(Flags::STALE_INPUT | Flags::INCOMPLETE_CYCLE));
+        assert!(c[1]
+            .input_flags
+            .contains(Flags::STALE_INPUT | Flags::INCOMPLETE_CYCLE));
         assert!(c[1].sample.inclinometer.is_some());
         assert_eq!(c[3].missing_messages, bit);
         assert!(c[3].input_flags.contains(Flags::MISSING_INPUT));
@@ -586,11 +608,19 @@ mod tests {
 
     #[test]
     fn no_sync_mode_closes_on_the_period() {
-        let bus = BusConfig { sync: false, close_when_complete: false, ..BusConfig::default() };
+        let bus = BusConfig {
+            sync: false,
+            close_when_complete: false,
+            ..BusConfig::default()
+        };
         let mut a = asm(bus);
         let mut fr = Vec::new();
         for k in 0..3u64 {
-            fr.extend(frames_of_cycle(&a, 1, k * 1_000_000 + 50_000, None).into_iter().skip(1));
+            fr.extend(
+                frames_of_cycle(&a, 1, k * 1_000_000 + 50_000, None)
+                    .into_iter()
+                    .skip(1),
+            );
         }
         let c = run(&mut a, &fr);
         assert_eq!(c.len(), 2);

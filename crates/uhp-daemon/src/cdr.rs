@@ -17,7 +17,7 @@ impl<'a> Writer<'a> {
         Writer { buf }
     }
     fn align(&mut self, n: usize) {
-        while (self.buf.len() - 4) % n != 0 {
+        while !(self.buf.len() - 4).is_multiple_of(n) {
             self.buf.push(0);
         }
     }
@@ -74,12 +74,15 @@ impl<'a> Reader<'a> {
         Ok(Reader { data, pos: 4 })
     }
     fn align(&mut self, n: usize) {
-        while (self.pos - 4) % n != 0 {
+        while !(self.pos - 4).is_multiple_of(n) {
             self.pos += 1;
         }
     }
     fn take<const N: usize>(&mut self) -> Result<[u8; N], CdrError> {
-        let b = self.data.get(self.pos..self.pos + N).ok_or(CdrError::Truncated)?;
+        let b = self
+            .data
+            .get(self.pos..self.pos + N)
+            .ok_or(CdrError::Truncated)?;
         self.pos += N;
         Ok(b.try_into().expect("length checked"))
     }

@@ -177,12 +177,21 @@ impl Default for MappingConfig {
     fn default() -> Self {
         let pair = |a: &str, b: &str| [a.to_string(), b.to_string()];
         Self {
-            position: pair("DRIVE1_TPDO1.position_actual", "DRIVE2_TPDO1.position_actual"),
-            current: pair("DRIVE1_TPDO1.current_actual_avg", "DRIVE2_TPDO1.current_actual_avg"),
+            position: pair(
+                "DRIVE1_TPDO1.position_actual",
+                "DRIVE2_TPDO1.position_actual",
+            ),
+            current: pair(
+                "DRIVE1_TPDO1.current_actual_avg",
+                "DRIVE2_TPDO1.current_actual_avg",
+            ),
             torque_actual: pair("DRIVE1_TPDO2.torque_actual", "DRIVE2_TPDO2.torque_actual"),
             statusword: pair("DRIVE1_TPDO2.statusword", "DRIVE2_TPDO2.statusword"),
             potentiometer: pair("DRIVE1_TPDO2.analog_input_1", "DRIVE2_TPDO2.analog_input_1"),
-            inclinometer: vec!["INCLINOMETER_TPDO1.roll".into(), "INCLINOMETER_TPDO1.pitch".into()],
+            inclinometer: vec![
+                "INCLINOMETER_TPDO1.roll".into(),
+                "INCLINOMETER_TPDO1.pitch".into(),
+            ],
             force: vec![
                 "FORCE_TPDO1.force_x".into(),
                 "FORCE_TPDO1.force_y".into(),
@@ -319,13 +328,19 @@ impl Config {
         })?;
         c.file = file.to_string();
         c.text = text.to_string();
-        c.validate().map_err(|(key, message)| c.error_at(&key, message))?;
+        c.validate()
+            .map_err(|(key, message)| c.error_at(&key, message))?;
         Ok(c)
     }
 
     /// An error about `key` (dotted), located in this file.
     pub fn error_at(&self, key: &str, message: String) -> ConfigError {
-        ConfigError { file: self.file.clone(), line: locate(&self.text, key), key: key.to_string(), message }
+        ConfigError {
+            file: self.file.clone(),
+            line: locate(&self.text, key),
+            key: key.to_string(),
+            message,
+        }
     }
 
     pub fn dbc_path(&self) -> PathBuf {
@@ -340,23 +355,35 @@ impl Config {
     fn validate(&self) -> Result<(), (String, String)> {
         if let Err(e) = self.params.validate() {
             let key = param_key(&e);
-            let key = if key.is_empty() { "params".to_string() } else { format!("params.{key}") };
+            let key = if key.is_empty() {
+                "params".to_string()
+            } else {
+                format!("params.{key}")
+            };
             return Err((key, e.to_string()));
         }
         if let Err(e) = self.estimator.validate() {
             let key = match e {
                 uhp_dyn::estimator::EstimatorError::Config(n) => format!("estimator.{n}"),
-                uhp_dyn::estimator::EstimatorError::Params(p) => format!("params.{}", param_key(&p)),
+                uhp_dyn::estimator::EstimatorError::Params(p) => {
+                    format!("params.{}", param_key(&p))
+                }
             };
             return Err((key, e.to_string()));
         }
         let m = &self.mapping;
         let positive = [
-            ("mapping.encoder_increments_per_rev", m.encoder_increments_per_rev),
+            (
+                "mapping.encoder_increments_per_rev",
+                m.encoder_increments_per_rev,
+            ),
             ("mapping.torque_per_ma", m.torque_per_ma),
             ("mapping.rated_torque_nm", m.rated_torque_nm),
             ("mapping.pot_mm_per_mv", m.pot_mm_per_mv),
-            ("mapping.inclinometer_rad_per_unit", m.inclinometer_rad_per_unit),
+            (
+                "mapping.inclinometer_rad_per_unit",
+                m.inclinometer_rad_per_unit,
+            ),
             ("mapping.force_n_per_unit", m.force_n_per_unit),
         ];
         for (k, v) in positive {
@@ -364,16 +391,25 @@ impl Config {
                 return Err((k.into(), format!("must be finite and positive, got {v}")));
             }
         }
-        for (k, v) in [("mapping.encoder_zero", m.encoder_zero), ("mapping.pot_offset_mm", m.pot_offset_mm)] {
+        for (k, v) in [
+            ("mapping.encoder_zero", m.encoder_zero),
+            ("mapping.pot_offset_mm", m.pot_offset_mm),
+        ] {
             if !v.iter().all(|x| x.is_finite()) {
                 return Err((k.into(), "must be finite".into()));
             }
         }
         if !(m.inclinometer.is_empty() || m.inclinometer.len() == 2) {
-            return Err(("mapping.inclinometer".into(), "needs 2 signals (roll, pitch) or none".into()));
+            return Err((
+                "mapping.inclinometer".into(),
+                "needs 2 signals (roll, pitch) or none".into(),
+            ));
         }
         if !(m.force.is_empty() || m.force.len() == 3) {
-            return Err(("mapping.force".into(), "needs 3 signals (x, y, z) or none".into()));
+            return Err((
+                "mapping.force".into(),
+                "needs 3 signals (x, y, z) or none".into(),
+            ));
         }
         let b = &self.bus;
         if b.period_us == 0 {
@@ -390,16 +426,25 @@ impl Config {
             return Err(("outputs.service".into(), "must not be empty".into()));
         }
         if o.subscriber_buffer == 0 || o.max_subscribers == 0 || o.log_queue == 0 {
-            return Err(("outputs.subscriber_buffer".into(), "buffers and counts must be positive".into()));
+            return Err((
+                "outputs.subscriber_buffer".into(),
+                "buffers and counts must be positive".into(),
+            ));
         }
         if o.flush_ms == 0 {
             return Err(("outputs.flush_ms".into(), "must be positive".into()));
         }
         if o.rotate_mib == 0 || o.rotate_s == 0 {
-            return Err(("outputs.rotate_mib".into(), "rotation limits must be positive".into()));
+            return Err((
+                "outputs.rotate_mib".into(),
+                "rotation limits must be positive".into(),
+            ));
         }
         if !(0..=99).contains(&self.system.realtime_priority) {
-            return Err(("system.realtime_priority".into(), "must be in 0..=99".into()));
+            return Err((
+                "system.realtime_priority".into(),
+                "must be in 0..=99".into(),
+            ));
         }
         match self.source.kind {
             SourceKind::Candump | SourceKind::Mcap if self.source.path.is_none() => {
@@ -420,9 +465,11 @@ impl Config {
 fn param_key(e: &uhp_kin::ParamError) -> String {
     use uhp_kin::ParamError::*;
     match *e {
-        NotPositive(n) | Negative(n) | NotFinite(n) | InertiaNotPositiveDefinite(n) | InertiaNotPhysical(n) => {
-            n.to_string()
-        }
+        NotPositive(n)
+        | Negative(n)
+        | NotFinite(n)
+        | InertiaNotPositiveDefinite(n)
+        | InertiaNotPhysical(n) => n.to_string(),
         L6NotBelowL10 => "l6".into(),
         L5Inconsistent => "l5".into(),
         L2NotBelowL1 => "l2".into(),
@@ -433,15 +480,29 @@ fn param_key(e: &uhp_kin::ParamError) -> String {
 }
 
 fn line_of_offset(text: &str, offset: usize) -> usize {
-    text[..offset.min(text.len())].bytes().filter(|&b| b == b'\n').count() + 1
+    text[..offset.min(text.len())]
+        .bytes()
+        .filter(|&b| b == b'\n')
+        .count()
+        + 1
 }
 
 /// The key written on the line of `offset`, for toml's own errors.
 fn key_at(text: &str, offset: Option<usize>) -> String {
-    let Some(o) = offset else { return String::new() };
-    let start = text[..o.min(text.len())].rfind('\n').map(|i| i + 1).unwrap_or(0);
+    let Some(o) = offset else {
+        return String::new();
+    };
+    let start = text[..o.min(text.len())]
+        .rfind('\n')
+        .map(|i| i + 1)
+        .unwrap_or(0);
     let line = text[start..].lines().next().unwrap_or("");
-    line.split('=').next().unwrap_or("").trim().trim_matches(['[', ']']).to_string()
+    line.split('=')
+        .next()
+        .unwrap_or("")
+        .trim()
+        .trim_matches(['[', ']'])
+        .to_string()
 }
 
 /// Line of a dotted key (`section.key`, array index and sub-keys ignored)
@@ -490,13 +551,20 @@ mod tests {
 
     #[test]
     fn bad_value_names_line_and_key() {
-        let e = Config::parse("[source]\nkind = \"sim\"\n[mapping]\n# gain\npot_mm_per_mv = -1.0\n", "x.toml")
-            .unwrap_err();
+        let e = Config::parse(
+            "[source]\nkind = \"sim\"\n[mapping]\n# gain\npot_mm_per_mv = -1.0\n",
+            "x.toml",
+        )
+        .unwrap_err();
         assert_eq!(e.line, Some(5), "{e}");
         assert_eq!(e.key, "mapping.pot_mm_per_mv");
         let e = Config::parse("[params]\nl6 = 0.0\n", "x.toml").unwrap_err();
         assert_eq!((e.line, e.key.as_str()), (Some(2), "params.l6"), "{e}");
         let e = Config::parse("[estimator]\n\nmax_gap = -1.0\n", "x.toml").unwrap_err();
-        assert_eq!((e.line, e.key.as_str()), (Some(3), "estimator.max_gap"), "{e}");
+        assert_eq!(
+            (e.line, e.key.as_str()),
+            (Some(3), "estimator.max_gap"),
+            "{e}"
+        );
     }
 }

@@ -56,17 +56,24 @@ pub struct Pipeline {
 
 impl Pipeline {
     pub fn new(config: Config) -> Result<Pipeline, DaemonError> {
-        let dbc = Dbc::load(&config.dbc_path()).map_err(|e| config.error_at("bus.dbc", e.to_string()))?;
-        let mapping = Mapping::resolve(&config.mapping, &dbc)
-            .map_err(|e| config.error_at(&e.key, format!("`{}` is not a signal of the DBC", e.signal)))?;
+        let dbc =
+            Dbc::load(&config.dbc_path()).map_err(|e| config.error_at("bus.dbc", e.to_string()))?;
+        let mapping = Mapping::resolve(&config.mapping, &dbc).map_err(|e| {
+            config.error_at(&e.key, format!("`{}` is not a signal of the DBC", e.signal))
+        })?;
         // Fail on a bad SYNC signal now rather than at run time.
         Assembler::new(dbc.clone(), mapping.clone(), &config.bus)
             .map_err(|e| config.error_at("bus.sync_counter", e.to_string()))?;
-        Ok(Pipeline { config, dbc, mapping })
+        Ok(Pipeline {
+            config,
+            dbc,
+            mapping,
+        })
     }
 
     pub fn assembler(&self) -> Assembler {
-        Assembler::new(self.dbc.clone(), self.mapping.clone(), &self.config.bus).expect("checked in Pipeline::new")
+        Assembler::new(self.dbc.clone(), self.mapping.clone(), &self.config.bus)
+            .expect("checked in Pipeline::new")
     }
 
     /// Open the configured source.
@@ -76,14 +83,28 @@ impl Pipeline {
         let path = c.source_path();
         Ok(match c.source.kind {
             SourceKind::Sim => Box::new(Paced::new(
-                SimFeed::new(c.params, c.sim, self.dbc.clone(), self.mapping.clone(), &c.bus, c.source.bitrate)?,
+                SimFeed::new(
+                    c.params,
+                    c.sim,
+                    self.dbc.clone(),
+                    self.mapping.clone(),
+                    &c.bus,
+                    c.source.bitrate,
+                )?,
                 pacing,
             )),
-            SourceKind::Socketcan => Box::new(SocketCanSource::open(&c.source.interface, c.source.rx_buffer_bytes)?),
-            SourceKind::Candump => {
-                Box::new(Paced::new(CandumpFeed::open(path.as_deref().expect("validated"))?, pacing))
-            }
-            SourceKind::Mcap => Box::new(Paced::new(McapFeed::open(path.as_deref().expect("validated"))?, pacing)),
+            SourceKind::Socketcan => Box::new(SocketCanSource::open(
+                &c.source.interface,
+                c.source.rx_buffer_bytes,
+            )?),
+            SourceKind::Candump => Box::new(Paced::new(
+                CandumpFeed::open(path.as_deref().expect("validated"))?,
+                pacing,
+            )),
+            SourceKind::Mcap => Box::new(Paced::new(
+                McapFeed::open(path.as_deref().expect("validated"))?,
+                pacing,
+            )),
         })
     }
 }
@@ -102,7 +123,12 @@ pub struct RunOptions {
 
 impl RunOptions {
     pub fn new() -> RunOptions {
-        RunOptions { duration: None, stop: Arc::new(AtomicBool::new(false)), status: true, config_text: String::new() }
+        RunOptions {
+            duration: None,
+            stop: Arc::new(AtomicBool::new(false)),
+            status: true,
+            config_text: String::new(),
+        }
     }
 }
 
@@ -193,7 +219,9 @@ fn apply_system(s: &SystemConfig) -> Result<(), DaemonError> {
         }
     }
     if s.realtime_priority > 0 {
-        let p = libc::sched_param { sched_priority: s.realtime_priority };
+        let p = libc::sched_param {
+            sched_priority: s.realtime_priority,
+        };
         // SAFETY: valid sched_param; pid 0 = this thread.
         if unsafe { libc::sched_setscheduler(0, libc::SCHED_FIFO, &p) } != 0 {
             return Err(DaemonError::System(format!(
@@ -207,11 +235,18 @@ fn apply_system(s: &SystemConfig) -> Result<(), DaemonError> {
 }
 
 /// Run until the source ends, the duration is reached or `stop` is set.
-pub fn run(p: &Pipeline, mut source: Box<dyn CanSource>, opts: RunOptions) -> Result<RunSummary, DaemonError> {
+pub fn run(
+    p: &Pipeline,
+    mut source: Box<dyn CanSource>,
+    opts: RunOptions,
+) -> Result<RunSummary, DaemonError> {
     let cfg = &p.config;
     let mut asm = p.assembler();
     let estimator = Estimator::new(cfg.params, cfg.estimator)?;
-    let qos = Qos { subscriber_buffer: cfg.outputs.subscriber_buffer, max_subscribers: cfg.outputs.max_subscribers };
+    let qos = Qos {
+        subscriber_buffer: cfg.outputs.subscriber_buffer,
+        max_subscribers: cfg.outputs.max_subscribers,
+    };
     let publisher = EstimatePublisher::new(&cfg.outputs.service, qos)?;
     let description = source.describe();
     let logger = if cfg.outputs.mcap {
@@ -219,7 +254,10 @@ pub fn run(p: &Pipeline, mut source: Box<dyn CanSource>, opts: RunOptions) -> Re
         metadata.insert("version".into(), env!("CARGO_PKG_VERSION").into());
         metadata.insert("source".into(), description.clone());
         metadata.insert("config".into(), opts.config_text.clone());
-        metadata.insert("dbc".into(), std::fs::read_to_string(cfg.dbc_path()).unwrap_or_default());
+        metadata.insert(
+            "dbc".into(),
+            std::fs::read_to_string(cfg.dbc_path()).unwrap_or_default(),
+        );
         let o = &cfg.outputs;
         Some(McapLogger::start(LogOptions {
             dir: o.mcap_dir.clone(),
@@ -258,7 +296,10 @@ pub fn run(p: &Pipeline, mut source: Box<dyn CanSource>, opts: RunOptions) -> Re
     let notifier = Notifier::from_env();
     notifier.ready();
     if opts.status {
-        let file = logger.as_ref().map(|l| l.first_file().display().to_string()).unwrap_or("off".into());
+        let file = logger
+            .as_ref()
+            .map(|l| l.first_file().display().to_string())
+            .unwrap_or("off".into());
         eprintln!(
             "uhp-daemon: source {description}; publishing on iceoryx2 service `{}`; MCAP {file}",
             cfg.outputs.service
@@ -358,7 +399,14 @@ pub fn run(p: &Pipeline, mut source: Box<dyn CanSource>, opts: RunOptions) -> Re
             let c = out.merge(asm.counters);
             let rate = (c.cycles - last_status_cycles) as f64 / status_every.as_secs_f64();
             last_status_cycles = c.cycles;
-            let line = status_line(&c, wall_start.elapsed(), rate, asm.bus_silent(), out.subscribers, source.progress());
+            let line = status_line(
+                &c,
+                wall_start.elapsed(),
+                rate,
+                asm.bus_silent(),
+                out.subscribers,
+                source.progress(),
+            );
             eprintln!("{line}");
             notifier.status(&line);
             next_status = now + status_every;
@@ -378,7 +426,11 @@ pub fn run(p: &Pipeline, mut source: Box<dyn CanSource>, opts: RunOptions) -> Re
     };
     if opts.status {
         let files = log.as_ref().map(|l| {
-            l.files.iter().map(|f| f.display().to_string()).collect::<Vec<_>>().join(", ")
+            l.files
+                .iter()
+                .map(|f| f.display().to_string())
+                .collect::<Vec<_>>()
+                .join(", ")
         });
         eprintln!(
             "{}\nuhp-daemon: stopped; MCAP: {}",
@@ -386,12 +438,27 @@ pub fn run(p: &Pipeline, mut source: Box<dyn CanSource>, opts: RunOptions) -> Re
             files.unwrap_or_else(|| "off".into())
         );
     }
-    Ok(RunSummary { counters, log, source: description })
+    Ok(RunSummary {
+        counters,
+        log,
+        source: description,
+    })
 }
 
 /// The one-line status: cycles and every problem counter.
-pub fn status_line(c: &Counters, up: Duration, rate: f64, silent: bool, subs: u32, progress: Option<f64>) -> String {
-    let mut s = format!("uhp-daemon: {:.1} s | cycles {}", up.as_secs_f64(), c.cycles);
+pub fn status_line(
+    c: &Counters,
+    up: Duration,
+    rate: f64,
+    silent: bool,
+    subs: u32,
+    progress: Option<f64>,
+) -> String {
+    let mut s = format!(
+        "uhp-daemon: {:.1} s | cycles {}",
+        up.as_secs_f64(),
+        c.cycles
+    );
     if rate.is_finite() {
         s += &format!(" ({rate:.0}/s)");
     }

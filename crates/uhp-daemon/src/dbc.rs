@@ -102,12 +102,18 @@ impl Dbc {
                 problem,
             };
             if m.size > 8 {
-                return Err(invalid(format!("size {} exceeds 8 bytes (CAN FD is not supported)", m.size)));
+                return Err(invalid(format!(
+                    "size {} exceeds 8 bytes (CAN FD is not supported)",
+                    m.size
+                )));
             }
             let mut signals = Vec::new();
             for s in &m.signals {
                 if !matches!(s.multiplexer_indicator, can_dbc::MultiplexIndicator::Plain) {
-                    return Err(invalid(format!("signal {} is multiplexed (not supported)", s.name)));
+                    return Err(invalid(format!(
+                        "signal {} is multiplexed (not supported)",
+                        s.name
+                    )));
                 }
                 if s.size == 0 || s.size > 64 {
                     return Err(invalid(format!("signal {} has size {}", s.name, s.size)));
@@ -123,13 +129,20 @@ impl Dbc {
                     offset: s.offset,
                     range: {
                         let (lo, hi) = (num(&s.min), num(&s.max));
-                        if lo == 0.0 && hi == 0.0 { None } else { Some((lo, hi)) }
+                        if lo == 0.0 && hi == 0.0 {
+                            None
+                        } else {
+                            Some((lo, hi))
+                        }
                     },
                     unit: s.unit.clone(),
                     slot: slots,
                 };
                 if !(spec.factor.is_finite() && spec.factor != 0.0 && spec.offset.is_finite()) {
-                    return Err(invalid(format!("signal {} has factor {} offset {}", s.name, s.factor, s.offset)));
+                    return Err(invalid(format!(
+                        "signal {} has factor {} offset {}",
+                        s.name, s.factor, s.offset
+                    )));
                 }
                 let (lo, hi) = bit_span(&spec);
                 if lo < 0 || hi >= 8 * m.size as i64 {
@@ -259,7 +272,10 @@ impl SignalSpec {
 
     fn raw_from_physical(&self, v: f64) -> (u64, bool) {
         let (lo, hi) = if self.signed {
-            (-(2f64.powi(self.size as i32 - 1)), 2f64.powi(self.size as i32 - 1) - 1.0)
+            (
+                -(2f64.powi(self.size as i32 - 1)),
+                2f64.powi(self.size as i32 - 1) - 1.0,
+            )
         } else {
             (0.0, 2f64.powi(self.size as i32) - 1.0)
         };
@@ -269,8 +285,16 @@ impl SignalSpec {
         let r = ((v - self.offset) / self.factor).round();
         let clamped = r < lo || r > hi;
         let r = r.clamp(lo, hi);
-        let mask = if self.size == 64 { u64::MAX } else { (1u64 << self.size) - 1 };
-        let bits = if self.signed { (r as i64) as u64 } else { r as u64 };
+        let mask = if self.size == 64 {
+            u64::MAX
+        } else {
+            (1u64 << self.size) - 1
+        };
+        let bits = if self.signed {
+            (r as i64) as u64
+        } else {
+            r as u64
+        };
         (bits & mask, clamped)
     }
 }
@@ -296,7 +320,11 @@ fn bit_span(s: &SignalSpec) -> (i64, i64) {
 }
 
 fn extract(s: &SignalSpec, data: &[u8; 8]) -> u64 {
-    let mask = if s.size == 64 { u64::MAX } else { (1u64 << s.size) - 1 };
+    let mask = if s.size == 64 {
+        u64::MAX
+    } else {
+        (1u64 << s.size) - 1
+    };
     if s.little_endian {
         (u64::from_le_bytes(*data) >> s.start_bit) & mask
     } else {
@@ -307,7 +335,11 @@ fn extract(s: &SignalSpec, data: &[u8; 8]) -> u64 {
 }
 
 fn insert(s: &SignalSpec, data: &mut [u8; 8], raw: u64) {
-    let mask = if s.size == 64 { u64::MAX } else { (1u64 << s.size) - 1 };
+    let mask = if s.size == 64 {
+        u64::MAX
+    } else {
+        (1u64 << s.size) - 1
+    };
     if s.little_endian {
         let mut w = u64::from_le_bytes(*data);
         w &= !(mask << s.start_bit);
@@ -347,8 +379,19 @@ mod tests {
         let mut data = [0u8; 8];
         data[..4].copy_from_slice(&(-123456i32).to_le_bytes());
         data[4..].copy_from_slice(&(2500i32).to_le_bytes());
-        let f = CanFrame { id: 0x181, dlc: 8, data, ..Default::default() };
-        assert_eq!(d.decode(&f, &mut v), Decoded::Ok { message: 1, out_of_range: 0 });
+        let f = CanFrame {
+            id: 0x181,
+            dlc: 8,
+            data,
+            ..Default::default()
+        };
+        assert_eq!(
+            d.decode(&f, &mut v),
+            Decoded::Ok {
+                message: 1,
+                out_of_range: 0
+            }
+        );
         let (_, pos) = d.find("DRIVE1_TPDO1.position_actual").unwrap();
         let (_, cur) = d.find("DRIVE1_TPDO1.current_actual_avg").unwrap();
         assert_eq!(v[pos], -123456.0);
@@ -367,7 +410,13 @@ mod tests {
         assert_eq!(clamped, 0);
         assert_eq!(f.payload(), &[0x2E, 0xFB, 0x1C, 0x25]);
         let mut w = vec![0.0; d.slots()];
-        assert_eq!(d.decode(&f, &mut w), Decoded::Ok { message: mi, out_of_range: 1 });
+        assert_eq!(
+            d.decode(&f, &mut w),
+            Decoded::Ok {
+                message: mi,
+                out_of_range: 1
+            }
+        );
         assert!((w[roll] + 12.34).abs() < 1e-12);
         assert!(w[pitch].is_nan());
     }
@@ -391,7 +440,10 @@ mod tests {
         let mut v = vec![0.0; d.slots()];
         let short = CanFrame::data(0, 0x181, &[1, 2, 3]);
         assert_eq!(d.decode(&short, &mut v), Decoded::WrongDlc { message: 1 });
-        assert_eq!(d.decode(&CanFrame::data(0, 0x555, &[0; 8]), &mut v), Decoded::Unknown);
+        assert_eq!(
+            d.decode(&CanFrame::data(0, 0x555, &[0; 8]), &mut v),
+            Decoded::Unknown
+        );
         let mut r = CanFrame::data(0, 0x190, &[]);
         r.rtr = true;
         assert_eq!(d.decode(&r, &mut v), Decoded::Remote { message: 5 });

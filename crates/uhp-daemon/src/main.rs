@@ -11,7 +11,11 @@ use uhp_daemon::daemon::{run, DaemonError, Pipeline, RunOptions};
 use uhp_daemon::publish::{EstimateSubscriber, Qos};
 
 #[derive(Parser)]
-#[command(name = "uhp-daemon", version, about = "CAN in, UHP estimates out over iceoryx2, everything logged to MCAP")]
+#[command(
+    name = "uhp-daemon",
+    version,
+    about = "CAN in, UHP estimates out over iceoryx2, everything logged to MCAP"
+)]
 struct Cli {
     #[command(subcommand)]
     cmd: Cmd,
@@ -111,11 +115,19 @@ fn real_main() -> Result<(), DaemonError> {
             );
             Ok(())
         }
-        Cmd::Echo { config, count, timeout } => subscribe(&config, count, Some(timeout), None, true),
+        Cmd::Echo {
+            config,
+            count,
+            timeout,
+        } => subscribe(&config, count, Some(timeout), None, true),
         Cmd::Stats { config, seconds } => subscribe(&config, None, None, seconds, false),
         Cmd::Recover { input, output } => {
             let n = uhp_daemon::mcap_log::recover(&input, &output)?;
-            println!("{}: {n} messages recovered into {}", input.display(), output.display());
+            println!(
+                "{}: {n} messages recovered into {}",
+                input.display(),
+                output.display()
+            );
             Ok(())
         }
         Cmd::Layout => {
@@ -138,7 +150,11 @@ fn start(c: Common, replay: Option<PathBuf>) -> Result<(), DaemonError> {
     let (mut cfg, text) = load(&c.config)?;
     if let Some(input) = replay {
         let mcap = input.is_dir() || input.extension().is_some_and(|e| e == "mcap");
-        cfg.source.kind = if mcap { SourceKind::Mcap } else { SourceKind::Candump };
+        cfg.source.kind = if mcap {
+            SourceKind::Mcap
+        } else {
+            SourceKind::Candump
+        };
         // A command-line path is relative to the working directory.
         cfg.source.path = Some(std::env::current_dir().unwrap_or_default().join(input));
     }
@@ -156,7 +172,9 @@ fn start(c: Common, replay: Option<PathBuf>) -> Result<(), DaemonError> {
     }
     let duration = match c.duration {
         Some(d) if !(d.is_finite() && d > 0.0) => {
-            return Err(DaemonError::System(format!("--duration {d}: must be a positive number of seconds")))
+            return Err(DaemonError::System(format!(
+                "--duration {d}: must be a positive number of seconds"
+            )))
         }
         d => d.map(Duration::from_secs_f64),
     };
@@ -164,14 +182,18 @@ fn start(c: Common, replay: Option<PathBuf>) -> Result<(), DaemonError> {
     let source = p.open_source()?;
     let mut opts = RunOptions::new();
     for sig in [signal_hook::consts::SIGTERM, signal_hook::consts::SIGINT] {
-        signal_hook::flag::register(sig, opts.stop.clone()).map_err(|e| DaemonError::System(e.to_string()))?;
+        signal_hook::flag::register(sig, opts.stop.clone())
+            .map_err(|e| DaemonError::System(e.to_string()))?;
     }
     opts.duration = duration;
     opts.status = !c.quiet;
     opts.config_text = text;
     let summary = run(&p, source, opts)?;
     if summary.counters.publish_errors > 0 {
-        eprintln!("uhp-daemon: {} publish errors", summary.counters.publish_errors);
+        eprintln!(
+            "uhp-daemon: {} publish errors",
+            summary.counters.publish_errors
+        );
     }
     Ok(())
 }
@@ -184,11 +206,15 @@ fn subscribe(
     echo: bool,
 ) -> Result<(), DaemonError> {
     let (cfg, _) = load(config)?;
-    let qos = Qos { subscriber_buffer: cfg.outputs.subscriber_buffer, max_subscribers: cfg.outputs.max_subscribers };
+    let qos = Qos {
+        subscriber_buffer: cfg.outputs.subscriber_buffer,
+        max_subscribers: cfg.outputs.max_subscribers,
+    };
     let sub = EstimateSubscriber::new(&cfg.outputs.service, qos)?;
     let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
     for sig in [signal_hook::consts::SIGTERM, signal_hook::consts::SIGINT] {
-        signal_hook::flag::register(sig, stop.clone()).map_err(|e| DaemonError::System(e.to_string()))?;
+        signal_hook::flag::register(sig, stop.clone())
+            .map_err(|e| DaemonError::System(e.to_string()))?;
     }
     let start = Instant::now();
     let mut last_rx = Instant::now();
@@ -233,7 +259,9 @@ fn subscribe(
             )));
         }
         if !echo && Instant::now() >= next_print {
-            println!("{window} estimates/s  total {n}  sequence gaps {gaps}  flags seen {flags:#x}");
+            println!(
+                "{window} estimates/s  total {n}  sequence gaps {gaps}  flags seen {flags:#x}"
+            );
             window = 0;
             flags = 0;
             next_print += Duration::from_secs(1);

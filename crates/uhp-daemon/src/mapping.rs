@@ -72,17 +72,32 @@ impl Mapping {
                 signal: signal.to_string(),
             })
         };
-        let lin = |key: &str, signal: &str, scale: f64, offset: f64| -> Result<Linear, MappingError> {
-            let (message, slot) = find(key, signal)?;
-            Ok(Linear { message, slot, scale, offset })
-        };
+        let lin =
+            |key: &str, signal: &str, scale: f64, offset: f64| -> Result<Linear, MappingError> {
+                let (message, slot) = find(key, signal)?;
+                Ok(Linear {
+                    message,
+                    slot,
+                    scale,
+                    offset,
+                })
+            };
         let mut ch: [Option<Linear>; CHANNELS] = [None; CHANNELS];
         let enc = 2.0 * PI / m.encoder_increments_per_rev;
         for j in 0..2 {
-            ch[Channel::QM1 as usize + j] = Some(lin("position", &m.position[j], enc, -m.encoder_zero[j] * enc)?);
+            ch[Channel::QM1 as usize + j] = Some(lin(
+                "position",
+                &m.position[j],
+                enc,
+                -m.encoder_zero[j] * enc,
+            )?);
             let pot = m.pot_mm_per_mv * 1e-3;
-            ch[Channel::DA as usize + j] =
-                Some(lin("potentiometer", &m.potentiometer[j], pot, -m.pot_offset_mm[j] * 1e-3)?);
+            ch[Channel::DA as usize + j] = Some(lin(
+                "potentiometer",
+                &m.potentiometer[j],
+                pot,
+                -m.pot_offset_mm[j] * 1e-3,
+            )?);
         }
         let current = [
             lin("current", &m.current[0], m.torque_per_ma, 0.0)?,
@@ -100,7 +115,8 @@ impl Mapping {
         ch[Channel::Tau1 as usize] = Some(used[0]);
         ch[Channel::Tau2 as usize] = Some(used[1]);
         for (i, s) in m.inclinometer.iter().enumerate() {
-            ch[Channel::Roll as usize + i] = Some(lin("inclinometer", s, m.inclinometer_rad_per_unit, 0.0)?);
+            ch[Channel::Roll as usize + i] =
+                Some(lin("inclinometer", s, m.inclinometer_rad_per_unit, 0.0)?);
         }
         for (i, s) in m.force.iter().enumerate() {
             ch[Channel::Fx as usize + i] = Some(lin("force", s, m.force_n_per_unit, 0.0)?);

@@ -170,7 +170,10 @@ pub fn decode_estimate(data: &[u8]) -> Result<EstimateMessage, cdr::CdrError> {
         *v = r.f64()?;
     }
     let mut it = vals.iter().copied();
-    let mut fill = |dst: &mut [f64]| dst.iter_mut().for_each(|d| *d = it.next().unwrap_or(f64::NAN));
+    let mut fill = |dst: &mut [f64]| {
+        dst.iter_mut()
+            .for_each(|d| *d = it.next().unwrap_or(f64::NAN))
+    };
     fill(core::slice::from_mut(&mut e.t));
     fill(&mut e.x_tr);
     fill(&mut e.q);
@@ -192,7 +195,10 @@ pub fn decode_estimate(data: &[u8]) -> Result<EstimateMessage, cdr::CdrError> {
     fill(&mut e.f_tr_tangent);
     fill(core::slice::from_mut(&mut e.tilt));
     e.flags = r.u32()?;
-    Ok(EstimateMessage { header, estimate: e })
+    Ok(EstimateMessage {
+        header,
+        estimate: e,
+    })
 }
 
 pub fn encode_diagnostics(buf: &mut Vec<u8>, d: &Diagnostics) {
@@ -211,7 +217,9 @@ pub fn encode_diagnostics(buf: &mut Vec<u8>, d: &Diagnostics) {
     w.f64(d.progress);
 }
 
-/// What the estimation loop sends to the writer thread.
+/// What the estimation loop sends to the writer thread. Not boxed: the
+/// channel's ring is preallocated and a Box would allocate per cycle.
+#[allow(clippy::large_enum_variant)]
 #[derive(Clone, Copy, Debug)]
 pub enum LogRecord {
     Frame(CanFrame),
@@ -222,9 +230,15 @@ pub enum LogRecord {
 #[derive(Debug, thiserror::Error)]
 pub enum LogError {
     #[error("MCAP log {path}: {source}")]
-    Io { path: PathBuf, source: std::io::Error },
+    Io {
+        path: PathBuf,
+        source: std::io::Error,
+    },
     #[error("MCAP log {path}: {source}")]
-    Mcap { path: PathBuf, source: mcap::McapError },
+    Mcap {
+        path: PathBuf,
+        source: mcap::McapError,
+    },
     #[error("MCAP writer thread panicked")]
     Panicked,
 }
@@ -263,15 +277,25 @@ pub struct McapLogger {
 impl McapLogger {
     /// Opens the first file here, so that a bad directory fails at start.
     pub fn start(opts: LogOptions) -> Result<McapLogger, LogError> {
-        std::fs::create_dir_all(&opts.dir).map_err(|source| LogError::Io { path: opts.dir.clone(), source })?;
+        std::fs::create_dir_all(&opts.dir).map_err(|source| LogError::Io {
+            path: opts.dir.clone(),
+            source,
+        })?;
         let file = LogFile::create(&opts)?;
         let first_file = file.path.clone();
         let (tx, rx) = bounded(opts.queue);
         let handle = std::thread::Builder::new()
             .name("uhp-mcap".into())
             .spawn(move || writer_thread(opts, file, rx))
-            .map_err(|source| LogError::Io { path: first_file.clone(), source })?;
-        Ok(McapLogger { tx: Some(tx), handle: Some(handle), first_file })
+            .map_err(|source| LogError::Io {
+                path: first_file.clone(),
+                source,
+            })?;
+        Ok(McapLogger {
+            tx: Some(tx),
+            handle: Some(handle),
+            first_file,
+        })
     }
 
     pub fn first_file(&self) -> &Path {
@@ -346,32 +370,69 @@ struct LogFile {
 impl LogFile {
     fn create(o: &LogOptions) -> Result<LogFile, LogError> {
         let (path, file) = new_file(&o.dir, &o.prefix)?;
-        let mcap_err = |source| LogError::Mcap { path: path.clone(), source };
-        let sink = SyncFile { inner: BufWriter::with_capacity(1 << 20, file), fsync: o.fsync };
+        let mcap_err = |source| LogError::Mcap {
+            path: path.clone(),
+            source,
+        };
+        let sink = SyncFile {
+            inner: BufWriter::with_capacity(1 << 20, file),
+            fsync: o.fsync,
+        };
         let mut writer = mcap::WriteOptions::new()
             .profile("ros2")
             .library(concat!("uhp-daemon ", env!("CARGO_PKG_VERSION")))
-            .compression(if o.compression { Some(mcap::Compression::Zstd) } else { None })
+            .compression(if o.compression {
+                Some(mcap::Compression::Zstd)
+            } else {
+                None
+            })
             .chunk_size(Some(o.chunk_bytes))
             .create(sink)
             .map_err(mcap_err)?;
-        let s_can = writer.add_schema(SCHEMA_CAN, "ros2msg", CAN_FRAME_MSG.as_bytes()).map_err(mcap_err)?;
-        let s_est = writer.add_schema(SCHEMA_ESTIMATE, "ros2msg", estimate_msg().as_bytes()).map_err(mcap_err)?;
-        let s_diag =
-            writer.add_schema(SCHEMA_DIAGNOSTICS, "ros2msg", diagnostics_msg().as_bytes()).map_err(mcap_err)?;
+        let s_can = writer
+            .add_schema(SCHEMA_CAN, "ros2msg", CAN_FRAME_MSG.as_bytes())
+            .map_err(mcap_err)?;
+        let s_est = writer
+            .add_schema(SCHEMA_ESTIMATE, "ros2msg", estimate_msg().as_bytes())
+            .map_err(mcap_err)?;
+        let s_diag = writer
+            .add_schema(SCHEMA_DIAGNOSTICS, "ros2msg", diagnostics_msg().as_bytes())
+            .map_err(mcap_err)?;
         let none = BTreeMap::new();
-        let can = writer.add_channel(s_can, TOPIC_CAN, "cdr", &none).map_err(mcap_err)?;
-        let est = writer.add_channel(s_est, TOPIC_ESTIMATE, "cdr", &none).map_err(mcap_err)?;
-        let diag = writer.add_channel(s_diag, TOPIC_DIAGNOSTICS, "cdr", &none).map_err(mcap_err)?;
+        let can = writer
+            .add_channel(s_can, TOPIC_CAN, "cdr", &none)
+            .map_err(mcap_err)?;
+        let est = writer
+            .add_channel(s_est, TOPIC_ESTIMATE, "cdr", &none)
+            .map_err(mcap_err)?;
+        let diag = writer
+            .add_channel(s_diag, TOPIC_DIAGNOSTICS, "cdr", &none)
+            .map_err(mcap_err)?;
         writer
-            .write_metadata(&mcap::records::Metadata { name: "uhp-daemon".into(), metadata: o.metadata.clone() })
+            .write_metadata(&mcap::records::Metadata {
+                name: "uhp-daemon".into(),
+                metadata: o.metadata.clone(),
+            })
             .map_err(mcap_err)?;
         // Schemas, channels and metadata reach the disk before the first frame.
         writer.flush().map_err(mcap_err)?;
-        Ok(LogFile { path, writer, opened: Instant::now(), can, est, diag, seq: [0; 3] })
+        Ok(LogFile {
+            path,
+            writer,
+            opened: Instant::now(),
+            can,
+            est,
+            diag,
+            seq: [0; 3],
+        })
     }
 
-    fn write(&mut self, rec: &LogRecord, buf: &mut Vec<u8>, sum: &mut LogSummary) -> Result<(), LogError> {
+    fn write(
+        &mut self,
+        rec: &LogRecord,
+        buf: &mut Vec<u8>,
+        sum: &mut LogSummary,
+    ) -> Result<(), LogError> {
         let (channel_id, i, log_time, publish_time) = match rec {
             LogRecord::Frame(f) => {
                 encode_frame(buf, f);
@@ -381,7 +442,12 @@ impl LogFile {
             LogRecord::Estimate(m) => {
                 encode_estimate(buf, m);
                 sum.estimates += 1;
-                (self.est, 1, m.header.t_first_frame_ns, m.header.t_publish_ns)
+                (
+                    self.est,
+                    1,
+                    m.header.t_first_frame_ns,
+                    m.header.t_publish_ns,
+                )
             }
             LogRecord::Diagnostics(d) => {
                 encode_diagnostics(buf, d);
@@ -390,25 +456,46 @@ impl LogFile {
             }
         };
         self.seq[i] = self.seq[i].wrapping_add(1);
-        let header = MessageHeader { channel_id, sequence: self.seq[i], log_time, publish_time };
+        let header = MessageHeader {
+            channel_id,
+            sequence: self.seq[i],
+            log_time,
+            publish_time,
+        };
         self.writer
             .write_to_known_channel(&header, buf)
-            .map_err(|source| LogError::Mcap { path: self.path.clone(), source })
+            .map_err(|source| LogError::Mcap {
+                path: self.path.clone(),
+                source,
+            })
     }
 
     fn flush(&mut self) -> Result<(), LogError> {
-        self.writer.flush().map_err(|source| LogError::Mcap { path: self.path.clone(), source })
+        self.writer.flush().map_err(|source| LogError::Mcap {
+            path: self.path.clone(),
+            source,
+        })
     }
 
     fn finish(mut self) -> Result<PathBuf, LogError> {
-        self.writer.finish().map_err(|source| LogError::Mcap { path: self.path.clone(), source })?;
+        self.writer.finish().map_err(|source| LogError::Mcap {
+            path: self.path.clone(),
+            source,
+        })?;
         let mut sink = self.writer.into_inner();
-        sink.flush().map_err(|source| LogError::Io { path: self.path.clone(), source })?;
+        sink.flush().map_err(|source| LogError::Io {
+            path: self.path.clone(),
+            source,
+        })?;
         Ok(self.path)
     }
 }
 
-fn writer_thread(o: LogOptions, first: LogFile, rx: Receiver<LogRecord>) -> Result<LogSummary, LogError> {
+fn writer_thread(
+    o: LogOptions,
+    first: LogFile,
+    rx: Receiver<LogRecord>,
+) -> Result<LogSummary, LogError> {
     let mut sum = LogSummary::default();
     let mut file = first;
     let mut buf = Vec::with_capacity(1024);
@@ -455,7 +542,10 @@ fn new_file(dir: &Path, prefix: &str) -> Result<(PathBuf, File), LogError> {
 
 /// `YYYYMMDDTHHMMSSZ` (civil-from-days, no date crate needed).
 pub fn utc_stamp(t: std::time::SystemTime) -> String {
-    let secs = t.duration_since(std::time::UNIX_EPOCH).map(|d| d.as_secs()).unwrap_or(0) as i64;
+    let secs = t
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| d.as_secs())
+        .unwrap_or(0) as i64;
     let (days, rem) = (secs.div_euclid(86_400), secs.rem_euclid(86_400));
     let z = days + 719_468;
     let era = z.div_euclid(146_097);
@@ -466,7 +556,12 @@ pub fn utc_stamp(t: std::time::SystemTime) -> String {
     let d = doy - (153 * mp + 2) / 5 + 1;
     let m = if mp < 10 { mp + 3 } else { mp - 9 };
     let y = yoe + era * 400 + (m <= 2) as i64;
-    format!("{y:04}{m:02}{d:02}T{:02}{:02}{:02}Z", rem / 3600, rem % 3600 / 60, rem % 60)
+    format!(
+        "{y:04}{m:02}{d:02}T{:02}{:02}{:02}Z",
+        rem / 3600,
+        rem % 3600 / 60,
+        rem % 60
+    )
 }
 
 /// The MCAP files of `path`: the file itself, or a directory's `*.mcap`
@@ -485,6 +580,7 @@ pub fn log_files(path: &Path) -> std::io::Result<Vec<PathBuf>> {
 }
 
 /// One message read back from a log.
+#[allow(clippy::large_enum_variant)]
 pub enum Logged {
     Frame(CanFrame),
     Estimate(EstimateMessage),
@@ -517,9 +613,16 @@ impl std::io::Read for Counted {
 impl LogReader {
     pub fn open(path: &Path) -> std::io::Result<LogReader> {
         let read = std::rc::Rc::new(std::cell::Cell::new(0));
-        let f = Counted { file: File::open(path)?, read: read.clone() };
+        let f = Counted {
+            file: File::open(path)?,
+            read: read.clone(),
+        };
         let opts = mcap::sans_io::LinearReaderOptions::default().with_skip_end_magic(true);
-        Ok(LogReader { inner: mcap::io::MessageReader::new_with_options(BufReader::new(f), opts), read, done: false })
+        Ok(LogReader {
+            inner: mcap::io::MessageReader::new_with_options(BufReader::new(f), opts),
+            read,
+            done: false,
+        })
     }
 
     /// Bytes of the file consumed so far.
@@ -557,22 +660,38 @@ impl Iterator for LogReader {
 /// Rewrite a cut log into a complete one (what `mcap recover` does); returns
 /// the number of messages kept.
 pub fn recover(input: &Path, output: &Path) -> Result<u64, LogError> {
-    let io = |source, p: &Path| LogError::Io { path: p.to_path_buf(), source };
+    let io = |source, p: &Path| LogError::Io {
+        path: p.to_path_buf(),
+        source,
+    };
     let f = File::open(input).map_err(|e| io(e, input))?;
-    let out = OpenOptions::new().write(true).create_new(true).open(output).map_err(|e| io(e, output))?;
+    let out = OpenOptions::new()
+        .write(true)
+        .create_new(true)
+        .open(output)
+        .map_err(|e| io(e, output))?;
     let mut w = mcap::WriteOptions::new()
         .profile("ros2")
         .compression(Some(mcap::Compression::Zstd))
         .create(BufWriter::new(out))
-        .map_err(|source| LogError::Mcap { path: output.into(), source })?;
+        .map_err(|source| LogError::Mcap {
+            path: output.into(),
+            source,
+        })?;
     let opts = mcap::sans_io::LinearReaderOptions::default().with_skip_end_magic(true);
     let mut n = 0;
     for m in mcap::io::MessageReader::new_with_options(BufReader::new(f), opts) {
         let Ok(m) = m else { break };
-        w.write(&m).map_err(|source| LogError::Mcap { path: output.into(), source })?;
+        w.write(&m).map_err(|source| LogError::Mcap {
+            path: output.into(),
+            source,
+        })?;
         n += 1;
     }
-    w.finish().map_err(|source| LogError::Mcap { path: output.into(), source })?;
+    w.finish().map_err(|source| LogError::Mcap {
+        path: output.into(),
+        source,
+    })?;
     Ok(n)
 }
 
@@ -588,14 +707,27 @@ mod tests {
 
     #[test]
     fn frame_and_estimate_round_trip_through_cdr() {
-        let f = CanFrame { t_ns: 123, id: 0x181, dlc: 8, data: [1, 2, 3, 4, 5, 6, 7, 8], ..Default::default() };
+        let f = CanFrame {
+            t_ns: 123,
+            id: 0x181,
+            dlc: 8,
+            data: [1, 2, 3, 4, 5, 6, 7, 8],
+            ..Default::default()
+        };
         let mut b = Vec::new();
         encode_frame(&mut b, &f);
         assert_eq!(b.len(), 4 + 24);
         assert_eq!(decode_frame(&b).unwrap(), f);
         let mut e = Estimate::invalid(0.5, uhp_dyn::Flags::MISSING_INPUT);
         e.x_cn = [1.0, -2.0, 3.5];
-        let m = EstimateMessage { header: CycleHeader { sequence: 9, sync_counter: -1, ..Default::default() }, estimate: e };
+        let m = EstimateMessage {
+            header: CycleHeader {
+                sequence: 9,
+                sync_counter: -1,
+                ..Default::default()
+            },
+            estimate: e,
+        };
         encode_estimate(&mut b, &m);
         let back = decode_estimate(&b).unwrap();
         assert_eq!(back.header, m.header);

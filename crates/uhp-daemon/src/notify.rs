@@ -30,7 +30,8 @@ impl Notifier {
             let p = path.to_string_lossy().to_string();
             if let Some(abs) = p.strip_prefix('@') {
                 use std::os::linux::net::SocketAddrExt;
-                let addr = std::os::unix::net::SocketAddr::from_abstract_name(abs.as_bytes()).ok()?;
+                let addr =
+                    std::os::unix::net::SocketAddr::from_abstract_name(abs.as_bytes()).ok()?;
                 s.connect_addr(&addr).ok()?;
             } else {
                 s.connect(&p).ok()?;

@@ -112,18 +112,51 @@ pub struct FieldLayout {
 /// The byte layout of [`EstimateMessage`], computed from the Rust type.
 pub fn layout() -> Vec<FieldLayout> {
     use core::mem::offset_of;
-    let h = |name: &str, ctype, offset| FieldLayout { name: format!("header.{name}"), ctype, count: 1, offset };
+    let h = |name: &str, ctype, offset| FieldLayout {
+        name: format!("header.{name}"),
+        ctype,
+        count: 1,
+        offset,
+    };
     let mut v = vec![
-        h("layout_version", "uint32", offset_of!(CycleHeader, layout_version)),
-        h("cycle_flags", "uint32", offset_of!(CycleHeader, cycle_flags)),
+        h(
+            "layout_version",
+            "uint32",
+            offset_of!(CycleHeader, layout_version),
+        ),
+        h(
+            "cycle_flags",
+            "uint32",
+            offset_of!(CycleHeader, cycle_flags),
+        ),
         h("sequence", "uint64", offset_of!(CycleHeader, sequence)),
-        h("sync_counter", "int32", offset_of!(CycleHeader, sync_counter)),
+        h(
+            "sync_counter",
+            "int32",
+            offset_of!(CycleHeader, sync_counter),
+        ),
         h("frames", "uint32", offset_of!(CycleHeader, frames)),
-        h("missing_messages", "uint32", offset_of!(CycleHeader, missing_messages)),
-        h("stale_messages", "uint32", offset_of!(CycleHeader, stale_messages)),
-        h("t_first_frame_ns", "uint64", offset_of!(CycleHeader, t_first_frame_ns)),
+        h(
+            "missing_messages",
+            "uint32",
+            offset_of!(CycleHeader, missing_messages),
+        ),
+        h(
+            "stale_messages",
+            "uint32",
+            offset_of!(CycleHeader, stale_messages),
+        ),
+        h(
+            "t_first_frame_ns",
+            "uint64",
+            offset_of!(CycleHeader, t_first_frame_ns),
+        ),
         h("t_close_ns", "uint64", offset_of!(CycleHeader, t_close_ns)),
-        h("t_publish_ns", "uint64", offset_of!(CycleHeader, t_publish_ns)),
+        h(
+            "t_publish_ns",
+            "uint64",
+            offset_of!(CycleHeader, t_publish_ns),
+        ),
     ];
     let base = offset_of!(EstimateMessage, estimate);
     let e = Estimate::invalid(0.0, uhp_dyn::Flags::empty());
@@ -136,8 +169,18 @@ pub fn layout() -> Vec<FieldLayout> {
             offset: base + (vals.as_ptr() as usize - start),
         });
     }
-    v.push(FieldLayout { name: "estimate.flags".into(), ctype: "uint32", count: 1, offset: base + offset_of!(Estimate, flags) });
-    v.push(FieldLayout { name: "estimate.reserved".into(), ctype: "uint32", count: 1, offset: base + offset_of!(Estimate, reserved) });
+    v.push(FieldLayout {
+        name: "estimate.flags".into(),
+        ctype: "uint32",
+        count: 1,
+        offset: base + offset_of!(Estimate, flags),
+    });
+    v.push(FieldLayout {
+        name: "estimate.reserved".into(),
+        ctype: "uint32",
+        count: 1,
+        offset: base + offset_of!(Estimate, reserved),
+    });
     v
 }
 

@@ -28,7 +28,11 @@ pub struct Qos {
     pub max_subscribers: usize,
 }
 
-type Pubsub = iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, EstimateMessage, ()>;
+type Pubsub = iceoryx2::service::port_factory::publish_subscribe::PortFactory<
+    ipc::Service,
+    EstimateMessage,
+    (),
+>;
 type Event = iceoryx2::service::port_factory::event::PortFactory<ipc::Service>;
 
 struct Services {
@@ -50,7 +54,9 @@ fn open(service: &str, qos: Qos) -> Result<Services, PublishError> {
         .signal_handling_mode(SignalHandlingMode::Disabled)
         .create::<ipc::Service>()
         .map_err(|e| err("cannot create node", &e))?;
-    let name: ServiceName = service.try_into().map_err(|e| err("bad service name", &e))?;
+    let name: ServiceName = service
+        .try_into()
+        .map_err(|e| err("bad service name", &e))?;
     let pubsub = node
         .service_builder(&name)
         .publish_subscribe::<EstimateMessage>()
@@ -65,7 +71,11 @@ fn open(service: &str, qos: Qos) -> Result<Services, PublishError> {
         .event()
         .open_or_create()
         .map_err(|e| err("cannot open or create the event service", &e))?;
-    Ok(Services { node, pubsub, event })
+    Ok(Services {
+        node,
+        pubsub,
+        event,
+    })
 }
 
 pub struct EstimatePublisher {
@@ -84,8 +94,16 @@ impl EstimatePublisher {
             what,
             detail: format!("{e:?}"),
         };
-        let publisher = s.pubsub.publisher_builder().create().map_err(|e| err("cannot create publisher", &e))?;
-        let notifier = s.event.notifier_builder().create().map_err(|e| err("cannot create notifier", &e))?;
+        let publisher = s
+            .pubsub
+            .publisher_builder()
+            .create()
+            .map_err(|e| err("cannot create publisher", &e))?;
+        let notifier = s
+            .event
+            .notifier_builder()
+            .create()
+            .map_err(|e| err("cannot create notifier", &e))?;
         Ok(EstimatePublisher {
             service: service.to_string(),
             publisher,
@@ -103,8 +121,14 @@ impl EstimatePublisher {
             what,
             detail: format!("{e:?}"),
         };
-        let sample = self.publisher.loan_uninit().map_err(|e| err("loan failed", &e))?;
-        let n = sample.write_payload(*msg).send().map_err(|e| err("send failed", &e))?;
+        let sample = self
+            .publisher
+            .loan_uninit()
+            .map_err(|e| err("loan failed", &e))?;
+        let n = sample
+            .write_payload(*msg)
+            .send()
+            .map_err(|e| err("send failed", &e))?;
         self.notifier
             .notify_with_custom_event_id(self.event_id)
             .map_err(|e| err("notify failed", &e))?;
@@ -128,14 +152,31 @@ impl EstimateSubscriber {
             what,
             detail: format!("{e:?}"),
         };
-        let subscriber = s.pubsub.subscriber_builder().create().map_err(|e| err("cannot create subscriber", &e))?;
-        let listener = s.event.listener_builder().create().map_err(|e| err("cannot create listener", &e))?;
-        Ok(EstimateSubscriber { service: service.to_string(), subscriber, listener, _services: s })
+        let subscriber = s
+            .pubsub
+            .subscriber_builder()
+            .create()
+            .map_err(|e| err("cannot create subscriber", &e))?;
+        let listener = s
+            .event
+            .listener_builder()
+            .create()
+            .map_err(|e| err("cannot create listener", &e))?;
+        Ok(EstimateSubscriber {
+            service: service.to_string(),
+            subscriber,
+            listener,
+            _services: s,
+        })
     }
 
     /// Wait up to `timeout` for a notification, then hand every queued
     /// message to `f`; returns how many there were.
-    pub fn wait_and_drain(&self, timeout: Duration, f: &mut dyn FnMut(&EstimateMessage)) -> Result<usize, PublishError> {
+    pub fn wait_and_drain(
+        &self,
+        timeout: Duration,
+        f: &mut dyn FnMut(&EstimateMessage),
+    ) -> Result<usize, PublishError> {
         let err = |what: &'static str, e: &dyn std::fmt::Debug| PublishError {
             service: self.service.clone(),
             what,
@@ -143,7 +184,9 @@ impl EstimateSubscriber {
         };
         let mut n = self.drain(f, &err)?;
         if n == 0 {
-            self.listener.timed_wait(|_| {}, timeout).map_err(|e| err("wait failed", &e))?;
+            self.listener
+                .timed_wait(|_| {}, timeout)
+                .map_err(|e| err("wait failed", &e))?;
             n = self.drain(f, &err)?;
         }
         Ok(n)
@@ -155,7 +198,11 @@ impl EstimateSubscriber {
         err: &dyn Fn(&'static str, &dyn std::fmt::Debug) -> PublishError,
     ) -> Result<usize, PublishError> {
         let mut n = 0;
-        while let Some(s) = self.subscriber.receive().map_err(|e| err("receive failed", &e))? {
+        while let Some(s) = self
+            .subscriber
+            .receive()
+            .map_err(|e| err("receive failed", &e))?
+        {
             f(&s);
             n += 1;
         }

@@ -35,7 +35,13 @@ static A: Counting = Counting;
 
 fn allocations_of_a_run(seconds: u64) -> (u64, u64) {
     let dir = scratch(&format!("alloc-{seconds}"));
-    let config = write_config(&dir, &service("alloc"), "kind = \"sim\"\npacing = \"fast\"", "", "");
+    let config = write_config(
+        &dir,
+        &service("alloc"),
+        "kind = \"sim\"\npacing = \"fast\"",
+        "",
+        "",
+    );
     let p = Pipeline::new(Config::load(&config).unwrap()).unwrap();
     let source = p.open_source().unwrap();
     let mut opts = RunOptions::new();
@@ -50,7 +56,14 @@ fn allocations_of_a_run(seconds: u64) -> (u64, u64) {
 /// Allocations of one iceoryx2 publish + notify, in steady state.
 fn iceoryx2_allocations_per_publish() -> f64 {
     use uhp_daemon::publish::{EstimatePublisher, Qos};
-    let p = EstimatePublisher::new(&service("alloc-probe"), Qos { subscriber_buffer: 16, max_subscribers: 2 }).unwrap();
+    let p = EstimatePublisher::new(
+        &service("alloc-probe"),
+        Qos {
+            subscriber_buffer: 16,
+            max_subscribers: 2,
+        },
+    )
+    .unwrap();
     let m = uhp_daemon::payload::EstimateMessage {
         header: Default::default(),
         estimate: uhp_dyn::Estimate::invalid(0.0, uhp_dyn::Flags::empty()),

@@ -19,7 +19,15 @@ const N: usize = 2000;
 /// N clean cycles of the simulated robot, one Vec of frames per cycle.
 fn clean_cycles(p: &Pipeline) -> Vec<Vec<CanFrame>> {
     let c = &p.config;
-    let mut feed = SimFeed::new(c.params, c.sim, p.dbc.clone(), p.mapping.clone(), &c.bus, c.source.bitrate).unwrap();
+    let mut feed = SimFeed::new(
+        c.params,
+        c.sim,
+        p.dbc.clone(),
+        p.mapping.clone(),
+        &c.bus,
+        c.source.bitrate,
+    )
+    .unwrap();
     let mut cycles: Vec<Vec<CanFrame>> = Vec::new();
     while cycles.len() < N || cycles.last().unwrap().len() < 7 {
         let f = feed.next_frame().unwrap().unwrap();
@@ -43,29 +51,49 @@ fn replace(c: &mut [CanFrame], id: u32, f: impl Fn(&mut CanFrame)) {
 fn every_kind_of_bad_input_is_counted_flagged_logged_and_survived() {
     let dir = scratch("bad-input");
     let svc = service("bad-input");
-    let config = write_config(&dir, &svc, "kind = \"candump\"\npath = \"bad.log\"\npacing = \"fast\"", "", "");
+    let config = write_config(
+        &dir,
+        &svc,
+        "kind = \"candump\"\npath = \"bad.log\"\npacing = \"fast\"",
+        "",
+        "",
+    );
     let p = Pipeline::new(Config::load(&config).unwrap()).unwrap();
     let mut cycles = clean_cycles(&p);
 
     // Unknown ids in 5 cycles.
-    for k in 100..105 {
+    for c in &mut cycles[100..105] {
         // Before the cycle's last frame: a frame after it flags the next cycle.
-        let t = cycles[k][1].t_ns + 1000;
-        cycles[k].insert(2, CanFrame::data(t, 0x555, &[0xAA; 8]));
+        let t = c[1].t_ns + 1000;
+        c.insert(2, CanFrame::data(t, 0x555, &[0xAA; 8]));
     }
     // Truncated position frame (DLC 3), padded inclinometer frame (DLC 8).
     replace(&mut cycles[200], 0x181, |f| f.dlc = 3);
     replace(&mut cycles[300], 0x190, |f| f.dlc = 8);
     // Roll of 95 deg: beyond the DBC range [-90|90].
-    replace(&mut cycles[500], 0x190, |f| f.data[..2].copy_from_slice(&9500i16.to_le_bytes()));
+    replace(&mut cycles[500], 0x190, |f| {
+        f.data[..2].copy_from_slice(&9500i16.to_le_bytes())
+    });
     // The inclinometer silent for 10 cycles: 2 held (stale), then 8 missing.
     for c in &mut cycles[600..610] {
         c.retain(|f| f.id != 0x190);
     }
     // Error frames: bus-off and a controller problem.
-    for (i, class) in [err_class::BUS_OFF, err_class::CONTROLLER].into_iter().enumerate() {
+    for (i, class) in [err_class::BUS_OFF, err_class::CONTROLLER]
+        .into_iter()
+        .enumerate()
+    {
         let t = cycles[800][2].t_ns + 10 + i as u64;
-        cycles[800].insert(3, CanFrame { t_ns: t, id: class, error: true, dlc: 8, ..Default::default() });
+        cycles[800].insert(
+            3,
+            CanFrame {
+                t_ns: t,
+                id: class,
+                error: true,
+                dlc: 8,
+                ..Default::default()
+            },
+        );
     }
     // A duplicate and a remote frame.
     let dup = cycles[1000][1];
@@ -110,10 +138,18 @@ fn every_kind_of_bad_input_is_counted_flagged_logged_and_survived() {
     assert_eq!(c.out_of_range_values, 1);
     // Held (stale): the truncated and the padded frame's cycles, then 2 of the
     // 10 silent inclinometer cycles; the other 8 are missing.
-    assert_eq!((c.stale_messages, c.missing_messages), (4, 8), "held, then missing");
+    assert_eq!(
+        (c.stale_messages, c.missing_messages),
+        (4, 8),
+        "held, then missing"
+    );
     assert_eq!(c.silent_events, 1);
     assert_eq!(c.error_frames, 2);
-    assert_eq!((c.error_classes[6], c.error_classes[2]), (1, 1), "bus-off, controller");
+    assert_eq!(
+        (c.error_classes[6], c.error_classes[2]),
+        (1, 1),
+        "bus-off, controller"
+    );
     assert_eq!(c.lost_sync, 3);
     assert_eq!(c.duplicates, 1);
     assert_eq!(c.remote_frames, 1);
@@ -122,22 +158,41 @@ fn every_kind_of_bad_input_is_counted_flagged_logged_and_survived() {
 
     // Logged: every frame (bad ones too) and the flagged estimates.
     let logged = read_log(&only_log(&dir));
-    assert_eq!(logged.frames.len(), lines.len() - 2, "every frame but the two garbage lines");
+    assert_eq!(
+        logged.frames.len(),
+        lines.len() - 2,
+        "every frame but the two garbage lines"
+    );
     let est_at = |k: usize| {
         let t = kept_syncs.iter().find(|(i, _)| *i == k).unwrap().1;
-        *logged.estimates.iter().find(|m| m.header.t_first_frame_ns == t).unwrap()
+        *logged
+            .estimates
+            .iter()
+            .find(|m| m.header.t_first_frame_ns == t)
+            .unwrap()
     };
     let has = |k: usize, flag: u32| est_at(k).header.cycle_flags & flag == flag;
     assert!(has(100, cf::UNKNOWN_ID));
     assert!(has(200, cf::WRONG_DLC | cf::STALE_MESSAGE));
-    assert!(est_at(200).estimate.flags().contains(Flags::STALE_INPUT | Flags::INCOMPLETE_CYCLE));
-    assert!(est_at(200).header.stale_messages == 1 << 1, "DRIVE1_TPDO1 held from the cycle before");
+    assert!(est_at(200)
+        .estimate
+        .flags()
+        .contains(Flags::STALE_INPUT | Flags::INCOMPLETE_CYCLE));
+    assert!(
+        est_at(200).header.stale_messages == 1 << 1,
+        "DRIVE1_TPDO1 held from the cycle before"
+    );
     assert!(has(300, cf::WRONG_DLC));
     assert!(has(401, cf::MALFORMED_INPUT) || has(400, cf::MALFORMED_INPUT));
     assert!(has(500, cf::OUT_OF_RANGE));
     assert!(est_at(500).estimate.flags().contains(Flags::OUT_OF_RANGE));
-    assert!(has(600, cf::STALE_MESSAGE) && est_at(600).estimate.flags().contains(Flags::STALE_INPUT));
-    assert!(has(605, cf::MISSING_MESSAGE) && est_at(605).estimate.flags().contains(Flags::MISSING_INPUT));
+    assert!(
+        has(600, cf::STALE_MESSAGE) && est_at(600).estimate.flags().contains(Flags::STALE_INPUT)
+    );
+    assert!(
+        has(605, cf::MISSING_MESSAGE)
+            && est_at(605).estimate.flags().contains(Flags::MISSING_INPUT)
+    );
     assert!(has(700, cf::AFTER_SILENCE));
     assert!(has(800, cf::ERROR_FRAME));
     assert!(has(903, cf::SYNC_GAP));
@@ -146,7 +201,11 @@ fn every_kind_of_bad_input_is_counted_flagged_logged_and_survived() {
     // And it ran on: the last 500 cycles are clean and trusted.
     for m in &logged.estimates[logged.estimates.len() - 500..] {
         assert_eq!(m.header.cycle_flags, 0);
-        assert!(!m.estimate.flags().intersects(Flags::UNTRUSTED), "flags {:#x}", m.estimate.flags);
+        assert!(
+            !m.estimate.flags().intersects(Flags::UNTRUSTED),
+            "flags {:#x}",
+            m.estimate.flags
+        );
     }
 }
 
@@ -161,7 +220,15 @@ fn a_missing_optional_channel_still_gives_estimates() {
         "",
         "[mapping]\nforce = []\n",
     );
-    let stderr = run_ok(&["run", "--config", config.to_str().unwrap(), "--duration", "1", "--no-mcap", "-q"]);
+    let stderr = run_ok(&[
+        "run",
+        "--config",
+        config.to_str().unwrap(),
+        "--duration",
+        "1",
+        "--no-mcap",
+        "-q",
+    ]);
     assert!(!stderr.contains("uhp-daemon: error"), "{stderr}");
     let p = Pipeline::new(Config::load(&config).unwrap()).unwrap();
     assert_eq!(p.mapping.expected.count_ones(), 5);

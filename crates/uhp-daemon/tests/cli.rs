@@ -10,18 +10,35 @@ fn echo_and_stats_print_live_estimates() {
     let config = write_config(&dir, &service("cli"), "kind = \"sim\"", "mcap = false", "");
     let cfg = config.to_str().unwrap();
     let mut daemon = spawn(&["run", "--config", cfg, "--duration", "5", "-q"]);
-    let echo = Command::new(bin()).args(["echo", "--config", cfg, "-n", "5", "--timeout", "10"]).output().unwrap();
+    let echo = Command::new(bin())
+        .args(["echo", "--config", cfg, "-n", "5", "--timeout", "10"])
+        .output()
+        .unwrap();
     let out = String::from_utf8_lossy(&echo.stdout);
-    assert!(echo.status.success(), "{}", String::from_utf8_lossy(&echo.stderr));
-    assert_eq!(out.lines().filter(|l| l.starts_with("seq ")).count(), 5, "{out}");
-    let stats = Command::new(bin()).args(["stats", "--config", cfg, "--seconds", "2.2"]).output().unwrap();
+    assert!(
+        echo.status.success(),
+        "{}",
+        String::from_utf8_lossy(&echo.stderr)
+    );
+    assert_eq!(
+        out.lines().filter(|l| l.starts_with("seq ")).count(),
+        5,
+        "{out}"
+    );
+    let stats = Command::new(bin())
+        .args(["stats", "--config", cfg, "--seconds", "2.2"])
+        .output()
+        .unwrap();
     let out = String::from_utf8_lossy(&stats.stdout);
     assert!(stats.status.success());
     let rates: Vec<u64> = out
         .lines()
         .filter_map(|l| l.split_whitespace().next().and_then(|w| w.parse().ok()))
         .collect();
-    assert!(!rates.is_empty() && rates.iter().any(|r| (900..=1100).contains(r)), "about 1000/s: {out}");
+    assert!(
+        !rates.is_empty() && rates.iter().any(|r| (900..=1100).contains(r)),
+        "about 1000/s: {out}"
+    );
     assert!(daemon.wait().unwrap().success());
 }
 
@@ -29,15 +46,31 @@ fn echo_and_stats_print_live_estimates() {
 fn echo_without_a_daemon_fails_clearly() {
     let dir = scratch("cli-none");
     let config = write_config(&dir, &service("cli-none"), "kind = \"sim\"", "", "");
-    let r = Command::new(bin()).args(["echo", "--config", config.to_str().unwrap(), "--timeout", "0.3"]).output().unwrap();
+    let r = Command::new(bin())
+        .args([
+            "echo",
+            "--config",
+            config.to_str().unwrap(),
+            "--timeout",
+            "0.3",
+        ])
+        .output()
+        .unwrap();
     assert!(!r.status.success());
-    assert!(String::from_utf8_lossy(&r.stderr).contains("no estimate"), "{}", String::from_utf8_lossy(&r.stderr));
+    assert!(
+        String::from_utf8_lossy(&r.stderr).contains("no estimate"),
+        "{}",
+        String::from_utf8_lossy(&r.stderr)
+    );
 }
 
 #[test]
 fn layout_lists_every_field() {
     let r = Command::new(bin()).arg("layout").output().unwrap();
     let text = String::from_utf8_lossy(&r.stdout);
-    assert!(text.starts_with("type_name uhp::EstimateMessage.v1"), "{text}");
+    assert!(
+        text.starts_with("type_name uhp::EstimateMessage.v1"),
+        "{text}"
+    );
     assert_eq!(text.lines().count(), 1 + 10 + 22, "{text}");
 }

@@ -27,10 +27,29 @@ fn run() -> &'static Run {
     RUN.get_or_init(|| {
         let dir = scratch("pipeline");
         let svc = service("pipeline");
-        let config = write_config(&dir, &svc, "kind = \"sim\"\npacing = \"fast\"", "", "[sim]\nseed = 7\n");
+        let config = write_config(
+            &dir,
+            &svc,
+            "kind = \"sim\"\npacing = \"fast\"",
+            "",
+            "[sim]\nseed = 7\n",
+        );
         // Subscribe before the daemon starts: it must not miss cycle 0.
-        let sub = EstimateSubscriber::new(&svc, Qos { subscriber_buffer: 16384, max_subscribers: 8 }).unwrap();
-        let mut child = spawn(&["run", "--config", config.to_str().unwrap(), "--duration", "10"]);
+        let sub = EstimateSubscriber::new(
+            &svc,
+            Qos {
+                subscriber_buffer: 16384,
+                max_subscribers: 8,
+            },
+        )
+        .unwrap();
+        let mut child = spawn(&[
+            "run",
+            "--config",
+            config.to_str().unwrap(),
+            "--duration",
+            "10",
+        ]);
         let mut received = Vec::new();
         let start = Instant::now();
         let mut exited = None;
@@ -43,12 +62,24 @@ fn run() -> &'static Run {
             } else if n == 0 {
                 break;
             }
-            assert!(start.elapsed() < Duration::from_secs(120), "daemon did not finish");
+            assert!(
+                start.elapsed() < Duration::from_secs(120),
+                "daemon did not finish"
+            );
         }
         let out = child.wait_with_output().unwrap();
-        assert!(exited.unwrap().success(), "daemon failed: {}", String::from_utf8_lossy(&out.stderr));
+        assert!(
+            exited.unwrap().success(),
+            "daemon failed: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
         let log = read_log(&only_log(&dir));
-        Run { dir, config, received, log }
+        Run {
+            dir,
+            config,
+            received,
+            log,
+        }
     })
 }
 
@@ -61,7 +92,11 @@ fn subscriber_receives_every_cycle_bit_for_bit() {
         assert_eq!(m.header.layout_version, LAYOUT_VERSION);
         assert_eq!(m.header.frames, 7, "cycle {i}: SYNC + 6 TPDOs");
         assert_eq!(m.header.cycle_flags, 0, "cycle {i} flagged");
-        assert_eq!(m.header.sync_counter, (i % 240) as i32 + 1, "CANopen SYNC counter 1..=240");
+        assert_eq!(
+            m.header.sync_counter,
+            (i % 240) as i32 + 1,
+            "CANopen SYNC counter 1..=240"
+        );
         assert!(m.header.t_close_ns <= m.header.t_publish_ns);
     }
     // The reference: the logged frames decoded and estimated here.
@@ -71,12 +106,22 @@ fn subscriber_receives_every_cycle_bit_for_bit() {
     for (m, (c, e)) in r.received.iter().zip(&want) {
         assert_eq!(m.header.t_first_frame_ns, c.t_start_ns);
         if let Err(d) = same_bits(&m.estimate, e) {
-            panic!("cycle {}: published estimate differs from Estimator::step: {d}", c.seq);
+            panic!(
+                "cycle {}: published estimate differs from Estimator::step: {d}",
+                c.seq
+            );
         }
     }
     // Most estimates are trusted: the pipeline carried real data.
-    let trusted = r.received.iter().filter(|m| !m.estimate.flags().intersects(uhp_dyn::Flags::UNTRUSTED)).count();
-    assert!(trusted > CYCLES * 9 / 10, "only {trusted} trusted estimates");
+    let trusted = r
+        .received
+        .iter()
+        .filter(|m| !m.estimate.flags().intersects(uhp_dyn::Flags::UNTRUSTED))
+        .count();
+    assert!(
+        trusted > CYCLES * 9 / 10,
+        "only {trusted} trusted estimates"
+    );
 }
 
 #[test]
@@ -91,15 +136,35 @@ fn decoded_samples_are_the_simulators_samples() {
         let s = sim.step().sample;
         let d = &c.sample;
         let t0 = *t0.get_or_insert(s.t);
-        assert!((d.t - (s.t - t0)).abs() < 1e-6, "time {} vs {}", d.t, s.t - t0);
+        assert!(
+            (d.t - (s.t - t0)).abs() < 1e-6,
+            "time {} vs {}",
+            d.t,
+            s.t - t0
+        );
         for j in 0..2 {
-            assert!((d.q_m[j] - s.q_m[j]).abs() < 1e-12, "q_m: encoder increments are exact");
-            assert!((d.d_ab[j] - s.d_ab[j]).abs() < 1e-12, "d_ab: 1 um = 1 mV is exact");
-            assert!((d.tau_m.unwrap()[j] - s.tau_m.unwrap()[j]).abs() <= 0.5e-3 + 1e-12, "tau_m: 1 mA");
-            assert!((d.inclinometer.unwrap()[j] - s.inclinometer.unwrap()[j]).abs() < 1e-12, "0.01 deg exact");
+            assert!(
+                (d.q_m[j] - s.q_m[j]).abs() < 1e-12,
+                "q_m: encoder increments are exact"
+            );
+            assert!(
+                (d.d_ab[j] - s.d_ab[j]).abs() < 1e-12,
+                "d_ab: 1 um = 1 mV is exact"
+            );
+            assert!(
+                (d.tau_m.unwrap()[j] - s.tau_m.unwrap()[j]).abs() <= 0.5e-3 + 1e-12,
+                "tau_m: 1 mA"
+            );
+            assert!(
+                (d.inclinometer.unwrap()[j] - s.inclinometer.unwrap()[j]).abs() < 1e-12,
+                "0.01 deg exact"
+            );
         }
         for k in 0..3 {
-            assert!((d.f_cn.unwrap()[k] - s.f_cn.unwrap()[k]).abs() <= 0.5e-2 + 1e-12, "f_cn: 0.01 N");
+            assert!(
+                (d.f_cn.unwrap()[k] - s.f_cn.unwrap()[k]).abs() <= 0.5e-2 + 1e-12,
+                "f_cn: 0.01 N"
+            );
         }
     }
 }
@@ -109,19 +174,40 @@ fn mcap_log_holds_every_estimate_and_diagnostics() {
     let r = run();
     assert_eq!(r.log.errors, 0, "a cleanly closed log reads to the end");
     assert_same_estimates("MCAP estimates vs iceoryx2", &r.log.estimates, &r.received);
-    assert!(r.log.diagnostics >= 10, "diagnostics once a second of frame time: {}", r.log.diagnostics);
-    let s = mcap::Summary::read(&std::fs::read(only_log(&r.dir)).unwrap()).unwrap().expect("summary");
+    assert!(
+        r.log.diagnostics >= 10,
+        "diagnostics once a second of frame time: {}",
+        r.log.diagnostics
+    );
+    let s = mcap::Summary::read(&std::fs::read(only_log(&r.dir)).unwrap())
+        .unwrap()
+        .expect("summary");
     assert!(!s.chunk_indexes.is_empty());
-    assert!(s.chunk_indexes.iter().all(|c| c.compression == "zstd"), "chunks compressed");
+    assert!(
+        s.chunk_indexes.iter().all(|c| c.compression == "zstd"),
+        "chunks compressed"
+    );
 }
 
 #[test]
 fn mcap_replay_reproduces_the_estimates_bit_for_bit() {
     let r = run();
     let dir = scratch("replay-mcap");
-    let config = write_config(&dir, &service("replay-mcap"), "kind = \"sim\"", "", "[sim]\nseed = 7\n");
+    let config = write_config(
+        &dir,
+        &service("replay-mcap"),
+        "kind = \"sim\"",
+        "",
+        "[sim]\nseed = 7\n",
+    );
     let input = only_log(&r.dir);
-    run_ok(&["replay", "--config", config.to_str().unwrap(), "--fast", input.to_str().unwrap()]);
+    run_ok(&[
+        "replay",
+        "--config",
+        config.to_str().unwrap(),
+        "--fast",
+        input.to_str().unwrap(),
+    ]);
     let replayed = read_log(&only_log(&dir));
     assert_eq!(replayed.frames, r.log.frames, "frames replayed bit for bit");
     assert_same_estimates("MCAP replay", &replayed.estimates, &r.received);
@@ -140,7 +226,13 @@ fn candump_replay_reproduces_the_estimates_bit_for_bit() {
     let input = dir.join("uhp.log");
     std::fs::write(&input, log).unwrap();
     let config = write_config(&dir, &service("replay-candump"), "kind = \"sim\"", "", "");
-    run_ok(&["replay", "--config", config.to_str().unwrap(), "--fast", input.to_str().unwrap()]);
+    run_ok(&[
+        "replay",
+        "--config",
+        config.to_str().unwrap(),
+        "--fast",
+        input.to_str().unwrap(),
+    ]);
     let replayed = read_log(&only_log(&dir));
     assert_eq!(replayed.frames.len(), r.log.frames.len());
     assert_same_estimates("candump replay", &replayed.estimates, &r.received);

@@ -7,8 +7,14 @@ use std::time::{Duration, Instant};
 
 fn wait_for_log(dir: &std::path::Path) {
     let start = Instant::now();
-    while uhp_daemon::mcap_log::log_files(&dir.join("logs")).map(|v| v.is_empty()).unwrap_or(true) {
-        assert!(start.elapsed() < Duration::from_secs(20), "no log file appeared");
+    while uhp_daemon::mcap_log::log_files(&dir.join("logs"))
+        .map(|v| v.is_empty())
+        .unwrap_or(true)
+    {
+        assert!(
+            start.elapsed() < Duration::from_secs(20),
+            "no log file appeared"
+        );
         std::thread::sleep(Duration::from_millis(20));
     }
 }
@@ -25,12 +31,24 @@ fn sigkill_leaves_a_readable_log_and_a_restart_does_not_overwrite_it() {
     let path = only_log(&dir);
     let cut = read_log(&path);
     // flush_ms = 200: at most the last 0.2 s (+ queue) is lost.
-    assert!(cut.estimates.len() >= 1500, "only {} estimates survived", cut.estimates.len());
+    assert!(
+        cut.estimates.len() >= 1500,
+        "only {} estimates survived",
+        cut.estimates.len()
+    );
     assert!(cut.frames.len() >= 7 * 1500);
     for (i, m) in cut.estimates.iter().enumerate() {
-        assert_eq!(m.header.sequence, i as u64, "recovered estimates are contiguous");
+        assert_eq!(
+            m.header.sequence, i as u64,
+            "recovered estimates are contiguous"
+        );
     }
-    assert!(mcap::Summary::read(&std::fs::read(&path).unwrap()).map(|s| s.is_none()).unwrap_or(true), "no summary after SIGKILL");
+    assert!(
+        mcap::Summary::read(&std::fs::read(&path).unwrap())
+            .map(|s| s.is_none())
+            .unwrap_or(true),
+        "no summary after SIGKILL"
+    );
 
     // `recover` rewrites it into a complete file.
     let fixed = dir.join("recovered.mcap");
@@ -38,11 +56,20 @@ fn sigkill_leaves_a_readable_log_and_a_restart_does_not_overwrite_it() {
     let rec = read_log(&fixed);
     assert_eq!(rec.errors, 0);
     assert_eq!(rec.estimates.len(), cut.estimates.len());
-    assert!(mcap::Summary::read(&std::fs::read(&fixed).unwrap()).unwrap().is_some());
+    assert!(mcap::Summary::read(&std::fs::read(&fixed).unwrap())
+        .unwrap()
+        .is_some());
 
     // A restart in the same directory writes a new file.
     let before = std::fs::read(&path).unwrap();
-    run_ok(&["run", "--config", config.to_str().unwrap(), "--duration", "0.3", "-q"]);
+    run_ok(&[
+        "run",
+        "--config",
+        config.to_str().unwrap(),
+        "--duration",
+        "0.3",
+        "-q",
+    ]);
     let files = uhp_daemon::mcap_log::log_files(&dir.join("logs")).unwrap();
     assert_eq!(files.len(), 2, "{files:?}");
     assert_eq!(std::fs::read(&path).unwrap(), before, "old log untouched");
@@ -58,12 +85,21 @@ fn sigterm_closes_the_log_cleanly() {
     // SAFETY: signalling our own child.
     assert_eq!(unsafe { libc::kill(child.id() as i32, libc::SIGTERM) }, 0);
     let out = child.wait_with_output().unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let path = only_log(&dir);
     let log = read_log(&path);
     assert_eq!(log.errors, 0, "clean file");
     assert!(log.estimates.len() >= 800);
-    let s = mcap::Summary::read(&std::fs::read(&path).unwrap()).unwrap().expect("summary written on SIGTERM");
+    let s = mcap::Summary::read(&std::fs::read(&path).unwrap())
+        .unwrap()
+        .expect("summary written on SIGTERM");
     let counts: u64 = s.stats.map(|st| st.message_count).unwrap_or(0);
-    assert_eq!(counts as usize, log.frames.len() + log.estimates.len() + log.diagnostics);
+    assert_eq!(
+        counts as usize,
+        log.frames.len() + log.estimates.len() + log.diagnostics
+    );
 }

@@ -17,11 +17,17 @@ use uhp_daemon::source::{realtime_ns, CanSource, FrameFeed, SourceEvent};
 #[test]
 fn socketcan_source() {
     let Ok(iface) = std::env::var("UHP_TEST_CAN_IFACE") else {
-        let err = SocketCanSource::open("vcan0", 0).err().expect("no vcan0 on this host").to_string();
+        let err = SocketCanSource::open("vcan0", 0)
+            .err()
+            .expect("no vcan0 on this host")
+            .to_string();
         if kernel_has_can() {
             assert!(err.contains("vcan0"), "{err}");
         } else {
-            assert!(err.contains("no CAN support") && err.contains("vcan0"), "unclear error: {err}");
+            assert!(
+                err.contains("no CAN support") && err.contains("vcan0"),
+                "unclear error: {err}"
+            );
         }
         return;
     };
@@ -35,7 +41,8 @@ fn real_bus(iface: &str) {
     let tx = CanSocket::open(iface).expect("writer socket");
     let before = realtime_ns();
     for i in 0..100u32 {
-        let f = socketcan::CanFrame::new(StandardId::new(0x181).unwrap(), &i.to_le_bytes()).unwrap();
+        let f =
+            socketcan::CanFrame::new(StandardId::new(0x181).unwrap(), &i.to_le_bytes()).unwrap();
         tx.write_frame(&f).unwrap();
     }
     let mut got = Vec::new();
@@ -47,17 +54,41 @@ fn real_bus(iface: &str) {
         }
     }
     for (i, f) in got.iter().enumerate() {
-        assert_eq!((f.id, f.dlc, &f.data[..4]), (0x181, 4, &(i as u32).to_le_bytes()[..]));
-        assert!(f.t_ns >= before && f.t_ns <= realtime_ns(), "kernel timestamp on the wall clock");
+        assert_eq!(
+            (f.id, f.dlc, &f.data[..4]),
+            (0x181, 4, &(i as u32).to_le_bytes()[..])
+        );
+        assert!(
+            f.t_ns >= before && f.t_ns <= realtime_ns(),
+            "kernel timestamp on the wall clock"
+        );
     }
-    assert_eq!(src.next(Duration::from_millis(50)).unwrap(), SourceEvent::Idle, "no busy loop: waits");
+    assert_eq!(
+        src.next(Duration::from_millis(50)).unwrap(),
+        SourceEvent::Idle,
+        "no busy loop: waits"
+    );
 
     // 2. The daemon on the bus: 2 s of the simulated robot at 1 kHz.
     let dir = scratch("socketcan");
-    let config = write_config(&dir, &service("socketcan"), &format!("kind = \"socketcan\"\ninterface = \"{iface}\""), "", "");
+    let config = write_config(
+        &dir,
+        &service("socketcan"),
+        &format!("kind = \"socketcan\"\ninterface = \"{iface}\""),
+        "",
+        "",
+    );
     let p = Pipeline::new(Config::load(&config).unwrap()).unwrap();
     let c = &p.config;
-    let mut feed = SimFeed::new(c.params, c.sim, p.dbc.clone(), p.mapping.clone(), &c.bus, 1_000_000).unwrap();
+    let mut feed = SimFeed::new(
+        c.params,
+        c.sim,
+        p.dbc.clone(),
+        p.mapping.clone(),
+        &c.bus,
+        1_000_000,
+    )
+    .unwrap();
     let source = p.open_source().unwrap();
     let mut opts = RunOptions::new();
     opts.status = false;
@@ -66,7 +97,8 @@ fn real_bus(iface: &str) {
         std::thread::sleep(Duration::from_millis(200));
         for _ in 0..2000 * 7 {
             let f = feed.next_frame().unwrap().unwrap();
-            let sf = socketcan::CanFrame::new(StandardId::new(f.id as u16).unwrap(), f.payload()).unwrap();
+            let sf = socketcan::CanFrame::new(StandardId::new(f.id as u16).unwrap(), f.payload())
+                .unwrap();
             tx.write_frame_insist(&sf).unwrap();
             if f.id == 0x080 {
                 std::thread::sleep(Duration::from_micros(900));
@@ -77,7 +109,11 @@ fn real_bus(iface: &str) {
     writer.join().unwrap();
     let log = read_log(&only_log(&dir));
     assert_eq!(log.frames.len(), 2000 * 7, "every frame received");
-    assert!(summary.counters.cycles >= 1999, "cycles {}", summary.counters.cycles);
+    assert!(
+        summary.counters.cycles >= 1999,
+        "cycles {}",
+        summary.counters.cycles
+    );
     let want = reference(&config, &log.frames);
     assert_eq!(want.len(), log.estimates.len());
     for (m, (_, e)) in log.estimates.iter().zip(&want) {

@@ -34,21 +34,31 @@ impl LineError {
 pub fn parse_line(line: &str) -> Result<CanFrame, LineError> {
     let mut parts = line.split_ascii_whitespace();
     let ts = parts.next().ok_or(LineError::Timestamp)?;
-    let ts = ts.strip_prefix('(').and_then(|s| s.strip_suffix(')')).ok_or(LineError::Timestamp)?;
+    let ts = ts
+        .strip_prefix('(')
+        .and_then(|s| s.strip_suffix(')'))
+        .ok_or(LineError::Timestamp)?;
     let (sec, frac) = ts.split_once('.').ok_or(LineError::Timestamp)?;
     let sec: u64 = sec.parse().map_err(|_| LineError::Timestamp)?;
     if frac.is_empty() || frac.len() > 9 || !frac.bytes().all(|b| b.is_ascii_digit()) {
         return Err(LineError::Timestamp);
     }
-    let frac_ns: u64 = frac.parse::<u64>().map_err(|_| LineError::Timestamp)? * 10u64.pow(9 - frac.len() as u32);
-    let t_ns = sec.checked_mul(1_000_000_000).and_then(|s| s.checked_add(frac_ns)).ok_or(LineError::Timestamp)?;
+    let frac_ns: u64 =
+        frac.parse::<u64>().map_err(|_| LineError::Timestamp)? * 10u64.pow(9 - frac.len() as u32);
+    let t_ns = sec
+        .checked_mul(1_000_000_000)
+        .and_then(|s| s.checked_add(frac_ns))
+        .ok_or(LineError::Timestamp)?;
     let _iface = parts.next().ok_or(LineError::Interface)?;
     let frame = parts.next().ok_or(LineError::Interface)?;
     let (id, data) = frame.split_once('#').ok_or(LineError::Identifier)?;
     if data.starts_with('#') {
         return Err(LineError::CanFd);
     }
-    if id.is_empty() || !(id.len() == 3 || id.len() == 8) || !id.bytes().all(|b| b.is_ascii_hexdigit()) {
+    if id.is_empty()
+        || !(id.len() == 3 || id.len() == 8)
+        || !id.bytes().all(|b| b.is_ascii_hexdigit())
+    {
         return Err(LineError::Identifier);
     }
     let mut word = u32::from_str_radix(id, 16).map_err(|_| LineError::Identifier)?;
@@ -62,7 +72,14 @@ pub fn parse_line(line: &str) -> Result<CanFrame, LineError> {
     let dlc;
     if let Some(r) = data.strip_prefix(['R', 'r']) {
         word |= CAN_RTR_FLAG;
-        dlc = if r.is_empty() { 0 } else { r.parse::<u8>().ok().filter(|d| *d <= 8).ok_or(LineError::Data)? };
+        dlc = if r.is_empty() {
+            0
+        } else {
+            r.parse::<u8>()
+                .ok()
+                .filter(|d| *d <= 8)
+                .ok_or(LineError::Data)?
+        };
     } else {
         let data = data.split('_').next().unwrap_or(""); // len8_dlc suffix
         if data.len() % 2 != 0 || data.len() > 16 || !data.bytes().all(|b| b.is_ascii_hexdigit()) {
@@ -86,11 +103,19 @@ pub fn format_line(f: &CanFrame, iface: &str) -> String {
         format!("{:03X}", f.id)
     };
     let data = if f.rtr {
-        if f.dlc > 0 { format!("R{}", f.dlc) } else { "R".to_string() }
+        if f.dlc > 0 {
+            format!("R{}", f.dlc)
+        } else {
+            "R".to_string()
+        }
     } else {
         f.payload().iter().map(|b| format!("{b:02X}")).collect()
     };
-    format!("({}.{:06}) {iface} {id}#{data}", f.t_ns / 1_000_000_000, f.t_ns % 1_000_000_000 / 1000)
+    format!(
+        "({}.{:06}) {iface} {id}#{data}",
+        f.t_ns / 1_000_000_000,
+        f.t_ns % 1_000_000_000 / 1000
+    )
 }
 
 pub struct CandumpFeed<R> {
@@ -103,16 +128,28 @@ pub struct CandumpFeed<R> {
 
 impl CandumpFeed<std::fs::File> {
     pub fn open(path: &Path) -> Result<Self, SourceError> {
-        let f = std::fs::File::open(path)
-            .map_err(|e| SourceError::File { path: path.display().to_string(), reason: e.to_string() })?;
+        let f = std::fs::File::open(path).map_err(|e| SourceError::File {
+            path: path.display().to_string(),
+            reason: e.to_string(),
+        })?;
         let total = f.metadata().map(|m| m.len()).unwrap_or(0);
-        Ok(CandumpFeed::new(f, total, format!("candump log {}", path.display())))
+        Ok(CandumpFeed::new(
+            f,
+            total,
+            format!("candump log {}", path.display()),
+        ))
     }
 }
 
 impl<R: Read> CandumpFeed<R> {
     pub fn new(r: R, total: u64, name: String) -> Self {
-        CandumpFeed { reader: BufReader::new(r), line: String::new(), read: 0, total, name }
+        CandumpFeed {
+            reader: BufReader::new(r),
+            line: String::new(),
+            read: 0,
+            total,
+            name,
+        }
     }
 }
 
@@ -158,7 +195,10 @@ mod tests {
     #[test]
     fn parses_the_candump_forms() {
         let f = parse_line("(1436509052.249713) can0 181#0102030405060708").unwrap();
-        assert_eq!((f.t_ns, f.id, f.dlc, f.data[7]), (1_436_509_052_249_713_000, 0x181, 8, 8));
+        assert_eq!(
+            (f.t_ns, f.id, f.dlc, f.data[7]),
+            (1_436_509_052_249_713_000, 0x181, 8, 8)
+        );
         let e = parse_line("(1.000001) can0 12345678#AA").unwrap();
         assert!(e.extended && e.id == 0x12345678);
         let r = parse_line("(1.000001) vcan0 190#R4").unwrap();
@@ -191,10 +231,29 @@ mod tests {
         let mut frames = vec![
             CanFrame::data(1_700_000_000_123_456_000, 0x181, &[1, 2, 3, 4, 5, 6, 7, 8]),
             CanFrame::data(5_000, 0x080, &[]),
-            CanFrame { t_ns: 7_000, id: 0x1ABCDEF, extended: true, dlc: 2, data: [9, 8, 0, 0, 0, 0, 0, 0], ..Default::default() },
-            CanFrame { t_ns: 8_000, id: 0x40, error: true, dlc: 8, ..Default::default() },
+            CanFrame {
+                t_ns: 7_000,
+                id: 0x1ABCDEF,
+                extended: true,
+                dlc: 2,
+                data: [9, 8, 0, 0, 0, 0, 0, 0],
+                ..Default::default()
+            },
+            CanFrame {
+                t_ns: 8_000,
+                id: 0x40,
+                error: true,
+                dlc: 8,
+                ..Default::default()
+            },
         ];
-        frames.push(CanFrame { t_ns: 9_000, id: 0x190, rtr: true, dlc: 4, ..Default::default() });
+        frames.push(CanFrame {
+            t_ns: 9_000,
+            id: 0x190,
+            rtr: true,
+            dlc: 4,
+            ..Default::default()
+        });
         for f in frames {
             let l = format_line(&f, "can0");
             assert_eq!(parse_line(&l).unwrap(), f, "{l}");

@@ -18,12 +18,18 @@ pub struct McapFeed {
 
 impl McapFeed {
     pub fn open(path: &Path) -> Result<McapFeed, SourceError> {
-        let err = |reason: String| SourceError::File { path: path.display().to_string(), reason };
+        let err = |reason: String| SourceError::File {
+            path: path.display().to_string(),
+            reason,
+        };
         let files = log_files(path).map_err(|e| err(e.to_string()))?;
         if files.is_empty() {
             return Err(err("no .mcap files".into()));
         }
-        let sizes: Vec<u64> = files.iter().map(|f| std::fs::metadata(f).map(|m| m.len()).unwrap_or(0)).collect();
+        let sizes: Vec<u64> = files
+            .iter()
+            .map(|f| std::fs::metadata(f).map(|m| m.len()).unwrap_or(0))
+            .collect();
         for f in &files {
             std::fs::File::open(f).map_err(|e| err(format!("{}: {e}", f.display())))?;
         }

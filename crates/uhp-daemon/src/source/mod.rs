@@ -28,7 +28,10 @@ pub enum SourceError {
     #[error("cannot open CAN interface `{iface}`: {reason}")]
     Open { iface: String, reason: String },
     #[error("CAN interface `{iface}`: {source}")]
-    Read { iface: String, source: std::io::Error },
+    Read {
+        iface: String,
+        source: std::io::Error,
+    },
     #[error("cannot open {path}: {reason}")]
     File { path: String, reason: String },
     #[error("simulated robot: {0}")]
@@ -80,7 +83,12 @@ pub struct Paced<F> {
 
 impl<F: FrameFeed> Paced<F> {
     pub fn new(feed: F, pacing: Pacing) -> Self {
-        Paced { feed, pacing, pending: None, anchor: None }
+        Paced {
+            feed,
+            pacing,
+            pending: None,
+            anchor: None,
+        }
     }
 }
 

@@ -44,7 +44,10 @@ impl SimFeed {
         }
         let sync = if bus.sync {
             Some(dbc.find(&bus.sync_counter).map(|(m, _)| m).ok_or_else(|| {
-                SourceError::Sim(format!("bus.sync_counter `{}` is not in the DBC", bus.sync_counter))
+                SourceError::Sim(format!(
+                    "bus.sync_counter `{}` is not in the DBC",
+                    bus.sync_counter
+                ))
             })?)
         } else {
             None
@@ -87,9 +90,9 @@ impl SimFeed {
         if let Some(t) = s.tau_m {
             self.set(Channel::Tau1, t[0]);
             self.set(Channel::Tau2, t[1]);
-            for j in 0..2 {
-                if let Some(l) = self.map.torque_other[j] {
-                    self.values[l.slot] = l.to_physical(t[j]);
+            for (l, tj) in self.map.torque_other.iter().zip(t) {
+                if let Some(l) = l {
+                    self.values[l.slot] = l.to_physical(tj);
                 }
             }
         }
@@ -106,7 +109,11 @@ impl SimFeed {
         self.len = 0;
         self.idx = 0;
         if let Some(mi) = self.sync {
-            self.counter = if self.counter >= self.counter_max { 1 } else { self.counter + 1 };
+            self.counter = if self.counter >= self.counter_max {
+                1
+            } else {
+                self.counter + 1
+            };
             let slot = self.dbc.messages[mi].signals[0].slot;
             self.values[slot] = self.counter as f64;
             self.push(mi, &mut t_ns);

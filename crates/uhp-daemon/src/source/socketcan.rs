@@ -15,7 +15,8 @@ pub struct SocketCanSource {
 
 impl SocketCanSource {
     pub fn open(iface: &str, rx_buffer_bytes: u32) -> Result<SocketCanSource, SourceError> {
-        let open_err = |e: std::io::Error| SourceError::Open {
+        let open_err = |e: std::io::Error| {
+            SourceError::Open {
             iface: iface.to_string(),
             reason: match e.raw_os_error() {
                 // The name lookup fails before the socket is made: say why.
@@ -29,19 +30,29 @@ impl SocketCanSource {
                 Some(libc::ENODEV) => format!("{e}: no such interface"),
                 _ => e.to_string(),
             },
+        }
         };
         let sock = CanSocket::open(iface).map_err(open_err)?;
         sock.set_recv_timestamp(true).map_err(open_err)?;
         sock.set_error_filter_accept_all().map_err(open_err)?;
         if rx_buffer_bytes > 0 {
-            sock.as_raw_socket().set_recv_buffer_size(rx_buffer_bytes as usize).map_err(open_err)?;
+            sock.as_raw_socket()
+                .set_recv_buffer_size(rx_buffer_bytes as usize)
+                .map_err(open_err)?;
         }
-        Ok(SocketCanSource { sock, iface: iface.to_string() })
+        Ok(SocketCanSource {
+            sock,
+            iface: iface.to_string(),
+        })
     }
 
     /// Wait for readability; false on timeout or signal.
     fn wait(&self, max_wait: Duration) -> Result<bool, SourceError> {
-        let mut fds = libc::pollfd { fd: self.sock.as_raw_fd(), events: libc::POLLIN, revents: 0 };
+        let mut fds = libc::pollfd {
+            fd: self.sock.as_raw_fd(),
+            events: libc::POLLIN,
+            revents: 0,
+        };
         let ts = libc::timespec {
             tv_sec: max_wait.as_secs() as libc::time_t,
             tv_nsec: max_wait.subsec_nanos() as libc::c_long,
@@ -53,9 +64,14 @@ impl SocketCanSource {
             if e.kind() == std::io::ErrorKind::Interrupted {
                 return Ok(false);
             }
-            return Err(SourceError::Read { iface: self.iface.clone(), source: e });
+            return Err(SourceError::Read {
+                iface: self.iface.clone(),
+                source: e,
+            });
         }
-        if fds.revents & (libc::POLLERR | libc::POLLHUP | libc::POLLNVAL) != 0 && fds.revents & libc::POLLIN == 0 {
+        if fds.revents & (libc::POLLERR | libc::POLLHUP | libc::POLLNVAL) != 0
+            && fds.revents & libc::POLLIN == 0
+        {
             return Err(SourceError::Read {
                 iface: self.iface.clone(),
                 source: std::io::Error::other("socket error (interface down?)"),
@@ -68,7 +84,9 @@ impl SocketCanSource {
 /// Whether AF_CAN raw sockets can be made at all.
 pub fn kernel_has_can() -> bool {
     // SAFETY: plain socket syscall; the fd is closed right away.
-    let fd = unsafe { libc::socket(libc::AF_CAN, libc::SOCK_RAW, 1 /* CAN_RAW */) };
+    let fd = unsafe {
+        libc::socket(libc::AF_CAN, libc::SOCK_RAW, 1 /* CAN_RAW */)
+    };
     if fd >= 0 {
         unsafe { libc::close(fd) };
     }
@@ -82,10 +100,18 @@ impl CanSource for SocketCanSource {
         }
         let (f, ts) = match self.sock.read_frame_with_timestamp() {
             Ok(x) => x,
-            Err(e) if e.kind() == std::io::ErrorKind::Interrupted || e.kind() == std::io::ErrorKind::WouldBlock => {
+            Err(e)
+                if e.kind() == std::io::ErrorKind::Interrupted
+                    || e.kind() == std::io::ErrorKind::WouldBlock =>
+            {
                 return Ok(SourceEvent::Idle)
             }
-            Err(e) => return Err(SourceError::Read { iface: self.iface.clone(), source: e }),
+            Err(e) => {
+                return Err(SourceError::Read {
+                    iface: self.iface.clone(),
+                    source: e,
+                })
+            }
         };
         let t_ns = ts
             .duration_since(std::time::UNIX_EPOCH)
@@ -95,7 +121,12 @@ impl CanSource for SocketCanSource {
         let payload = f.data();
         let n = payload.len().min(8);
         data[..n].copy_from_slice(&payload[..n]);
-        Ok(SourceEvent::Frame(CanFrame::from_id_word(t_ns, f.id_word(), f.dlc().min(8) as u8, data)))
+        Ok(SourceEvent::Frame(CanFrame::from_id_word(
+            t_ns,
+            f.id_word(),
+            f.dlc().min(8) as u8,
+            data,
+        )))
     }
 
     fn now_ns(&self) -> Option<u64> {

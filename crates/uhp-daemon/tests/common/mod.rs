@@ -25,7 +25,8 @@ pub fn dbc_path() -> PathBuf {
 
 /// A fresh scratch directory for one test.
 pub fn scratch(name: &str) -> PathBuf {
-    let d = Path::new(env!("CARGO_TARGET_TMPDIR")).join(format!("uhp-daemon-{name}-{}", std::process::id()));
+    let d = Path::new(env!("CARGO_TARGET_TMPDIR"))
+        .join(format!("uhp-daemon-{name}-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&d);
     std::fs::create_dir_all(&d).unwrap();
     d
@@ -34,13 +35,26 @@ pub fn scratch(name: &str) -> PathBuf {
 /// An iceoryx2 service name no other test or process uses.
 pub fn service(tag: &str) -> String {
     static N: AtomicU32 = AtomicU32::new(0);
-    let nanos = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).unwrap().subsec_nanos();
-    format!("uhp-test/{tag}/{}-{}-{nanos}", std::process::id(), N.fetch_add(1, Ordering::Relaxed))
+    let nanos = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .unwrap()
+        .subsec_nanos();
+    format!(
+        "uhp-test/{tag}/{}-{}-{nanos}",
+        std::process::id(),
+        N.fetch_add(1, Ordering::Relaxed)
+    )
 }
 
 /// Write a config: `source` is the body of the [source] section, `extra`
 /// more sections (not [bus] or [outputs]).
-pub fn write_config(dir: &Path, service: &str, source: &str, outputs: &str, extra: &str) -> PathBuf {
+pub fn write_config(
+    dir: &Path,
+    service: &str,
+    source: &str,
+    outputs: &str,
+    extra: &str,
+) -> PathBuf {
     let text = format!(
         "[source]\n{source}\n\n[bus]\ndbc = \"{}\"\n\n[outputs]\nservice = \"{service}\"\nsubscriber_buffer = 16384\nmcap_dir = \"{}\"\nflush_ms = 200\nstatus_ms = 0\n{outputs}\n\n{extra}\n",
         dbc_path().display(),
@@ -61,7 +75,10 @@ pub fn spawn(args: &[&str]) -> Child {
 }
 
 pub fn run_ok(args: &[&str]) -> String {
-    let out = Command::new(bin()).args(args).output().expect("run uhp-daemon");
+    let out = Command::new(bin())
+        .args(args)
+        .output()
+        .expect("run uhp-daemon");
     let stderr = String::from_utf8_lossy(&out.stderr).to_string();
     assert!(out.status.success(), "uhp-daemon {args:?} failed: {stderr}");
     stderr
@@ -69,7 +86,12 @@ pub fn run_ok(args: &[&str]) -> String {
 
 pub fn only_log(dir: &Path) -> PathBuf {
     let files = log_files(&dir.join("logs")).unwrap();
-    assert_eq!(files.len(), 1, "expected one MCAP file in {}: {files:?}", dir.display());
+    assert_eq!(
+        files.len(),
+        1,
+        "expected one MCAP file in {}: {files:?}",
+        dir.display()
+    );
     files[0].clone()
 }
 
@@ -116,7 +138,10 @@ pub fn reference(config: &Path, frames: &[CanFrame]) -> Vec<(Cycle, Estimate)> {
 
 /// Bit-for-bit equality of two estimates (NaN payloads included).
 pub fn same_bits(a: &Estimate, b: &Estimate) -> Result<(), String> {
-    for ((name, x), (_, y)) in estimate_f64_fields(a).iter().zip(estimate_f64_fields(b).iter()) {
+    for ((name, x), (_, y)) in estimate_f64_fields(a)
+        .iter()
+        .zip(estimate_f64_fields(b).iter())
+    {
         for (i, (u, v)) in x.iter().zip(y.iter()).enumerate() {
             if u.to_bits() != v.to_bits() {
                 return Err(format!("{name}[{i}]: {u:e} != {v:e}"));
@@ -134,8 +159,16 @@ pub fn assert_same_estimates(what: &str, got: &[EstimateMessage], want: &[Estima
     assert_eq!(got.len(), want.len(), "{what}: number of estimates");
     for (g, w) in got.iter().zip(want) {
         assert_eq!(g.header.sequence, w.header.sequence, "{what}: sequence");
-        assert_eq!(g.header.sync_counter, w.header.sync_counter, "{what}: sync counter at {}", g.header.sequence);
-        assert_eq!(g.header.t_first_frame_ns, w.header.t_first_frame_ns, "{what}: cycle time at {}", g.header.sequence);
+        assert_eq!(
+            g.header.sync_counter, w.header.sync_counter,
+            "{what}: sync counter at {}",
+            g.header.sequence
+        );
+        assert_eq!(
+            g.header.t_first_frame_ns, w.header.t_first_frame_ns,
+            "{what}: cycle time at {}",
+            g.header.sequence
+        );
         if let Err(e) = same_bits(&g.estimate, &w.estimate) {
             panic!("{what}: cycle {} differs: {e}", g.header.sequence);
         }
