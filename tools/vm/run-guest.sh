@@ -8,6 +8,7 @@
 #                  fresh temporary directory
 #   --timeout SECS wall-clock bound on QEMU (default 120)
 #   --mem MIB      guest memory (default 512)
+#   --smp N        virtual CPUs (default 1; each is a host thread under TCG)
 # The command runs under the guest's busybox sh; its stdout+stderr (second
 # serial port) are printed on stdout. The exit code is the command's own,
 # or 124 when QEMU timed out, 125 when the guest gave no exit code (boot or
@@ -21,11 +22,13 @@ here="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
 share=""
 timeout_s=120
 mem=512
+smp=1
 while [[ $# -gt 0 ]]; do
     case "$1" in
         --share) share="$2"; shift 2 ;;
         --timeout) timeout_s="$2"; shift 2 ;;
         --mem) mem="$2"; shift 2 ;;
+        --smp) smp="$2"; shift 2 ;;
         --) shift; break ;;
         *) echo "run-guest: unknown option '$1'" >&2; exit 2 ;;
     esac
@@ -62,7 +65,7 @@ t0=$(date +%s.%N)
 set +e
 # -nodefaults: no NIC, no display, no disks; the guest has no network at all.
 timeout --kill-after=5 "$timeout_s" qemu-system-x86_64 \
-    -nodefaults -no-user-config -accel tcg -cpu qemu64 -smp 1 -m "$mem" \
+    -nodefaults -no-user-config -accel tcg -cpu qemu64 -smp "$smp" -m "$mem" \
     -display none -monitor none -no-reboot \
     -kernel "$build/vmlinux" -initrd "$build/initramfs.cpio" -append "$append" \
     -serial "file:$console" -serial "file:$output" \
