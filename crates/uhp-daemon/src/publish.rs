@@ -54,6 +54,9 @@ fn open(service: &str, qos: Qos) -> Result<Services, PublishError> {
         .signal_handling_mode(SignalHandlingMode::Disabled)
         .create::<ipc::Service>()
         .map_err(|e| err("cannot create node", &e))?;
+    // A daemon killed by SIGKILL (or the watchdog) leaves its ports behind:
+    // remove those of dead processes so that the restarted daemon can publish.
+    let _ = node.try_cleanup_dead_nodes();
     let name: ServiceName = service
         .try_into()
         .map_err(|e| err("bad service name", &e))?;
@@ -63,7 +66,8 @@ fn open(service: &str, qos: Qos) -> Result<Services, PublishError> {
         .subscriber_max_buffer_size(qos.subscriber_buffer)
         .history_size(0)
         .max_subscribers(qos.max_subscribers)
-        .max_publishers(2)
+        // One daemon per service: a second one fails to create its publisher.
+        .max_publishers(1)
         .open_or_create()
         .map_err(|e| err("cannot open or create the publish-subscribe service", &e))?;
     let event = node

@@ -74,3 +74,26 @@ fn layout_lists_every_field() {
     );
     assert_eq!(text.lines().count(), 1 + 10 + 22, "{text}");
 }
+
+#[test]
+fn a_second_daemon_on_the_same_service_is_refused() {
+    let dir = scratch("cli-twice");
+    let config = write_config(
+        &dir,
+        &service("cli-twice"),
+        "kind = \"sim\"",
+        "mcap = false",
+        "",
+    );
+    let cfg = config.to_str().unwrap();
+    let mut first = spawn(&["run", "--config", cfg, "--duration", "3", "-q"]);
+    std::thread::sleep(std::time::Duration::from_millis(700));
+    let second = Command::new(bin())
+        .args(["run", "--config", cfg, "--duration", "1", "-q"])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&second.stderr);
+    assert!(!second.status.success(), "two publishers on one service");
+    assert!(err.contains("cannot create publisher"), "{err}");
+    assert!(first.wait().unwrap().success());
+}
