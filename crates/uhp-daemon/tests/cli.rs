@@ -97,3 +97,42 @@ fn a_second_daemon_on_the_same_service_is_refused() {
     assert!(err.contains("cannot create publisher"), "{err}");
     assert!(first.wait().unwrap().success());
 }
+
+#[test]
+fn without_sync_cycles_close_on_the_period() {
+    let dir = scratch("cli-nosync");
+    let config = write_config(
+        &dir,
+        &service("cli-nosync"),
+        "kind = \"sim\"\npacing = \"fast\"",
+        "",
+        "",
+    );
+    // The [bus] section is written by write_config: add the key to it.
+    let text = std::fs::read_to_string(&config)
+        .unwrap()
+        .replace("[bus]\n", "[bus]\nsync = false\n");
+    std::fs::write(&config, text).unwrap();
+    run_ok(&[
+        "run",
+        "--config",
+        config.to_str().unwrap(),
+        "--duration",
+        "2",
+        "-q",
+    ]);
+    let log = read_log(&only_log(&dir));
+    assert!(
+        log.frames.iter().all(|f| f.id != 0x080),
+        "the robot sends no SYNC"
+    );
+    assert!(
+        (1999..=2000).contains(&log.estimates.len()),
+        "{}",
+        log.estimates.len()
+    );
+    for m in &log.estimates[..1999] {
+        assert_eq!(m.header.cycle_flags, uhp_daemon::diag::cycle_flags::NO_SYNC);
+        assert_eq!((m.header.sync_counter, m.header.frames), (-1, 6));
+    }
+}
