@@ -8,14 +8,15 @@
 # the wall clock. Host again: tests/vm/mcaptool.py check compares what came
 # back (see its check()): every frame received bit for bit, one complete
 # cycle and one estimate per SYNC, the subscriber's estimates identical to
-# the logged ones, the positions identical to the robot run's own estimates.
+# the logged ones, and a replay of the received frames (in the guest)
+# reproducing the live estimates bit for bit.
 #
 # Usage: tests/vm/daemon-socketcan.sh [CYCLES]   (default 1000: 4 s at 250 Hz)
 # Environment: UHP_VM_DAEMON_BIN (a static uhp-daemon; default: build it),
 # UHP_VM_PYTHON (a python with the `mcap` package; default: a venv in the
 # cache), UHP_VM_PERIOD_US (robot cycle, default 4000), UHP_VM_SMP (guest
-# CPUs, default 1), UHP_VM_TIMEOUT (QEMU bound, default 300 s), UHP_VM_KEEP=1 (keep the
-# work directory), CARGO_TARGET_DIR.
+# CPUs, default 1), UHP_VM_TIMEOUT (QEMU bound, default 300 s),
+# UHP_VM_KEEP=1 (keep the work directory), CARGO_TARGET_DIR.
 # Exit: 0 pass, 1 fail, 3 cannot run here (the mcap package cannot be
 # installed: no PyPI), 124/125 from tools/vm/run-guest.sh.
 set -euo pipefail
@@ -113,7 +114,7 @@ cat > "$share/vm.toml" <<EOF
 [source]
 kind = "socketcan"
 interface = "vcan0"
-rx_buffer_bytes = 8388608   # the emulated CPU may fall behind; the socket holds the whole run
+rx_buffer_bytes = 8388608   # the emulated CPU may fall behind: ~18000 frames of backlog
 $bus
 [outputs]
 service = "$tag"
