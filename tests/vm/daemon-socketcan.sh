@@ -114,7 +114,7 @@ cat > "$share/vm.toml" <<EOF
 [source]
 kind = "socketcan"
 interface = "vcan0"
-rx_buffer_bytes = 8388608   # the emulated CPU may fall behind: ~18000 frames of backlog
+rx_buffer_bytes = 8388608   # the emulated CPU may fall behind (9000 frames of backlog seen at 1 kHz)
 $bus
 [outputs]
 service = "$tag"
