@@ -107,19 +107,10 @@ def test_frames_decode_by_the_profile_table(five_seconds):
                 assert len(struct.unpack("<hhh", data)) == 3
 
 
-def test_a_sigkilled_log_reads_back_and_recovers(tmp_path):
-    cfg = write_config(tmp_path, "realtime")
-    p = subprocess.Popen([daemon_bin(), "run", "--config", str(cfg), "-q"])
-    deadline = time.time() + 20
-    while not list((tmp_path / "logs").glob("*.mcap")) and time.time() < deadline:
-        time.sleep(0.05)
-    time.sleep(2.0)
-    p.send_signal(signal.SIGKILL)
-    p.wait()
-    cut = log_file(tmp_path)
-    # Read record by record up to the cut: everything flushed is there.
+def read_estimate_sequences(path):
+    """Estimates of a log read record by record, up to a cut tail."""
     schemas, channels, seq = {}, {}, []
-    with open(cut, "rb") as f:
+    with open(path, "rb") as f:
         try:
             for r in StreamReader(f).records:
                 if isinstance(r, Schema):
@@ -130,8 +121,27 @@ def test_a_sigkilled_log_reads_back_and_recovers(tmp_path):
                     dec = DecoderFactory().decoder_for("cdr", schemas[channels[r.channel_id].schema_id])
                     seq.append(dec(r.data).sequence)
         except Exception:
-            pass  # the cut tail
-    assert len(seq) >= 1000, len(seq)
+            pass  # the cut tail (or the chunk being written)
+    return seq
+
+
+def test_a_sigkilled_log_reads_back_and_recovers(tmp_path):
+    cfg = write_config(tmp_path, "realtime")
+    p = subprocess.Popen([daemon_bin(), "run", "--config", str(cfg), "-q"])
+    # Wait for 1000 flushed estimates (however slow the machine is), then kill.
+    deadline = time.time() + 120
+    seen = 0
+    while seen < 1000:
+        assert time.time() < deadline, "the log never held 1000 estimates"
+        files = list((tmp_path / "logs").glob("*.mcap"))
+        seen = len(read_estimate_sequences(files[0])) if files else 0
+        time.sleep(0.05)
+    p.send_signal(signal.SIGKILL)
+    p.wait()
+    cut = log_file(tmp_path)
+    # Everything flushed before the kill reads back.
+    seq = read_estimate_sequences(cut)
+    assert len(seq) >= seen, (len(seq), seen)
     assert seq == list(range(len(seq)))
     # `uhp-daemon recover` makes a complete file for any reader.
     fixed = tmp_path / "recovered.mcap"

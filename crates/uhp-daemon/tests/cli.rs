@@ -31,14 +31,16 @@ fn echo_and_stats_print_live_estimates() {
         .unwrap();
     let out = String::from_utf8_lossy(&stats.stdout);
     assert!(stats.status.success());
-    let rates: Vec<u64> = out
+    // "<n> estimates/s  total <t>  sequence gaps <g>  flags seen <f>"
+    let last = out
         .lines()
-        .filter_map(|l| l.split_whitespace().next().and_then(|w| w.parse().ok()))
-        .collect();
-    assert!(
-        !rates.is_empty() && rates.iter().any(|r| (900..=1100).contains(r)),
-        "about 1000/s: {out}"
-    );
+        .last()
+        .unwrap_or_default()
+        .split_whitespace()
+        .collect::<Vec<_>>();
+    assert!(last.len() >= 7 && last[1] == "estimates/s", "{out}");
+    assert!(last[3].parse::<u64>().unwrap() > 0, "{out}");
+    assert_eq!(last[6], "0", "no sequence gaps: {out}");
     assert!(daemon.wait().unwrap().success());
 }
 

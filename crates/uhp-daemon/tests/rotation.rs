@@ -1,7 +1,8 @@
 //! Log rotation: a long run is split into several files, none overwritten,
 //! each readable on its own; replaying the directory gives the same
-//! estimates as the live run, bit for bit. A replay "as recorded" takes the
-//! recorded time.
+//! estimates as the live run, bit for bit. A replay "as recorded" is paced:
+//! it cannot finish before the recorded span (a lower bound that sleeping
+//! guarantees; no performance timing).
 
 mod common;
 use common::*;

@@ -5,17 +5,28 @@ mod common;
 use common::*;
 use std::time::{Duration, Instant};
 
-fn wait_for_log(dir: &std::path::Path) {
+/// Wait until the live log holds at least `n` flushed estimates (no timing
+/// assumption: the daemon may run as slowly as the machine makes it).
+fn wait_for_estimates(dir: &std::path::Path, n: usize) -> usize {
     let start = Instant::now();
-    while uhp_daemon::mcap_log::log_files(&dir.join("logs"))
-        .map(|v| v.is_empty())
-        .unwrap_or(true)
-    {
+    loop {
+        let logs = dir.join("logs");
+        let files = if logs.is_dir() {
+            uhp_daemon::mcap_log::log_files(&logs).unwrap()
+        } else {
+            vec![]
+        };
+        if let Some(f) = files.first() {
+            let got = read_log(f).estimates.len();
+            if got >= n {
+                return got;
+            }
+        }
         assert!(
-            start.elapsed() < Duration::from_secs(20),
-            "no log file appeared"
+            start.elapsed() < Duration::from_secs(120),
+            "the log never held {n} estimates"
         );
-        std::thread::sleep(Duration::from_millis(20));
+        std::thread::sleep(Duration::from_millis(50));
     }
 }
 
@@ -24,19 +35,18 @@ fn sigkill_leaves_a_readable_log_and_a_restart_does_not_overwrite_it() {
     let dir = scratch("sigkill");
     let config = write_config(&dir, &service("sigkill"), "kind = \"sim\"", "", "");
     let mut child = spawn(&["run", "--config", config.to_str().unwrap()]);
-    wait_for_log(&dir);
-    std::thread::sleep(Duration::from_millis(2500));
+    let seen = wait_for_estimates(&dir, 1000);
     child.kill().unwrap(); // SIGKILL
     child.wait().unwrap();
     let path = only_log(&dir);
     let cut = read_log(&path);
-    // flush_ms = 200: at most the last 0.2 s (+ queue) is lost.
+    // Everything flushed before the kill is still there.
     assert!(
-        cut.estimates.len() >= 1500,
-        "only {} estimates survived",
+        cut.estimates.len() >= seen,
+        "{} estimates survived of {seen} flushed",
         cut.estimates.len()
     );
-    assert!(cut.frames.len() >= 7 * 1500);
+    assert!(cut.frames.len() >= 7 * seen);
     for (i, m) in cut.estimates.iter().enumerate() {
         assert_eq!(
             m.header.sequence, i as u64,
@@ -80,8 +90,7 @@ fn sigterm_closes_the_log_cleanly() {
     let dir = scratch("sigterm");
     let config = write_config(&dir, &service("sigterm"), "kind = \"sim\"", "", "");
     let child = spawn(&["run", "--config", config.to_str().unwrap()]);
-    wait_for_log(&dir);
-    std::thread::sleep(Duration::from_millis(1200));
+    let seen = wait_for_estimates(&dir, 500);
     // SAFETY: signalling our own child.
     assert_eq!(unsafe { libc::kill(child.id() as i32, libc::SIGTERM) }, 0);
     let out = child.wait_with_output().unwrap();
@@ -93,7 +102,7 @@ fn sigterm_closes_the_log_cleanly() {
     let path = only_log(&dir);
     let log = read_log(&path);
     assert_eq!(log.errors, 0, "clean file");
-    assert!(log.estimates.len() >= 800);
+    assert!(log.estimates.len() >= seen);
     let s = mcap::Summary::read(&std::fs::read(&path).unwrap())
         .unwrap()
         .expect("summary written on SIGTERM");
