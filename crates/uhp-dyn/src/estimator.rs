@@ -102,6 +102,25 @@ pub struct EstimatorConfig {
     pub inclinometer_limit: f64,
     /// Largest |F_Cn component| accepted from a force sensor (N).
     pub f_cn_limit: f64,
+    /// Model-aided filter: the model's acceleration below this frequency (Hz)
+    /// is taken as held by the contact force (a patient holding the handle
+    /// balances the cables quasi-statically), above it as free motion of the
+    /// mechanism; 0 drives the filter with the whole model acceleration.
+    pub quasi_static_hz: f64,
+    /// Contact detection for the split above: the split is applied in full
+    /// while the RMS of the estimated F_Cn over `contact_window` exceeds the
+    /// upper value (N), not at all below the lower one, smoothly between
+    /// (a free handle is estimated with the whole model).
+    pub contact_band: [f64; 2],
+    /// Averaging time of that RMS (s).
+    pub contact_window: f64,
+    /// Jerk spectral density of the motor-torque filter ((N m/s^3)^2 s),
+    /// the test-2 virtual sensor's input.
+    pub tau_m_jerk_psd: f64,
+    /// Standard deviation of a motor-torque reading (N m).
+    pub tau_m_sigma: f64,
+    /// Drum encoder increment (rad): bounds the drum speed between counts.
+    pub q_m_quantum: f64,
 }
 
 impl Default for EstimatorConfig {
@@ -110,10 +129,10 @@ impl Default for EstimatorConfig {
             pose_source: PoseSource::Fused,
             motion_filter: MotionFilter::ModelAided,
             inclinometer_kind: InclinometerKind::RollPitch,
-            q_jerk_psd: 2.0,
+            q_jerk_psd: 1.0,
             q_sea_sigma: 3.0e-4,
             q_inclinometer_sigma: 9.0e-4,
-            q_m_jerk_psd: 1.0e4,
+            q_m_jerk_psd: 1.0e2,
             q_m_sigma: 1.2e-4,
             observer_gain: [150.0, 150.0],
             nominal_dt: 1e-3,
@@ -126,6 +145,12 @@ impl Default for EstimatorConfig {
             tau_m_limit: 100.0,
             inclinometer_limit: core::f64::consts::FRAC_PI_2,
             f_cn_limit: 2000.0,
+            quasi_static_hz: 3.0,
+            contact_band: [1.5, 4.0],
+            contact_window: 0.5,
+            tau_m_jerk_psd: 3.0e3,
+            tau_m_sigma: 0.05,
+            q_m_quantum: 2.0 * core::f64::consts::PI / 16384.0,
         }
     }
 }
@@ -178,6 +203,10 @@ impl EstimatorConfig {
             ("tau_m_limit", self.tau_m_limit),
             ("inclinometer_limit", self.inclinometer_limit),
             ("f_cn_limit", self.f_cn_limit),
+            ("contact_window", self.contact_window),
+            ("tau_m_jerk_psd", self.tau_m_jerk_psd),
+            ("tau_m_sigma", self.tau_m_sigma),
+            ("q_m_quantum", self.q_m_quantum),
         ];
         for (name, v) in positive {
             if !(v.is_finite() && v > 0.0) {
@@ -187,6 +216,13 @@ impl EstimatorConfig {
         let [lo, hi] = self.elongation_range;
         if !(lo.is_finite() && hi.is_finite() && lo < hi) {
             return Err(EstimatorError::Config("elongation_range"));
+        }
+        let [clo, chi] = self.contact_band;
+        if !(clo.is_finite() && chi.is_finite() && clo >= 0.0 && clo < chi) {
+            return Err(EstimatorError::Config("contact_band"));
+        }
+        if !(self.quasi_static_hz.is_finite() && self.quasi_static_hz >= 0.0) {
+            return Err(EstimatorError::Config("quasi_static_hz"));
         }
         if self.max_gap <= self.nominal_dt {
             return Err(EstimatorError::Config("max_gap"));
@@ -202,6 +238,9 @@ pub struct Estimator {
     config: EstimatorConfig,
     q_filter: [KalmanCa; 2],
     q_m_filter: [KalmanCa; 2],
+    tau_m_filter: [KalmanCa; 2],
+    /// Per drum: the last encoder reading, when it last changed, and which way.
+    encoder_tick: [(f64, f64, f64); 2],
     observer: MomentumObserver,
     /// The model's acceleration at the last estimate: the filter's input.
     model_accel: Vector2<f64>,
@@ -209,6 +248,13 @@ pub struct Estimator {
     model_stiffness: Vector2<f64>,
     last_t: f64,
     since_start: u32,
+    /// The quasi-static part of the model acceleration (first-order low-pass
+    /// at `quasi_static_hz`); NaN until the first model evaluation.
+    model_accel_slow: Vector2<f64>,
+    /// Running mean square of the estimated F_Cn (N^2), for contact detection.
+    contact_ms: f64,
+    /// The contact weight applied at the last sample.
+    contact_w: f64,
 }
 
 fn finite<const N: usize>(v: &[f64; N]) -> bool {
@@ -235,11 +281,16 @@ impl Estimator {
             config,
             q_filter: [KalmanCa::new(config.q_jerk_psd); 2],
             q_m_filter: [KalmanCa::new(config.q_m_jerk_psd); 2],
+            tau_m_filter: [KalmanCa::new(config.tau_m_jerk_psd); 2],
+            encoder_tick: [(f64::NAN, f64::NAN, 0.0); 2],
             observer: MomentumObserver::new(config.observer_gain),
             model_accel: Vector2::zeros(),
             model_stiffness: Vector2::zeros(),
             last_t: f64::NAN,
             since_start: 0,
+            model_accel_slow: Vector2::repeat(f64::NAN),
+            contact_ms: 0.0,
+            contact_w: 0.0,
         })
     }
 
@@ -253,14 +304,23 @@ impl Estimator {
 
     /// Restart the filters and the observer; the next sample initialises them.
     pub fn reset(&mut self) {
-        for f in self.q_filter.iter_mut().chain(self.q_m_filter.iter_mut()) {
+        for f in self
+            .q_filter
+            .iter_mut()
+            .chain(self.q_m_filter.iter_mut())
+            .chain(self.tau_m_filter.iter_mut())
+        {
             f.reset();
         }
         self.observer.reset();
+        self.encoder_tick = [(f64::NAN, f64::NAN, 0.0); 2];
         self.model_accel = Vector2::zeros();
         self.model_stiffness = Vector2::zeros();
         self.last_t = f64::NAN;
         self.since_start = 0;
+        self.model_accel_slow = Vector2::repeat(f64::NAN);
+        self.contact_ms = 0.0;
+        self.contact_w = 0.0;
     }
 
     fn check<const N: usize>(
@@ -273,6 +333,14 @@ impl Estimator {
             Some(x) if !ok(&x) => Channel::OutOfRange,
             Some(x) => Channel::Ok(x),
         }
+    }
+
+    /// How much of the quasi-static split applies: 0 with a free handle, 1
+    /// while a contact force is detected (a C1 ramp across `contact_band`).
+    fn contact_weight(&self) -> f64 {
+        let [lo, hi] = self.config.contact_band;
+        let x = ((libm::sqrt(self.contact_ms) - lo) / (hi - lo)).clamp(0.0, 1.0);
+        x * x * (3.0 - 2.0 * x)
     }
 
     /// Estimate from one sample.
@@ -389,6 +457,28 @@ impl Estimator {
                     g.init(qm[i], r, 1.0, 100.0);
                 }
             }
+            // The motor torque, filtered for the test-2 virtual sensor.
+            let h = &mut self.tau_m_filter[i];
+            if h.is_initialized() {
+                h.predict(dt, 0.0, 0.0);
+            }
+            if let Channel::Ok(tm) = tau_m {
+                let r = cfg.tau_m_sigma * cfg.tau_m_sigma;
+                if h.is_initialized() {
+                    h.update(tm[i], r);
+                } else {
+                    h.init(tm[i], r, 1.0, 100.0);
+                }
+            }
+        }
+        if let Channel::Ok(qm) = q_m {
+            for j in 0..2 {
+                let (last, _, _) = self.encoder_tick[j];
+                if !(qm[j] == last) {
+                    let dir = if last.is_finite() { (qm[j] - last).signum() } else { 0.0 };
+                    self.encoder_tick[j] = (qm[j], s.t, dir);
+                }
+            }
         }
         if !measured {
             flags.insert(Flags::PREDICTED_ONLY);
@@ -469,7 +559,31 @@ impl Estimator {
                         let s = minv * kq;
                         self.model_stiffness = Vector2::new(s[(0, 0)], s[(1, 1)]);
                     }
-                    qdd = a_third + a;
+                    // Split off the quasi-static part: the filter is driven by
+                    // the rest, and tau_c = M (third state - slow part).
+                    let slow = if cfg.quasi_static_hz > 0.0 {
+                        let wdt = 2.0 * core::f64::consts::PI * cfg.quasi_static_hz * dt;
+                        let prev = self.model_accel_slow;
+                        let lp = if prev[0].is_finite() {
+                            prev + (a - prev) * (wdt / (1.0 + wdt))
+                        } else {
+                            a
+                        };
+                        self.model_accel_slow = lp;
+                        // A change of weight moves the input; the third state
+                        // takes it up so that q'' and tau_c stay continuous.
+                        let w = self.contact_weight();
+                        for (f, v) in self.q_filter.iter_mut().zip(lp.iter()) {
+                            f.shift_third((w - self.contact_w) * v);
+                        }
+                        self.contact_w = w;
+                        lp * w
+                    } else {
+                        Vector2::zeros()
+                    };
+                    let third = Vector2::new(self.q_filter[0].state()[2], self.q_filter[1].state()[2]);
+                    self.model_accel = a - slow;
+                    qdd = third + a - slow;
                     e.qdd = qdd.into();
                 }
                 None => self.model_accel = Vector2::zeros(),
@@ -486,6 +600,8 @@ impl Estimator {
             contact_force_min_norm(&terms.j_cn, &r),
         ) {
             (Ok((f, n)), Ok((fo, _))) => {
+                let w = (dt / cfg.contact_window).min(1.0);
+                self.contact_ms += (f.norm_squared() - self.contact_ms) * w;
                 e.f_cn = f.into();
                 e.f_cn_observer = fo.into();
                 e.f_cn_unobservable = n.into();
@@ -494,11 +610,28 @@ impl Estimator {
         }
 
         // The paper's test 2: elongations from motor torque, and the check.
-        if let Channel::Ok(tm) = tau_m {
-            let qd_m = Vector2::new(ma[1], mb[1]);
+        if let Channel::Ok(_) = tau_m {
+            // The Coulomb term's expectation over the drum-rate estimate's
+            // uncertainty s: E[tanh(beta v)] ~ tanh(beta v / sqrt(1 + pi beta^2 s^2 / 2)).
+            let mut pm = p;
+            for j in 0..2 {
+                let s2 = self.q_m_filter[j].covariance()[(1, 1)].max(0.0);
+                pm.beta[j] = p.beta[j]
+                    / libm::sqrt(1.0 + 0.5 * core::f64::consts::PI * p.beta[j] * p.beta[j] * s2);
+            }
+            let tm = [self.tau_m_filter[0].state()[0], self.tau_m_filter[1].state()[0]];
+            // The drum can only turn the way the encoder last counted, and no
+            // faster than one count since then: a stuck drum has no Coulomb
+            // sign, whatever the filter's extrapolation says.
+            let qd_m = Vector2::from_fn(|j, _| {
+                let v = [ma[1], mb[1]][j];
+                let (_, t_tick, dir) = self.encoder_tick[j];
+                let bound = cfg.q_m_quantum / (s.t - t_tick).max(dt);
+                if v * dir > 0.0 { v.clamp(-bound, bound) } else { 0.0 }
+            });
             let qdd_m = Vector2::new(ma[2], mb[2]);
             if let Ok(d) =
-                elongation_from_motor_torque(&p, &terms.x_tr, &Vector2::from(tm), &qd_m, &qdd_m)
+                elongation_from_motor_torque(&pm, &terms.x_tr, &Vector2::from(tm), &qd_m, &qdd_m)
             {
                 e.d_ab_from_torque = d.into();
                 if let Channel::Ok(meas) = d_ab {

@@ -43,6 +43,18 @@ impl KalmanCa {
         self.x
     }
 
+    /// Add `delta` to the third state: re-expresses the state when the known
+    /// input changes by -delta, so that the predicted acceleration u + a is
+    /// continuous.
+    pub fn shift_third(&mut self, delta: f64) {
+        self.x[2] += delta;
+    }
+
+    /// The covariance of (x, x', a).
+    pub fn covariance(&self) -> Matrix3<f64> {
+        self.p
+    }
+
     /// Start at a measured position with zero velocity and acceleration,
     /// velocity and acceleration uncertain.
     pub fn init(&mut self, z: f64, r: f64, vel_var: f64, acc_var: f64) {

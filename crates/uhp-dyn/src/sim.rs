@@ -44,13 +44,29 @@ impl Default for MotorProfile {
 impl MotorProfile {
     /// Reference angle and rate of drum j at time t.
     pub fn reference(&self, j: usize, t: f64) -> (f64, f64) {
+        self.reference_ramped(j, t, 0.0)
+    }
+
+    /// The reference with its stroke faded in over the first `ramp` seconds
+    /// (a C1 smoothstep; 0 = no fade), so that the robot starts at rest.
+    pub fn reference_ramped(&self, j: usize, t: f64, ramp: f64) -> (f64, f64) {
         let w = 2.0 * PI / self.period[j];
         let (s, c) = libm::sincos(w * t + self.phase[j]);
+        let (e, de) = envelope(t, ramp);
         (
-            self.offset[j] + self.amplitude[j] * s,
-            self.amplitude[j] * w * c,
+            self.offset[j] + self.amplitude[j] * e * s,
+            self.amplitude[j] * (e * w * c + de * s),
         )
     }
+}
+
+/// Smoothstep fade-in over `ramp` seconds and its rate; 1 without a ramp.
+pub fn envelope(t: f64, ramp: f64) -> (f64, f64) {
+    if !(ramp > 0.0) || t >= ramp {
+        return (1.0, 0.0);
+    }
+    let x = (t / ramp).max(0.0);
+    (x * x * (3.0 - 2.0 * x), 6.0 * x * (1.0 - x) / ramp)
 }
 
 /// The drums' position controller: tau_m = kp (q_ref - q_m) + kd (q_ref' - q_m').
@@ -165,6 +181,9 @@ pub struct SimConfig {
     pub initial_qd_m: [f64; 2],
     /// A constant torque added to each drum (N m), e.g. a disturbance.
     pub extra_torque: [f64; 2],
+    /// Seconds over which the drums' strokes and the patient's pull fade in
+    /// from rest (0 = they start at full size, a step at t = 0).
+    pub start_ramp: f64,
 }
 
 impl Default for SimConfig {
@@ -183,6 +202,7 @@ impl Default for SimConfig {
             initial_q_m: [0.0; 2],
             initial_qd_m: [0.0; 2],
             extra_torque: [0.0; 2],
+            start_ramp: 0.0,
         }
     }
 }
@@ -361,6 +381,9 @@ impl Simulator {
         {
             return Err(SimError::Config("sensors"));
         }
+        if !(c.start_ramp.is_finite() && c.start_ramp >= 0.0) {
+            return Err(SimError::Config("start_ramp"));
+        }
         let scalars = [c.human.stiffness, c.human.damping, c.human.variation];
         let all = c
             .initial_q
@@ -448,7 +471,8 @@ impl Simulator {
         if !h.enabled {
             return Vector3::zeros();
         }
-        (self.human_target(t) - terms.x_cn) * h.stiffness - terms.x_cn_dot * h.damping
+        let pull = (self.human_target(t) - terms.x_cn) * h.stiffness - terms.x_cn_dot * h.damping;
+        pull * envelope(t, self.config.start_ramp).0
     }
 
     /// Cable state for x_Tr and the drum angles.
@@ -530,7 +554,7 @@ impl Simulator {
     fn drum_torque(&self, t: f64) -> Vector2<f64> {
         let c = &self.config;
         Vector2::from_fn(|j, _| {
-            let (r, rd) = c.motors.reference(j, t);
+            let (r, rd) = c.motors.reference_ramped(j, t, c.start_ramp);
             let pd = if c.controller.enabled {
                 c.controller.kp[j] * (r - self.q_m[j]) + c.controller.kd[j] * (rd - self.qd_m[j])
             } else {
@@ -579,7 +603,10 @@ impl Simulator {
         let (d, tension, slack, f_tr) = self.cables(&terms.x_tr, &self.q_m);
         let tau_s = spring_torques(&p, &tension);
         let tau_m = self.drum_torque(t);
-        let refs = [cfg.motors.reference(0, t).0, cfg.motors.reference(1, t).0];
+        let refs = [
+            cfg.motors.reference_ramped(0, t, cfg.start_ramp).0,
+            cfg.motors.reference_ramped(1, t, cfg.start_ramp).0,
+        ];
         let truth = Truth {
             t,
             q_m: self.q_m.into(),

@@ -1,0 +1,11 @@
+//! Issue 5: the paper's validation on the simulated robot, every estimator
+//! variant side by side, metrics of spec Sec. 5, report and figures.
+//!
+//! Shared by the `uhp-validate` binary and the regression test
+//! `tests/validation.rs` (both include this directory by path).
+pub mod baseline;
+pub mod butterworth;
+pub mod metrics;
+pub mod plot;
+pub mod run;
+pub mod scenario;
