@@ -8,7 +8,7 @@
 //! sources, so replaying a log closes the same cycles as the live run.
 //! No allocation after `new`.
 
-use crate::config::BusConfig;
+use crate::config::{BusConfig, TimeBase};
 use crate::dbc::{Dbc, Decoded};
 use crate::diag::{cycle_flags as cf, Counters};
 use crate::frame::CanFrame;
@@ -44,6 +44,8 @@ struct Open {
     t_last_ns: u64,
     /// Period index in no-SYNC mode.
     period: u64,
+    /// Sample time since the first cycle (ns), per `bus.time_base`.
+    t_sample_ns: i64,
     seen: u64,
     frames: u32,
     out_of_range: bool,
@@ -70,6 +72,9 @@ pub struct Assembler {
     origin_ns: Option<u64>,
     last_counter: Option<u8>,
     last_sync_ns: Option<u64>,
+    /// Sample time of the last SYNC cycle (ns since the first).
+    last_t_sample_ns: Option<i64>,
+    time_base: TimeBase,
     last_closed_period: Option<u64>,
     last_frame_ns: Option<u64>,
     silent: bool,
@@ -115,6 +120,8 @@ impl Assembler {
             origin_ns: None,
             last_counter: None,
             last_sync_ns: None,
+            last_t_sample_ns: None,
+            time_base: bus.time_base,
             last_closed_period: None,
             last_frame_ns: None,
             silent: false,
@@ -269,6 +276,7 @@ impl Assembler {
             t_start_ns: origin + period * self.period_ns,
             t_last_ns: t_ns,
             period,
+            t_sample_ns: (period * self.period_ns) as i64,
             seen: 0,
             frames: 0,
             out_of_range: false,
@@ -326,13 +334,32 @@ impl Assembler {
             self.last_counter = counter;
         }
         self.last_sync_ns = Some(f.t_ns);
-        self.origin_ns.get_or_insert(f.t_ns);
+        let origin = *self.origin_ns.get_or_insert(f.t_ns);
+        let received = f.t_ns as i64 - origin as i64;
+        let t_sample_ns = match (self.time_base, self.last_t_sample_ns) {
+            (TimeBase::Nominal, Some(prev)) => {
+                // Whole periods since the last SYNC (lost ones included),
+                // disciplined to the receive clock with a 1024-cycle time
+                // constant (tracks clock drift, not arrival jitter); after a
+                // gap longer than half the counter's span, resynchronise.
+                let nominal = prev + (1 + lost as i64) * self.period_ns as i64;
+                let err = received - nominal;
+                if err.unsigned_abs() > self.counter_max as u64 * self.period_ns / 2 {
+                    received
+                } else {
+                    nominal + err / 1024
+                }
+            }
+            _ => received,
+        };
+        self.last_t_sample_ns = Some(t_sample_ns);
         self.open = Some(Open {
             seq: self.next_seq,
             sync_counter: counter,
             t_start_ns: f.t_ns,
             t_last_ns: f.t_ns,
             period: 0,
+            t_sample_ns,
             seen: 0,
             frames: 1,
             out_of_range: false,
@@ -433,8 +460,7 @@ impl Assembler {
         if reason & cf::TIMEOUT != 0 {
             self.counters.cycles_timeout += 1;
         }
-        let origin = self.origin_ns.unwrap_or(o.t_start_ns);
-        let t = o.t_start_ns.saturating_sub(origin) as f64 * 1e-9;
+        let t = o.t_sample_ns as f64 * 1e-9;
         let pair = |a: Channel, b: Channel| [si[a as usize], si[b as usize]];
         let group2 = |a: Channel, b: Channel| {
             (present[a as usize] && present[b as usize]).then(|| pair(a, b))
@@ -566,6 +592,44 @@ mod tests {
         assert_eq!(a.counters.lost_sync, 2); // 1 and 2 lost after the wrap 240 -> 1
         assert!(c[2].cycle_flags & cf::SYNC_GAP != 0);
         assert!(c[1].cycle_flags & cf::SYNC_GAP == 0);
+    }
+
+    #[test]
+    fn nominal_time_base_ignores_arrival_jitter() {
+        let mut a = asm(BusConfig::default());
+        let mut r = asm(BusConfig {
+            time_base: TimeBase::Receive,
+            ..BusConfig::default()
+        });
+        let mut fr = Vec::new();
+        for k in 0..6u64 {
+            let jitter = [0, 40_000, 0, 300_000, 10_000, 0][k as usize];
+            fr.extend(frames_of_cycle(
+                &a,
+                k as u8 + 1,
+                k * 1_000_000 + jitter,
+                None,
+            ));
+        }
+        // SYNC 7 is lost, then SYNC 8 arrives on time.
+        fr.extend(frames_of_cycle(&a, 8, 7_000_000, None));
+        let c = run(&mut a, &fr);
+        let t: Vec<f64> = c.iter().map(|c| c.sample.t).collect();
+        assert_eq!(t.len(), 7);
+        for (k, tk) in t.iter().take(6).enumerate() {
+            assert!((tk - k as f64 * 1e-3).abs() < 1e-6, "cycle {k}: {tk}");
+        }
+        assert!(
+            (t[6] - 7e-3).abs() < 1e-6,
+            "the lost SYNC's period is counted: {}",
+            t[6]
+        );
+        let tr: Vec<f64> = run(&mut r, &fr).iter().map(|c| c.sample.t).collect();
+        assert!(
+            (tr[3] - 3.3e-3).abs() < 1e-12,
+            "receive time base keeps the jitter: {}",
+            tr[3]
+        );
     }
 
     #[test]

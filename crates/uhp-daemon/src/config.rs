@@ -107,6 +107,20 @@ pub struct BusConfig {
     pub max_hold_cycles: u32,
     /// No frame for this long (ms) counts a silent-bus event.
     pub silent_after_ms: u32,
+    /// Where the sample time `t` comes from.
+    pub time_base: TimeBase,
+}
+
+/// The estimator's clock.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum TimeBase {
+    /// Whole SYNC periods (lost SYNCs counted), slowly disciplined to the
+    /// receive clock: arrival jitter does not reach rates and forces.
+    #[default]
+    Nominal,
+    /// The SYNC frame's receive timestamp, jitter included.
+    Receive,
 }
 
 impl Default for BusConfig {
@@ -121,6 +135,7 @@ impl Default for BusConfig {
             close_when_complete: true,
             max_hold_cycles: 2,
             silent_after_ms: 100,
+            time_base: TimeBase::Nominal,
         }
     }
 }
