@@ -8,6 +8,7 @@ use pyo3::prelude::*;
 
 mod array;
 mod convert;
+mod daemon;
 mod dynamics;
 mod estimator;
 mod kin;
@@ -63,6 +64,7 @@ fn _uhp(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("TRUTH_DTYPE", records::truth_layout().dtype(py)?)?;
     m.add("GRAVITY", uhp_kin::GRAVITY)?;
     flags(m)?;
+    daemon::add(m)?;
     Ok(())
 }
 

@@ -18,8 +18,24 @@ use uhp_dyn::{Estimate, Sample, Truth};
 #[derive(Clone, Copy, PartialEq, Eq)]
 pub enum Kind {
     F64,
+    U64,
     U32,
+    I32,
+    U8,
     Bool,
+}
+
+impl Kind {
+    fn numpy(self) -> &'static str {
+        match self {
+            Kind::F64 => "f8",
+            Kind::U64 => "u8",
+            Kind::U32 => "u4",
+            Kind::I32 => "i4",
+            Kind::U8 => "u1",
+            Kind::Bool => "?",
+        }
+    }
 }
 
 /// One field: name, element type, element count (1 = scalar), byte offset.
@@ -53,10 +69,6 @@ impl Layout {
         Layout { fields, itemsize: off.div_ceil(8) * 8 }
     }
 
-    pub fn words(&self) -> usize {
-        self.itemsize / 8
-    }
-
     pub fn field(&self, name: &str) -> &Field {
         self.fields.iter().find(|f| f.name == name).expect("known field")
     }
@@ -67,11 +79,7 @@ impl Layout {
         let names = PyList::new(py, self.fields.iter().map(|f| f.name))?;
         let formats = PyList::empty(py);
         for f in &self.fields {
-            let base = match f.kind {
-                Kind::F64 => "f8",
-                Kind::U32 => "u4",
-                Kind::Bool => "?",
-            };
+            let base = f.kind.numpy();
             if f.count == 1 {
                 formats.append(base)?;
             } else {
@@ -88,31 +96,32 @@ impl Layout {
     }
 }
 
-/// Rows of f64 words being filled, one record per row.
-pub struct Rows<'a> {
-    layout: &'a Layout,
+/// Rows of f64 words being filled, one record per row; fields are written
+/// by byte offset (a field of a nested record adds its parent's offset).
+pub struct Rows {
+    words: usize,
     pub buf: Vec<f64>,
 }
 
-impl<'a> Rows<'a> {
-    pub fn new(layout: &'a Layout, n: usize) -> Self {
-        Rows { layout, buf: vec![0.0; n * layout.words()] }
+impl Rows {
+    pub fn new(itemsize: usize, n: usize) -> Self {
+        debug_assert!(itemsize % 8 == 0);
+        Rows { words: itemsize / 8, buf: vec![0.0; n * itemsize / 8] }
     }
 
     fn word(&mut self, row: usize, byte_offset: usize) -> &mut f64 {
-        &mut self.buf[row * self.layout.words() + byte_offset / 8]
+        &mut self.buf[row * self.words + byte_offset / 8]
     }
 
-    pub fn f64s(&mut self, row: usize, name: &str, v: &[f64]) {
-        let f = *self.layout.field(name);
-        debug_assert!(f.kind == Kind::F64 && f.count == v.len());
+    pub fn f64s(&mut self, row: usize, offset: usize, v: &[f64]) {
+        debug_assert!(offset % 8 == 0);
         for (k, x) in v.iter().enumerate() {
-            *self.word(row, f.offset + 8 * k) = *x;
+            *self.word(row, offset + 8 * k) = *x;
         }
     }
 
     /// Store bytes at an arbitrary byte offset, inside the row's words.
-    fn bytes(&mut self, row: usize, offset: usize, b: &[u8]) {
+    pub fn bytes(&mut self, row: usize, offset: usize, b: &[u8]) {
         for (k, byte) in b.iter().enumerate() {
             let at = offset + k;
             let w = self.word(row, at);
@@ -122,23 +131,44 @@ impl<'a> Rows<'a> {
         }
     }
 
-    pub fn bools(&mut self, row: usize, name: &str, v: &[bool]) {
-        let f = *self.layout.field(name);
-        debug_assert!(f.kind == Kind::Bool && f.count == v.len());
-        let b: Vec<u8> = v.iter().map(|x| *x as u8).collect();
-        self.bytes(row, f.offset, &b);
-    }
-
-    pub fn u32(&mut self, row: usize, name: &str, v: u32) {
-        let f = *self.layout.field(name);
-        debug_assert!(f.kind == Kind::U32);
-        self.bytes(row, f.offset, &v.to_ne_bytes());
-    }
-
     /// The records as a numpy structured array of shape (n,).
-    pub fn into_py<'py>(self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
-        let dtype = self.layout.dtype(py)?;
+    pub fn into_py<'py>(self, py: Python<'py>, dtype: Bound<'py, PyAny>) -> PyResult<Bound<'py, PyAny>> {
         PyArray1::from_vec(py, self.buf).call_method1("view", (dtype,))
+    }
+}
+
+/// Writes named fields of one layout, at a base offset.
+pub struct Writer<'a> {
+    pub layout: &'a Layout,
+    pub base: usize,
+}
+
+impl Writer<'_> {
+    fn off(&self, name: &str) -> usize {
+        self.base + self.layout.field(name).offset
+    }
+    pub fn f64s(&self, rows: &mut Rows, row: usize, name: &str, v: &[f64]) {
+        debug_assert!(self.layout.field(name).kind == Kind::F64 && self.layout.field(name).count == v.len());
+        rows.f64s(row, self.off(name), v);
+    }
+    pub fn bools(&self, rows: &mut Rows, row: usize, name: &str, v: &[bool]) {
+        let b: Vec<u8> = v.iter().map(|x| *x as u8).collect();
+        rows.bytes(row, self.off(name), &b);
+    }
+    pub fn u8s(&self, rows: &mut Rows, row: usize, name: &str, v: &[u8]) {
+        rows.bytes(row, self.off(name), v);
+    }
+    pub fn u32(&self, rows: &mut Rows, row: usize, name: &str, v: u32) {
+        debug_assert!(self.layout.field(name).kind == Kind::U32);
+        rows.bytes(row, self.off(name), &v.to_ne_bytes());
+    }
+    pub fn i32(&self, rows: &mut Rows, row: usize, name: &str, v: i32) {
+        debug_assert!(self.layout.field(name).kind == Kind::I32);
+        rows.bytes(row, self.off(name), &v.to_ne_bytes());
+    }
+    pub fn u64(&self, rows: &mut Rows, row: usize, name: &str, v: u64) {
+        debug_assert!(self.layout.field(name).kind == Kind::U64);
+        rows.bytes(row, self.off(name), &v.to_ne_bytes());
     }
 }
 
@@ -155,10 +185,11 @@ macro_rules! estimate_fields {
         /// The f64 fields of `Estimate` with their element counts, in order.
         const ESTIMATE_F64: &[(&str, usize, usize)] =
             &[$((stringify!($f), $k, offset_of!(Estimate, $f))),*];
-        fn write_estimate(rows: &mut Rows<'_>, row: usize, e: &Estimate) {
-            $( rows.f64s(row, stringify!($f), F64s::as_f64s(&e.$f)); )*
-            rows.u32(row, "flags", e.flags);
-            rows.u32(row, "reserved", e.reserved);
+        /// Write one Estimate at byte offset `base` of each row.
+        pub fn write_estimate(rows: &mut Rows, row: usize, base: usize, e: &Estimate) {
+            $( rows.f64s(row, base + offset_of!(Estimate, $f), F64s::as_f64s(&e.$f)); )*
+            rows.bytes(row, base + offset_of!(Estimate, flags), &e.flags.to_ne_bytes());
+            rows.bytes(row, base + offset_of!(Estimate, reserved), &e.reserved.to_ne_bytes());
         }
         // Every byte of Estimate is covered: a field added to the Rust struct
         // and not listed here fails to compile.
@@ -223,26 +254,27 @@ pub fn estimate_layout() -> Layout {
 
 pub fn estimates_to_py<'py>(py: Python<'py>, es: &[Estimate]) -> PyResult<Bound<'py, PyAny>> {
     let layout = estimate_layout();
-    let mut rows = Rows::new(&layout, es.len());
+    let mut rows = Rows::new(layout.itemsize, es.len());
     for (i, e) in es.iter().enumerate() {
-        write_estimate(&mut rows, i, e);
+        write_estimate(&mut rows, i, 0, e);
     }
-    rows.into_py(py)
+    rows.into_py(py, layout.dtype(py)?)
 }
 
 pub fn samples_to_py<'py>(py: Python<'py>, ss: &[Sample]) -> PyResult<Bound<'py, PyAny>> {
     let layout = sample_layout();
-    let mut rows = Rows::new(&layout, ss.len());
+    let mut rows = Rows::new(layout.itemsize, ss.len());
+    let w = Writer { layout: &layout, base: 0 };
     const N: f64 = f64::NAN;
     for (i, s) in ss.iter().enumerate() {
-        rows.f64s(i, "t", &[s.t]);
-        rows.f64s(i, "q_m", &s.q_m);
-        rows.f64s(i, "d_ab", &s.d_ab);
-        rows.f64s(i, "inclinometer", &s.inclinometer.unwrap_or([N; 2]));
-        rows.f64s(i, "tau_m", &s.tau_m.unwrap_or([N; 2]));
-        rows.f64s(i, "f_cn", &s.f_cn.unwrap_or([N; 3]));
+        w.f64s(&mut rows, i, "t", &[s.t]);
+        w.f64s(&mut rows, i, "q_m", &s.q_m);
+        w.f64s(&mut rows, i, "d_ab", &s.d_ab);
+        w.f64s(&mut rows, i, "inclinometer", &s.inclinometer.unwrap_or([N; 2]));
+        w.f64s(&mut rows, i, "tau_m", &s.tau_m.unwrap_or([N; 2]));
+        w.f64s(&mut rows, i, "f_cn", &s.f_cn.unwrap_or([N; 3]));
     }
-    rows.into_py(py)
+    rows.into_py(py, layout.dtype(py)?)
 }
 
 pub fn truth_layout() -> Layout {
@@ -274,7 +306,8 @@ pub fn truth_layout() -> Layout {
 
 pub fn truths_to_py<'py>(py: Python<'py>, ts: &[Truth]) -> PyResult<Bound<'py, PyAny>> {
     let layout = truth_layout();
-    let mut rows = Rows::new(&layout, ts.len());
+    let mut rows = Rows::new(layout.itemsize, ts.len());
+    let w = Writer { layout: &layout, base: 0 };
     for (i, t) in ts.iter().enumerate() {
         // Destructured so that a new Truth field is a compile error here.
         let Truth {
@@ -300,29 +333,29 @@ pub fn truths_to_py<'py>(py: Python<'py>, ts: &[Truth]) -> PyResult<Bound<'py, P
             tau_c,
             end_stop,
         } = *t;
-        rows.f64s(i, "t", &[time]);
-        rows.f64s(i, "q_m", &q_m);
-        rows.f64s(i, "qd_m", &qd_m);
-        rows.f64s(i, "qdd_m", &qdd_m);
-        rows.f64s(i, "q_m_ref", &q_m_ref);
-        rows.f64s(i, "tau_m", &tau_m);
-        rows.f64s(i, "q", &q);
-        rows.f64s(i, "qd", &qd);
-        rows.f64s(i, "qdd", &qdd);
-        rows.f64s(i, "x_tr", &x_tr);
-        rows.f64s(i, "x_cn", &x_cn);
-        rows.f64s(i, "x_cn_dot", &x_cn_dot);
-        rows.f64s(i, "elongation", &elongation);
-        rows.f64s(i, "tension", &tension);
-        rows.f64s(i, "f_tr", &f_tr);
-        rows.f64s(i, "tau_s", &tau_s);
-        rows.f64s(i, "f_cn", &f_cn);
-        rows.f64s(i, "f_cn_observable", &f_cn_observable);
-        rows.f64s(i, "tau_c", &tau_c);
-        rows.bools(i, "slack", &slack);
-        rows.bools(i, "end_stop", &[end_stop]);
+        w.f64s(&mut rows, i, "t", &[time]);
+        w.f64s(&mut rows, i, "q_m", &q_m);
+        w.f64s(&mut rows, i, "qd_m", &qd_m);
+        w.f64s(&mut rows, i, "qdd_m", &qdd_m);
+        w.f64s(&mut rows, i, "q_m_ref", &q_m_ref);
+        w.f64s(&mut rows, i, "tau_m", &tau_m);
+        w.f64s(&mut rows, i, "q", &q);
+        w.f64s(&mut rows, i, "qd", &qd);
+        w.f64s(&mut rows, i, "qdd", &qdd);
+        w.f64s(&mut rows, i, "x_tr", &x_tr);
+        w.f64s(&mut rows, i, "x_cn", &x_cn);
+        w.f64s(&mut rows, i, "x_cn_dot", &x_cn_dot);
+        w.f64s(&mut rows, i, "elongation", &elongation);
+        w.f64s(&mut rows, i, "tension", &tension);
+        w.f64s(&mut rows, i, "f_tr", &f_tr);
+        w.f64s(&mut rows, i, "tau_s", &tau_s);
+        w.f64s(&mut rows, i, "f_cn", &f_cn);
+        w.f64s(&mut rows, i, "f_cn_observable", &f_cn_observable);
+        w.f64s(&mut rows, i, "tau_c", &tau_c);
+        w.bools(&mut rows, i, "slack", &slack);
+        w.bools(&mut rows, i, "end_stop", &[end_stop]);
     }
-    rows.into_py(py)
+    rows.into_py(py, layout.dtype(py)?)
 }
 
 /// The field names of a record-like object: a structured array or record

@@ -19,7 +19,14 @@ from __future__ import annotations
 
 from . import _uhp
 from ._uhp import (
+    CAN_FRAME_DTYPE,
+    CYCLE_FLAGS,
     ESTIMATE_DTYPE,
+    HEADER_DTYPE,
+    MESSAGE_DTYPE,
+    Decoder,
+    SimulatedRobot,
+    load_config,
     GRAVITY,
     SAMPLE_DTYPE,
     TRUTH_DTYPE,
@@ -64,9 +71,27 @@ from ._uhp import (
     x_cn_from_x_tr,
     x_tr_from_q,
 )
+from . import canbus, live, logs
+from .canbus import decode, play, run
+from .logs import McapLog, read_mcap
 from .records import FLAGS, flag_names, to_dataframe
 
 __all__ = [
+    "CAN_FRAME_DTYPE",
+    "CYCLE_FLAGS",
+    "Decoder",
+    "HEADER_DTYPE",
+    "MESSAGE_DTYPE",
+    "McapLog",
+    "SimulatedRobot",
+    "canbus",
+    "decode",
+    "live",
+    "load_config",
+    "logs",
+    "play",
+    "read_mcap",
+    "run",
     "ESTIMATE_DTYPE",
     "FLAGS",
     "GRAVITY",
