@@ -39,3 +39,26 @@ def uhp_rust_reference(tmp_path_factory) -> dict:
         raise RuntimeError(f"{' '.join(cmd)} failed:\n{proc.stderr[-4000:]}")
     with open(out) as f:
         return json.load(f)
+
+
+@pytest.fixture(scope="session")
+def uhp_daemon_bin() -> str:
+    """The uhp-daemon binary: $UHP_DAEMON_BIN, target/release/uhp-daemon, or
+    built now with cargo (release) when neither exists."""
+    env = os.environ.get("UHP_DAEMON_BIN")
+    if env:
+        if not Path(env).exists():
+            raise RuntimeError(f"UHP_DAEMON_BIN={env} does not exist")
+        return env
+    default = REPO / "target" / "release" / "uhp-daemon"
+    if default.exists() and "CARGO_TARGET_DIR" not in os.environ:
+        return str(default)
+    cmd = [_cargo(), "build", "--release", "-q", "-p", "uhp-daemon", "--bin", "uhp-daemon", "--message-format=json"]
+    proc = subprocess.run(cmd, cwd=REPO, capture_output=True, text=True, timeout=1800)
+    if proc.returncode != 0:
+        raise RuntimeError(f"{' '.join(cmd)} failed:\n{proc.stderr[-4000:]}")
+    for line in proc.stdout.splitlines():
+        msg = json.loads(line)
+        if msg.get("reason") == "compiler-artifact" and msg.get("executable") and msg["target"]["name"] == "uhp-daemon":
+            return msg["executable"]
+    raise RuntimeError("cargo built no uhp-daemon executable")
