@@ -478,20 +478,7 @@ impl Config {
 }
 
 fn param_key(e: &uhp_kin::ParamError) -> String {
-    use uhp_kin::ParamError::*;
-    match *e {
-        NotPositive(n)
-        | Negative(n)
-        | NotFinite(n)
-        | InertiaNotPositiveDefinite(n)
-        | InertiaNotPhysical(n) => n.to_string(),
-        L6NotBelowL10 => "l6".into(),
-        L5Inconsistent => "l5".into(),
-        L2NotBelowL1 => "l2".into(),
-        MarginTooLarge => "near_singular_margin".into(),
-        #[allow(unreachable_patterns)]
-        _ => String::new(),
-    }
+    e.key().to_string()
 }
 
 fn line_of_offset(text: &str, offset: usize) -> usize {

@@ -292,6 +292,24 @@ pub enum ParamError {
     MarginTooLarge,
 }
 
+impl ParamError {
+    /// The parameter the error is about (the `Params` field name, with an
+    /// index for arrays), so that a file loader can point at its key.
+    pub fn key(&self) -> &'static str {
+        match *self {
+            ParamError::NotPositive(n)
+            | ParamError::Negative(n)
+            | ParamError::NotFinite(n)
+            | ParamError::InertiaNotPositiveDefinite(n)
+            | ParamError::InertiaNotPhysical(n) => n,
+            ParamError::L6NotBelowL10 => "l6",
+            ParamError::L2NotBelowL1 => "l2",
+            ParamError::L5Inconsistent => "l5",
+            ParamError::MarginTooLarge => "near_singular_margin",
+        }
+    }
+}
+
 impl core::fmt::Display for ParamError {
     fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
         match self {

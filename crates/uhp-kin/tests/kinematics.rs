@@ -299,4 +299,6 @@ fn params_validation() {
     check(|p| p.near_singular_margin = 1.0, ParamError::MarginTooLarge);
     check(|p| p.l2 = 0.6, ParamError::L2NotBelowL1);
     check(|p| p.l5 = 5.0, ParamError::L5Inconsistent);
+    assert_eq!(ParamError::NotPositive("k_s[1]").key(), "k_s[1]");
+    assert_eq!(ParamError::L5Inconsistent.key(), "l5");
 }
