@@ -319,3 +319,30 @@ def test_bad_batch_lengths_and_params():
 def test_empty_batch():
     x, ok = uhp.x_cn_from_q(P, np.zeros((0, 2)))
     assert x.shape == (0, 3) and ok.shape == (0,)
+
+
+def test_stubs_cover_the_extension():
+    """uhp/_uhp.pyi (shipped in the wheel) declares every public name and method."""
+    import ast
+    from pathlib import Path
+
+    stub = Path(uhp.__file__).parent / "_uhp.pyi"
+    assert (Path(uhp.__file__).parent / "py.typed").exists()
+    tree = ast.parse(stub.read_text())
+    declared = set()
+    for node in tree.body:
+        if isinstance(node, (ast.FunctionDef, ast.ClassDef)):
+            declared.add(node.name)
+        elif isinstance(node, ast.AnnAssign):
+            declared.add(node.target.id)
+    public = {k for k in dir(uhp._uhp) if not k.startswith("_")}
+    assert public <= declared, sorted(public - declared)
+    for cls in (n for n in tree.body if isinstance(n, ast.ClassDef)):
+        members = {f.name for f in cls.body if isinstance(f, ast.FunctionDef)}
+        members |= {a.target.id for a in cls.body if isinstance(a, ast.AnnAssign)}
+        real = {k for k in dir(getattr(uhp._uhp, cls.name)) if not k.startswith("_")}
+        assert real <= members, (cls.name, sorted(real - members))
+    for name in public:
+        obj = getattr(uhp._uhp, name)
+        if callable(obj):
+            assert obj.__doc__ and len(obj.__doc__) > 20, f"{name} has no docstring"
