@@ -9,7 +9,7 @@
 //! velocity and the derivative of that velocity along q: enough for M, dM/dt,
 //! dT/dq and so c = dM/dt q' - dT/dq, with no second hand-written formula.
 use nalgebra::{Matrix2, Matrix3x2, Vector2, Vector3};
-use uhp_kin::pantograph::{linkage, tilt, E1, E2, E3, ET};
+use uhp_kin::pantograph::{axis_tilt, linkage, E1, E2, E3, ET};
 use uhp_kin::{Dual, KinError, Params, Real, V3};
 
 /// Time direction (along q'), inner part of [`Jet`].
@@ -85,60 +85,84 @@ fn inv_cos<S: Real>(u: V3<S>) -> (S, S) {
     (inv_c * inv_c, inv_c)
 }
 
+/// The translational kinetic energy, collapsed along the bars. Every mass
+/// centre lies on a bar (spec Sec. 4 table): E1 and E2 on the line through
+/// P_E along u_a, at distances c_E1 and s - c_E2; E3 and ET on the line
+/// through P_G along u_t, at -c_E3 and -c_ET. With |u| = 1, u . u' = 0, so
+/// sum_k m_k |v_k|^2 = A |u_a'|^2 + m_E2 s'^2 + B |u_t'|^2 with
+/// A = m_E1 c_E1^2 + m_E2 (s - c_E2)^2 and B = m_E3 c_E3^2 + m_ET c_ET^2:
+/// three products of 3-vectors instead of four. `bar_form_matches_the_centres`
+/// checks it against the linkage's own centres.
+#[inline(always)]
+fn bar_coefficients<S: Real>(p: &Params, s: S) -> (S, f64, f64) {
+    let d = s - p.c_e2;
+    let a = d * d * p.m_e2 + p.m_e1 * p.c_e1 * p.c_e1;
+    (a, p.m_e2, p.m_e3 * p.c_e3 * p.c_e3 + p.m_et * p.c_et * p.c_et)
+}
+
+/// The kinematic quantities the energies need, generic in the scalar: the
+/// bar axis u_a and the slider length s, the transverse axis u_t, and the
+/// derivatives of the three along one direction (a time rate, or one
+/// column of the Jacobian).
+#[derive(Clone, Copy)]
+struct Axes<S> {
+    u_a_x: S,
+    s: S,
+    u_t: V3<S>,
+}
+
 /// Kinetic energy of the four bodies (Eq. 19), generic in the scalar:
-/// translation of each mass centre (`v[k]`) plus the rotation of the bar
-/// (angle rates q', second angle from `u_a`) and of the transverse line
-/// (rates from its axis `u_t` and the axis rate `du_t`).
+/// translation along the bars ([`bar_coefficients`], from the rates of u_a,
+/// s and u_t) plus the rotation of the bar (angle rates q', second angle
+/// from u_a) and of the transverse line (rates from its axis u_t and the
+/// axis rate du_t).
 fn kinetic_energy_g<S: Real>(
     p: &Params,
-    v: &[V3<S>; 4],
-    qd: [S; 2],
-    u_a: V3<S>,
-    u_t: V3<S>,
+    x: &Axes<S>,
+    du_a: V3<S>,
+    ds: S,
     du_t: V3<S>,
+    qd: [S; 2],
 ) -> S {
-    let m = masses(p);
     let [jb, jt] = group_inertias(p);
-    let mut t = S::cst(0.0);
-    for k in 0..4 {
-        t += v[k].dot(v[k]) * m[k];
-    }
-    t += gimbal_metric(&jb, u_a.x) * qd[0] * qd[0] + qd[1] * qd[1] * jb[1];
-    let (ic2, ic) = inv_cos(u_t);
-    let [gd, dd] = gimbal_rates(u_t, ic2, ic, du_t);
-    t += gimbal_metric(&jt, u_t.x) * gd * gd + dd * dd * jt[1];
+    let (a, m2, b) = bar_coefficients(p, x.s);
+    let mut t = a * du_a.dot(du_a) + ds * ds * m2 + du_t.dot(du_t) * b;
+    t += gimbal_metric(&jb, x.u_a_x) * qd[0] * qd[0] + qd[1] * qd[1] * jb[1];
+    let (ic2, ic) = inv_cos(x.u_t);
+    let [gd, dd] = gimbal_rates(x.u_t, ic2, ic, du_t);
+    t += gimbal_metric(&jt, x.u_t.x) * gd * gd + dd * dd * jt[1];
     t * 0.5
 }
 
-/// Mass matrix (Eq. 19 as T = 1/2 q'^T M q'), generic in the scalar:
-/// M = sum_k m_k Jv_k^T Jv_k + the two gimbals' rotational metrics pulled
-/// back to q (the bar's angles are q itself; the transverse line's follow
-/// from its axis Jacobian `ju_t`).
+/// Mass matrix (Eq. 19 as T = 1/2 q'^T M q'), generic in the scalar: the
+/// bilinear form of [`kinetic_energy_g`] on the Jacobian columns `ju_a`,
+/// `js`, `ju_t` (the bar's angles are q itself; the transverse line's
+/// follow from its axis Jacobian).
 fn mass_matrix_g<S: Real>(
     p: &Params,
-    jv: &[[V3<S>; 2]; 4],
-    u_a_x: S,
-    u_t: V3<S>,
+    x: &Axes<S>,
+    ju_a: [V3<S>; 2],
+    js: [S; 2],
     ju_t: [V3<S>; 2],
 ) -> [[S; 2]; 2] {
-    let m = masses(p);
     let [jb, jt] = group_inertias(p);
-    let (ic2, ic) = inv_cos(u_t);
-    let r0 = gimbal_rates(u_t, ic2, ic, ju_t[0]);
-    let r1 = gimbal_rates(u_t, ic2, ic, ju_t[1]);
+    let (a, m2, b) = bar_coefficients(p, x.s);
+    let (ic2, ic) = inv_cos(x.u_t);
+    let r0 = gimbal_rates(x.u_t, ic2, ic, ju_t[0]);
+    let r1 = gimbal_rates(x.u_t, ic2, ic, ju_t[1]);
     let jang = [[r0[0], r1[0]], [r0[1], r1[1]]]; // [angle][q_i]
-    let a_t = gimbal_metric(&jt, u_t.x);
+    let a_t = gimbal_metric(&jt, x.u_t.x);
     let mut out = [[S::cst(0.0); 2]; 2];
     for r in 0..2 {
         for c in r..2 {
-            let mut v = a_t * jang[0][r] * jang[0][c] + jang[1][r] * jang[1][c] * jt[1];
-            for k in 0..4 {
-                v += jv[k][r].dot(jv[k][c]) * m[k];
-            }
-            out[r][c] = v;
+            out[r][c] = a * ju_a[r].dot(ju_a[c])
+                + js[r] * js[c] * m2
+                + ju_t[r].dot(ju_t[c]) * b
+                + a_t * jang[0][r] * jang[0][c]
+                + jang[1][r] * jang[1][c] * jt[1];
         }
     }
-    out[0][0] += gimbal_metric(&jb, u_a_x);
+    out[0][0] += gimbal_metric(&jb, x.u_a_x);
     out[1][1] += S::cst(jb[1]);
     out[1][0] = out[0][1];
     out
@@ -201,29 +225,30 @@ pub fn dynamics_terms(
     };
     let l = linkage(p, seed(0), seed(1))?;
 
-    // Mass matrix and its time derivative: Jacobians as time duals.
-    let jv: [[V3<TimeDual>; 2]; 4] = core::array::from_fn(|k| {
-        core::array::from_fn(|i| l.centres[k].map(|f| jac_time_dual(f, i)))
-    });
+    // Mass matrix and its time derivative: Jacobian columns as time duals.
     let time = |v: V3<Jet>| v.map(|f| f.re);
-    let ju_t = [
-        l.u_t.map(|f| jac_time_dual(f, 0)),
-        l.u_t.map(|f| jac_time_dual(f, 1)),
-    ];
-    let mm = mass_matrix_g(p, &jv, l.u_a.x.re, time(l.u_t), ju_t);
+    let jac = |v: V3<Jet>, i: usize| v.map(|f| jac_time_dual(f, i));
+    let axes_t = Axes { u_a_x: l.u_a.x.re, s: l.s.re, u_t: time(l.u_t) };
+    let mm = mass_matrix_g(
+        p,
+        &axes_t,
+        [jac(l.u_a, 0), jac(l.u_a, 1)],
+        [jac_time_dual(l.s, 0), jac_time_dual(l.s, 1)],
+        [jac(l.u_t, 0), jac(l.u_t, 1)],
+    );
     let m = Matrix2::from_fn(|r, c| mm[r][c].re);
     let m_dot = Matrix2::from_fn(|r, c| mm[r][c].eps[0]);
 
     // Kinetic energy as a function of q (q' held): its gradient is dT/dq.
-    let v: [V3<QDual>; 4] = core::array::from_fn(|k| l.centres[k].map(rate_q_dual));
+    let axes_q = Axes { u_a_x: q_dual(l.u_a.x), s: q_dual(l.s), u_t: l.u_t.map(q_dual) };
     let qd_c = [QDual::cst(qd[0]), QDual::cst(qd[1])];
     let t = kinetic_energy_g(
         p,
-        &v,
-        qd_c,
-        l.u_a.map(q_dual),
-        l.u_t.map(q_dual),
+        &axes_q,
+        l.u_a.map(rate_q_dual),
+        rate_q_dual(l.s),
         l.u_t.map(rate_q_dual),
+        qd_c,
     );
     let dt_dq = Vector2::new(t.eps[0], t.eps[1]);
 
@@ -236,7 +261,7 @@ pub fn dynamics_terms(
     let col = |f: V3<Jet>, i: usize| Vector3::new(f.x.eps[i].re, f.y.eps[i].re, f.z.eps[i].re);
     let j_tr = Matrix3x2::from_columns(&[col(l.x_tr, 0), col(l.x_tr, 1)]);
     let j_cn = Matrix3x2::from_columns(&[col(l.x_cn, 0), col(l.x_cn, 1)]);
-    let tl = tilt(q);
+    let tl = axis_tilt(l.u_a.map(val));
     Ok(DynTerms {
         q: *q,
         qd: *qd,
@@ -433,3 +458,36 @@ pub fn f_tr_tangent_from_contact(
 
 /// Indices of bodies, re-exported for callers that name them.
 pub const BODIES: [usize; 4] = [E1, E2, E3, ET];
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// [`bar_coefficients`] restate where the linkage puts the mass centres:
+    /// the collapsed translational energy must equal sum_k m_k |v_k|^2 of the
+    /// linkage's own `centres`, over the workspace and in every direction.
+    #[test]
+    fn bar_form_matches_the_centres() {
+        let p = Params::default();
+        let m = masses(&p);
+        for i in -6..=6 {
+            for j in -6..=6 {
+                let (a, b) = (i as f64 * 0.05, j as f64 * 0.05);
+                let Ok(l) = linkage(&p, QDual::var(a, 0), QDual::var(b, 1)) else { continue };
+                for qd in [[1.0, 0.0], [0.0, 1.0], [0.7, -1.3]] {
+                    let rate = |f: QDual| f.eps[0] * qd[0] + f.eps[1] * qd[1];
+                    let v = |c: V3<QDual>| c.map(rate);
+                    let mut sum = 0.0;
+                    for k in 0..4 {
+                        let vk = v(l.centres[k]);
+                        sum += m[k] * vk.dot(vk);
+                    }
+                    let (ka, m2, kb) = bar_coefficients(&p, l.s.re);
+                    let (ua, ut) = (v(l.u_a), v(l.u_t));
+                    let bars = ka * ua.dot(ua) + m2 * rate(l.s) * rate(l.s) + kb * ut.dot(ut);
+                    assert!((sum - bars).abs() <= 1e-12 * sum.abs().max(1e-9), "q = ({a}, {b}): {sum} vs {bars}");
+                }
+            }
+        }
+    }
+}

@@ -105,8 +105,14 @@ pub fn linkage<T: Real>(p: &Params, alpha: T, beta: T) -> Result<Linkage<T>, Kin
 
 /// The tilt of the actuated bar from vertical (rad) for q.
 pub fn tilt(q: &Vector2<f64>) -> f64 {
-    let c = libm::cos(q[0]) * libm::cos(q[1]);
-    libm::atan2(libm::sqrt((1.0 - c * c).max(0.0)), c)
+    axis_tilt(gimbal_axis(q[0], q[1]))
+}
+
+/// The angle of a unit up axis u from vertical, atan2(|u_xy|, u_z): the
+/// tilt from an axis the caller already has, with no trigonometry of q.
+#[inline]
+pub fn axis_tilt(u: V3<f64>) -> f64 {
+    libm::atan2(libm::sqrt(u.x * u.x + u.y * u.y), u.z)
 }
 
 /// x_Tr from q: P_E - l3 u_a = (-l3 sin b, l3 sin a cos b, l3 (1 - cos a cos b)).
@@ -216,7 +222,7 @@ pub fn pose(p: &Params, q: &Vector2<f64>) -> Result<Pose, KinError> {
     let l = linkage(p, Dual::<f64, 2>::var(q[0], 0), Dual::var(q[1], 1))?;
     let (x_tr, j_tr) = value_and_jacobian(l.x_tr);
     let (x_cn, j_cn) = value_and_jacobian(l.x_cn);
-    let t = tilt(q);
+    let t = axis_tilt(l.u_a.map(|v| v.re));
     Ok(Pose {
         q: *q,
         x_tr,
