@@ -46,15 +46,13 @@ if [ -x "$VENV/bin/python" ]; then
     "$VENV/bin/python" -m pip install -q pytest || ok=1
   fi
   record "pip install test requirements" $ok
-  if [ -f crates/uhp-py/pyproject.toml ]; then
-    "$VENV/bin/python" -m pip install -q ./crates/uhp-py 2>&1 | tail -5
-    record "pip install ./crates/uhp-py" "${PIPESTATUS[0]}"
-  fi
-  if [ -d crates/uhp-daemon/src ] && grep -q '\[\[bin\]\]\|src/main.rs' <(ls crates/uhp-daemon/src; cat crates/uhp-daemon/Cargo.toml); then
-    cargo build --release -p uhp-daemon 2>&1 | tail -2
-    record "cargo build --release -p uhp-daemon" "${PIPESTATUS[0]}"
-    export UHP_DAEMON_BIN="$ROOT/target/release/uhp-daemon"
-  fi
+  # The daemon first: uhp-py's release build then reuses its compiled
+  # dependencies from the same target directory.
+  cargo build --release -p uhp-daemon 2>&1 | tail -2
+  record "cargo build --release -p uhp-daemon" "${PIPESTATUS[0]}"
+  export UHP_DAEMON_BIN="$ROOT/target/release/uhp-daemon"
+  CARGO_TARGET_DIR="$ROOT/target" "$VENV/bin/python" -m pip install -q ./crates/uhp-py 2>&1 | tail -5
+  record "pip install ./crates/uhp-py" "${PIPESTATUS[0]}"
   if ls tests/python/test_*.py >/dev/null 2>&1; then
     step "Python: pytest tests/python"
     "$VENV/bin/python" -m pytest -q tests/python 2>&1 | tee "$LOG_DIR/pytest.log"
