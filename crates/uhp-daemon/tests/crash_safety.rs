@@ -1,0 +1,205 @@
+//! Crash safety beyond tests/signals.rs (SIGKILL cut file, SIGTERM, restart
+//! into a new file): a full disk stops logging while publishing goes on; the
+//! iceoryx2 resources of a SIGKILLed daemon are cleaned up by the next start,
+//! whose subscribers get every cycle from 0; restarts within one second never
+//! overwrite.
+
+mod common;
+use common::*;
+use std::process::Command;
+use std::time::{Duration, Instant};
+use uhp_daemon::publish::{EstimateSubscriber, Qos};
+
+fn subscriber(svc: &str) -> EstimateSubscriber {
+    EstimateSubscriber::new(
+        svc,
+        Qos {
+            subscriber_buffer: 16384,
+            max_subscribers: 8,
+        },
+    )
+    .unwrap()
+}
+
+#[test]
+fn a_full_disk_stops_logging_with_a_clear_error_while_publishing_goes_on() {
+    let dir = scratch("full-disk");
+    let logs = dir.join("logs");
+    std::fs::create_dir_all(&logs).unwrap();
+    let mounted = Command::new("mount")
+        .args(["-t", "tmpfs", "-o", "size=2m", "tmpfs"])
+        .arg(&logs)
+        .output();
+    match mounted {
+        Ok(o) if o.status.success() => {}
+        Ok(o) => {
+            eprintln!(
+                "SKIPPED: cannot mount a 2 MiB tmpfs (needs root): {}",
+                String::from_utf8_lossy(&o.stderr).trim()
+            );
+            return;
+        }
+        Err(e) => {
+            eprintln!("SKIPPED: no mount command: {e}");
+            return;
+        }
+    }
+    struct Unmount(std::path::PathBuf);
+    impl Drop for Unmount {
+        fn drop(&mut self) {
+            let _ = Command::new("umount").arg(&self.0).status();
+        }
+    }
+    let _guard = Unmount(logs.clone());
+
+    let svc = service("full-disk");
+    // Uncompressed: ~1 MB/s of frame time, so 2 MiB fill after ~2 s.
+    let config = write_config(
+        &dir,
+        &svc,
+        "kind = \"sim\"\npacing = \"fast\"",
+        "compression = \"none\"",
+        "",
+    );
+    let sub = subscriber(&svc);
+    let child = spawn(&[
+        "run",
+        "--config",
+        config.to_str().unwrap(),
+        "--duration",
+        "8",
+    ]);
+    let mut got = Vec::new();
+    let start = Instant::now();
+    let mut child = child;
+    let mut exited = None;
+    loop {
+        let n = sub
+            .wait_and_drain(Duration::from_millis(50), &mut |m| {
+                got.push(m.header.sequence)
+            })
+            .unwrap();
+        if exited.is_none() {
+            exited = child.try_wait().unwrap();
+        } else if n == 0 {
+            break;
+        }
+        assert!(start.elapsed() < Duration::from_secs(120), "daemon hung");
+    }
+    let out = child.wait_with_output().unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    // Publishing went on to the end: all 8000 cycles, no gap.
+    assert_eq!(got.len(), 8000, "published through the full disk");
+    assert!(got.iter().enumerate().all(|(i, &s)| s == i as u64));
+    // Logging stopped with a clear error (exit code 1 at the end).
+    assert!(!exited.unwrap().success(), "{stderr}");
+    // The error names the file. It does not say ENOSPC (the mcap crate's
+    // error hides its io::Error) and comes only at exit: see
+    // docs/reliability.md.
+    let file = uhp_daemon::mcap_log::log_files(&logs).unwrap()[0].clone();
+    assert!(
+        stderr.contains(&format!("uhp-daemon: error: MCAP log {}", file.display())),
+        "clear error: {stderr}"
+    );
+    eprintln!("full disk: {}", stderr.lines().last().unwrap_or(""));
+    // What was written before the disk filled reads back.
+    let files = uhp_daemon::mcap_log::log_files(&logs).unwrap();
+    let log = read_log(&files[0]);
+    assert!(
+        log.estimates.len() > 100,
+        "{} estimates",
+        log.estimates.len()
+    );
+    for (i, m) in log.estimates.iter().enumerate() {
+        assert_eq!(m.header.sequence, i as u64);
+    }
+    eprintln!(
+        "full disk: {} of 8000 estimates logged before ENOSPC",
+        log.estimates.len()
+    );
+}
+
+#[test]
+fn a_restart_after_sigkill_publishes_again_from_cycle_0() {
+    let dir = scratch("iox-cleanup");
+    let svc = service("iox-cleanup");
+    let config = write_config(&dir, &svc, "kind = \"sim\"", "", "");
+    let sub = subscriber(&svc);
+    let mut child = spawn(&["run", "--config", config.to_str().unwrap(), "--no-mcap"]);
+    let mut first = Vec::new();
+    let start = Instant::now();
+    while first.len() < 200 {
+        sub.wait_and_drain(Duration::from_millis(50), &mut |m| {
+            first.push(m.header.sequence)
+        })
+        .unwrap();
+        assert!(start.elapsed() < Duration::from_secs(60), "no estimates");
+    }
+    child.kill().unwrap(); // SIGKILL: its publisher port stays behind
+    child.wait().unwrap();
+    drop(sub);
+    // The restart on the same service must clean up the dead publisher (one
+    // publisher per service: otherwise it is refused) and publish from 0.
+    let sub = subscriber(&svc);
+    let child = spawn(&[
+        "run",
+        "--config",
+        config.to_str().unwrap(),
+        "--no-mcap",
+        "--duration",
+        "1",
+    ]);
+    let mut second = Vec::new();
+    let start = Instant::now();
+    let mut child = child;
+    let mut exited = None;
+    loop {
+        let n = sub
+            .wait_and_drain(Duration::from_millis(50), &mut |m| {
+                second.push(m.header.sequence)
+            })
+            .unwrap();
+        if exited.is_none() {
+            exited = child.try_wait().unwrap();
+        } else if n == 0 {
+            break;
+        }
+        assert!(start.elapsed() < Duration::from_secs(60), "restart hung");
+    }
+    let out = child.wait_with_output().unwrap();
+    assert!(
+        exited.unwrap().success(),
+        "restart refused: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(!second.is_empty(), "nothing from the restarted daemon");
+    assert_eq!(second[0], 0, "the restarted daemon's first cycle");
+    assert!(second.iter().enumerate().all(|(i, &s)| s == i as u64));
+}
+
+#[test]
+fn restarts_within_one_second_never_overwrite() {
+    let dir = scratch("restarts");
+    let config = write_config(
+        &dir,
+        &service("restarts"),
+        "kind = \"sim\"\npacing = \"fast\"",
+        "",
+        "",
+    );
+    for _ in 0..3 {
+        run_ok(&[
+            "run",
+            "--config",
+            config.to_str().unwrap(),
+            "--duration",
+            "0.05",
+            "-q",
+        ]);
+    }
+    let files = uhp_daemon::mcap_log::log_files(&dir.join("logs")).unwrap();
+    assert_eq!(files.len(), 3, "{files:?}");
+    for f in &files {
+        assert_eq!(read_log(f).estimates.len(), 50, "{}", f.display());
+    }
+}
