@@ -1,0 +1,142 @@
+//! Soak: the daemon binary on the simulated robot with MCAP logging and a
+//! subscriber. No memory growth (VmRSS from /proc after warm-up), no lost
+//! cycle (every sequence number arrives, the log holds them all). Latency
+//! is reported per window, not asserted. Bounded here (default 20 s of
+//! frame time, fast pacing); tools/soak.sh runs the 30-minute real-time one:
+//! UHP_SOAK_SECONDS=1800 UHP_SOAK_PACING=realtime.
+
+mod common;
+use common::*;
+use std::time::{Duration, Instant};
+use uhp_daemon::publish::{EstimateSubscriber, Qos};
+
+fn rss_kib(pid: u32) -> Option<u64> {
+    let s = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
+    let l = s.lines().find(|l| l.starts_with("VmRSS:"))?;
+    l.split_whitespace().nth(1)?.parse().ok()
+}
+
+fn pct(v: &mut [u64], p: f64) -> u64 {
+    v.sort_unstable();
+    v[((v.len() - 1) as f64 * p) as usize]
+}
+
+#[test]
+fn soak_no_memory_growth_no_lost_cycle() {
+    let secs: u64 = std::env::var("UHP_SOAK_SECONDS")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(20);
+    let pacing = std::env::var("UHP_SOAK_PACING").unwrap_or("fast".into());
+    let dir = scratch("soak");
+    let svc = service("soak");
+    let config = write_config(
+        &dir,
+        &svc,
+        &format!("kind = \"sim\"\npacing = \"{pacing}\""),
+        "",
+        "",
+    );
+    let sub = EstimateSubscriber::new(
+        &svc,
+        Qos {
+            subscriber_buffer: 16384,
+            max_subscribers: 8,
+        },
+    )
+    .unwrap();
+    let mut child = spawn(&[
+        "run",
+        "--config",
+        config.to_str().unwrap(),
+        "--duration",
+        &secs.to_string(),
+    ]);
+    let pid = child.id();
+    let mut rss: Vec<u64> = Vec::new();
+    let mut next_seq = 0u64;
+    let mut lost = 0u64;
+    // Latency per 1/10 of the run, at the subscriber: receive - SYNC receive
+    // (real time) or receive - cycle close (fast: frames are stamped ahead
+    // of the wall clock).
+    let window = (secs * 1000 / 10).max(1);
+    let mut lat: Vec<Vec<u64>> = vec![Vec::new(); 11];
+    let start = Instant::now();
+    let mut next_rss = Instant::now();
+    let mut exited = None;
+    loop {
+        let n = sub
+            .wait_and_drain(Duration::from_millis(20), &mut |m| {
+                let h = m.header;
+                if h.sequence != next_seq {
+                    lost += h.sequence.saturating_sub(next_seq);
+                }
+                next_seq = h.sequence + 1;
+                let from = if pacing == "fast" {
+                    h.t_close_ns
+                } else {
+                    h.t_first_frame_ns
+                };
+                let w = ((h.sequence / window) as usize).min(10);
+                lat[w].push(uhp_daemon::source::realtime_ns().saturating_sub(from) / 1000);
+            })
+            .unwrap();
+        if Instant::now() >= next_rss {
+            if let Some(r) = rss_kib(pid) {
+                rss.push(r);
+            }
+            next_rss += Duration::from_millis(200);
+        }
+        if exited.is_none() {
+            exited = child.try_wait().unwrap();
+        } else if n == 0 {
+            break;
+        }
+        assert!(
+            start.elapsed() < Duration::from_secs(secs * 3 + 120),
+            "soak did not finish"
+        );
+    }
+    let out = child.wait_with_output().unwrap();
+    assert!(
+        exited.unwrap().success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let cycles = secs * 1000;
+    assert_eq!(lost, 0, "cycles lost at the subscriber");
+    assert_eq!(next_seq, cycles, "every cycle published");
+    let mut logged = 0;
+    for f in uhp_daemon::mcap_log::log_files(&dir.join("logs")).unwrap() {
+        logged += read_log(&f).estimates.len() as u64;
+    }
+    assert_eq!(logged, cycles, "every cycle logged");
+
+    eprintln!(
+        "soak: {secs} s ({pacing}), {cycles} cycles, wall {:.1} s",
+        start.elapsed().as_secs_f64()
+    );
+    for (i, l) in lat.iter_mut().enumerate().filter(|(_, l)| !l.is_empty()) {
+        let n = l.len();
+        let (p50, p99, p999) = (pct(l, 0.5), pct(l, 0.99), pct(l, 0.999));
+        eprintln!(
+            "soak: window {i}: {n} cycles, latency us p50 {p50} p99 {p99} p99.9 {p999} max {}",
+            l[n - 1]
+        );
+    }
+    // Memory: after the first quarter (buffers, chunk, iceoryx2 segments),
+    // VmRSS must not keep growing.
+    assert!(rss.len() >= 8, "only {} RSS samples", rss.len());
+    let q = rss.len() / 4;
+    let early = *rss[q..2 * q].iter().max().unwrap();
+    let late = *rss[rss.len() - q..].iter().max().unwrap();
+    eprintln!(
+        "soak: VmRSS KiB first {} after warm-up {early} end {late} max {}",
+        rss[0],
+        rss.iter().max().unwrap()
+    );
+    assert!(
+        late <= early + 2048,
+        "RSS grew from {early} KiB to {late} KiB"
+    );
+}
