@@ -1,0 +1,15 @@
+//! The candump -L line parser: any text gives a frame or a typed error, and
+//! a parsed frame formats back to a line that parses to the same frame.
+#![no_main]
+use libfuzzer_sys::fuzz_target;
+use uhp_daemon::source::candump::{format_line, parse_line};
+
+fuzz_target!(|data: &[u8]| {
+    let Ok(text) = std::str::from_utf8(data) else { return };
+    for line in text.lines() {
+        if let Ok(f) = parse_line(line) {
+            let again = parse_line(&format_line(&f, "can0"));
+            assert_eq!(again.ok(), Some(f), "round trip of {line:?}");
+        }
+    }
+});
