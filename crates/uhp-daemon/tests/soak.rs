@@ -116,6 +116,10 @@ fn soak_no_memory_growth_no_lost_cycle() {
         "soak: {secs} s ({pacing}), {cycles} cycles, wall {:.1} s",
         start.elapsed().as_secs_f64()
     );
+    // The simulated robot's stamps carry a constant offset (its clock starts
+    // before the daemon's setup): the minimum shows it, p50 - min is the jitter.
+    let min = lat.iter().flatten().min().copied().unwrap_or(0);
+    eprintln!("soak: latency minimum {min} us");
     for (i, l) in lat.iter_mut().enumerate().filter(|(_, l)| !l.is_empty()) {
         let n = l.len();
         let (p50, p99, p999) = (pct(l, 0.5), pct(l, 0.99), pct(l, 0.999));
