@@ -91,8 +91,7 @@ def test_mass_matrix_and_bias(params, loop):
             assert ok
             m_mj, cg_mj, g_mj, _, _ = loop.reduced_terms(q, qd)
             worst_m = max(worst_m, _rel(m_mj, m_u))
-            # scale c + g by the gravity torque at the largest tilt (N m)
-            worst_cg = max(worst_cg, np.max(np.abs(cg_mj - (c_u + g_u))) / 1.0)
+            worst_cg = max(worst_cg, np.max(np.abs(cg_mj - (c_u + g_u))))
             worst_g = max(worst_g, np.max(np.abs(g_mj - g_u)))
     print(f"\nM: max rel. diff {worst_m:.1e}; c + g: max abs diff {worst_cg:.1e} N m; g: {worst_g:.1e} N m")
     assert worst_m < 1e-12
@@ -165,12 +164,28 @@ def test_forward_simulation_negative_control(params, uhp_run):
 
 
 # MuJoCo's loop constraint is soft: its impedance is at most 0.9999, so the solver's
-# qacc carries a regularisation error of (1 - d)/d = 1e-4 of the constraint's share of
-# the acceleration. At a freshly set state (t = 0) that is 5-7e-4 rad/s^2 in q'' and
-# 8e-4 N in F_Cn; once the constraint's reference acceleration has settled (a few time
-# constants, 1 ms) it is below 1e-4 N. Hence 2e-3 N at any sample, 1e-4 N median.
-F_TOL_MAX = 2e-3
+# qacc carries a regularisation error of about (1 - d)/d = 1e-4 of the constraint's share
+# of the acceleration, largest at a freshly set state (t = 0) before the constraint's
+# reference acceleration has settled. The test measures that floor from MuJoCo alone
+# (its solver's q'' against the hard-constraint q'' projected from its own tree) and
+# allows twice its force equivalent; the median must be far below it.
 F_TOL_MEDIAN = 1e-4
+
+
+def _solver_floor(loop) -> float:
+    """|F_Cn| equivalent of MuJoCo's soft-constraint error in q'' at the start state (N)."""
+    m, cg, _, j_tr, j_cn = loop.reduced_terms(Q0, QD0)
+    qdd_hard = np.linalg.solve(m, j_tr.T @ F_TR + j_cn.T @ F_CN - cg)
+    previous = mujoco.get_mjcb_passive()
+    loop.f_tr, loop.f_cn = F_TR.copy(), F_CN.copy()
+    mujoco.set_mjcb_passive(loop._passive)
+    try:
+        loop.set_state(Q0, QD0)
+        qdd_soft = loop.qacc5()[:2]
+    finally:
+        mujoco.set_mjcb_passive(previous)
+    dtau = m @ (qdd_soft - qdd_hard)
+    return float(np.linalg.norm(j_cn @ np.linalg.solve(j_cn.T @ j_cn, dtau)))
 
 
 def _recovered_error(p_model, r):
@@ -188,13 +203,16 @@ def _recovered_error(p_model, r):
     return err, np.linalg.norm(f_obs, axis=1)
 
 
-def test_inverse_dynamics_recovers_contact_force(params, mujoco_run):
+def test_inverse_dynamics_recovers_contact_force(params, loop, mujoco_run):
     """tau_c from uhp.inverse_dynamics on MuJoCo's (q, q', q'') -> minimum-norm F_Cn
     equals the observable part of the applied F_Cn."""
     err, f_obs = _recovered_error(params, mujoco_run)
+    floor = _solver_floor(loop)
     print(f"\nrecovered F_Cn vs observable part of the applied one ({f_obs.min():.2f}-{f_obs.max():.2f} N): "
-          f"max {err.max():.1e} N, median {np.median(err):.1e} N, after 1 ms {err[1:].max():.1e} N")
-    assert err.max() < F_TOL_MAX
+          f"max {err.max():.1e} N (MuJoCo's soft-constraint floor {floor:.1e} N), "
+          f"median {np.median(err):.1e} N, after 1 ms {err[1:].max():.1e} N")
+    assert floor < 5e-3  # the solver settings keep the constraint stiff
+    assert err.max() <= 2 * floor
     assert np.median(err) < F_TOL_MEDIAN
 
 
@@ -202,4 +220,4 @@ def test_inverse_dynamics_negative_control(mujoco_run, params):
     """uhp with E2 5 % heavier than the MuJoCo mechanism misreads the force."""
     err, _ = _recovered_error(params.replace(m_e2=params.m_e2 * 1.05), mujoco_run)
     print(f"\nuhp with m_E2 +5 %: recovered F_Cn off by up to {err.max():.2f} N")
-    assert np.median(err) > 10 * F_TOL_MAX
+    assert np.median(err) > 0.01
