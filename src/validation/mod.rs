@@ -5,7 +5,10 @@
 //! `tests/validation.rs` (both include this directory by path).
 pub mod baseline;
 pub mod butterworth;
+pub mod figures;
 pub mod metrics;
 pub mod plot;
+pub mod report;
 pub mod run;
 pub mod scenario;
+pub mod targets;

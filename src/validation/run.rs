@@ -42,14 +42,6 @@ impl Variant {
         }
     }
 
-    pub fn short(self) -> &'static str {
-        match self {
-            Variant::ModelAided => "ours",
-            Variant::ConstantAcceleration => "ca",
-            Variant::Observer => "observer",
-            Variant::Plain => "plain",
-        }
-    }
 }
 
 /// The constant-acceleration variant: the default estimator with the
@@ -287,4 +279,31 @@ pub fn run_all(
         .into_iter()
         .map(|r| r.expect("every scenario ran"))
         .collect()
+}
+
+/// Median cost (ns) of one default estimator step over 100,000 steps of
+/// scenario 3's samples (5 repetitions), measured with `Instant`.
+pub fn step_cost_ns(results: &[ScenarioResult]) -> f64 {
+    let Some(r) = results.iter().find(|r| r.scenario.id == 3).or(results.first()) else {
+        return f64::NAN;
+    };
+    let n = 100_000;
+    let mut runs: Vec<f64> = (0..5)
+        .map(|_| {
+            let mut est = Estimator::new(Params::default(), EstimatorConfig::default())
+                .expect("the default configuration is valid");
+            let mut acc = 0.0;
+            let t0 = Instant::now();
+            for k in 0..n {
+                let mut s = r.samples[k % r.samples.len()];
+                s.t = k as f64 * 1e-3;
+                acc += est.step(std::hint::black_box(&s)).f_cn[0];
+            }
+            let dt = t0.elapsed().as_secs_f64();
+            std::hint::black_box(acc);
+            dt / n as f64 * 1e9
+        })
+        .collect();
+    runs.sort_by(f64::total_cmp);
+    runs[runs.len() / 2]
 }

@@ -43,7 +43,10 @@ pub const SETTLE_S: f64 = 1.0;
 
 /// The edge scenario's drum amplitude (rad): with the patient it takes the
 /// bar to about 14 deg of tilt (measured from the simulated truth).
-pub const EDGE_DRUM_AMPLITUDE: f64 = 1.45;
+pub const EDGE_DRUM_AMPLITUDE: f64 = 1.0;
+
+/// The edge scenario patient target amplitude x, y, z (m).
+pub const EDGE_PATIENT_AMPLITUDE: [f64; 3] = [0.17, 0.17, 0.01];
 
 /// The parameters of a heavier, stiffer-running robot than the nominal one:
 /// every mass and inertia +10 %, viscous and Coulomb friction +20 %.
@@ -80,6 +83,7 @@ pub fn all(seconds: f64) -> Vec<Scenario> {
     };
     let mut edge = base(4, true);
     edge.motors.amplitude = [EDGE_DRUM_AMPLITUDE; 2];
+    edge.human.amplitude = EDGE_PATIENT_AMPLITUDE;
     vec![
         Scenario {
             id: 1,

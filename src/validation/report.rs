@@ -1,0 +1,203 @@
+//! docs/validation.md: the tables of every metric, the targets, the figures.
+use super::metrics::Metrics;
+use super::run::ScenarioResult;
+use super::scenario::{Test, EDGE_DRUM_AMPLITUDE, EDGE_PATIENT_AMPLITUDE, SETTLE_S, START_RAMP_S};
+use super::targets::{checks, Check};
+use nalgebra::Vector2;
+use std::fmt::Write;
+use uhp_dyn::EstimatorConfig;
+
+/// RMS of the observable F_Cn that the model error alone causes, at the true
+/// state: (M_true - M_nominal) q'' + (c, g differences), mapped like tau_c.
+/// No estimator without a force sensor can do better than this.
+pub fn model_error_floor(r: &ScenarioResult) -> f64 {
+    let pn = uhp_kin::Params::default();
+    let pt = r.scenario.true_params;
+    let (mut s2, mut n) = (0.0, 0usize);
+    for t in r.truth.iter().filter(|t| t.t >= SETTLE_S) {
+        let (q, qd, qdd) = (Vector2::from(t.q), Vector2::from(t.qd), Vector2::from(t.qdd));
+        let (Ok(a), Ok(b)) = (
+            uhp_dyn::pantograph::dynamics_terms(&pt, &q, &qd),
+            uhp_dyn::pantograph::dynamics_terms(&pn, &q, &qd),
+        ) else {
+            continue;
+        };
+        let d = a.required_force(&qdd) - b.required_force(&qdd);
+        if let Ok((f, _)) = uhp_dyn::pantograph::contact_force_min_norm(&b.j_cn, &d) {
+            s2 += f.norm_squared();
+            n += 1;
+        }
+    }
+    (s2 / n.max(1) as f64).sqrt()
+}
+
+/// The stick-phase bound of test 2: while a drum sticks, its friction is
+/// anywhere in [-F_c, F_c] and Eq. 11 cannot tell where: F_c / (r (k_A + k_C)).
+pub fn stick_bound_mm() -> f64 {
+    let p = uhp_kin::Params::default();
+    1e3 * p.f_c[0] / (p.r_m[0] * (p.k_s[0] + p.k_s[2]))
+}
+
+fn f(v: f64, digits: usize) -> String {
+    if v.is_finite() {
+        format!("{v:.digits$}")
+    } else {
+        "-".into()
+    }
+}
+
+fn reason(c: &Check, r: &ScenarioResult) -> String {
+    match (r.scenario.test, r.scenario.id) {
+        (_, 5) if c.unit == "N" && c.metric.contains("F_Cn") => format!(
+            "the 10 % heavier robot's own gravity and inertia, evaluated at the true state and mapped like \
+             tau_c, already amount to {:.3} N RMS of observable F_Cn: without a force sensor this part is \
+             indistinguishable from the patient's force. Our estimator adds {:.3} N in quadrature \
+             (the plain baseline: {:.3} N).",
+            model_error_floor(r),
+            (c.ours.powi(2) - model_error_floor(r).powi(2)).max(0.0).sqrt(),
+            c.plain
+        ),
+        (Test::Sea, _) if c.metric.contains("max") => format!(
+            "while a drum sticks at a reversal its friction sweeps [-F_c, F_c] with no motion to show it, \
+             so the motor model's prediction drifts by up to F_c / (r (k_A + k_C)) = {:.3} mm before the \
+             drum slips; what is left is torque noise and the potentiometer's own noise (vs the \
+             potentiometer) at that instant.",
+            stick_bound_mm()
+        ),
+        _ => "see the scenario's table".into(),
+    }
+}
+
+fn metric_rows(out: &mut String, r: &ScenarioResult) {
+    let runs: Vec<_> = r.runs.iter().collect();
+    let _ = writeln!(out, "| metric | {} |", runs.iter().map(|x| {
+        if x.pose == EstimatorConfig::default().pose_source { x.variant.label().to_string() } else { format!("{} ({:?} pose)", x.variant.label(), x.pose) }
+    }).collect::<Vec<_>>().join(" | "));
+    let _ = writeln!(out, "|---|{}", "---|".repeat(runs.len()));
+    let row = |out: &mut String, name: &str, g: &dyn Fn(&Metrics) -> f64, d: usize| {
+        let _ = writeln!(out, "| {name} | {} |", runs.iter().map(|x| f(g(&x.metrics), d)).collect::<Vec<_>>().join(" | "));
+    };
+    row(out, "x_Cn mean error (mm)", &|m| m.x_cn.mean * 1e3, 3);
+    row(out, "x_Cn max error (mm)", &|m| m.x_cn.max * 1e3, 3);
+    row(out, "dA, dB motor model vs potentiometer, mean (mm)", &|m| m.d_ab_vs_pot.mean * 1e3, 3);
+    row(out, "dA, dB motor model vs potentiometer, max (mm)", &|m| m.d_ab_vs_pot.max * 1e3, 3);
+    row(out, "dA, dB motor model vs true, mean (mm)", &|m| m.d_ab_vs_true.mean * 1e3, 3);
+    row(out, "dA, dB motor model vs true, max (mm)", &|m| m.d_ab_vs_true.max * 1e3, 3);
+    if r.scenario.test != Test::Sea {
+        row(out, "F_Tr,t SEA model vs true, mean (N)", &|m| m.f_tr_sea.err.mean, 3);
+        row(out, "F_Tr,t SEA model vs true, max relative (%)", &|m| 100.0 * m.f_tr_sea.max_relative(), 2);
+        row(out, "F_Tr,t pantograph + measured F_Cn vs true, mean (N)", &|m| m.f_tr_pantograph.err.mean, 3);
+        row(out, "F_Tr,t pantograph + measured F_Cn vs true, max relative (%)", &|m| 100.0 * m.f_tr_pantograph.max_relative(), 2);
+        row(out, "F_Tr,t SEA vs pantograph path (paper), mean (N)", &|m| m.f_tr_paths.err.mean, 3);
+        row(out, "F_Tr,t SEA vs pantograph path (paper), max relative (%)", &|m| 100.0 * m.f_tr_paths.max_relative(), 2);
+        row(out, "sensorless F_Cn (observable) RMSE (N)", &|m| m.f_cn.rms, 3);
+        if r.scenario.test == Test::FullDynamics {
+            row(out, "... as % of the largest peak-to-peak range", &|m| m.f_cn_rmse_pct(), 2);
+        }
+        row(out, "sensorless F_Cn (observable) max error (N)", &|m| m.f_cn.max, 3);
+    }
+    let bad: usize = runs.iter().map(|x| x.metrics.x_cn.invalid + x.metrics.f_cn.invalid).sum();
+    if bad > 0 {
+        let _ = writeln!(out, "\n{bad} estimates were not finite (counted, left out of the means).");
+    }
+}
+
+/// The whole report.
+pub fn markdown(results: &[ScenarioResult], figures: &[Vec<(String, String)>], elapsed_s: f64, short: bool, step_ns: f64) -> String {
+    let mut o = String::new();
+    let cfg = EstimatorConfig::default();
+    let _ = writeln!(o, "# Validation on the simulated robot (issue 5)\n");
+    let _ = writeln!(o, "Generated by `cargo run --release --bin uhp-validate{}` (it rewrote this file and \
+        `docs/figures/`; {:.0} s on this 2-core machine, the six scenarios in two threads). Everything \
+        below is measured on that run; nothing is typed in by hand except the paper's and the issue's \
+        reference figures.\n", if short { " -- --short" } else { "" }, elapsed_s);
+    let _ = writeln!(o, "Each scenario is {} s of the simulated robot at 1 kHz with the sensor models of spec \
+        Sec. 6 (encoders 2 pi/16384, potentiometers 0.05 mm rms, inclinometer 0.05 deg rms, motor torque \
+        1 % + 0.01 N m, force sensor 0.2 N rms). The estimators see only the samples; metrics leave out \
+        the first {SETTLE_S} s (the filters' start) and are defined as in spec Sec. 5 (see the end).\n",
+        results.first().map_or(0.0, |r| r.scenario.samples as f64 / 1000.0));
+
+    let all: Vec<(Check, &ScenarioResult)> = results.iter().flat_map(|r| checks(r).into_iter().map(move |c| (c, r))).collect();
+    let _ = writeln!(o, "## Targets\n");
+    let _ = writeln!(o, "Default estimator (\"ours\") vs the plain baseline of the issue (backward differences, \
+        2nd-order Butterworth at 15 Hz, inverse dynamics, nominal parameters), both from this run, beside the \
+        paper's figures (real robot) and the issue's plain-estimator figures.\n");
+    let _ = writeln!(o, "| scenario | metric | paper | plain (issue) | plain (this run) | ours | ours / plain | target | |");
+    let _ = writeln!(o, "|---|---|---|---|---|---|---|---|---|");
+    for (c, _) in &all {
+        let _ = writeln!(o, "| {} | {} ({}) | {} | {} | {} | **{}** | {} | <= {} | {} |", c.scenario, c.metric, c.unit, c.paper, c.plain_issue,
+            f(c.plain, 3), f(c.ours, 3), f(c.ours / c.plain, 2), c.target, if c.met() { "met" } else { "**missed**" });
+    }
+    let missed: Vec<_> = all.iter().filter(|(c, _)| !c.met()).collect();
+    if missed.is_empty() {
+        let _ = writeln!(o, "\nEvery target is met.\n");
+    } else {
+        let _ = writeln!(o, "\n### Missed targets\n");
+        for (c, r) in missed {
+            let _ = writeln!(o, "- Scenario {}, {}: {} {} against <= {}. Why: {}", c.scenario, c.metric, f(c.ours, 3), c.unit, c.target, reason(c, r));
+        }
+        let _ = writeln!(o);
+    }
+    let _ = writeln!(o, "Scenarios 4 and 6 have no F_Cn target in the issue; their F_Cn figures are in the \
+        tables below (scenario 3's target is 0.30 N). The pantograph path of F_Tr (pantograph model with the \
+        measured F_Cn) carries the force sensor's 0.2 N noise times |J_Cn| / |J_Tr| (about 3.4), so its \
+        mean error sits near 0.9 N whatever the estimator; the target is judged on the SEA path, which the \
+        paper validates, against the true cable force.\n");
+    let _ = writeln!(o, "Cost of one estimator step (release build, this machine, `std::time::Instant` over \
+        100,000 steps of scenario 3's samples, median of 5 runs): **{step_ns:.0} ns**. `step` allocates \
+        nothing (crates/uhp-dyn/tests/alloc.rs).\n");
+
+    for (r, figs) in results.iter().zip(figures) {
+        let sc = &r.scenario;
+        let _ = writeln!(o, "## Scenario {}: {}\n", sc.id, sc.name);
+        let _ = writeln!(o, "{}.\n", sc.description);
+        let _ = writeln!(o, "Largest bar tilt {:.1} deg; samples with a slack cable {}; CAN cycles lost {} of {}; \
+            simulated and estimated in {:.1} s.\n", r.max_tilt_deg(), r.slack_samples(), r.dropped, sc.samples, r.elapsed.as_secs_f64());
+        metric_rows(&mut o, r);
+        if sc.id == 5 {
+            let _ = writeln!(o, "\nModel-error floor of this scenario (the mismatch alone, at the true state): {:.3} N RMS of observable F_Cn.", model_error_floor(r));
+        }
+        let _ = writeln!(o);
+        for (file, caption) in figs {
+            let _ = writeln!(o, "![{caption}](figures/{file})\n\n*{caption}.*\n");
+        }
+    }
+
+    let _ = writeln!(o, "## What runs\n");
+    let _ = writeln!(o, "- **model-aided (default)**: `EstimatorConfig::default()` (pose source {:?}). A Kalman filter per \
+        coordinate with state (q, q', d) driven by the model's acceleration M^-1 (J_Tr^T F_Tr - c - g). While a \
+        contact force is detected (RMS of the estimated F_Cn over {} s above {} N, fully above {} N), the part of \
+        the model acceleration below {} Hz is taken as held by the contact force (a patient holding the handle \
+        balances the cables quasi-statically) and only the rest drives the filter; tau_c = M (d - slow part). \
+        With a free handle the whole model acceleration drives it (the plain model-aided filter). q_jerk_psd = {}.",
+        cfg.pose_source, cfg.contact_window, cfg.contact_band[0], cfg.contact_band[1], cfg.quasi_static_hz, cfg.q_jerk_psd);
+    let _ = writeln!(o, "- **constant-acceleration**: the same estimator with the model-free constant-acceleration filter (jerk psd 0.3).");
+    let _ = writeln!(o, "- **momentum observer**: the generalized-momentum observer inside the default estimator (K_O = {:?} /s).", cfg.observer_gain);
+    let _ = writeln!(o, "- **plain baseline** (src/validation/baseline.rs, not in the estimator): every channel through a \
+        2nd-order Butterworth at 15 Hz, q' and q'' by backward differences each low-passed again, inverse dynamics \
+        with nominal parameters; the same pose source as the default.");
+    let _ = writeln!(o, "- Test 2's virtual sensor (all variants): Eq. 11 with the motor torque through a constant-acceleration \
+        Kalman filter (psd {}, sigma {} N m), the Coulomb term as its expectation over the drum-rate estimate's \
+        uncertainty, and the drum's direction and speed bounded by its encoder (no count since t: |q_m'| <= one \
+        count / t, and only the way it last counted).\n", cfg.tau_m_jerk_psd, cfg.tau_m_sigma);
+    let _ = writeln!(o, "## The simulated robot and patient\n");
+    let _ = writeln!(o, "crates/uhp-dyn/src/sim.rs with its defaults, except: the drums' strokes and the patient's pull fade in \
+        over the first {START_RAMP_S} s (`SimConfig::start_ramp`), as a test on the real robot starts from rest \
+        (the default is a step of 0.5 rad at t = 0 that rings the undamped pantograph for seconds). The patient \
+        (scenarios 3-6) is the simulator's default: a spring-damper pull toward a moving target, K = 600 N/m, D = 15 \
+        N s/m, target amplitude 60 mm in x and y, period 7 s, 50 % smooth random variation: forces of tens of \
+        newtons; 600 N/m is mid-range for a human arm (200-1000 N/m). Scenario 4 takes the bar to the edge with drum \
+        strokes of {EDGE_DRUM_AMPLITUDE} rad and a target amplitude of {:?} m. Scenario 5's robot has every mass and \
+        inertia +10 % and viscous and Coulomb friction +20 %; the estimators keep Table 1. Scenario 6 drops each \
+        cycle with probability 2 % (seeded) before the estimators, which see the time gap.\n", EDGE_PATIENT_AMPLITUDE);
+    let _ = writeln!(o, "## Metric definitions (spec Sec. 5)\n");
+    let _ = writeln!(o, "- x_Cn: e = |(x, y) estimated - (x, y) true| per sample; mean and max.");
+    let _ = writeln!(o, "- dA, dB through the motor model: Eq. 11 backward, corrected Eq. 12, the geometry dA + dC = l_A + l_C - l1 - l2, \
+        dA = T_A / k - n0 (never the kinematic shortcut); |e| over both springs; mean and max; against the potentiometer \
+        reading (the paper's comparison) and against the true elongation.");
+    let _ = writeln!(o, "- F_Tr: the parts tangent to the sphere, J_Tr (J_Tr^T J_Tr)^-1 J_Tr^T F_Tr; e = |F_t - F_t,ref|; mean of e; \
+        relative = max e / max |F_t,ref| over the run.");
+    let _ = writeln!(o, "- F_Cn: the observable parts of estimate and truth (J_Cn (J_Cn^T J_Cn)^-1 J_Cn^T); RMSE of |e| in N, and \
+        as % of the largest peak-to-peak range of a component of the true observable force.");
+    o
+}
