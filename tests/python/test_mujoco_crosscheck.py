@@ -16,8 +16,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-mujoco = pytest.importorskip("mujoco")
-uhp = pytest.importorskip("uhp")
+# Imported, not skipped: the project test command installs both, so a missing
+# one is a failure, never a silently skipped cross-check.
+import mujoco  # noqa: E402
+import uhp  # noqa: E402
 
 from mujoco_uhp import ClosedLoop, uhp_rk4  # noqa: E402
 
