@@ -30,13 +30,19 @@ impl Gen {
 }
 
 fn m32(m: &Matrix3x2<f64>) -> Vec<f64> {
-    (0..3).flat_map(|r| (0..2).map(move |c| m[(r, c)])).collect()
+    (0..3)
+        .flat_map(|r| (0..2).map(move |c| m[(r, c)]))
+        .collect()
 }
 fn m2(m: &Matrix2<f64>) -> Vec<f64> {
-    (0..2).flat_map(|r| (0..2).map(move |c| m[(r, c)])).collect()
+    (0..2)
+        .flat_map(|r| (0..2).map(move |c| m[(r, c)]))
+        .collect()
 }
 fn m3(m: &Matrix3<f64>) -> Vec<f64> {
-    (0..3).flat_map(|r| (0..3).map(move |c| m[(r, c)])).collect()
+    (0..3)
+        .flat_map(|r| (0..3).map(move |c| m[(r, c)]))
+        .collect()
 }
 fn v2(r: &[f64]) -> Vector2<f64> {
     Vector2::new(r[0], r[1])
@@ -96,7 +102,9 @@ fn case(
 }
 
 fn main() {
-    let path = std::env::args().nth(1).unwrap_or_else(|| "reference_values.json".into());
+    let path = std::env::args()
+        .nth(1)
+        .unwrap_or_else(|| "reference_values.json".into());
     let p = Params::TABLE1;
     let mut g = Gen(20240917);
 
@@ -104,7 +112,10 @@ fn main() {
     let mut q: Vec<Vec<f64>> = Vec::new();
     for i in 0..15 {
         for j in 0..15 {
-            q.push(vec![-0.32 + 0.64 * i as f64 / 14.0, -0.32 + 0.64 * j as f64 / 14.0]);
+            q.push(vec![
+                -0.32 + 0.64 * i as f64 / 14.0,
+                -0.32 + 0.64 * j as f64 / 14.0,
+            ]);
         }
     }
     for _ in 0..75 {
@@ -183,153 +194,320 @@ fn main() {
         f.insert(name.into(), c.json());
     };
     let ok1 = |v: Vec<f64>| Ok(vec![v]);
-    add("cable_lengths", case(&["x_tr"], &[4], n, false, |i| ok1(uhp_kin::cable_lengths(&p, &v3(&x_tr[i])).to_vec())));
-    add("cable_directions", case(&["x_tr"], &[12], n, false, |i| {
-        ok1(uhp_kin::cable_directions(&p, &v3(&x_tr[i])).iter().flat_map(|u| u.as_slice().to_vec()).collect())
-    }));
-    add("spring_elongation", case(&["x_tr", "q_m"], &[4], n, false, |i| {
-        ok1(uhp_kin::spring_elongation(&p, &v3(&x_tr[i]), &v2(&q_m[i])).to_vec())
-    }));
-    add("sea_forward_kinematics", case(&["q_m", "d_ab"], &[3], n, true, |i| {
-        uhp_kin::sea_forward_kinematics(&p, &v2(&q_m[i]), &v2(&d_ab[i])).map(|x| vec![x.as_slice().to_vec()])
-    }));
-    add("sea_inverse_kinematics", case(&["x_tr", "q_m"], &[2], n, false, |i| {
-        ok1(uhp_kin::sea_inverse_kinematics(&p, &v3(&x_tr[i]), &v2(&q_m[i])).as_slice().to_vec())
-    }));
-    add("x_tr_from_q", case(&["q"], &[3], n, false, |i| ok1(uhp_kin::x_tr_from_q(&p, &v2(&q[i])).as_slice().to_vec())));
-    add("q_from_x_tr", case(&["x_tr"], &[2], n, true, |i| {
-        uhp_kin::q_from_x_tr(&p, &v3(&x_tr[i])).map(|v| vec![v.as_slice().to_vec()])
-    }));
-    add("slider_d1", case(&["x_tr"], &[1], n, true, |i| uhp_kin::slider_d1(&p, &v3(&x_tr[i])).map(|v| vec![vec![v]])));
-    add("x_cn_from_x_tr", case(&["x_tr"], &[3], n, true, |i| {
-        uhp_kin::x_cn_from_x_tr(&p, &v3(&x_tr[i])).map(|v| vec![v.as_slice().to_vec()])
-    }));
-    add("jacobian_x", case(&["x_tr"], &[9], n, true, |i| uhp_kin::jacobian_x(&p, &v3(&x_tr[i])).map(|m| vec![m3(&m)])));
-    add("x_cn_from_q", case(&["q"], &[3], n, true, |i| {
-        uhp_kin::x_cn_from_q(&p, &v2(&q[i])).map(|v| vec![v.as_slice().to_vec()])
-    }));
-    add("contact_velocity", case(&["q", "qd"], &[3], n, true, |i| {
-        uhp_kin::contact_velocity(&p, &v2(&q[i]), &v2(&qd[i])).map(|v| vec![v.as_slice().to_vec()])
-    }));
-    add("inclinometer_from_q", case(&["q"], &[2], n, false, |i| {
-        ok1(uhp_kin::inclinometer_from_q(&v2(&q[i])).as_slice().to_vec())
-    }));
-    add("q_from_inclinometer", case(&["roll_pitch"], &[2], n, true, |i| {
-        uhp_kin::q_from_inclinometer(&v2(&roll_pitch[i])).map(|v| vec![v.as_slice().to_vec()])
-    }));
-    add("tilt", case(&["q"], &[1], n, false, |i| ok1(vec![uhp_kin::tilt(&v2(&q[i]))])));
-    add("pose", case(&["q"], &[2, 3, 1, 3, 3, 2, 6, 6, 1, 1], n, true, |i| {
-        uhp_kin::pose(&p, &v2(&q[i])).map(|s| {
-            vec![
-                s.q.as_slice().to_vec(),
-                s.x_tr.as_slice().to_vec(),
-                vec![s.d1],
-                s.p_f.as_slice().to_vec(),
-                s.x_cn.as_slice().to_vec(),
-                s.gamma_delta.as_slice().to_vec(),
-                m32(&s.j_tr),
-                m32(&s.j_cn),
-                vec![s.tilt],
-                vec![s.near_singular as u8 as f64],
-            ]
-        })
-    }));
-    add("tensions", case(&["elongation"], &[4, 4], n, false, |i| {
-        let e: [f64; 4] = elongation[i].clone().try_into().expect("4");
-        let (t, s) = uhp_dyn::tensions(&p, &e);
-        Ok(vec![t.to_vec(), s.iter().map(|b| *b as u8 as f64).collect()])
-    }));
-    add("transmission_force", case(&["x_tr", "tension"], &[3], n, false, |i| {
-        let t: [f64; 4] = tension[i].clone().try_into().expect("4");
-        ok1(uhp_dyn::transmission_force(&p, &v3(&x_tr[i]), &t).as_slice().to_vec())
-    }));
-    add("spring_torques", case(&["tension"], &[2], n, false, |i| {
-        let t: [f64; 4] = tension[i].clone().try_into().expect("4");
-        ok1(uhp_dyn::spring_torques(&p, &t).as_slice().to_vec())
-    }));
-    add("motor_torque", case(&["qd_m", "qdd_m", "tau_s"], &[2], n, false, |i| {
-        ok1(uhp_dyn::motor_torque(&p, &v2(&qd_m[i]), &v2(&qdd_m[i]), &v2(&tau_s[i])).as_slice().to_vec())
-    }));
-    add("spring_torque_from_motor", case(&["tau_m", "qd_m", "qdd_m"], &[2], n, false, |i| {
-        ok1(uhp_dyn::spring_torque_from_motor(&p, &v2(&tau_m[i]), &v2(&qd_m[i]), &v2(&qdd_m[i])).as_slice().to_vec())
-    }));
-    add("elongation_from_motor_torque", case(&["x_tr", "tau_m", "qd_m", "qdd_m"], &[2], n, true, |i| {
-        uhp_dyn::elongation_from_motor_torque(&p, &v3(&x_tr[i]), &v2(&tau_m[i]), &v2(&qd_m[i]), &v2(&qdd_m[i]))
+    add(
+        "cable_lengths",
+        case(&["x_tr"], &[4], n, false, |i| {
+            ok1(uhp_kin::cable_lengths(&p, &v3(&x_tr[i])).to_vec())
+        }),
+    );
+    add(
+        "cable_directions",
+        case(&["x_tr"], &[12], n, false, |i| {
+            ok1(uhp_kin::cable_directions(&p, &v3(&x_tr[i]))
+                .iter()
+                .flat_map(|u| u.as_slice().to_vec())
+                .collect())
+        }),
+    );
+    add(
+        "spring_elongation",
+        case(&["x_tr", "q_m"], &[4], n, false, |i| {
+            ok1(uhp_kin::spring_elongation(&p, &v3(&x_tr[i]), &v2(&q_m[i])).to_vec())
+        }),
+    );
+    add(
+        "sea_forward_kinematics",
+        case(&["q_m", "d_ab"], &[3], n, true, |i| {
+            uhp_kin::sea_forward_kinematics(&p, &v2(&q_m[i]), &v2(&d_ab[i]))
+                .map(|x| vec![x.as_slice().to_vec()])
+        }),
+    );
+    add(
+        "sea_inverse_kinematics",
+        case(&["x_tr", "q_m"], &[2], n, false, |i| {
+            ok1(
+                uhp_kin::sea_inverse_kinematics(&p, &v3(&x_tr[i]), &v2(&q_m[i]))
+                    .as_slice()
+                    .to_vec(),
+            )
+        }),
+    );
+    add(
+        "x_tr_from_q",
+        case(&["q"], &[3], n, false, |i| {
+            ok1(uhp_kin::x_tr_from_q(&p, &v2(&q[i])).as_slice().to_vec())
+        }),
+    );
+    add(
+        "q_from_x_tr",
+        case(&["x_tr"], &[2], n, true, |i| {
+            uhp_kin::q_from_x_tr(&p, &v3(&x_tr[i])).map(|v| vec![v.as_slice().to_vec()])
+        }),
+    );
+    add(
+        "slider_d1",
+        case(&["x_tr"], &[1], n, true, |i| {
+            uhp_kin::slider_d1(&p, &v3(&x_tr[i])).map(|v| vec![vec![v]])
+        }),
+    );
+    add(
+        "x_cn_from_x_tr",
+        case(&["x_tr"], &[3], n, true, |i| {
+            uhp_kin::x_cn_from_x_tr(&p, &v3(&x_tr[i])).map(|v| vec![v.as_slice().to_vec()])
+        }),
+    );
+    add(
+        "jacobian_x",
+        case(&["x_tr"], &[9], n, true, |i| {
+            uhp_kin::jacobian_x(&p, &v3(&x_tr[i])).map(|m| vec![m3(&m)])
+        }),
+    );
+    add(
+        "x_cn_from_q",
+        case(&["q"], &[3], n, true, |i| {
+            uhp_kin::x_cn_from_q(&p, &v2(&q[i])).map(|v| vec![v.as_slice().to_vec()])
+        }),
+    );
+    add(
+        "contact_velocity",
+        case(&["q", "qd"], &[3], n, true, |i| {
+            uhp_kin::contact_velocity(&p, &v2(&q[i]), &v2(&qd[i]))
+                .map(|v| vec![v.as_slice().to_vec()])
+        }),
+    );
+    add(
+        "inclinometer_from_q",
+        case(&["q"], &[2], n, false, |i| {
+            ok1(uhp_kin::inclinometer_from_q(&v2(&q[i])).as_slice().to_vec())
+        }),
+    );
+    add(
+        "q_from_inclinometer",
+        case(&["roll_pitch"], &[2], n, true, |i| {
+            uhp_kin::q_from_inclinometer(&v2(&roll_pitch[i])).map(|v| vec![v.as_slice().to_vec()])
+        }),
+    );
+    add(
+        "tilt",
+        case(&["q"], &[1], n, false, |i| {
+            ok1(vec![uhp_kin::tilt(&v2(&q[i]))])
+        }),
+    );
+    add(
+        "pose",
+        case(&["q"], &[2, 3, 1, 3, 3, 2, 6, 6, 1, 1], n, true, |i| {
+            uhp_kin::pose(&p, &v2(&q[i])).map(|s| {
+                vec![
+                    s.q.as_slice().to_vec(),
+                    s.x_tr.as_slice().to_vec(),
+                    vec![s.d1],
+                    s.p_f.as_slice().to_vec(),
+                    s.x_cn.as_slice().to_vec(),
+                    s.gamma_delta.as_slice().to_vec(),
+                    m32(&s.j_tr),
+                    m32(&s.j_cn),
+                    vec![s.tilt],
+                    vec![s.near_singular as u8 as f64],
+                ]
+            })
+        }),
+    );
+    add(
+        "tensions",
+        case(&["elongation"], &[4, 4], n, false, |i| {
+            let e: [f64; 4] = elongation[i].clone().try_into().expect("4");
+            let (t, s) = uhp_dyn::tensions(&p, &e);
+            Ok(vec![
+                t.to_vec(),
+                s.iter().map(|b| *b as u8 as f64).collect(),
+            ])
+        }),
+    );
+    add(
+        "transmission_force",
+        case(&["x_tr", "tension"], &[3], n, false, |i| {
+            let t: [f64; 4] = tension[i].clone().try_into().expect("4");
+            ok1(uhp_dyn::transmission_force(&p, &v3(&x_tr[i]), &t)
+                .as_slice()
+                .to_vec())
+        }),
+    );
+    add(
+        "spring_torques",
+        case(&["tension"], &[2], n, false, |i| {
+            let t: [f64; 4] = tension[i].clone().try_into().expect("4");
+            ok1(uhp_dyn::spring_torques(&p, &t).as_slice().to_vec())
+        }),
+    );
+    add(
+        "motor_torque",
+        case(&["qd_m", "qdd_m", "tau_s"], &[2], n, false, |i| {
+            ok1(
+                uhp_dyn::motor_torque(&p, &v2(&qd_m[i]), &v2(&qdd_m[i]), &v2(&tau_s[i]))
+                    .as_slice()
+                    .to_vec(),
+            )
+        }),
+    );
+    add(
+        "spring_torque_from_motor",
+        case(&["tau_m", "qd_m", "qdd_m"], &[2], n, false, |i| {
+            ok1(uhp_dyn::spring_torque_from_motor(
+                &p,
+                &v2(&tau_m[i]),
+                &v2(&qd_m[i]),
+                &v2(&qdd_m[i]),
+            )
+            .as_slice()
+            .to_vec())
+        }),
+    );
+    add(
+        "elongation_from_motor_torque",
+        case(&["x_tr", "tau_m", "qd_m", "qdd_m"], &[2], n, true, |i| {
+            uhp_dyn::elongation_from_motor_torque(
+                &p,
+                &v3(&x_tr[i]),
+                &v2(&tau_m[i]),
+                &v2(&qd_m[i]),
+                &v2(&qdd_m[i]),
+            )
             .map(|v| vec![v.as_slice().to_vec()])
-    }));
-    add("mass_matrix", case(&["q"], &[4], n, true, |i| uhp_dyn::mass_matrix(&p, &v2(&q[i])).map(|m| vec![m2(&m)])));
-    add("mass_matrix_derivative", case(&["q"], &[8], n, true, |i| {
-        uhp_dyn::mass_matrix_derivative(&p, &v2(&q[i])).map(|d| vec![[m2(&d[0]), m2(&d[1])].concat()])
-    }));
-    add("coriolis", case(&["q", "qd"], &[2], n, true, |i| {
-        uhp_dyn::coriolis(&p, &v2(&q[i]), &v2(&qd[i])).map(|v| vec![v.as_slice().to_vec()])
-    }));
-    add("coriolis_matrix", case(&["q", "qd"], &[4], n, true, |i| {
-        uhp_dyn::coriolis_matrix(&p, &v2(&q[i]), &v2(&qd[i])).map(|m| vec![m2(&m)])
-    }));
-    add("gravity", case(&["q"], &[2], n, true, |i| uhp_dyn::gravity(&p, &v2(&q[i])).map(|v| vec![v.as_slice().to_vec()])));
-    add("kinetic_energy", case(&["q", "qd"], &[1], n, true, |i| {
-        uhp_dyn::kinetic_energy(&p, &v2(&q[i]), &v2(&qd[i])).map(|v| vec![vec![v]])
-    }));
-    add("potential_energy", case(&["q"], &[1], n, true, |i| uhp_dyn::potential_energy(&p, &v2(&q[i])).map(|v| vec![vec![v]])));
-    add("inverse_dynamics", case(&["q", "qd", "qdd", "f_tr"], &[2], n, true, |i| {
-        uhp_dyn::inverse_dynamics(&p, &v2(&q[i]), &v2(&qd[i]), &v2(&qdd[i]), &v3(&f_tr[i]))
-            .map(|v| vec![v.as_slice().to_vec()])
-    }));
-    add("forward_dynamics", case(&["q", "qd", "f_tr", "f_cn"], &[2], n, true, |i| {
-        uhp_dyn::forward_dynamics(&p, &v2(&q[i]), &v2(&qd[i]), &v3(&f_tr[i]), &v3(&f_cn[i]))
-            .map(|v| vec![v.as_slice().to_vec()])
-    }));
-    add("contact_force_min_norm", case(&["j_cn", "tau_c"], &[3, 3], n, true, |i| {
-        uhp_dyn::contact_force_min_norm(&mat32(&j_cn[i]), &v2(&tau_c[i]))
-            .map(|(f, nrm)| vec![f.as_slice().to_vec(), nrm.as_slice().to_vec()])
-    }));
-    add("f_tr_tangent", case(&["j_tr", "f_tr"], &[3], n, true, |i| {
-        uhp_dyn::f_tr_tangent(&mat32(&j_tr[i]), &v3(&f_tr[i])).map(|v| vec![v.as_slice().to_vec()])
-    }));
-    add("f_cn_observable", case(&["j_cn", "f_cn"], &[3], n, true, |i| {
-        uhp_dyn::f_cn_observable(&mat32(&j_cn[i]), &v3(&f_cn[i])).map(|v| vec![v.as_slice().to_vec()])
-    }));
-    add("f_tr_tangent_from_contact", case(&["q", "qd", "qdd", "f_cn"], &[3], n, true, |i| {
-        uhp_dyn::dynamics_terms(&p, &v2(&q[i]), &v2(&qd[i]))
-            .and_then(|t| uhp_dyn::f_tr_tangent_from_contact(&t, &v2(&qdd[i]), &v3(&f_cn[i])))
-            .map(|v| vec![v.as_slice().to_vec()])
-    }));
-    add("dynamics_terms", case(&["q", "qd"], &[2, 2, 3, 3, 3, 6, 6, 1, 2, 4, 4, 2, 2, 2, 1, 1, 1, 1, 2, 2], n, true, |i| {
-        uhp_dyn::dynamics_terms(&p, &v2(&q[i]), &v2(&qd[i])).map(|t| {
-            vec![
-                t.q.as_slice().to_vec(),
-                t.qd.as_slice().to_vec(),
-                t.x_tr.as_slice().to_vec(),
-                t.x_cn.as_slice().to_vec(),
-                t.x_cn_dot.as_slice().to_vec(),
-                m32(&t.j_tr),
-                m32(&t.j_cn),
-                vec![t.d1],
-                t.gamma_delta.as_slice().to_vec(),
-                m2(&t.m),
-                m2(&t.m_dot),
-                t.c.as_slice().to_vec(),
-                t.g.as_slice().to_vec(),
-                t.dt_dq.as_slice().to_vec(),
-                vec![t.kinetic],
-                vec![t.potential],
-                vec![t.tilt],
-                vec![t.near_singular as u8 as f64],
-                t.observer_beta().as_slice().to_vec(),
-                (t.m * t.qd).as_slice().to_vec(),
-            ]
-        })
-    }));
+        }),
+    );
+    add(
+        "mass_matrix",
+        case(&["q"], &[4], n, true, |i| {
+            uhp_dyn::mass_matrix(&p, &v2(&q[i])).map(|m| vec![m2(&m)])
+        }),
+    );
+    add(
+        "mass_matrix_derivative",
+        case(&["q"], &[8], n, true, |i| {
+            uhp_dyn::mass_matrix_derivative(&p, &v2(&q[i]))
+                .map(|d| vec![[m2(&d[0]), m2(&d[1])].concat()])
+        }),
+    );
+    add(
+        "coriolis",
+        case(&["q", "qd"], &[2], n, true, |i| {
+            uhp_dyn::coriolis(&p, &v2(&q[i]), &v2(&qd[i])).map(|v| vec![v.as_slice().to_vec()])
+        }),
+    );
+    add(
+        "coriolis_matrix",
+        case(&["q", "qd"], &[4], n, true, |i| {
+            uhp_dyn::coriolis_matrix(&p, &v2(&q[i]), &v2(&qd[i])).map(|m| vec![m2(&m)])
+        }),
+    );
+    add(
+        "gravity",
+        case(&["q"], &[2], n, true, |i| {
+            uhp_dyn::gravity(&p, &v2(&q[i])).map(|v| vec![v.as_slice().to_vec()])
+        }),
+    );
+    add(
+        "kinetic_energy",
+        case(&["q", "qd"], &[1], n, true, |i| {
+            uhp_dyn::kinetic_energy(&p, &v2(&q[i]), &v2(&qd[i])).map(|v| vec![vec![v]])
+        }),
+    );
+    add(
+        "potential_energy",
+        case(&["q"], &[1], n, true, |i| {
+            uhp_dyn::potential_energy(&p, &v2(&q[i])).map(|v| vec![vec![v]])
+        }),
+    );
+    add(
+        "inverse_dynamics",
+        case(&["q", "qd", "qdd", "f_tr"], &[2], n, true, |i| {
+            uhp_dyn::inverse_dynamics(&p, &v2(&q[i]), &v2(&qd[i]), &v2(&qdd[i]), &v3(&f_tr[i]))
+                .map(|v| vec![v.as_slice().to_vec()])
+        }),
+    );
+    add(
+        "forward_dynamics",
+        case(&["q", "qd", "f_tr", "f_cn"], &[2], n, true, |i| {
+            uhp_dyn::forward_dynamics(&p, &v2(&q[i]), &v2(&qd[i]), &v3(&f_tr[i]), &v3(&f_cn[i]))
+                .map(|v| vec![v.as_slice().to_vec()])
+        }),
+    );
+    add(
+        "contact_force_min_norm",
+        case(&["j_cn", "tau_c"], &[3, 3], n, true, |i| {
+            uhp_dyn::contact_force_min_norm(&mat32(&j_cn[i]), &v2(&tau_c[i]))
+                .map(|(f, nrm)| vec![f.as_slice().to_vec(), nrm.as_slice().to_vec()])
+        }),
+    );
+    add(
+        "f_tr_tangent",
+        case(&["j_tr", "f_tr"], &[3], n, true, |i| {
+            uhp_dyn::f_tr_tangent(&mat32(&j_tr[i]), &v3(&f_tr[i]))
+                .map(|v| vec![v.as_slice().to_vec()])
+        }),
+    );
+    add(
+        "f_cn_observable",
+        case(&["j_cn", "f_cn"], &[3], n, true, |i| {
+            uhp_dyn::f_cn_observable(&mat32(&j_cn[i]), &v3(&f_cn[i]))
+                .map(|v| vec![v.as_slice().to_vec()])
+        }),
+    );
+    add(
+        "f_tr_tangent_from_contact",
+        case(&["q", "qd", "qdd", "f_cn"], &[3], n, true, |i| {
+            uhp_dyn::dynamics_terms(&p, &v2(&q[i]), &v2(&qd[i]))
+                .and_then(|t| uhp_dyn::f_tr_tangent_from_contact(&t, &v2(&qdd[i]), &v3(&f_cn[i])))
+                .map(|v| vec![v.as_slice().to_vec()])
+        }),
+    );
+    add(
+        "dynamics_terms",
+        case(
+            &["q", "qd"],
+            &[2, 2, 3, 3, 3, 6, 6, 1, 2, 4, 4, 2, 2, 2, 1, 1, 1, 1, 2, 2],
+            n,
+            true,
+            |i| {
+                uhp_dyn::dynamics_terms(&p, &v2(&q[i]), &v2(&qd[i])).map(|t| {
+                    vec![
+                        t.q.as_slice().to_vec(),
+                        t.qd.as_slice().to_vec(),
+                        t.x_tr.as_slice().to_vec(),
+                        t.x_cn.as_slice().to_vec(),
+                        t.x_cn_dot.as_slice().to_vec(),
+                        m32(&t.j_tr),
+                        m32(&t.j_cn),
+                        vec![t.d1],
+                        t.gamma_delta.as_slice().to_vec(),
+                        m2(&t.m),
+                        m2(&t.m_dot),
+                        t.c.as_slice().to_vec(),
+                        t.g.as_slice().to_vec(),
+                        t.dt_dq.as_slice().to_vec(),
+                        vec![t.kinetic],
+                        vec![t.potential],
+                        vec![t.tilt],
+                        vec![t.near_singular as u8 as f64],
+                        t.observer_beta().as_slice().to_vec(),
+                        (t.m * t.qd).as_slice().to_vec(),
+                    ]
+                })
+            },
+        ),
+    );
 
     // A simulated run with a patient, its estimates, and the observer fed
     // from the true state.
     let steps = 1500;
-    let mut sim_cfg = SimConfig::default();
-    sim_cfg.seed = 7;
+    let mut sim_cfg = SimConfig {
+        seed: 7,
+        ..SimConfig::default()
+    };
     sim_cfg.human.enabled = true;
     let mut sim = uhp_dyn::Simulator::new(p, sim_cfg).expect("default sim");
-    let mut est = uhp_dyn::Estimator::new(p, EstimatorConfig::default()).expect("default estimator");
+    let mut est =
+        uhp_dyn::Estimator::new(p, EstimatorConfig::default()).expect("default estimator");
     let mut obs = MomentumObserver::new([120.0, 80.0]);
     let mut samples = Vec::new();
     let mut truth = Vec::new();
@@ -362,7 +540,8 @@ fn main() {
             "f_tr_tangent_from_f_cn": e.f_tr_tangent_from_f_cn, "f_tr_tangent": e.f_tr_tangent,
             "tilt": e.tilt, "flags": e.flags, "reserved": e.reserved,
         }));
-        let terms = uhp_dyn::dynamics_terms(&p, &Vector2::from(t.q), &Vector2::from(t.qd)).expect("in workspace");
+        let terms = uhp_dyn::dynamics_terms(&p, &Vector2::from(t.q), &Vector2::from(t.qd))
+            .expect("in workspace");
         let tau_tr = terms.j_tr.transpose() * Vector3::from(t.f_tr);
         let r = obs.step(1e-3, &(terms.m * terms.qd), &tau_tr, &terms.observer_beta());
         residuals.push(r.as_slice().to_vec());
@@ -380,6 +559,7 @@ fn main() {
         "sim": sim_json,
         "size_of_estimate": core::mem::size_of::<uhp_dyn::Estimate>(),
     });
-    std::fs::write(&path, serde_json::to_string(&doc).expect("json")).expect("write reference file");
+    std::fs::write(&path, serde_json::to_string(&doc).expect("json"))
+        .expect("write reference file");
     eprintln!("wrote {path}");
 }

@@ -73,7 +73,9 @@ pub fn as_f64_array<'py>(
     }
     let np = py.import("numpy")?;
     let arr = np.call_method1("asarray", (obj,)).map_err(|e| {
-        PyValueError::new_err(format!("`{name}`: not convertible to an array of numbers ({e})"))
+        PyValueError::new_err(format!(
+            "`{name}`: not convertible to an array of numbers ({e})"
+        ))
     })?;
     let kind: String = arr.getattr("dtype")?.getattr("kind")?.extract()?;
     if !matches!(kind.as_str(), "f" | "i" | "u") {
@@ -123,9 +125,16 @@ pub fn arg_opts(
         Ok(s) if a.is_c_contiguous() => s.to_vec(),
         _ => ro.as_array().iter().copied().collect(),
     };
-    if let Some(k) = data.iter().position(|v| !(v.is_finite() || allow_nan && v.is_nan())) {
+    if let Some(k) = data
+        .iter()
+        .position(|v| !(v.is_finite() || allow_nan && v.is_nan()))
+    {
         let width: usize = tail.iter().product::<usize>().max(1);
-        let what = if data[k].is_nan() { "NaN" } else { "an infinite value" };
+        let what = if data[k].is_nan() {
+            "NaN"
+        } else {
+            "an infinite value"
+        };
         return Err(PyValueError::new_err(match n {
             Some(_) => format!("`{name}`: sample {} contains {what}", k / width),
             None => format!("`{name}`: contains {what}"),
@@ -228,7 +237,11 @@ pub fn out_to_py<'py>(py: Python<'py>, n: Option<usize>, o: Out) -> PyResult<Bou
 }
 
 /// A boolean mask: a Python bool for a single sample, a bool array for a batch.
-pub fn mask_to_py<'py>(py: Python<'py>, n: Option<usize>, ok: Vec<bool>) -> PyResult<Bound<'py, PyAny>> {
+pub fn mask_to_py<'py>(
+    py: Python<'py>,
+    n: Option<usize>,
+    ok: Vec<bool>,
+) -> PyResult<Bound<'py, PyAny>> {
     match n {
         None => Ok(pyo3::types::PyBool::new(py, ok[0]).to_owned().into_any()),
         Some(_) => Ok(PyArray1::from_vec(py, ok).into_any()),
@@ -275,6 +288,10 @@ pub fn outs_to_py<'py, const NO: usize>(
 }
 
 /// A 2-tuple `(a, b)`.
-pub fn pair<'py>(py: Python<'py>, a: Bound<'py, PyAny>, b: Bound<'py, PyAny>) -> PyResult<Bound<'py, PyAny>> {
+pub fn pair<'py>(
+    py: Python<'py>,
+    a: Bound<'py, PyAny>,
+    b: Bound<'py, PyAny>,
+) -> PyResult<Bound<'py, PyAny>> {
     Ok(PyTuple::new(py, [a, b])?.into_any())
 }

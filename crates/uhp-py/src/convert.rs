@@ -25,7 +25,9 @@ pub fn py_to_json(obj: &Bound<'_, PyAny>, path: &str) -> PyResult<Value> {
         if let Ok(v) = obj.extract::<u64>() {
             return Ok(Value::Number(v.into()));
         }
-        return Err(PyValueError::new_err(format!("`{path}`: integer out of range")));
+        return Err(PyValueError::new_err(format!(
+            "`{path}`: integer out of range"
+        )));
     }
     if obj.is_instance_of::<PyFloat>() {
         return float(obj.extract::<f64>()?, path);
@@ -36,7 +38,11 @@ pub fn py_to_json(obj: &Bound<'_, PyAny>, path: &str) -> PyResult<Value> {
             let key: String = k.extract().map_err(|_| {
                 PyValueError::new_err(format!("`{path}`: keys must be strings, got {k}"))
             })?;
-            let sub = if path.is_empty() { key.clone() } else { format!("{path}.{key}") };
+            let sub = if path.is_empty() {
+                key.clone()
+            } else {
+                format!("{path}.{key}")
+            };
             m.insert(key, py_to_json(&v, &sub)?);
         }
         return Ok(Value::Object(m));
@@ -91,7 +97,10 @@ pub fn json_to_py<'py>(py: Python<'py>, v: &Value) -> PyResult<Bound<'py, PyAny>
         }
         Value::String(s) => PyString::new(py, s).into_any(),
         Value::Array(a) => {
-            let items = a.iter().map(|x| json_to_py(py, x)).collect::<PyResult<Vec<_>>>()?;
+            let items = a
+                .iter()
+                .map(|x| json_to_py(py, x))
+                .collect::<PyResult<Vec<_>>>()?;
             PyList::new(py, items)?.into_any()
         }
         Value::Object(m) => {
@@ -117,7 +126,11 @@ pub fn from_py<T: serde::de::DeserializeOwned>(
     if !v.is_object() && !v.is_null() {
         return Err(PyValueError::new_err(format!("`{what}` must be a dict")));
     }
-    let v = if v.is_null() { Value::Object(Map::new()) } else { v };
+    let v = if v.is_null() {
+        Value::Object(Map::new())
+    } else {
+        v
+    };
     serde_json::from_value(v).map_err(|e| PyValueError::new_err(format!("{what}: {e}")))
 }
 
@@ -133,9 +146,9 @@ pub fn merge_kwargs<'py>(
             let d = PyDict::new(py);
             if let Some(b) = b {
                 if !b.is_none() {
-                    let m = b.cast::<pyo3::types::PyMapping>().map_err(|_| {
-                        PyValueError::new_err("config must be a dict")
-                    })?;
+                    let m = b
+                        .cast::<pyo3::types::PyMapping>()
+                        .map_err(|_| PyValueError::new_err("config must be a dict"))?;
                     d.update(m)?;
                 }
             }

@@ -4,7 +4,9 @@
 //! `uhp_daemon` code; this module only converts.
 use crate::convert::{from_py, merge_kwargs, to_py};
 use crate::params::PyParams;
-use crate::records::{estimate_layout, samples_to_py, write_estimate, Field, Kind, Layout, Rows, Writer};
+use crate::records::{
+    estimate_layout, samples_to_py, write_estimate, Field, Kind, Layout, Rows, Writer,
+};
 use core::mem::{offset_of, size_of};
 use numpy::{PyArrayMethods, PyUntypedArrayMethods};
 use pyo3::exceptions::{PyFileNotFoundError, PyOSError, PyRuntimeError, PyValueError};
@@ -49,19 +51,52 @@ pub fn header_layout() -> Layout {
         t_close_ns: _,
         t_publish_ns: _,
     } = CycleHeader::default();
-    let f = |name, kind, offset| Field { name, kind, count: 1, offset };
+    let f = |name, kind, offset| Field {
+        name,
+        kind,
+        count: 1,
+        offset,
+    };
     Layout {
         fields: vec![
-            f("layout_version", Kind::U32, offset_of!(CycleHeader, layout_version)),
-            f("cycle_flags", Kind::U32, offset_of!(CycleHeader, cycle_flags)),
+            f(
+                "layout_version",
+                Kind::U32,
+                offset_of!(CycleHeader, layout_version),
+            ),
+            f(
+                "cycle_flags",
+                Kind::U32,
+                offset_of!(CycleHeader, cycle_flags),
+            ),
             f("sequence", Kind::U64, offset_of!(CycleHeader, sequence)),
-            f("sync_counter", Kind::I32, offset_of!(CycleHeader, sync_counter)),
+            f(
+                "sync_counter",
+                Kind::I32,
+                offset_of!(CycleHeader, sync_counter),
+            ),
             f("frames", Kind::U32, offset_of!(CycleHeader, frames)),
-            f("missing_messages", Kind::U32, offset_of!(CycleHeader, missing_messages)),
-            f("stale_messages", Kind::U32, offset_of!(CycleHeader, stale_messages)),
-            f("t_first_frame_ns", Kind::U64, offset_of!(CycleHeader, t_first_frame_ns)),
+            f(
+                "missing_messages",
+                Kind::U32,
+                offset_of!(CycleHeader, missing_messages),
+            ),
+            f(
+                "stale_messages",
+                Kind::U32,
+                offset_of!(CycleHeader, stale_messages),
+            ),
+            f(
+                "t_first_frame_ns",
+                Kind::U64,
+                offset_of!(CycleHeader, t_first_frame_ns),
+            ),
             f("t_close_ns", Kind::U64, offset_of!(CycleHeader, t_close_ns)),
-            f("t_publish_ns", Kind::U64, offset_of!(CycleHeader, t_publish_ns)),
+            f(
+                "t_publish_ns",
+                Kind::U64,
+                offset_of!(CycleHeader, t_publish_ns),
+            ),
         ],
         itemsize: size_of::<CycleHeader>(),
     }
@@ -74,11 +109,17 @@ pub fn message_dtype<'py>(py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
     spec.set_item("names", ["header", "estimate"])?;
     spec.set_item(
         "formats",
-        PyList::new(py, [header_layout().dtype(py)?, estimate_layout().dtype(py)?])?,
+        PyList::new(
+            py,
+            [header_layout().dtype(py)?, estimate_layout().dtype(py)?],
+        )?,
     )?;
     spec.set_item(
         "offsets",
-        [offset_of!(EstimateMessage, header), offset_of!(EstimateMessage, estimate)],
+        [
+            offset_of!(EstimateMessage, header),
+            offset_of!(EstimateMessage, estimate),
+        ],
     )?;
     spec.set_item("itemsize", size_of::<EstimateMessage>())?;
     np.call_method1("dtype", (spec,))
@@ -86,7 +127,12 @@ pub fn message_dtype<'py>(py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
 
 /// One classic CAN frame (uhp_daemon::frame::CanFrame, the MCAP `/uhp/can` record).
 pub fn frame_layout() -> Layout {
-    let f = |name, kind, count, offset| Field { name, kind, count, offset };
+    let f = |name, kind, count, offset| Field {
+        name,
+        kind,
+        count,
+        offset,
+    };
     Layout {
         fields: vec![
             f("t_ns", Kind::U64, 1, 0),
@@ -103,7 +149,10 @@ pub fn frame_layout() -> Layout {
 
 pub fn messages_to_py<'py>(py: Python<'py>, ms: &[EstimateMessage]) -> PyResult<Bound<'py, PyAny>> {
     let hl = header_layout();
-    let h = Writer { layout: &hl, base: offset_of!(EstimateMessage, header) };
+    let h = Writer {
+        layout: &hl,
+        base: offset_of!(EstimateMessage, header),
+    };
     let mut rows = Rows::new(size_of::<EstimateMessage>(), ms.len());
     for (i, m) in ms.iter().enumerate() {
         let c = &m.header;
@@ -117,14 +166,22 @@ pub fn messages_to_py<'py>(py: Python<'py>, ms: &[EstimateMessage]) -> PyResult<
         h.u64(&mut rows, i, "t_first_frame_ns", c.t_first_frame_ns);
         h.u64(&mut rows, i, "t_close_ns", c.t_close_ns);
         h.u64(&mut rows, i, "t_publish_ns", c.t_publish_ns);
-        write_estimate(&mut rows, i, offset_of!(EstimateMessage, estimate), &m.estimate);
+        write_estimate(
+            &mut rows,
+            i,
+            offset_of!(EstimateMessage, estimate),
+            &m.estimate,
+        );
     }
     rows.into_py(py, message_dtype(py)?)
 }
 
 pub fn frames_to_py<'py>(py: Python<'py>, fs: &[CanFrame]) -> PyResult<Bound<'py, PyAny>> {
     let l = frame_layout();
-    let w = Writer { layout: &l, base: 0 };
+    let w = Writer {
+        layout: &l,
+        base: 0,
+    };
     let mut rows = Rows::new(l.itemsize, fs.len());
     for (i, f) in fs.iter().enumerate() {
         w.u64(&mut rows, i, "t_ns", f.t_ns);
@@ -173,7 +230,11 @@ fn pipeline(config: Option<&Path>) -> PyResult<Pipeline> {
             let dbc = Dbc::parse(DEFAULT_DBC).map_err(config_error)?;
             let mapping = Mapping::resolve(&c.mapping, &dbc).map_err(config_error)?;
             Assembler::new(dbc.clone(), mapping.clone(), &c.bus).map_err(config_error)?;
-            Ok(Pipeline { config: c, dbc, mapping })
+            Ok(Pipeline {
+                config: c,
+                dbc,
+                mapping,
+            })
         }
     }
 }
@@ -185,7 +246,12 @@ fn pipeline(config: Option<&Path>) -> PyResult<Pipeline> {
 pub fn load_config<'py>(py: Python<'py>, path: PathBuf) -> PyResult<Bound<'py, PyDict>> {
     let p = pipeline(Some(&path))?;
     let d = PyDict::new(py);
-    d.set_item("params", PyParams { inner: p.config.params })?;
+    d.set_item(
+        "params",
+        PyParams {
+            inner: p.config.params,
+        },
+    )?;
     d.set_item("estimator", to_py(py, &p.config.estimator)?)?;
     d.set_item("sim", to_py(py, &p.config.sim)?)?;
     Ok(d)
@@ -200,7 +266,10 @@ fn frame_from_message(m: &Bound<'_, PyAny>) -> PyResult<Result<CanFrame, &'stati
     if !(ts.is_finite() && ts >= 0.0) {
         return Ok(Err("python-can message with an invalid timestamp"));
     }
-    let is_fd: bool = m.getattr("is_fd").and_then(|v| v.extract()).unwrap_or(false);
+    let is_fd: bool = m
+        .getattr("is_fd")
+        .and_then(|v| v.extract())
+        .unwrap_or(false);
     let data: Vec<u8> = m.getattr("data")?.extract()?;
     if is_fd && data.len() > 8 {
         return Ok(Err("CAN FD frame with more than 8 data bytes"));
@@ -225,7 +294,11 @@ fn frame_from_message(m: &Bound<'_, PyAny>) -> PyResult<Result<CanFrame, &'stati
 
 /// Frames of a CAN_FRAME_DTYPE structured array.
 fn frames_from_array(a: &Bound<'_, PyAny>) -> PyResult<Vec<CanFrame>> {
-    let names: Vec<String> = a.getattr("dtype")?.getattr("names")?.extract().unwrap_or_default();
+    let names: Vec<String> = a
+        .getattr("dtype")?
+        .getattr("names")?
+        .extract()
+        .unwrap_or_default();
     for n in ["t_ns", "id", "extended", "rtr", "error", "dlc", "data"] {
         if !names.iter().any(|x| x == n) {
             return Err(PyValueError::new_err(format!(
@@ -236,22 +309,44 @@ fn frames_from_array(a: &Bound<'_, PyAny>) -> PyResult<Vec<CanFrame>> {
     let col = |name: &str, dt: &str| -> PyResult<Bound<'_, PyAny>> {
         a.get_item(name)?.call_method1("astype", (dt,))
     };
-    let t: Vec<u64> = col("t_ns", "u8")?.cast_into::<numpy::PyArray1<u64>>()?.to_vec()?;
-    let id: Vec<u32> = col("id", "u4")?.cast_into::<numpy::PyArray1<u32>>()?.to_vec()?;
-    let ext: Vec<bool> = col("extended", "?")?.cast_into::<numpy::PyArray1<bool>>()?.to_vec()?;
-    let rtr: Vec<bool> = col("rtr", "?")?.cast_into::<numpy::PyArray1<bool>>()?.to_vec()?;
-    let err: Vec<bool> = col("error", "?")?.cast_into::<numpy::PyArray1<bool>>()?.to_vec()?;
-    let dlc: Vec<u8> = col("dlc", "u1")?.cast_into::<numpy::PyArray1<u8>>()?.to_vec()?;
+    let t: Vec<u64> = col("t_ns", "u8")?
+        .cast_into::<numpy::PyArray1<u64>>()?
+        .to_vec()?;
+    let id: Vec<u32> = col("id", "u4")?
+        .cast_into::<numpy::PyArray1<u32>>()?
+        .to_vec()?;
+    let ext: Vec<bool> = col("extended", "?")?
+        .cast_into::<numpy::PyArray1<bool>>()?
+        .to_vec()?;
+    let rtr: Vec<bool> = col("rtr", "?")?
+        .cast_into::<numpy::PyArray1<bool>>()?
+        .to_vec()?;
+    let err: Vec<bool> = col("error", "?")?
+        .cast_into::<numpy::PyArray1<bool>>()?
+        .to_vec()?;
+    let dlc: Vec<u8> = col("dlc", "u1")?
+        .cast_into::<numpy::PyArray1<u8>>()?
+        .to_vec()?;
     let data = col("data", "u1")?.cast_into::<numpy::PyArray2<u8>>()?;
     if data.shape().get(1) != Some(&8) {
-        return Err(PyValueError::new_err("frames: `data` must hold 8 bytes per frame"));
+        return Err(PyValueError::new_err(
+            "frames: `data` must hold 8 bytes per frame",
+        ));
     }
     let data: Vec<u8> = data.to_vec()?;
     Ok((0..t.len())
         .map(|i| {
             let mut d = [0u8; 8];
             d.copy_from_slice(&data[8 * i..8 * i + 8]);
-            CanFrame { t_ns: t[i], id: id[i], extended: ext[i], rtr: rtr[i], error: err[i], dlc: dlc[i], data: d }
+            CanFrame {
+                t_ns: t[i],
+                id: id[i],
+                extended: ext[i],
+                rtr: rtr[i],
+                error: err[i],
+                dlc: dlc[i],
+                data: d,
+            }
         })
         .collect())
 }
@@ -283,7 +378,8 @@ pub struct PyDecoder {
 impl PyDecoder {
     fn on_frame(&mut self, f: &CanFrame) {
         let (est, samples, messages) = (&mut self.estimator, &mut self.samples, &mut self.messages);
-        self.asm.on_frame(f, &mut |c| emit(est, samples, messages, c));
+        self.asm
+            .on_frame(f, &mut |c| emit(est, samples, messages, c));
     }
 
     fn malformed(&mut self) {
@@ -299,7 +395,12 @@ impl PyDecoder {
 }
 
 /// What the daemon does with each closed cycle (daemon::Outputs::on_cycle).
-fn emit(est: &mut Estimator, samples: &mut Vec<Sample>, messages: &mut Vec<EstimateMessage>, c: &Cycle) {
+fn emit(
+    est: &mut Estimator,
+    samples: &mut Vec<Sample>,
+    messages: &mut Vec<EstimateMessage>,
+    c: &Cycle,
+) {
     let mut e = est.step(&c.sample);
     e.flags |= c.input_flags.0;
     samples.push(c.sample);
@@ -327,7 +428,11 @@ impl PyDecoder {
     /// Feed frames: one python-can `Message`, an iterable of them (a bus
     /// reader, a log reader, a list) or a CAN_FRAME_DTYPE array. Returns the
     /// cycles closed: (samples, messages).
-    fn feed<'py>(&mut self, py: Python<'py>, frames: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyTuple>> {
+    fn feed<'py>(
+        &mut self,
+        py: Python<'py>,
+        frames: &Bound<'py, PyAny>,
+    ) -> PyResult<Bound<'py, PyTuple>> {
         if frames.hasattr("arbitration_id")? {
             match frame_from_message(frames)? {
                 Ok(f) => self.on_frame(&f),
@@ -335,8 +440,12 @@ impl PyDecoder {
             }
         } else if frames.hasattr("dtype")? {
             let fs = frames_from_array(frames)?;
-            let (asm, est, samples, messages) =
-                (&mut self.asm, &mut self.estimator, &mut self.samples, &mut self.messages);
+            let (asm, est, samples, messages) = (
+                &mut self.asm,
+                &mut self.estimator,
+                &mut self.samples,
+                &mut self.messages,
+            );
             py.detach(|| {
                 for f in &fs {
                     asm.on_frame(f, &mut |c| emit(est, samples, messages, c));
@@ -366,11 +475,16 @@ impl PyDecoder {
     fn idle<'py>(&mut self, py: Python<'py>, now: Option<f64>) -> PyResult<Bound<'py, PyTuple>> {
         let t_ns = match now {
             Some(t) if t.is_finite() && t >= 0.0 => (t * 1e9).round() as u64,
-            Some(t) => return Err(PyValueError::new_err(format!("now must be a time >= 0, got {t}"))),
+            Some(t) => {
+                return Err(PyValueError::new_err(format!(
+                    "now must be a time >= 0, got {t}"
+                )))
+            }
             None => realtime_ns(),
         };
         let (est, samples, messages) = (&mut self.estimator, &mut self.samples, &mut self.messages);
-        self.asm.on_idle(t_ns, &mut |c| emit(est, samples, messages, c));
+        self.asm
+            .on_idle(t_ns, &mut |c| emit(est, samples, messages, c));
         self.take(py)
     }
 
@@ -443,13 +557,27 @@ impl PySimulatedRobot {
         let per_cycle = (p.mapping.expected.count_ones()
             - c.bus
                 .sync
-                .then(|| p.dbc.find(&c.bus.sync_counter).map(|(m, _)| (p.mapping.expected >> m) & 1))
+                .then(|| {
+                    p.dbc
+                        .find(&c.bus.sync_counter)
+                        .map(|(m, _)| (p.mapping.expected >> m) & 1)
+                })
                 .flatten()
                 .unwrap_or(0) as u32) as usize
             + c.bus.sync as usize;
-        let feed = SimFeed::new(c.params, sim_cfg, p.dbc, p.mapping, &c.bus, c.source.bitrate)
-            .map_err(|e| PyValueError::new_err(e.to_string()))?;
-        Ok(Self { feed, frames_per_cycle: per_cycle })
+        let feed = SimFeed::new(
+            c.params,
+            sim_cfg,
+            p.dbc,
+            p.mapping,
+            &c.bus,
+            c.source.bitrate,
+        )
+        .map_err(|e| PyValueError::new_err(e.to_string()))?;
+        Ok(Self {
+            feed,
+            frames_per_cycle: per_cycle,
+        })
     }
 
     /// The frames of the next `cycles` samples (GIL released), a
@@ -458,7 +586,12 @@ impl PySimulatedRobot {
         let n = cycles * self.frames_per_cycle;
         let feed = &mut self.feed;
         let fs: Result<Vec<CanFrame>, &'static str> = py.detach(move || {
-            (0..n).map(|_| feed.next_frame().unwrap_or(Err("the simulated robot stopped"))).collect()
+            (0..n)
+                .map(|_| {
+                    feed.next_frame()
+                        .unwrap_or(Err("the simulated robot stopped"))
+                })
+                .collect()
         });
         let fs = fs.map_err(PyRuntimeError::new_err)?;
         frames_to_py(py, &fs)
@@ -486,11 +619,18 @@ impl PySimulatedRobot {
 #[pyfunction]
 pub fn read_mcap_arrays<'py>(py: Python<'py>, path: PathBuf) -> PyResult<Bound<'py, PyTuple>> {
     if !path.exists() {
-        return Err(PyFileNotFoundError::new_err(format!("{} does not exist", path.display())));
+        return Err(PyFileNotFoundError::new_err(format!(
+            "{} does not exist",
+            path.display()
+        )));
     }
-    let files = log_files(&path).map_err(|e| PyOSError::new_err(format!("{}: {e}", path.display())))?;
+    let files =
+        log_files(&path).map_err(|e| PyOSError::new_err(format!("{}: {e}", path.display())))?;
     if files.is_empty() {
-        return Err(PyValueError::new_err(format!("{}: no .mcap files", path.display())));
+        return Err(PyValueError::new_err(format!(
+            "{}: no .mcap files",
+            path.display()
+        )));
     }
     type Read = (Vec<EstimateMessage>, Vec<CanFrame>, u64, Vec<String>);
     let result: Result<Read, String> = py.detach(|| {
@@ -546,13 +686,21 @@ const QUEUE: usize = 100_000;
 impl PySubscriber {
     #[new]
     #[pyo3(signature = (service="uhp/estimate".to_string(), subscriber_buffer=1024, max_subscribers=8))]
-    fn new(py: Python<'_>, service: String, subscriber_buffer: usize, max_subscribers: usize) -> PyResult<Self> {
+    fn new(
+        py: Python<'_>,
+        service: String,
+        subscriber_buffer: usize,
+        max_subscribers: usize,
+    ) -> PyResult<Self> {
         let (tx, rx) = mpsc::sync_channel::<EstimateMessage>(QUEUE);
         let (ready_tx, ready_rx) = mpsc::channel::<Result<(), String>>();
         let stop = Arc::new(AtomicBool::new(false));
         let dropped = Arc::new(AtomicU64::new(0));
         let (stop2, dropped2, name) = (stop.clone(), dropped.clone(), service.clone());
-        let qos = Qos { subscriber_buffer, max_subscribers };
+        let qos = Qos {
+            subscriber_buffer,
+            max_subscribers,
+        };
         let thread = std::thread::Builder::new()
             .name("uhp-subscriber".into())
             .spawn(move || {
@@ -577,7 +725,9 @@ impl PySubscriber {
                     }
                 }
             })
-            .map_err(|e| PyRuntimeError::new_err(format!("cannot start the subscriber thread: {e}")))?;
+            .map_err(|e| {
+                PyRuntimeError::new_err(format!("cannot start the subscriber thread: {e}"))
+            })?;
         let ready = py.detach(move || ready_rx.recv());
         match ready {
             Ok(Ok(())) => {}
@@ -587,15 +737,28 @@ impl PySubscriber {
             }
             Err(_) => return Err(PyRuntimeError::new_err("the subscriber thread died")),
         }
-        Ok(Self { rx: Mutex::new(rx), stop, dropped, thread: Some(thread), service })
+        Ok(Self {
+            rx: Mutex::new(rx),
+            stop,
+            dropped,
+            thread: Some(thread),
+            service,
+        })
     }
 
     /// Every message received so far, waiting up to `timeout` s (GIL
     /// released) for the first; at most `max` messages. MESSAGE_DTYPE array.
     #[pyo3(signature = (timeout=1.0, max=None))]
-    fn receive<'py>(&self, py: Python<'py>, timeout: f64, max: Option<usize>) -> PyResult<Bound<'py, PyAny>> {
+    fn receive<'py>(
+        &self,
+        py: Python<'py>,
+        timeout: f64,
+        max: Option<usize>,
+    ) -> PyResult<Bound<'py, PyAny>> {
         if !(timeout.is_finite() && timeout >= 0.0) {
-            return Err(PyValueError::new_err(format!("timeout must be >= 0 s, got {timeout}")));
+            return Err(PyValueError::new_err(format!(
+                "timeout must be >= 0 s, got {timeout}"
+            )));
         }
         let limit = max.unwrap_or(usize::MAX);
         let rx = &self.rx;

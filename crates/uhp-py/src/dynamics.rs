@@ -148,15 +148,24 @@ pub fn elongation_from_motor_torque<'py>(
     let b = arg(py, qd_m, "qd_m", &[2])?;
     let c = arg(py, qdd_m, "qdd_m", &[2])?;
     let n = common_n(&[("x_tr", &x), ("tau_m", &a), ("qd_m", &b), ("qdd_m", &c)])?;
-    let (outs, ok) = run_batch(py, n, [&[2]], |i, [o]| {
-        match uhp_dyn::elongation_from_motor_torque(&p, &x.v3(i), &a.v2(i), &b.v2(i), &c.v2(i)) {
+    let (outs, ok) = run_batch(
+        py,
+        n,
+        [&[2]],
+        |i, [o]| match uhp_dyn::elongation_from_motor_torque(
+            &p,
+            &x.v3(i),
+            &a.v2(i),
+            &b.v2(i),
+            &c.v2(i),
+        ) {
             Ok(d) => {
                 o.copy_from_slice(d.as_slice());
                 true
             }
             Err(_) => false,
-        }
-    });
+        },
+    );
     outs_to_py(py, n, outs, Some(ok))
 }
 
@@ -195,13 +204,20 @@ pub fn mass_matrix<'py>(
     params: PyRef<'py, PyParams>,
     q: &Bound<'py, PyAny>,
 ) -> PyResult<Bound<'py, PyAny>> {
-    of_q(py, params.inner, q, None, &[2, 2], |p, q, _, o| match uhp_dyn::mass_matrix(p, q) {
-        Ok(m) => {
-            put_m2(o, &m);
-            true
-        }
-        Err(_) => false,
-    })
+    of_q(
+        py,
+        params.inner,
+        q,
+        None,
+        &[2, 2],
+        |p, q, _, o| match uhp_dyn::mass_matrix(p, q) {
+            Ok(m) => {
+                put_m2(o, &m);
+                true
+            }
+            Err(_) => false,
+        },
+    )
 }
 
 /// dM/dq_k for k = 0, 1 (the directional derivative of M along e_k).
@@ -213,16 +229,21 @@ pub fn mass_matrix_derivative<'py>(
     params: PyRef<'py, PyParams>,
     q: &Bound<'py, PyAny>,
 ) -> PyResult<Bound<'py, PyAny>> {
-    of_q(py, params.inner, q, None, &[2, 2, 2], |p, q, _, o| {
-        match uhp_dyn::mass_matrix_derivative(p, q) {
+    of_q(
+        py,
+        params.inner,
+        q,
+        None,
+        &[2, 2, 2],
+        |p, q, _, o| match uhp_dyn::mass_matrix_derivative(p, q) {
             Ok(dm) => {
                 put_m2(&mut o[0..4], &dm[0]);
                 put_m2(&mut o[4..8], &dm[1]);
                 true
             }
             Err(_) => false,
-        }
-    })
+        },
+    )
 }
 
 /// The Coriolis/centrifugal vector c(q, q').
@@ -235,13 +256,20 @@ pub fn coriolis<'py>(
     q: &Bound<'py, PyAny>,
     qd: &Bound<'py, PyAny>,
 ) -> PyResult<Bound<'py, PyAny>> {
-    of_q(py, params.inner, q, Some(qd), &[2], |p, q, qd, o| match uhp_dyn::coriolis(p, q, qd) {
-        Ok(c) => {
-            o.copy_from_slice(c.as_slice());
-            true
-        }
-        Err(_) => false,
-    })
+    of_q(
+        py,
+        params.inner,
+        q,
+        Some(qd),
+        &[2],
+        |p, q, qd, o| match uhp_dyn::coriolis(p, q, qd) {
+            Ok(c) => {
+                o.copy_from_slice(c.as_slice());
+                true
+            }
+            Err(_) => false,
+        },
+    )
 }
 
 /// The Christoffel-form Coriolis matrix C(q, q') with C q' = c and
@@ -255,15 +283,20 @@ pub fn coriolis_matrix<'py>(
     q: &Bound<'py, PyAny>,
     qd: &Bound<'py, PyAny>,
 ) -> PyResult<Bound<'py, PyAny>> {
-    of_q(py, params.inner, q, Some(qd), &[2, 2], |p, q, qd, o| {
-        match uhp_dyn::coriolis_matrix(p, q, qd) {
+    of_q(
+        py,
+        params.inner,
+        q,
+        Some(qd),
+        &[2, 2],
+        |p, q, qd, o| match uhp_dyn::coriolis_matrix(p, q, qd) {
             Ok(c) => {
                 put_m2(o, &c);
                 true
             }
             Err(_) => false,
-        }
-    })
+        },
+    )
 }
 
 /// The gravity vector g(q) = dU/dq.
@@ -275,13 +308,20 @@ pub fn gravity<'py>(
     params: PyRef<'py, PyParams>,
     q: &Bound<'py, PyAny>,
 ) -> PyResult<Bound<'py, PyAny>> {
-    of_q(py, params.inner, q, None, &[2], |p, q, _, o| match uhp_dyn::gravity(p, q) {
-        Ok(g) => {
-            o.copy_from_slice(g.as_slice());
-            true
-        }
-        Err(_) => false,
-    })
+    of_q(
+        py,
+        params.inner,
+        q,
+        None,
+        &[2],
+        |p, q, _, o| match uhp_dyn::gravity(p, q) {
+            Ok(g) => {
+                o.copy_from_slice(g.as_slice());
+                true
+            }
+            Err(_) => false,
+        },
+    )
 }
 
 /// Kinetic energy T(q, q') (J).
@@ -294,13 +334,20 @@ pub fn kinetic_energy<'py>(
     q: &Bound<'py, PyAny>,
     qd: &Bound<'py, PyAny>,
 ) -> PyResult<Bound<'py, PyAny>> {
-    of_q(py, params.inner, q, Some(qd), &[], |p, q, qd, o| match uhp_dyn::kinetic_energy(p, q, qd) {
-        Ok(t) => {
-            o[0] = t;
-            true
-        }
-        Err(_) => false,
-    })
+    of_q(
+        py,
+        params.inner,
+        q,
+        Some(qd),
+        &[],
+        |p, q, qd, o| match uhp_dyn::kinetic_energy(p, q, qd) {
+            Ok(t) => {
+                o[0] = t;
+                true
+            }
+            Err(_) => false,
+        },
+    )
 }
 
 /// Potential energy U(q) = sum_k m_k g z_k (J), zero at z = 0.
@@ -312,13 +359,20 @@ pub fn potential_energy<'py>(
     params: PyRef<'py, PyParams>,
     q: &Bound<'py, PyAny>,
 ) -> PyResult<Bound<'py, PyAny>> {
-    of_q(py, params.inner, q, None, &[], |p, q, _, o| match uhp_dyn::potential_energy(p, q) {
-        Ok(u) => {
-            o[0] = u;
-            true
-        }
-        Err(_) => false,
-    })
+    of_q(
+        py,
+        params.inner,
+        q,
+        None,
+        &[],
+        |p, q, _, o| match uhp_dyn::potential_energy(p, q) {
+            Ok(u) => {
+                o[0] = u;
+                true
+            }
+            Err(_) => false,
+        },
+    )
 }
 
 /// The generalized contact force by inverse dynamics,
@@ -398,16 +452,20 @@ pub fn contact_force_min_norm<'py>(
     let j = arg(py, j_cn, "j_cn", &[3, 2])?;
     let t = arg(py, tau_c, "tau_c", &[2])?;
     let n = common_n(&[("j_cn", &j), ("tau_c", &t)])?;
-    let (outs, ok) = run_batch(py, n, [&[3], &[3]], |i, [f, nrm]| {
-        match uhp_dyn::contact_force_min_norm(&j.m32(i), &t.v2(i)) {
-            Ok((fv, nv)) => {
-                f.copy_from_slice(fv.as_slice());
-                nrm.copy_from_slice(nv.as_slice());
-                true
-            }
-            Err(_) => false,
-        }
-    });
+    let (outs, ok) =
+        run_batch(
+            py,
+            n,
+            [&[3], &[3]],
+            |i, [f, nrm]| match uhp_dyn::contact_force_min_norm(&j.m32(i), &t.v2(i)) {
+                Ok((fv, nv)) => {
+                    f.copy_from_slice(fv.as_slice());
+                    nrm.copy_from_slice(nv.as_slice());
+                    true
+                }
+                Err(_) => false,
+            },
+        );
     outs_to_py(py, n, outs, Some(ok))
 }
 
@@ -542,31 +600,33 @@ pub fn dynamics_terms<'py>(
     let b = arg(py, qd, "qd", &[2])?;
     let n = common_n(&[("q", &a), ("qd", &b)])?;
     let tails = TERMS_FIELDS.map(|f| f.1);
-    let (outs, ok) = run_batch(py, n, tails, |i, o| match uhp_dyn::dynamics_terms(&p, &a.v2(i), &b.v2(i)) {
-        Ok(t) => {
-            o[0].copy_from_slice(t.q.as_slice());
-            o[1].copy_from_slice(t.qd.as_slice());
-            o[2].copy_from_slice(t.x_tr.as_slice());
-            o[3].copy_from_slice(t.x_cn.as_slice());
-            o[4].copy_from_slice(t.x_cn_dot.as_slice());
-            put_m32(o[5], &t.j_tr);
-            put_m32(o[6], &t.j_cn);
-            o[7][0] = t.d1;
-            o[8].copy_from_slice(t.gamma_delta.as_slice());
-            put_m2(o[9], &t.m);
-            put_m2(o[10], &t.m_dot);
-            o[11].copy_from_slice(t.c.as_slice());
-            o[12].copy_from_slice(t.g.as_slice());
-            o[13].copy_from_slice(t.dt_dq.as_slice());
-            o[14][0] = t.kinetic;
-            o[15][0] = t.potential;
-            o[16][0] = t.tilt;
-            o[17][0] = if t.near_singular { 1.0 } else { 0.0 };
-            o[18].copy_from_slice(t.observer_beta().as_slice());
-            o[19].copy_from_slice((t.m * t.qd).as_slice());
-            true
+    let (outs, ok) = run_batch(py, n, tails, |i, o| {
+        match uhp_dyn::dynamics_terms(&p, &a.v2(i), &b.v2(i)) {
+            Ok(t) => {
+                o[0].copy_from_slice(t.q.as_slice());
+                o[1].copy_from_slice(t.qd.as_slice());
+                o[2].copy_from_slice(t.x_tr.as_slice());
+                o[3].copy_from_slice(t.x_cn.as_slice());
+                o[4].copy_from_slice(t.x_cn_dot.as_slice());
+                put_m32(o[5], &t.j_tr);
+                put_m32(o[6], &t.j_cn);
+                o[7][0] = t.d1;
+                o[8].copy_from_slice(t.gamma_delta.as_slice());
+                put_m2(o[9], &t.m);
+                put_m2(o[10], &t.m_dot);
+                o[11].copy_from_slice(t.c.as_slice());
+                o[12].copy_from_slice(t.g.as_slice());
+                o[13].copy_from_slice(t.dt_dq.as_slice());
+                o[14][0] = t.kinetic;
+                o[15][0] = t.potential;
+                o[16][0] = t.tilt;
+                o[17][0] = if t.near_singular { 1.0 } else { 0.0 };
+                o[18].copy_from_slice(t.observer_beta().as_slice());
+                o[19].copy_from_slice((t.m * t.qd).as_slice());
+                true
+            }
+            Err(_) => false,
         }
-        Err(_) => false,
     });
     let d = fields_dict(py, n, &TERMS_FIELDS.map(|f| f.0), outs, &["near_singular"])?;
     pair(py, d.into_any(), mask_to_py(py, n, ok)?)

@@ -49,7 +49,11 @@ impl PyEstimator {
     }
 
     /// Estimate from one sample; returns one record of ESTIMATE_DTYPE.
-    fn step<'py>(&mut self, py: Python<'py>, sample: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyAny>> {
+    fn step<'py>(
+        &mut self,
+        py: Python<'py>,
+        sample: &Bound<'py, PyAny>,
+    ) -> PyResult<Bound<'py, PyAny>> {
         let (n, s) = samples_from_py(py, sample)?;
         if n.is_some() {
             return Err(PyValueError::new_err(
@@ -63,7 +67,11 @@ impl PyEstimator {
     /// Estimate from N samples in order (the state carries on from the
     /// previous call); returns a structured array of ESTIMATE_DTYPE, shape (N,).
     /// The loop runs in Rust with the GIL released.
-    fn run<'py>(&mut self, py: Python<'py>, samples: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyAny>> {
+    fn run<'py>(
+        &mut self,
+        py: Python<'py>,
+        samples: &Bound<'py, PyAny>,
+    ) -> PyResult<Bound<'py, PyAny>> {
         let (_, s) = samples_from_py(py, samples)?;
         let est = &mut self.inner;
         let out: Vec<Estimate> = py.detach(move || s.iter().map(|x| est.step(x)).collect());
@@ -78,7 +86,9 @@ impl PyEstimator {
     /// The model parameters in use.
     #[getter]
     fn params(&self) -> PyParams {
-        PyParams { inner: *self.inner.params() }
+        PyParams {
+            inner: *self.inner.params(),
+        }
     }
 
     /// Every estimator setting as a dict (a copy).
@@ -109,7 +119,9 @@ fn gain_pair(g: &Bound<'_, PyAny>) -> PyResult<[f64; 2]> {
             .map_err(|_| PyValueError::new_err("gain: expected a number or a pair of numbers"))?
     };
     if !v.iter().all(|x| x.is_finite() && *x > 0.0) {
-        return Err(PyValueError::new_err(format!("gain must be finite and positive, got {v:?}")));
+        return Err(PyValueError::new_err(format!(
+            "gain must be finite and positive, got {v:?}"
+        )));
     }
     Ok(v)
 }
@@ -123,7 +135,9 @@ impl PyObserver {
             Some(g) => gain_pair(g)?,
             None => EstimatorConfig::default().observer_gain,
         };
-        Ok(Self { inner: MomentumObserver::new(g) })
+        Ok(Self {
+            inner: MomentumObserver::new(g),
+        })
     }
 
     /// K_O per coordinate (1/s).
@@ -162,15 +176,24 @@ impl PyObserver {
         let ba = arg(py, beta, "beta", &[2])?;
         let n = common_n(&[("dt", &d), ("p", &pa), ("tau_tr", &ta), ("beta", &ba)])?;
         let count = n.unwrap_or(1);
-        if let Some(k) = (0..count).position(|i| d.row(i)[0].partial_cmp(&0.0) != Some(std::cmp::Ordering::Greater)) {
-            return Err(PyValueError::new_err(format!("`dt` must be positive (sample {k})")));
+        if let Some(k) = (0..count)
+            .position(|i| d.row(i)[0].partial_cmp(&0.0) != Some(std::cmp::Ordering::Greater))
+        {
+            return Err(PyValueError::new_err(format!(
+                "`dt` must be positive (sample {k})"
+            )));
         }
         let obs = &mut self.inner;
         let all: [&Arg; 4] = [&d, &pa, &ta, &ba];
         let data: Vec<f64> = py.detach(move || {
             let mut out = Vec::with_capacity(2 * count);
             for i in 0..count {
-                let r = obs.step(all[0].row(i)[0], &all[1].v2(i), &all[2].v2(i), &all[3].v2(i));
+                let r = obs.step(
+                    all[0].row(i)[0],
+                    &all[1].v2(i),
+                    &all[2].v2(i),
+                    &all[3].v2(i),
+                );
                 out.extend_from_slice(r.as_slice());
             }
             out
@@ -220,7 +243,9 @@ impl PySimulator {
         config: Option<&Bound<'py, PyAny>>,
         settings: Option<&Bound<'py, PyDict>>,
     ) -> PyResult<Self> {
-        Ok(Self { inner: Self::build(py, params, config, settings)? })
+        Ok(Self {
+            inner: Self::build(py, params, config, settings)?,
+        })
     }
 
     /// Advance one sample period: (sample record of SAMPLE_DTYPE, truth
@@ -243,7 +268,10 @@ impl PySimulator {
         let steps: Vec<uhp_dyn::SimStep> = py.detach(move || (0..n).map(|_| sim.step()).collect());
         let samples: Vec<_> = steps.iter().map(|s| s.sample).collect();
         let truth: Vec<_> = steps.iter().map(|s| s.truth).collect();
-        PyTuple::new(py, [samples_to_py(py, &samples)?, truths_to_py(py, &truth)?])
+        PyTuple::new(
+            py,
+            [samples_to_py(py, &samples)?, truths_to_py(py, &truth)?],
+        )
     }
 
     /// Simulated time (s) of the last sample.
@@ -255,7 +283,9 @@ impl PySimulator {
     /// The robot's true parameters.
     #[getter]
     fn params(&self) -> PyParams {
-        PyParams { inner: *self.inner.params() }
+        PyParams {
+            inner: *self.inner.params(),
+        }
     }
 
     /// Every simulator setting as a dict (a copy).

@@ -118,15 +118,18 @@ pub fn sea_forward_kinematics<'py>(
     let m = arg(py, q_m, "q_m", &[2])?;
     let d = arg(py, d_ab, "d_ab", &[2])?;
     let n = common_n(&[("q_m", &m), ("d_ab", &d)])?;
-    let (outs, ok) = run_batch(py, n, [&[3]], |i, [o]| {
-        match uhp_kin::sea_forward_kinematics(&p, &m.v2(i), &d.v2(i)) {
+    let (outs, ok) = run_batch(
+        py,
+        n,
+        [&[3]],
+        |i, [o]| match uhp_kin::sea_forward_kinematics(&p, &m.v2(i), &d.v2(i)) {
             Ok(x) => {
                 o.copy_from_slice(x.as_slice());
                 true
             }
             Err(_) => false,
-        }
-    });
+        },
+    );
     outs_to_py(py, n, outs, Some(ok))
 }
 
@@ -196,13 +199,19 @@ pub fn q_from_x_tr<'py>(
     params: PyRef<'py, PyParams>,
     x_tr: &Bound<'py, PyAny>,
 ) -> PyResult<Bound<'py, PyAny>> {
-    from_x_tr(py, params.inner, x_tr, &[2], |p, x, o| match uhp_kin::q_from_x_tr(p, x) {
-        Ok(q) => {
-            o.copy_from_slice(q.as_slice());
-            true
-        }
-        Err(_) => false,
-    })
+    from_x_tr(
+        py,
+        params.inner,
+        x_tr,
+        &[2],
+        |p, x, o| match uhp_kin::q_from_x_tr(p, x) {
+            Ok(q) => {
+                o.copy_from_slice(q.as_slice());
+                true
+            }
+            Err(_) => false,
+        },
+    )
 }
 
 /// The slider extension d1 (m) from x_Tr (Eq. 16, minus branch).
@@ -214,13 +223,19 @@ pub fn slider_d1<'py>(
     params: PyRef<'py, PyParams>,
     x_tr: &Bound<'py, PyAny>,
 ) -> PyResult<Bound<'py, PyAny>> {
-    from_x_tr(py, params.inner, x_tr, &[], |p, x, o| match uhp_kin::slider_d1(p, x) {
-        Ok(d) => {
-            o[0] = d;
-            true
-        }
-        Err(_) => false,
-    })
+    from_x_tr(
+        py,
+        params.inner,
+        x_tr,
+        &[],
+        |p, x, o| match uhp_kin::slider_d1(p, x) {
+            Ok(d) => {
+                o[0] = d;
+                true
+            }
+            Err(_) => false,
+        },
+    )
 }
 
 /// x_Cn from x_Tr (Eq. 14 with d1 from Eq. 16).
@@ -232,13 +247,19 @@ pub fn x_cn_from_x_tr<'py>(
     params: PyRef<'py, PyParams>,
     x_tr: &Bound<'py, PyAny>,
 ) -> PyResult<Bound<'py, PyAny>> {
-    from_x_tr(py, params.inner, x_tr, &[3], |p, x, o| match uhp_kin::x_cn_from_x_tr(p, x) {
-        Ok(c) => {
-            o.copy_from_slice(c.as_slice());
-            true
-        }
-        Err(_) => false,
-    })
+    from_x_tr(
+        py,
+        params.inner,
+        x_tr,
+        &[3],
+        |p, x, o| match uhp_kin::x_cn_from_x_tr(p, x) {
+            Ok(c) => {
+                o.copy_from_slice(c.as_slice());
+                true
+            }
+            Err(_) => false,
+        },
+    )
 }
 
 /// J_x = d x_Cn / d x_Tr, 3x3, exactly as the paper defines it (Eq. 17):
@@ -251,13 +272,19 @@ pub fn jacobian_x<'py>(
     params: PyRef<'py, PyParams>,
     x_tr: &Bound<'py, PyAny>,
 ) -> PyResult<Bound<'py, PyAny>> {
-    from_x_tr(py, params.inner, x_tr, &[3, 3], |p, x, o| match uhp_kin::jacobian_x(p, x) {
-        Ok(j) => {
-            put_m3(o, &j);
-            true
-        }
-        Err(_) => false,
-    })
+    from_x_tr(
+        py,
+        params.inner,
+        x_tr,
+        &[3, 3],
+        |p, x, o| match uhp_kin::jacobian_x(p, x) {
+            Ok(j) => {
+                put_m3(o, &j);
+                true
+            }
+            Err(_) => false,
+        },
+    )
 }
 
 /// x_Cn for q (the geometric construction of spec Sec. 3).
@@ -272,12 +299,14 @@ pub fn x_cn_from_q<'py>(
     let p = params.inner;
     let qa = arg(py, q, "q", &[2])?;
     let n = common_n(&[("q", &qa)])?;
-    let (outs, ok) = run_batch(py, n, [&[3]], |i, [o]| match uhp_kin::x_cn_from_q(&p, &qa.v2(i)) {
-        Ok(c) => {
-            o.copy_from_slice(c.as_slice());
-            true
+    let (outs, ok) = run_batch(py, n, [&[3]], |i, [o]| {
+        match uhp_kin::x_cn_from_q(&p, &qa.v2(i)) {
+            Ok(c) => {
+                o.copy_from_slice(c.as_slice());
+                true
+            }
+            Err(_) => false,
         }
-        Err(_) => false,
     });
     outs_to_py(py, n, outs, Some(ok))
 }
@@ -313,7 +342,10 @@ pub fn contact_velocity<'py>(
 ///
 /// q (2,)|(N, 2) -> (2,)|(N, 2).
 #[pyfunction]
-pub fn inclinometer_from_q<'py>(py: Python<'py>, q: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyAny>> {
+pub fn inclinometer_from_q<'py>(
+    py: Python<'py>,
+    q: &Bound<'py, PyAny>,
+) -> PyResult<Bound<'py, PyAny>> {
     let qa = arg(py, q, "q", &[2])?;
     let n = common_n(&[("q", &qa)])?;
     let (outs, _) = run_batch(py, n, [&[2]], |i, [o]| {
@@ -334,12 +366,14 @@ pub fn q_from_inclinometer<'py>(
 ) -> PyResult<Bound<'py, PyAny>> {
     let r = arg(py, roll_pitch, "roll_pitch", &[2])?;
     let n = common_n(&[("roll_pitch", &r)])?;
-    let (outs, ok) = run_batch(py, n, [&[2]], |i, [o]| match uhp_kin::q_from_inclinometer(&r.v2(i)) {
-        Ok(q) => {
-            o.copy_from_slice(q.as_slice());
-            true
+    let (outs, ok) = run_batch(py, n, [&[2]], |i, [o]| {
+        match uhp_kin::q_from_inclinometer(&r.v2(i)) {
+            Ok(q) => {
+                o.copy_from_slice(q.as_slice());
+                true
+            }
+            Err(_) => false,
         }
-        Err(_) => false,
     });
     outs_to_py(py, n, outs, Some(ok))
 }

@@ -51,8 +51,8 @@ impl PyParams {
                 }
             }
         }
-        let p: Params = serde_json::from_value(v)
-            .map_err(|e| PyValueError::new_err(format!("params: {e}")))?;
+        let p: Params =
+            serde_json::from_value(v).map_err(|e| PyValueError::new_err(format!("params: {e}")))?;
         validated(p)
     }
 }
@@ -122,15 +122,24 @@ impl PyParams {
 
     fn __dir__<'py>(&self, py: Python<'py>) -> PyResult<Vec<String>> {
         let mut names: Vec<String> = self.dict(py)?.keys().extract()?;
-        for m in ["from_dict", "from_toml", "to_dict", "replace", "max_tilt", "max_z_tr"] {
+        for m in [
+            "from_dict",
+            "from_toml",
+            "to_dict",
+            "replace",
+            "max_tilt",
+            "max_z_tr",
+        ] {
             names.push(m.to_string());
         }
         Ok(names)
     }
 
     fn __repr__(&self, py: Python<'_>) -> PyResult<String> {
-        let mine = serde_json::to_value(self.inner).map_err(|e| PyValueError::new_err(e.to_string()))?;
-        let base = serde_json::to_value(Params::TABLE1).map_err(|e| PyValueError::new_err(e.to_string()))?;
+        let mine =
+            serde_json::to_value(self.inner).map_err(|e| PyValueError::new_err(e.to_string()))?;
+        let base = serde_json::to_value(Params::TABLE1)
+            .map_err(|e| PyValueError::new_err(e.to_string()))?;
         let (Some(m), Some(b)) = (mine.as_object(), base.as_object()) else {
             return Ok("Params()".into());
         };

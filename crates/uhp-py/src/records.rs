@@ -59,18 +59,34 @@ impl Layout {
         let mut fields = Vec::new();
         let mut off = 0;
         for (name, count) in f64s {
-            fields.push(Field { name, kind: Kind::F64, count: *count, offset: off });
+            fields.push(Field {
+                name,
+                kind: Kind::F64,
+                count: *count,
+                offset: off,
+            });
             off += 8 * count;
         }
         for (name, count) in bools {
-            fields.push(Field { name, kind: Kind::Bool, count: *count, offset: off });
+            fields.push(Field {
+                name,
+                kind: Kind::Bool,
+                count: *count,
+                offset: off,
+            });
             off += count;
         }
-        Layout { fields, itemsize: off.div_ceil(8) * 8 }
+        Layout {
+            fields,
+            itemsize: off.div_ceil(8) * 8,
+        }
     }
 
     pub fn field(&self, name: &str) -> &Field {
-        self.fields.iter().find(|f| f.name == name).expect("known field")
+        self.fields
+            .iter()
+            .find(|f| f.name == name)
+            .expect("known field")
     }
 
     /// The numpy dtype (native byte order, explicit offsets).
@@ -83,7 +99,13 @@ impl Layout {
             if f.count == 1 {
                 formats.append(base)?;
             } else {
-                formats.append(PyTuple::new(py, [base.into_pyobject(py)?.into_any(), (f.count,).into_pyobject(py)?.into_any()])?)?;
+                formats.append(PyTuple::new(
+                    py,
+                    [
+                        base.into_pyobject(py)?.into_any(),
+                        (f.count,).into_pyobject(py)?.into_any(),
+                    ],
+                )?)?;
             }
         }
         let offsets = PyList::new(py, self.fields.iter().map(|f| f.offset))?;
@@ -105,8 +127,11 @@ pub struct Rows {
 
 impl Rows {
     pub fn new(itemsize: usize, n: usize) -> Self {
-        debug_assert!(itemsize % 8 == 0);
-        Rows { words: itemsize / 8, buf: vec![0.0; n * itemsize / 8] }
+        debug_assert!(itemsize.is_multiple_of(8));
+        Rows {
+            words: itemsize / 8,
+            buf: vec![0.0; n * itemsize / 8],
+        }
     }
 
     fn word(&mut self, row: usize, byte_offset: usize) -> &mut f64 {
@@ -114,7 +139,7 @@ impl Rows {
     }
 
     pub fn f64s(&mut self, row: usize, offset: usize, v: &[f64]) {
-        debug_assert!(offset % 8 == 0);
+        debug_assert!(offset.is_multiple_of(8));
         for (k, x) in v.iter().enumerate() {
             *self.word(row, offset + 8 * k) = *x;
         }
@@ -132,7 +157,11 @@ impl Rows {
     }
 
     /// The records as a numpy structured array of shape (n,).
-    pub fn into_py<'py>(self, py: Python<'py>, dtype: Bound<'py, PyAny>) -> PyResult<Bound<'py, PyAny>> {
+    pub fn into_py<'py>(
+        self,
+        py: Python<'py>,
+        dtype: Bound<'py, PyAny>,
+    ) -> PyResult<Bound<'py, PyAny>> {
         PyArray1::from_vec(py, self.buf).call_method1("view", (dtype,))
     }
 }
@@ -148,7 +177,9 @@ impl Writer<'_> {
         self.base + self.layout.field(name).offset
     }
     pub fn f64s(&self, rows: &mut Rows, row: usize, name: &str, v: &[f64]) {
-        debug_assert!(self.layout.field(name).kind == Kind::F64 && self.layout.field(name).count == v.len());
+        debug_assert!(
+            self.layout.field(name).kind == Kind::F64 && self.layout.field(name).count == v.len()
+        );
         rows.f64s(row, self.off(name), v);
     }
     pub fn bools(&self, rows: &mut Rows, row: usize, name: &str, v: &[bool]) {
@@ -175,7 +206,14 @@ impl Writer<'_> {
 /// The estimator's input: f64 fields, NaN = channel absent.
 pub fn sample_layout() -> Layout {
     Layout::packed(
-        &[("t", 1), ("q_m", 2), ("d_ab", 2), ("inclinometer", 2), ("tau_m", 2), ("f_cn", 3)],
+        &[
+            ("t", 1),
+            ("q_m", 2),
+            ("d_ab", 2),
+            ("inclinometer", 2),
+            ("tau_m", 2),
+            ("f_cn", 3),
+        ],
         &[],
     )
 }
@@ -240,16 +278,29 @@ estimate_fields!(
 pub fn estimate_layout() -> Layout {
     let mut fields: Vec<Field> = ESTIMATE_F64
         .iter()
-        .map(|(name, count, offset)| Field { name, kind: Kind::F64, count: *count, offset: *offset })
+        .map(|(name, count, offset)| Field {
+            name,
+            kind: Kind::F64,
+            count: *count,
+            offset: *offset,
+        })
         .collect();
-    fields.push(Field { name: "flags", kind: Kind::U32, count: 1, offset: offset_of!(Estimate, flags) });
+    fields.push(Field {
+        name: "flags",
+        kind: Kind::U32,
+        count: 1,
+        offset: offset_of!(Estimate, flags),
+    });
     fields.push(Field {
         name: "reserved",
         kind: Kind::U32,
         count: 1,
         offset: offset_of!(Estimate, reserved),
     });
-    Layout { fields, itemsize: size_of::<Estimate>() }
+    Layout {
+        fields,
+        itemsize: size_of::<Estimate>(),
+    }
 }
 
 pub fn estimates_to_py<'py>(py: Python<'py>, es: &[Estimate]) -> PyResult<Bound<'py, PyAny>> {
@@ -264,13 +315,21 @@ pub fn estimates_to_py<'py>(py: Python<'py>, es: &[Estimate]) -> PyResult<Bound<
 pub fn samples_to_py<'py>(py: Python<'py>, ss: &[Sample]) -> PyResult<Bound<'py, PyAny>> {
     let layout = sample_layout();
     let mut rows = Rows::new(layout.itemsize, ss.len());
-    let w = Writer { layout: &layout, base: 0 };
+    let w = Writer {
+        layout: &layout,
+        base: 0,
+    };
     const N: f64 = f64::NAN;
     for (i, s) in ss.iter().enumerate() {
         w.f64s(&mut rows, i, "t", &[s.t]);
         w.f64s(&mut rows, i, "q_m", &s.q_m);
         w.f64s(&mut rows, i, "d_ab", &s.d_ab);
-        w.f64s(&mut rows, i, "inclinometer", &s.inclinometer.unwrap_or([N; 2]));
+        w.f64s(
+            &mut rows,
+            i,
+            "inclinometer",
+            &s.inclinometer.unwrap_or([N; 2]),
+        );
         w.f64s(&mut rows, i, "tau_m", &s.tau_m.unwrap_or([N; 2]));
         w.f64s(&mut rows, i, "f_cn", &s.f_cn.unwrap_or([N; 3]));
     }
@@ -307,7 +366,10 @@ pub fn truth_layout() -> Layout {
 pub fn truths_to_py<'py>(py: Python<'py>, ts: &[Truth]) -> PyResult<Bound<'py, PyAny>> {
     let layout = truth_layout();
     let mut rows = Rows::new(layout.itemsize, ts.len());
-    let w = Writer { layout: &layout, base: 0 };
+    let w = Writer {
+        layout: &layout,
+        base: 0,
+    };
     for (i, t) in ts.iter().enumerate() {
         // Destructured so that a new Truth field is a compile error here.
         let Truth {
@@ -371,7 +433,11 @@ fn field_names(obj: &Bound<'_, PyAny>) -> PyResult<Vec<String>> {
         return names.extract();
     }
     if obj.hasattr("keys")? {
-        return obj.call_method0("keys")?.try_iter()?.map(|k| k?.extract()).collect();
+        return obj
+            .call_method0("keys")?
+            .try_iter()?
+            .map(|k| k?.extract())
+            .collect();
     }
     Err(PyValueError::new_err(
         "samples: expected a dict of arrays, a record or a structured array of uhp.SAMPLE_DTYPE",
@@ -382,7 +448,10 @@ fn field_names(obj: &Bound<'_, PyAny>) -> PyResult<Vec<String>> {
 /// record or a structured array. t, q_m and d_ab are required; the
 /// optional channels may be missing, None or NaN (absent). Returns the
 /// batch size (None for one sample) and the samples.
-pub fn samples_from_py(py: Python<'_>, obj: &Bound<'_, PyAny>) -> PyResult<(Option<usize>, Vec<Sample>)> {
+pub fn samples_from_py(
+    py: Python<'_>,
+    obj: &Bound<'_, PyAny>,
+) -> PyResult<(Option<usize>, Vec<Sample>)> {
     let names = field_names(obj)?;
     let known = ["t", "q_m", "d_ab", "inclinometer", "tau_m", "f_cn"];
     if let Some(u) = names.iter().find(|n| !known.contains(&n.as_str())) {
@@ -394,7 +463,9 @@ pub fn samples_from_py(py: Python<'_>, obj: &Bound<'_, PyAny>) -> PyResult<(Opti
     let get = |name: &str, width: usize, required: bool| -> PyResult<Option<Arg>> {
         if !names.iter().any(|n| n == name) {
             if required {
-                return Err(PyValueError::new_err(format!("samples: missing field `{name}`")));
+                return Err(PyValueError::new_err(format!(
+                    "samples: missing field `{name}`"
+                )));
             }
             return Ok(None);
         }
@@ -402,7 +473,11 @@ pub fn samples_from_py(py: Python<'_>, obj: &Bound<'_, PyAny>) -> PyResult<(Opti
         if v.is_none() && !required {
             return Ok(None);
         }
-        let tail: &[usize] = if width == 1 { &[] } else { std::slice::from_ref(&width) };
+        let tail: &[usize] = if width == 1 {
+            &[]
+        } else {
+            std::slice::from_ref(&width)
+        };
         Ok(Some(arg_opts(py, &v, name, tail, true)?))
     };
     let t = get("t", 1, true)?.expect("required");
@@ -419,7 +494,9 @@ pub fn samples_from_py(py: Python<'_>, obj: &Bound<'_, PyAny>) -> PyResult<(Opti
     }
     let n = common_n(&named)?;
     if n.is_some() && t.n().is_none() {
-        return Err(PyValueError::new_err("samples: `t` must have one time per sample"));
+        return Err(PyValueError::new_err(
+            "samples: `t` must have one time per sample",
+        ));
     }
     let opt = |a: &Option<Arg>, i: usize, k: usize| -> Option<Vec<f64>> {
         a.as_ref().map(|a| a.row(i)[..k].to_vec())
