@@ -7,13 +7,166 @@
 //!   estimator's samples and estimates, as raw little-endian f64 files with
 //!   a JSON index, for the peers in tools/peers to check themselves against;
 //!
-//! Usage: `cargo bench --bench pipeline -- <command> ...`.
+//! - `cycles <n>`: the daemon's per-cycle path (decode the cycle's frames,
+//!   assemble, estimate, publish over iceoryx2, queue to MCAP) for n cycles
+//!   paced at 1 kHz, each cycle timed on its own (median, p99, p99.9, max),
+//!   and the latency from the arrival of a cycle's last frame to the
+//!   estimate being read by an iceoryx2 subscriber in another process
+//!   (this executable, `subscriber` mode);
+//! - `replay <seconds>`: record `seconds` of the simulated robot to MCAP with
+//!   the daemon's own loop, then replay that log as fast as possible with
+//!   logging on: frames per second;
+//!
+//! Usage: `cargo bench --bench pipeline -- <command> ...`. Results are JSON
+//! lines on stdout.
 use std::hint::black_box;
 use uhp_dyn::{Estimator, EstimatorConfig};
 use uhp_kin::Params;
 
 mod common;
 use common::*;
+
+#[path = "common/daemon.rs"]
+mod daemon;
+use daemon::*;
+use std::io::{BufRead, Read, Write};
+use std::time::{Duration, Instant};
+use uhp_daemon::daemon::{run, RunOptions};
+use uhp_daemon::publish::{EstimatePublisher, EstimateSubscriber};
+use uhp_daemon::source::realtime_ns;
+
+/// median, p99, p99.9, max of ns values, as a JSON object body.
+fn dist(v: &mut [u64]) -> String {
+    v.sort_unstable();
+    let at = |q: f64| v[((v.len() as f64 * q) as usize).min(v.len() - 1)];
+    format!(
+        "\"n\": {}, \"median_ns\": {}, \"p99_ns\": {}, \"p999_ns\": {}, \"max_ns\": {}",
+        v.len(),
+        at(0.5),
+        at(0.99),
+        at(0.999),
+        v[v.len() - 1]
+    )
+}
+
+/// Child process: receive `n` estimates, note (sequence, receive time), write them out.
+fn subscriber(svc: &str, n: usize, out: &str) {
+    let sub = EstimateSubscriber::new(svc, QOS).expect("subscriber");
+    let mut got: Vec<(u64, u64)> = Vec::with_capacity(n);
+    println!("ready");
+    std::io::stdout().flush().unwrap();
+    let mut idle = 0;
+    while got.len() < n && idle < 50 {
+        let k = sub
+            .wait_and_drain(Duration::from_millis(100), &mut |m| got.push((m.header.sequence, realtime_ns())))
+            .expect("receive");
+        idle = if k == 0 { idle + 1 } else { 0 };
+    }
+    let mut bytes = Vec::with_capacity(got.len() * 16);
+    for (s, t) in &got {
+        bytes.extend_from_slice(&s.to_le_bytes());
+        bytes.extend_from_slice(&t.to_le_bytes());
+    }
+    std::fs::write(out, bytes).expect("write receive times");
+}
+
+fn cycles(n: usize) {
+    let dir = scratch("cycles");
+    let svc = service("cycles");
+    let p = pipeline(&dir, &svc, "kind = \"sim\"");
+    let frames = sim_frames(&p, n);
+    let per = frames.len() / n;
+    let publisher = EstimatePublisher::new(&svc, QOS).expect("publisher");
+    let recv_path = dir.join("received.bin");
+    let mut child = std::process::Command::new(std::env::current_exe().unwrap())
+        .args(["subscriber", &svc, &n.to_string(), recv_path.to_str().unwrap()])
+        .stdout(std::process::Stdio::piped())
+        .spawn()
+        .expect("subscriber process");
+    let mut line = String::new();
+    std::io::BufReader::new(child.stdout.take().unwrap()).read_line(&mut line).unwrap();
+    assert_eq!(line.trim(), "ready");
+    std::thread::sleep(Duration::from_millis(200));
+    let logger = logger(&p);
+    let mut sink = Sink {
+        estimator: Estimator::new(p.config.params, p.config.estimator).unwrap(),
+        publisher: &publisher,
+        logger: &logger,
+        block: false,
+        dropped: 0,
+        published: 0,
+    };
+    let mut asm = p.assembler();
+    let mut path_ns = Vec::with_capacity(n);
+    let mut arrival = vec![0u64; n];
+    let period = Duration::from_micros(p.config.bus.period_us as u64);
+    let start = Instant::now() + Duration::from_millis(10);
+    for k in 0..n {
+        // The cycle's frames arrive together at its period (a live bus spreads
+        // them over the period; each is handled on arrival the same way).
+        let due = start + period * k as u32;
+        if let Some(w) = due.checked_duration_since(Instant::now()) {
+            std::thread::sleep(w);
+        }
+        let t0 = Instant::now();
+        for f in &frames[k * per..(k + 1) * per] {
+            arrival[k] = realtime_ns();
+            sink.log_frame(f);
+            asm.on_frame(f, &mut |c| sink.on_cycle(c));
+        }
+        path_ns.push(t0.elapsed().as_nanos() as u64);
+    }
+    let status = child.wait().expect("subscriber exit");
+    assert!(status.success(), "subscriber failed");
+    let mut raw = Vec::new();
+    std::fs::File::open(&recv_path).unwrap().read_to_end(&mut raw).unwrap();
+    let mut lat: Vec<u64> = raw
+        .chunks_exact(16)
+        .filter_map(|c| {
+            let seq = u64::from_le_bytes(c[..8].try_into().unwrap()) as usize;
+            let t = u64::from_le_bytes(c[8..].try_into().unwrap());
+            (seq < n).then(|| t.saturating_sub(arrival[seq]))
+        })
+        .collect();
+    let received = lat.len();
+    println!("{{\"what\": \"cycle_path\", {}, \"log_dropped\": {}}}", dist(&mut path_ns), sink.dropped);
+    println!("{{\"what\": \"frame_to_subscriber\", {}, \"published\": {}, \"received\": {received}}}", dist(&mut lat), sink.published);
+    drop(sink);
+    let _ = logger.finish();
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+fn replay(seconds: u64) {
+    let dir = scratch("replay");
+    // Record: the daemon's loop on the simulated robot, as fast as possible.
+    let rec = pipeline(&dir, &service("record"), "kind = \"sim\"\npacing = \"fast\"");
+    let mut opts = RunOptions::new();
+    opts.status = false;
+    opts.duration = Some(Duration::from_secs(seconds));
+    let s = run(&rec, rec.open_source().expect("sim source"), opts).expect("record run");
+    let log = s.log.expect("logging on").files[0].clone();
+    // Replay that MCAP file with logging on.
+    let out = dir.join("replayed");
+    std::fs::create_dir_all(&out).unwrap();
+    let rp = pipeline(&dir, &service("replay"), &format!("kind = \"mcap\"\npath = \"{}\"\npacing = \"fast\"", log.display()));
+    let mut cfg = rp.config.clone();
+    cfg.outputs.mcap_dir = out.clone();
+    let rp = uhp_daemon::daemon::Pipeline::new(cfg).expect("replay pipeline");
+    let mut opts = RunOptions::new();
+    opts.status = false;
+    let t0 = Instant::now();
+    let r = run(&rp, rp.open_source().expect("mcap source"), opts).expect("replay run");
+    let wall = t0.elapsed().as_secs_f64();
+    let frames = r.counters.frames;
+    println!(
+        "{{\"what\": \"replay\", \"frames\": {frames}, \"cycles\": {}, \"seconds\": {wall:.3}, \"frames_per_s\": {:.0}, \"log_dropped\": {}, \"estimates_logged\": {}}}",
+        r.counters.cycles,
+        frames as f64 / wall,
+        r.counters.log_dropped,
+        r.log.map_or(0, |l| l.estimates)
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
 
 fn count(name: &str, n: usize) {
     let p = Params::default();
@@ -153,6 +306,9 @@ fn main() {
     match args.iter().map(|s| s.as_str()).collect::<Vec<_>>().as_slice() {
         ["count", name, n] => count(name, n.parse().expect("n")),
         ["reference", dir] => reference(dir),
-        _ => eprintln!("usage: pipeline count <name> <n>"),
+        ["cycles", n] => cycles(n.parse().expect("n")),
+        ["subscriber", svc, n, out] => subscriber(svc, n.parse().expect("n"), out),
+        ["replay", secs] => replay(secs.parse().expect("seconds")),
+        _ => eprintln!("usage: pipeline count <name> <n> | reference <dir> | cycles <n> | replay <seconds>"),
     }
 }

@@ -27,6 +27,16 @@ def scale(a, k):
 
 
 def core(xp, q_m1, q_m2, d_a, d_b, qd1, qd2, qdd1, qdd2):
+    """The stateless core: SEA forward kinematics, then everything at that q."""
+    x_tr, alpha, beta = sea_forward(xp, q_m1, q_m2, d_a, d_b)
+    return core_at(xp, x_tr, alpha, beta, q_m1, q_m2, qd1, qd2, qdd1, qdd2)
+
+
+# Indices into core_at's output tuple (core_out.json's column order).
+X_TR, Q, X_CN, J_TR, J_CN, TENSION, F_TR, M, C, G, TAU_C, F_CN = 0, 3, 5, 8, 14, 20, 24, 27, 31, 33, 35, 37
+
+
+def sea_forward(xp, q_m1, q_m2, d_a, d_b):
     sqrt = xp.sqrt
     # SEA forward kinematics (Eqs. 5-6): sphere + two cable lengths, closed form.
     la = d_a + L1 - R_M[0] * q_m1
@@ -42,7 +52,12 @@ def core(xp, q_m1, q_m2, d_a, d_b, qd1, qd2, qdd1, qdd2):
     x_tr = (a0 + a1 * z, b0 + b1 * z, z)
     alpha = xp.atan2(x_tr[1], L3 - x_tr[2])
     beta = xp.asin(-x_tr[0] / L3)
+    return x_tr, alpha, beta
 
+
+def core_at(xp, x_tr, alpha, beta, q_m1, q_m2, qd1, qd2, qdd1, qdd2):
+    """Everything at q = (alpha, beta), with the cables at x_tr."""
+    sqrt = xp.sqrt
     # Bar axis u_a, its Jacobian columns and its second derivative along q'.
     sa, ca_, sb, cb = xp.sin(alpha), xp.cos(alpha), xp.sin(beta), xp.cos(beta)
     u_a = (sb, -sa * cb, ca_ * cb)

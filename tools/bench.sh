@@ -1,0 +1,76 @@
+#!/usr/bin/env bash
+# The performance run of docs/performance.md, in one command:
+#   tools/bench.sh            (about 15 min on the 2-core machine, plus the builds)
+# Rust benches (criterion) built with -C target-cpu=native, as the CasADi C is
+# compiled with -march=native; callgrind instruction counts on a portable
+# build (valgrind cannot run AVX-512); the peers in a venv; the table at the end.
+# Env: UHP_BENCH_DIR (results, default target/bench), UHP_BENCH_VENV,
+# UHP_BENCH_CYCLES (100000), UHP_BENCH_QUICK=1 (short criterion runs).
+set -euo pipefail
+cd "$(dirname "$0")/.."
+ROOT=$(pwd)
+OUT=${UHP_BENCH_DIR:-$ROOT/target/bench}
+VENV=${UHP_BENCH_VENV:-$OUT/venv}
+CYCLES=${UHP_BENCH_CYCLES:-100000}
+NATIVE=${CARGO_TARGET_DIR:-$ROOT/target}/bench-native
+PORTABLE=${CARGO_TARGET_DIR:-$ROOT/target}/bench-portable
+RES=$OUT/results
+mkdir -p "$RES"
+rm -f "$RES"/*.jsonl
+CRIT_ARGS=()
+if [ "${UHP_BENCH_QUICK:-0}" = 1 ]; then CRIT_ARGS=(--warm-up-time 1 --measurement-time 3); fi
+
+{ echo "date: $(date -Is)"; echo "uptime: $(uptime)"; lscpu | grep -E 'Model name|^CPU\(s\)|Thread|MHz|L2|L3|Hypervisor'; \
+  rustc --version; gcc --version | head -1; } > "$RES/machine.txt"
+cat "$RES/machine.txt"
+
+echo "== build (native for timing, portable for callgrind)"
+RUSTFLAGS="-C target-cpu=native" CARGO_TARGET_DIR=$NATIVE cargo bench --bench model --bench daemon --bench pipeline --no-run
+CARGO_TARGET_DIR=$PORTABLE cargo bench --bench pipeline --no-run
+CARGO_TARGET_DIR=$PORTABLE cargo build --release -p uhp-daemon
+pipeline() { RUSTFLAGS="-C target-cpu=native" CARGO_TARGET_DIR=$NATIVE cargo bench -q --bench pipeline -- "$@"; }
+
+echo "== reference tables for the peers"
+pipeline reference "$OUT/ref"
+
+echo "== criterion: model functions, stateless core, Estimator step; daemon pieces"
+RUSTFLAGS="-C target-cpu=native" CARGO_TARGET_DIR=$NATIVE cargo bench --bench model -- "${CRIT_ARGS[@]}"
+RUSTFLAGS="-C target-cpu=native" CARGO_TARGET_DIR=$NATIVE cargo bench --bench daemon -- "${CRIT_ARGS[@]}"
+
+echo "== daemon: per-cycle path and frame-to-subscriber latency over $CYCLES cycles at 1 kHz"
+pipeline cycles "$CYCLES" | tee "$RES/cycles.jsonl"
+echo "== daemon: replay with logging"
+pipeline replay 30 | tee "$RES/replay.jsonl"
+
+echo "== daemon RSS: 10 s on the simulated robot in real time"
+cfg=$OUT/rss.toml
+printf '[source]\nkind = "sim"\n\n[bus]\ndbc = "%s"\n\n[outputs]\nservice = "uhp-bench/rss/%s"\nmcap_dir = "%s"\nstatus_ms = 0\n' \
+  "$ROOT/config/uhp.dbc" "$$" "$OUT/rss-logs" > "$cfg"
+"$PORTABLE/release/uhp-daemon" run --config "$cfg" --duration 10 --quiet & pid=$!
+sleep 9
+hwm=$(awk '/VmHWM/ {print $2}' /proc/$pid/status); rss=$(awk '/VmRSS/ {print $2}' /proc/$pid/status)
+wait $pid
+echo "{\"what\": \"daemon_rss\", \"vmhwm_kib\": $hwm, \"vmrss_kib\": $rss}" | tee "$RES/rss.jsonl"
+rm -rf "$OUT/rss-logs"
+
+if command -v valgrind >/dev/null; then
+  echo "== callgrind instructions per call (portable build)"
+  BIN=$(ls -t "$PORTABLE"/release/deps/pipeline-* | grep -v '\.d$' | head -1)
+  ir() { valgrind --tool=callgrind --callgrind-out-file=/dev/null "$BIN" count "$1" "$2" 2>&1 | awk '/Collected/ {print $4}'; }
+  for f in stateless_core dynamics_terms pose estimator_step; do
+    a=$(ir $f 0); b=$(ir $f 20000)
+    echo "{\"what\": \"instructions_$f\", \"per_call\": $(( (b - a) / 20000 ))}"
+  done | tee "$RES/callgrind.jsonl"
+fi
+
+echo "== Python peers (venv $VENV)"
+[ -x "$VENV/bin/python" ] || python3 -m venv "$VENV"
+"$VENV/bin/pip" install -q numpy casadi
+"$VENV/bin/pip" install -q ./crates/uhp-py || echo "!!! uhp-py did not install: its rows stay n/a"
+cd tools/peers
+"$VENV/bin/python" casadi_core.py "$OUT/ref" "$OUT/casadi" | tee "$RES/casadi.jsonl"
+"$VENV/bin/python" core_peers.py "$OUT/ref" | tee "$RES/core_peers.jsonl"
+"$VENV/bin/python" estimator_loop.py "$OUT/ref" | tee "$RES/estimator_loop.jsonl"
+"$VENV/bin/python" uhp_py_bench.py "$OUT/ref" | tee "$RES/uhp_py.jsonl" || true
+echo "uptime at the end: $(uptime)" | tee -a "$RES/machine.txt"
+"$VENV/bin/python" run_all.py "$RES" "$NATIVE/criterion" | tee "$RES/table.md"
