@@ -27,10 +27,12 @@ fn args() -> Result<Args, String> {
             "--short" => a.short = true,
             "--out" => a.out = it.next().ok_or("--out needs a directory")?.into(),
             "-h" | "--help" => {
-                return Err("usage: uhp-validate [--short] [--out DIR]\n  --short  4 s per scenario \
+                return Err(
+                    "usage: uhp-validate [--short] [--out DIR]\n  --short  4 s per scenario \
                     instead of 20 s\n  --out    where validation.md and figures/ go (default: the \
                     repository's docs/)"
-                    .into())
+                        .into(),
+                )
             }
             other => return Err(format!("unknown argument `{other}` (try --help)")),
         }
@@ -50,14 +52,19 @@ fn real_main() -> Result<(), String> {
     validation::plot::ensure_font()?;
     let start = Instant::now();
     let scenarios = scenario::all(if a.short { 4.0 } else { 20.0 });
-    let threads = std::thread::available_parallelism().map_or(2, |n| n.get()).min(scenarios.len());
+    let threads = std::thread::available_parallelism()
+        .map_or(2, |n| n.get())
+        .min(scenarios.len());
     let mut printed = 0;
     let results = run::run_all(&scenarios, threads, |done, total, finished| {
         for f in &finished[printed..] {
             eprintln!("\r  done: {f}                    ");
         }
         printed = finished.len();
-        eprint!("\rsimulating and estimating: {:5.1} % ({done}/{total} samples)", 100.0 * done as f64 / total as f64);
+        eprint!(
+            "\rsimulating and estimating: {:5.1} % ({done}/{total} samples)",
+            100.0 * done as f64 / total as f64
+        );
         let _ = std::io::stderr().flush();
     })?;
     eprintln!();
@@ -72,18 +79,33 @@ fn real_main() -> Result<(), String> {
         figs.push(figures::write(r, &fig_dir)?);
     }
     eprintln!();
-    let md = report::markdown(&results, &figs, start.elapsed().as_secs_f64(), a.short, step_ns);
+    let md = report::markdown(
+        &results,
+        &figs,
+        start.elapsed().as_secs_f64(),
+        a.short,
+        step_ns,
+    );
     let path = a.out.join("validation.md");
     std::fs::write(&path, &md).map_err(|e| format!("{}: {e}", path.display()))?;
     for r in &results {
         for c in validation::targets::checks(r) {
             println!(
                 "scenario {} {:<60} ours {:>8.3} plain {:>8.3} target <= {:<5} {}",
-                c.scenario, format!("{} ({})", c.metric, c.unit), c.ours, c.plain, c.target,
+                c.scenario,
+                format!("{} ({})", c.metric, c.unit),
+                c.ours,
+                c.plain,
+                c.target,
                 if c.met() { "met" } else { "MISSED" }
             );
         }
     }
-    eprintln!("wrote {} and {} figures in {:.1} s", path.display(), figs.iter().map(Vec::len).sum::<usize>(), start.elapsed().as_secs_f64());
+    eprintln!(
+        "wrote {} and {} figures in {:.1} s",
+        path.display(),
+        figs.iter().map(Vec::len).sum::<usize>(),
+        start.elapsed().as_secs_f64()
+    );
     Ok(())
 }

@@ -15,7 +15,9 @@ use uhp_dyn::pantograph::{
 };
 use uhp_dyn::sea::{elongation_from_motor_torque, spring_torques, tensions, transmission_force};
 use uhp_dyn::{Estimate, Flags, PoseSource, Sample};
-use uhp_kin::{q_from_inclinometer, q_from_x_tr, sea_forward_kinematics, spring_elongation, Params};
+use uhp_kin::{
+    q_from_inclinometer, q_from_x_tr, sea_forward_kinematics, spring_elongation, Params,
+};
 
 /// Cut-off of the plain baseline's low-pass (Hz).
 pub const CUTOFF_HZ: f64 = 15.0;

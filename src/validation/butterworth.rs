@@ -61,6 +61,9 @@ mod tests {
                 peak = peak.max(y.abs());
             }
         }
-        assert!((peak - core::f64::consts::FRAC_1_SQRT_2).abs() < 5e-3, "{peak}");
+        assert!(
+            (peak - core::f64::consts::FRAC_1_SQRT_2).abs() < 5e-3,
+            "{peak}"
+        );
     }
 }

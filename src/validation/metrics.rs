@@ -122,7 +122,10 @@ pub fn compute(
     };
     let d_ab_vs_pot = d_err(&|k, i| samples[k].d_ab[i]);
     let d_ab_vs_true = d_err(&|k, i| truth[k].elongation[i]);
-    let ft_true: Vec<Vector3<f64>> = idx.iter().map(|&k| true_f_tr_tangent(p, &truth[k])).collect();
+    let ft_true: Vec<Vector3<f64>> = idx
+        .iter()
+        .map(|&k| true_f_tr_tangent(p, &truth[k]))
+        .collect();
     let relative = |a: &dyn Fn(usize) -> Vector3<f64>, r: &dyn Fn(usize, usize) -> Vector3<f64>| {
         let err = Stat::of((0..idx.len()).map(|j| (a(idx[j]) - r(j, idx[j])).norm()));
         let ref_max = (0..idx.len())
@@ -136,13 +139,18 @@ pub fn compute(
     let f_tr_paths = relative(&|k| v3(est[k].f_tr_tangent), &|_, k| {
         v3(est[k].f_tr_tangent_from_f_cn)
     });
-    let f_cn = Stat::of(idx.iter().map(|&k| (v3(est[k].f_cn) - v3(truth[k].f_cn_observable)).norm()));
+    let f_cn = Stat::of(
+        idx.iter()
+            .map(|&k| (v3(est[k].f_cn) - v3(truth[k].f_cn_observable)).norm()),
+    );
     let f_cn_range = (0..3)
         .map(|i| {
-            let (lo, hi) = idx.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), &k| {
-                let v = truth[k].f_cn_observable[i];
-                (lo.min(v), hi.max(v))
-            });
+            let (lo, hi) = idx
+                .iter()
+                .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), &k| {
+                    let v = truth[k].f_cn_observable[i];
+                    (lo.min(v), hi.max(v))
+                });
             hi - lo
         })
         .fold(0.0, f64::max);

@@ -90,7 +90,12 @@ pub fn decimate(points: &[(f64, f64)], max: usize) -> Vec<(f64, f64)> {
 
 fn range(panel: &Panel) -> (f64, f64, f64, f64) {
     let pts = panel.series.iter().flat_map(|s| s.points.iter());
-    let (mut x0, mut x1, mut y0, mut y1) = (f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY);
+    let (mut x0, mut x1, mut y0, mut y1) = (
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+    );
     for &(x, y) in pts.filter(|p| p.0.is_finite() && p.1.is_finite()) {
         x0 = x0.min(x);
         x1 = x1.max(x);
@@ -149,7 +154,9 @@ pub fn figure(path: &Path, title: &str, panels: &[Panel], width: u32) -> Result<
                 ))
                 .map_err(|e| err(&e))?
                 .label(s.label.as_str())
-                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], color.stroke_width(2)));
+                .legend(move |(x, y)| {
+                    PathElement::new(vec![(x, y), (x + 18, y)], color.stroke_width(2))
+                });
         }
         chart
             .configure_series_labels()

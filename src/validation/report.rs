@@ -15,7 +15,11 @@ pub fn model_error_floor(r: &ScenarioResult) -> f64 {
     let pt = r.scenario.true_params;
     let (mut s2, mut n) = (0.0, 0usize);
     for t in r.truth.iter().filter(|t| t.t >= SETTLE_S) {
-        let (q, qd, qdd) = (Vector2::from(t.q), Vector2::from(t.qd), Vector2::from(t.qdd));
+        let (q, qd, qdd) = (
+            Vector2::from(t.q),
+            Vector2::from(t.qd),
+            Vector2::from(t.qdd),
+        );
         let (Ok(a), Ok(b)) = (
             uhp_dyn::pantograph::dynamics_terms(&pt, &q, &qd),
             uhp_dyn::pantograph::dynamics_terms(&pn, &q, &qd),
@@ -70,40 +74,135 @@ fn reason(c: &Check, r: &ScenarioResult) -> String {
 
 fn metric_rows(out: &mut String, r: &ScenarioResult) {
     let runs: Vec<_> = r.runs.iter().collect();
-    let _ = writeln!(out, "| metric | {} |", runs.iter().map(|x| {
-        if x.pose == EstimatorConfig::default().pose_source { x.variant.label().to_string() } else { format!("{} ({:?} pose)", x.variant.label(), x.pose) }
-    }).collect::<Vec<_>>().join(" | "));
+    let _ = writeln!(
+        out,
+        "| metric | {} |",
+        runs.iter()
+            .map(|x| {
+                if x.pose == EstimatorConfig::default().pose_source {
+                    x.variant.label().to_string()
+                } else {
+                    format!("{} ({:?} pose)", x.variant.label(), x.pose)
+                }
+            })
+            .collect::<Vec<_>>()
+            .join(" | ")
+    );
     let _ = writeln!(out, "|---|{}", "---|".repeat(runs.len()));
     let row = |out: &mut String, name: &str, g: &dyn Fn(&Metrics) -> f64, d: usize| {
-        let _ = writeln!(out, "| {name} | {} |", runs.iter().map(|x| f(g(&x.metrics), d)).collect::<Vec<_>>().join(" | "));
+        let _ = writeln!(
+            out,
+            "| {name} | {} |",
+            runs.iter()
+                .map(|x| f(g(&x.metrics), d))
+                .collect::<Vec<_>>()
+                .join(" | ")
+        );
     };
     row(out, "x_Cn mean error (mm)", &|m| m.x_cn.mean * 1e3, 3);
     row(out, "x_Cn max error (mm)", &|m| m.x_cn.max * 1e3, 3);
-    row(out, "dA, dB motor model vs potentiometer, mean (mm)", &|m| m.d_ab_vs_pot.mean * 1e3, 3);
-    row(out, "dA, dB motor model vs potentiometer, max (mm)", &|m| m.d_ab_vs_pot.max * 1e3, 3);
-    row(out, "dA, dB motor model vs true, mean (mm)", &|m| m.d_ab_vs_true.mean * 1e3, 3);
-    row(out, "dA, dB motor model vs true, max (mm)", &|m| m.d_ab_vs_true.max * 1e3, 3);
+    row(
+        out,
+        "dA, dB motor model vs potentiometer, mean (mm)",
+        &|m| m.d_ab_vs_pot.mean * 1e3,
+        3,
+    );
+    row(
+        out,
+        "dA, dB motor model vs potentiometer, max (mm)",
+        &|m| m.d_ab_vs_pot.max * 1e3,
+        3,
+    );
+    row(
+        out,
+        "dA, dB motor model vs true, mean (mm)",
+        &|m| m.d_ab_vs_true.mean * 1e3,
+        3,
+    );
+    row(
+        out,
+        "dA, dB motor model vs true, max (mm)",
+        &|m| m.d_ab_vs_true.max * 1e3,
+        3,
+    );
     if r.scenario.test != Test::Sea {
-        row(out, "F_Tr,t SEA model vs true, mean (N)", &|m| m.f_tr_sea.err.mean, 3);
-        row(out, "F_Tr,t SEA model vs true, max relative (%)", &|m| 100.0 * m.f_tr_sea.max_relative(), 2);
-        row(out, "F_Tr,t pantograph + measured F_Cn vs true, mean (N)", &|m| m.f_tr_pantograph.err.mean, 3);
-        row(out, "F_Tr,t pantograph + measured F_Cn vs true, max relative (%)", &|m| 100.0 * m.f_tr_pantograph.max_relative(), 2);
-        row(out, "F_Tr,t SEA vs pantograph path (paper), mean (N)", &|m| m.f_tr_paths.err.mean, 3);
-        row(out, "F_Tr,t SEA vs pantograph path (paper), max relative (%)", &|m| 100.0 * m.f_tr_paths.max_relative(), 2);
-        row(out, "sensorless F_Cn (observable) RMSE (N)", &|m| m.f_cn.rms, 3);
+        row(
+            out,
+            "F_Tr,t SEA model vs true, mean (N)",
+            &|m| m.f_tr_sea.err.mean,
+            3,
+        );
+        row(
+            out,
+            "F_Tr,t SEA model vs true, max relative (%)",
+            &|m| 100.0 * m.f_tr_sea.max_relative(),
+            2,
+        );
+        row(
+            out,
+            "F_Tr,t pantograph + measured F_Cn vs true, mean (N)",
+            &|m| m.f_tr_pantograph.err.mean,
+            3,
+        );
+        row(
+            out,
+            "F_Tr,t pantograph + measured F_Cn vs true, max relative (%)",
+            &|m| 100.0 * m.f_tr_pantograph.max_relative(),
+            2,
+        );
+        row(
+            out,
+            "F_Tr,t SEA vs pantograph path (paper), mean (N)",
+            &|m| m.f_tr_paths.err.mean,
+            3,
+        );
+        row(
+            out,
+            "F_Tr,t SEA vs pantograph path (paper), max relative (%)",
+            &|m| 100.0 * m.f_tr_paths.max_relative(),
+            2,
+        );
+        row(
+            out,
+            "sensorless F_Cn (observable) RMSE (N)",
+            &|m| m.f_cn.rms,
+            3,
+        );
         if r.scenario.test == Test::FullDynamics {
-            row(out, "... as % of the largest peak-to-peak range", &|m| m.f_cn_rmse_pct(), 2);
+            row(
+                out,
+                "... as % of the largest peak-to-peak range",
+                &|m| m.f_cn_rmse_pct(),
+                2,
+            );
         }
-        row(out, "sensorless F_Cn (observable) max error (N)", &|m| m.f_cn.max, 3);
+        row(
+            out,
+            "sensorless F_Cn (observable) max error (N)",
+            &|m| m.f_cn.max,
+            3,
+        );
     }
-    let bad: usize = runs.iter().map(|x| x.metrics.x_cn.invalid + x.metrics.f_cn.invalid).sum();
+    let bad: usize = runs
+        .iter()
+        .map(|x| x.metrics.x_cn.invalid + x.metrics.f_cn.invalid)
+        .sum();
     if bad > 0 {
-        let _ = writeln!(out, "\n{bad} estimates were not finite (counted, left out of the means).");
+        let _ = writeln!(
+            out,
+            "\n{bad} estimates were not finite (counted, left out of the means)."
+        );
     }
 }
 
 /// The whole report.
-pub fn markdown(results: &[ScenarioResult], figures: &[Vec<(String, String)>], elapsed_s: f64, short: bool, step_ns: f64) -> String {
+pub fn markdown(
+    results: &[ScenarioResult],
+    figures: &[Vec<(String, String)>],
+    elapsed_s: f64,
+    short: bool,
+    step_ns: f64,
+) -> String {
     let mut o = String::new();
     let cfg = EstimatorConfig::default();
     let _ = writeln!(o, "# Validation on the simulated robot (issue 5)\n");
@@ -117,7 +216,10 @@ pub fn markdown(results: &[ScenarioResult], figures: &[Vec<(String, String)>], e
         the first {SETTLE_S} s (the filters' start) and are defined as in spec Sec. 5 (see the end).\n",
         results.first().map_or(0.0, |r| r.scenario.samples as f64 / 1000.0));
 
-    let all: Vec<(Check, &ScenarioResult)> = results.iter().flat_map(|r| checks(r).into_iter().map(move |c| (c, r))).collect();
+    let all: Vec<(Check, &ScenarioResult)> = results
+        .iter()
+        .flat_map(|r| checks(r).into_iter().map(move |c| (c, r)))
+        .collect();
     let _ = writeln!(o, "## Targets\n");
     let _ = writeln!(o, "Default estimator (\"ours\") vs the plain baseline of the issue (backward differences, \
         2nd-order Butterworth at 15 Hz, inverse dynamics, nominal parameters), both from this run, beside the \
@@ -125,8 +227,20 @@ pub fn markdown(results: &[ScenarioResult], figures: &[Vec<(String, String)>], e
     let _ = writeln!(o, "| scenario | metric | paper | plain (issue) | plain (this run) | ours | ours / plain | target | |");
     let _ = writeln!(o, "|---|---|---|---|---|---|---|---|---|");
     for (c, _) in &all {
-        let _ = writeln!(o, "| {} | {} ({}) | {} | {} | {} | **{}** | {} | <= {} | {} |", c.scenario, c.metric, c.unit, c.paper, c.plain_issue,
-            f(c.plain, 3), f(c.ours, 3), f(c.ours / c.plain, 2), c.target, if c.met() { "met" } else { "**missed**" });
+        let _ = writeln!(
+            o,
+            "| {} | {} ({}) | {} | {} | {} | **{}** | {} | <= {} | {} |",
+            c.scenario,
+            c.metric,
+            c.unit,
+            c.paper,
+            c.plain_issue,
+            f(c.plain, 3),
+            f(c.ours, 3),
+            f(c.ours / c.plain, 2),
+            c.target,
+            if c.met() { "met" } else { "**missed**" }
+        );
     }
     let missed: Vec<_> = all.iter().filter(|(c, _)| !c.met()).collect();
     if missed.is_empty() {
@@ -134,7 +248,16 @@ pub fn markdown(results: &[ScenarioResult], figures: &[Vec<(String, String)>], e
     } else {
         let _ = writeln!(o, "\n### Missed targets\n");
         for (c, r) in missed {
-            let _ = writeln!(o, "- Scenario {}, {}: {} {} against <= {}. Why: {}", c.scenario, c.metric, f(c.ours, 3), c.unit, c.target, reason(c, r));
+            let _ = writeln!(
+                o,
+                "- Scenario {}, {}: {} {} against <= {}. Why: {}",
+                c.scenario,
+                c.metric,
+                f(c.ours, 3),
+                c.unit,
+                c.target,
+                reason(c, r)
+            );
         }
         let _ = writeln!(o);
     }
@@ -151,8 +274,16 @@ pub fn markdown(results: &[ScenarioResult], figures: &[Vec<(String, String)>], e
         let sc = &r.scenario;
         let _ = writeln!(o, "## Scenario {}: {}\n", sc.id, sc.name);
         let _ = writeln!(o, "{}.\n", sc.description);
-        let _ = writeln!(o, "Largest bar tilt {:.1} deg; samples with a slack cable {}; CAN cycles lost {} of {}; \
-            simulated and estimated in {:.1} s.\n", r.max_tilt_deg(), r.slack_samples(), r.dropped, sc.samples, r.elapsed.as_secs_f64());
+        let _ = writeln!(
+            o,
+            "Largest bar tilt {:.1} deg; samples with a slack cable {}; CAN cycles lost {} of {}; \
+            simulated and estimated in {:.1} s.\n",
+            r.max_tilt_deg(),
+            r.slack_samples(),
+            r.dropped,
+            sc.samples,
+            r.elapsed.as_secs_f64()
+        );
         metric_rows(&mut o, r);
         if sc.id == 5 {
             let _ = writeln!(o, "\nModel-error floor of this scenario (the mismatch alone, at the true state): {:.3} N RMS of observable F_Cn.", model_error_floor(r));
@@ -191,7 +322,10 @@ pub fn markdown(results: &[ScenarioResult], figures: &[Vec<(String, String)>], e
         inertia +10 % and viscous and Coulomb friction +20 %; the estimators keep Table 1. Scenario 6 drops each \
         cycle with probability 2 % (seeded) before the estimators, which see the time gap.\n", EDGE_PATIENT_AMPLITUDE);
     let _ = writeln!(o, "## Metric definitions (spec Sec. 5)\n");
-    let _ = writeln!(o, "- x_Cn: e = |(x, y) estimated - (x, y) true| per sample; mean and max.");
+    let _ = writeln!(
+        o,
+        "- x_Cn: e = |(x, y) estimated - (x, y) true| per sample; mean and max."
+    );
     let _ = writeln!(o, "- dA, dB through the motor model: Eq. 11 backward, corrected Eq. 12, the geometry dA + dC = l_A + l_C - l1 - l2, \
         dA = T_A / k - n0 (never the kinematic shortcut); |e| over both springs; mean and max; against the potentiometer \
         reading (the paper's comparison) and against the true elongation.");

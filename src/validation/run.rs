@@ -41,7 +41,6 @@ impl Variant {
             Variant::Plain => "plain baseline",
         }
     }
-
 }
 
 /// The constant-acceleration variant: the default estimator with the
@@ -91,7 +90,10 @@ impl ScenarioResult {
             .fold(0.0, f64::max)
     }
     pub fn slack_samples(&self) -> usize {
-        self.truth.iter().filter(|t| t.slack.iter().any(|s| *s)).count()
+        self.truth
+            .iter()
+            .filter(|t| t.slack.iter().any(|s| *s))
+            .count()
     }
 }
 
@@ -284,7 +286,11 @@ pub fn run_all(
 /// Median cost (ns) of one default estimator step over 100,000 steps of
 /// scenario 3's samples (5 repetitions), measured with `Instant`.
 pub fn step_cost_ns(results: &[ScenarioResult]) -> f64 {
-    let Some(r) = results.iter().find(|r| r.scenario.id == 3).or(results.first()) else {
+    let Some(r) = results
+        .iter()
+        .find(|r| r.scenario.id == 3)
+        .or(results.first())
+    else {
         return f64::NAN;
     };
     let n = 100_000;

@@ -141,7 +141,8 @@ pub fn all(seconds: f64) -> Vec<Scenario> {
             id: 5,
             name: "test 3 with parameter mismatch",
             test: Test::FullDynamics,
-            description: "as test 3, but the simulated robot's masses and inertias are 10 % higher \
+            description:
+                "as test 3, but the simulated robot's masses and inertias are 10 % higher \
                 and its friction 20 % higher than the parameters the estimators use",
             samples,
             sim: base(5, true),

@@ -475,7 +475,11 @@ impl Estimator {
             for j in 0..2 {
                 let (last, _, _) = self.encoder_tick[j];
                 if !(qm[j] == last) {
-                    let dir = if last.is_finite() { (qm[j] - last).signum() } else { 0.0 };
+                    let dir = if last.is_finite() {
+                        (qm[j] - last).signum()
+                    } else {
+                        0.0
+                    };
                     self.encoder_tick[j] = (qm[j], s.t, dir);
                 }
             }
@@ -581,7 +585,8 @@ impl Estimator {
                     } else {
                         Vector2::zeros()
                     };
-                    let third = Vector2::new(self.q_filter[0].state()[2], self.q_filter[1].state()[2]);
+                    let third =
+                        Vector2::new(self.q_filter[0].state()[2], self.q_filter[1].state()[2]);
                     self.model_accel = a - slow;
                     qdd = third + a - slow;
                     e.qdd = qdd.into();
@@ -619,7 +624,10 @@ impl Estimator {
                 pm.beta[j] = p.beta[j]
                     / libm::sqrt(1.0 + 0.5 * core::f64::consts::PI * p.beta[j] * p.beta[j] * s2);
             }
-            let tm = [self.tau_m_filter[0].state()[0], self.tau_m_filter[1].state()[0]];
+            let tm = [
+                self.tau_m_filter[0].state()[0],
+                self.tau_m_filter[1].state()[0],
+            ];
             // The drum can only turn the way the encoder last counted, and no
             // faster than one count since then: a stuck drum has no Coulomb
             // sign, whatever the filter's extrapolation says.
@@ -627,7 +635,11 @@ impl Estimator {
                 let v = [ma[1], mb[1]][j];
                 let (_, t_tick, dir) = self.encoder_tick[j];
                 let bound = cfg.q_m_quantum / (s.t - t_tick).max(dt);
-                if v * dir > 0.0 { v.clamp(-bound, bound) } else { 0.0 }
+                if v * dir > 0.0 {
+                    v.clamp(-bound, bound)
+                } else {
+                    0.0
+                }
             });
             let qdd_m = Vector2::new(ma[2], mb[2]);
             if let Ok(d) =

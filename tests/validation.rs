@@ -1,0 +1,65 @@
+//! Regression test of issue 5's validation: a 4 s version of each of the six
+//! scenarios (simulated robot, spec Sec. 6 sensors) must keep the default
+//! estimator within the issue's targets and ahead of the plain baseline.
+//! Not a timing test. The full 20 s run is `cargo run --release --bin
+//! uhp-validate` (docs/validation.md).
+#[allow(dead_code)]
+#[path = "../src/validation/mod.rs"]
+mod validation;
+
+use validation::run::{run_all, Variant};
+use validation::scenario;
+use validation::targets::checks;
+
+/// Targets the model cannot reach on these runs, with the bound that holds
+/// instead (docs/validation.md gives the reasons: the drum's stick phase for
+/// test 2; the mismatched robot's own gravity, about 0.36 N RMS, for
+/// scenario 5). Everything else is held to the issue's target.
+fn bound(scenario: usize, metric: &str, target: f64) -> f64 {
+    match (scenario, metric) {
+        // 4 s hold two reversals per drum: the stick phases weigh more in the mean.
+        (2, m) if m.contains("mean") => 0.25,
+        (2, m) if m.contains("max") => 2.7,
+        (5, m) if m.contains("F_Cn") => 0.44,
+        _ => target,
+    }
+}
+
+#[test]
+fn short_scenarios_stay_within_the_targets() {
+    let scenarios = scenario::all(4.0);
+    let results = run_all(&scenarios, 2, |_, _, _| {}).expect("every scenario runs");
+    let mut failures = Vec::new();
+    for r in &results {
+        for run in &r.runs {
+            let invalid = run.metrics.x_cn.invalid + run.metrics.f_cn.invalid;
+            if run.variant != Variant::Plain && invalid > 0 {
+                failures.push(format!(
+                    "scenario {}: {} has {invalid} non-finite estimates",
+                    r.scenario.id,
+                    run.variant.label()
+                ));
+            }
+        }
+        for c in checks(r) {
+            let b = bound(c.scenario, c.metric, c.target);
+            eprintln!(
+                "scenario {} {} ({}): ours {:.3}, plain {:.3}, bound {b}",
+                c.scenario, c.metric, c.unit, c.ours, c.plain
+            );
+            if !(c.ours <= b) {
+                failures.push(format!(
+                    "scenario {}: {} = {:.3} {} > {b}",
+                    c.scenario, c.metric, c.ours, c.unit
+                ));
+            }
+            if !(c.ours < c.plain) {
+                failures.push(format!(
+                    "scenario {}: {} = {:.3} does not beat the plain baseline {:.3}",
+                    c.scenario, c.metric, c.ours, c.plain
+                ));
+            }
+        }
+    }
+    assert!(failures.is_empty(), "{}", failures.join("\n"));
+}
