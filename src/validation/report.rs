@@ -82,7 +82,11 @@ fn metric_rows(out: &mut String, r: &ScenarioResult) {
                 if x.pose == EstimatorConfig::default().pose_source {
                     x.variant.label().to_string()
                 } else {
-                    format!("{} ({:?} pose)", x.variant.label(), x.pose)
+                    format!(
+                        "{}, {} pose",
+                        x.variant.label().trim_end_matches(" (default)"),
+                        format!("{:?}", x.pose).to_lowercase()
+                    )
                 }
             })
             .collect::<Vec<_>>()
@@ -266,6 +270,11 @@ pub fn markdown(
         measured F_Cn) carries the force sensor's 0.2 N noise times |J_Cn| / |J_Tr| (about 3.4), so its \
         mean error sits near 0.9 N whatever the estimator; the target is judged on the SEA path, which the \
         paper validates, against the true cable force.\n");
+    let _ = writeln!(o, "The plain baseline of this run is worse than the issue's plain figures on x_Cn and F_Tr: a causal \
+        2nd-order Butterworth at 15 Hz delays the pose by about 15 ms, and with the contact point moving at up to \
+        about 75 mm/s (test 1) that alone is about 1 mm of x_Cn error, 8,000 N/m of cables times the lagging \
+        x_Tr for F_Tr. The issue's 0.14 mm cannot come from a causal 15 Hz filter on these motions; the ratios \
+        above are against the baseline as the issue defines it, run here.\n");
     let _ = writeln!(o, "Cost of one estimator step (release build, this machine, `std::time::Instant` over \
         100,000 steps of scenario 3's samples, median of 5 runs): **{step_ns:.0} ns**. `step` allocates \
         nothing (crates/uhp-dyn/tests/alloc.rs).\n");
