@@ -79,7 +79,7 @@ fn real_main() -> Result<(), String> {
         figs.push(figures::write(r, &fig_dir)?);
     }
     eprintln!();
-    let md = report::markdown(
+    let mut md = report::markdown(
         &results,
         &figs,
         start.elapsed().as_secs_f64(),
@@ -87,6 +87,14 @@ fn real_main() -> Result<(), String> {
         step_ns,
     );
     let path = a.out.join("validation.md");
+    // Sections written by hand into the report survive its regeneration.
+    if let Ok(old) = std::fs::read_to_string(&path) {
+        for kept in report::kept_sections(&old) {
+            md.push('\n');
+            md.push_str(kept);
+            md.push('\n');
+        }
+    }
     std::fs::write(&path, &md).map_err(|e| format!("{}: {e}", path.display()))?;
     for r in &results {
         for c in validation::targets::checks(r) {

@@ -344,3 +344,42 @@ pub fn markdown(
         as % of the largest peak-to-peak range of a component of the true observable force.");
     o
 }
+
+/// The hand-written sections of an existing report, each from its
+/// `<!-- BEGIN section: ... -->` line to its `<!-- END section: ... -->` line
+/// (or to the end of the file), in order.
+pub fn kept_sections(old: &str) -> Vec<&str> {
+    const BEGIN: &str = "<!-- BEGIN section:";
+    const END: &str = "<!-- END section:";
+    let mut out = Vec::new();
+    let mut rest = old;
+    while let Some(b) = rest.find(BEGIN) {
+        let tail = &rest[b..];
+        let len = match tail.find(END) {
+            Some(e) => e + tail[e..].find('\n').map_or(tail.len() - e, |n| n + 1),
+            None => tail.len(),
+        };
+        out.push(tail[..len].trim_end());
+        rest = &tail[len..];
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::kept_sections;
+
+    #[test]
+    fn hand_written_sections_are_found() {
+        let old = "# gen\ntext\n<!-- BEGIN section: A -->\n## A\nbody\n<!-- END section: A -->\nmore gen\n<!-- BEGIN section: B -->\n## B\n";
+        let k = kept_sections(old);
+        assert_eq!(
+            k,
+            vec![
+                "<!-- BEGIN section: A -->\n## A\nbody\n<!-- END section: A -->",
+                "<!-- BEGIN section: B -->\n## B"
+            ]
+        );
+        assert!(kept_sections("# nothing kept\n").is_empty());
+    }
+}
