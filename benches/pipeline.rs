@@ -3,6 +3,9 @@
 //! - `count <name> <n>`: call one model function n times, for callgrind's
 //!   instruction counts (the stable figure on a shared machine);
 //!
+//! - `cpu <name> <n> <reps>`: the same calls timed by this thread's CPU time
+//!   (CLOCK_THREAD_CPUTIME_ID), reps passes of n calls: per call median
+//!   and min. On a shared machine it leaves out the time spent descheduled;
 //! - `reference <dir>`: the stateless core's inputs and outputs, and the
 //!   estimator's samples and estimates, as raw little-endian f64 files with
 //!   a JSON index, for the peers in tools/peers to check themselves against;
@@ -168,6 +171,81 @@ fn replay(seconds: u64) {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
+/// Nanoseconds this thread has run on a CPU (CLOCK_THREAD_CPUTIME_ID).
+fn thread_cpu_ns() -> u64 {
+    let mut t = libc::timespec { tv_sec: 0, tv_nsec: 0 };
+    // SAFETY: a valid timespec out-pointer and a constant clock id.
+    let r = unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut t) };
+    assert_eq!(r, 0, "clock_gettime");
+    t.tv_sec as u64 * 1_000_000_000 + t.tv_nsec as u64
+}
+
+fn cpu(name: &str, n: usize, reps: usize) {
+    count_quiet(name, 1000); // build the inputs, warm up
+    let mut per: Vec<f64> = (0..reps)
+        .map(|_| {
+            let t0 = thread_cpu_ns();
+            count_quiet(name, n);
+            (thread_cpu_ns() - t0) as f64 / n as f64
+        })
+        .collect();
+    per.sort_by(f64::total_cmp);
+    println!(
+        "{{\"what\": \"cpu_{name}\", \"median_ns\": {:.1}, \"min_ns\": {:.1}, \"calls\": {n}, \"reps\": {reps}}}",
+        per[reps / 2], per[0]
+    );
+}
+
+thread_local! {
+    static STATE: std::cell::RefCell<Option<State>> = const { std::cell::RefCell::new(None) };
+}
+
+/// Inputs and a warmed-up estimator, built once per process.
+struct State {
+    p: Params,
+    inputs: Vec<CoreInput>,
+    outs: Vec<CoreOutput>,
+    samples: Vec<uhp_dyn::Sample>,
+    est: Estimator,
+    k: usize,
+}
+
+fn count_quiet(name: &str, n: usize) -> f64 {
+    STATE.with(|st| {
+        let mut st = st.borrow_mut();
+        let s = st.get_or_insert_with(|| {
+            let p = Params::default();
+            let inputs = core_inputs(1024);
+            let outs = inputs.iter().map(|i| stateless_core(&p, i).unwrap()).collect();
+            let samples = samples(2000);
+            let mut est = Estimator::new(p, EstimatorConfig::default()).unwrap();
+            for (k, x) in samples.iter().enumerate().take(200) {
+                let mut x = *x;
+                x.t = k as f64 * 1e-3;
+                est.step(&x);
+            }
+            State { p, inputs, outs, samples, est, k: 200 }
+        });
+        let mut acc = 0.0;
+        for k in 0..n {
+            let i = &s.inputs[k & 1023];
+            acc += match name {
+                "stateless_core" => stateless_core(&s.p, black_box(i)).map_or(0.0, |o| o.f_cn[0]),
+                "dynamics_terms" => uhp_dyn::dynamics_terms(&s.p, black_box(&s.outs[k & 1023].q), black_box(&i.qd))
+                    .map_or(0.0, |t| t.c[0]),
+                "estimator_step" => {
+                    let mut x = s.samples[s.k % s.samples.len()];
+                    x.t = s.k as f64 * 1e-3;
+                    s.k += 1;
+                    s.est.step(black_box(&x)).f_cn[0]
+                }
+                _ => panic!("unknown function {name}"),
+            };
+        }
+        black_box(acc)
+    })
+}
+
 fn count(name: &str, n: usize) {
     let p = Params::default();
     let inputs = core_inputs(1024);
@@ -306,6 +384,7 @@ fn main() {
     match args.iter().map(|s| s.as_str()).collect::<Vec<_>>().as_slice() {
         ["count", name, n] => count(name, n.parse().expect("n")),
         ["reference", dir] => reference(dir),
+        ["cpu", name, n, reps] => cpu(name, n.parse().expect("n"), reps.parse().expect("reps")),
         ["cycles", n] => cycles(n.parse().expect("n")),
         ["subscriber", svc, n, out] => subscriber(svc, n.parse().expect("n"), out),
         ["replay", secs] => replay(secs.parse().expect("seconds")),

@@ -12,8 +12,8 @@ ROOT=$(pwd)
 OUT=${UHP_BENCH_DIR:-$ROOT/target/bench}
 VENV=${UHP_BENCH_VENV:-$OUT/venv}
 CYCLES=${UHP_BENCH_CYCLES:-100000}
-NATIVE=${CARGO_TARGET_DIR:-$ROOT/target}/bench-native
-PORTABLE=${CARGO_TARGET_DIR:-$ROOT/target}/bench-portable
+PORTABLE=${CARGO_TARGET_DIR:-$ROOT/target}
+NATIVE=$PORTABLE/native
 RES=$OUT/results
 mkdir -p "$RES"
 rm -f "$RES"/*.jsonl

@@ -103,6 +103,7 @@ DRIVER = r"""
 #include <time.h>
 #include "uhp_core.h"
 static double now(void) { struct timespec t; clock_gettime(CLOCK_MONOTONIC, &t); return t.tv_sec * 1e9 + t.tv_nsec; }
+static double cpu(void) { struct timespec t; clock_gettime(CLOCK_THREAD_CPUTIME_ID, &t); return t.tv_sec * 1e9 + t.tv_nsec; }
 static int cmp(const void *a, const void *b) { double x = *(double *)a, y = *(double *)b; return (x > y) - (x < y); }
 int main(int argc, char **argv) {
   int n = atoi(argv[3]), passes = atoi(argv[4]);
@@ -114,21 +115,23 @@ int main(int argc, char **argv) {
   casadi_real w[uhp_core_SZ_W > 0 ? uhp_core_SZ_W : 1];
   const casadi_real *arg[uhp_core_SZ_ARG > 0 ? uhp_core_SZ_ARG : 1];
   casadi_real *res[uhp_core_SZ_RES > 0 ? uhp_core_SZ_RES : 1];
-  double *per = malloc(sizeof(double) * passes);
+  double *per = malloc(sizeof(double) * passes), *percpu = malloc(sizeof(double) * passes);
   for (int p = 0; p < passes; p++) {
-    double t0 = now();
+    double t0 = now(), c0 = cpu();
     for (int i = 0; i < n; i++) {
       arg[0] = in + 8 * i;
       res[0] = out + 40 * i;
       uhp_core(arg, res, iw, w, 0);
     }
     per[p] = (now() - t0) / n;
+    percpu[p] = (cpu() - c0) / n;
   }
   qsort(per, passes, sizeof(double), cmp);
+  qsort(percpu, passes, sizeof(double), cmp);
   f = fopen(argv[2], "wb");
   fwrite(out, sizeof(double), 40 * n, f);
   fclose(f);
-  printf("%.3f %.3f %.3f\n", per[passes / 2], per[0], per[passes - 1]);
+  printf("%.3f %.3f %.3f %.3f %.3f\n", per[passes / 2], per[0], per[passes - 1], percpu[passes / 2], percpu[0]);
   return 0;
 }
 """
@@ -153,12 +156,12 @@ def main():
     passes = int(os.environ.get("UHP_PEER_PASSES", "200"))
     r = subprocess.run([exe, os.path.join(ref, "core_in.f64"), out_path, str(n), str(passes)],
                        check=True, capture_output=True, text=True)
-    med, lo, hi = map(float, r.stdout.split())
+    med, lo, hi, cpu_med, cpu_min = map(float, r.stdout.split())
     ours = np.fromfile(out_path).reshape(n, 40)
     rust = np.fromfile(os.path.join(ref, "core_out.f64")).reshape(n, 40)
     scale = np.maximum(np.abs(rust).max(axis=0), 1e-12)
     err = float((np.abs(ours - rust) / scale).max())
-    print(json.dumps({"peer": "casadi_c", "ns_per_sample": med, "min": lo, "max": hi, "samples": n,
+    print(json.dumps({"peer": "casadi_c", "ns_per_sample": med, "min": lo, "max": hi, "cpu_median_ns": cpu_med, "cpu_min_ns": cpu_min, "samples": n,
                       "passes": passes, "max_rel_err_vs_rust": err, "exe": exe,
                       "compile": " ".join(cmd), "casadi": ca.__version__}))
 

@@ -49,12 +49,14 @@ def main():
     block = int(os.environ.get("UHP_NUMPY_BLOCK", "8192"))
     reps = int(os.environ.get("UHP_PEER_REPS", "30"))
     out = numpy_blocked(x, block)
-    times = []
+    times, cpu = [], []
     for _ in range(reps):
-        t0 = time.perf_counter_ns()
+        t0, c0 = time.perf_counter_ns(), time.thread_time_ns()
         numpy_blocked(x, block)
         times.append((time.perf_counter_ns() - t0) / n)
+        cpu.append((time.thread_time_ns() - c0) / n)
     print(json.dumps({"peer": "numpy_blocked", "ns_per_sample": statistics.median(times), "min": min(times),
+                      "cpu_median_ns": statistics.median(cpu), "cpu_min_ns": min(cpu),
                       "block": block, "samples": n, "reps": reps, "max_rel_err_vs_rust": rel_err(out, rust),
                       "numpy": np.__version__}))
     # One call over many samples (the temporaries no longer fit the caches).
@@ -66,13 +68,15 @@ def main():
     # The same formulas per sample in plain Python.
     m = int(os.environ.get("UHP_PYLOOP_SAMPLES", "2000"))
     rows = [tuple(map(float, r)) for r in x[:m]]
-    times = []
+    times, cpu = [], []
     outs = None
     for _ in range(max(3, reps // 10)):
-        t0 = time.perf_counter_ns()
+        t0, c0 = time.perf_counter_ns(), time.thread_time_ns()
         outs = [cf.core(Math, *r) for r in rows]
         times.append((time.perf_counter_ns() - t0) / m)
+        cpu.append((time.thread_time_ns() - c0) / m)
     print(json.dumps({"peer": "python_loop", "ns_per_sample": statistics.median(times), "min": min(times),
+                      "cpu_median_ns": statistics.median(cpu),
                       "samples": m, "max_rel_err_vs_rust": rel_err(np.array(outs), rust[:m])}))
 
 

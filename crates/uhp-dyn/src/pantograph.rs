@@ -416,7 +416,7 @@ pub fn contact_force_min_norm(
 ) -> Result<(Vector3<f64>, Vector3<f64>), KinError> {
     let w = solve2(&(j_cn.transpose() * j_cn), tau_c).ok_or(KinError::OutOfWorkspace)?;
     let n = j_cn.column(0).cross(&j_cn.column(1));
-    let nn = n.norm();
+    let nn = Real::sqrt(n.norm_squared());
     if !(nn > 0.0) {
         return Err(KinError::OutOfWorkspace);
     }

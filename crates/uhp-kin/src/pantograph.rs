@@ -112,7 +112,7 @@ pub fn tilt(q: &Vector2<f64>) -> f64 {
 /// tilt from an axis the caller already has, with no trigonometry of q.
 #[inline]
 pub fn axis_tilt(u: V3<f64>) -> f64 {
-    libm::atan2(libm::sqrt(u.x * u.x + u.y * u.y), u.z)
+    libm::atan2(Real::sqrt(u.x * u.x + u.y * u.y), u.z)
 }
 
 /// x_Tr from q: P_E - l3 u_a = (-l3 sin b, l3 sin a cos b, l3 (1 - cos a cos b)).
@@ -127,7 +127,7 @@ fn check_on_sphere(p: &Params, x_tr: &Vector3<f64>) -> Result<(), KinError> {
     if !x_tr.iter().all(|v| v.is_finite()) {
         return Err(KinError::NotFinite);
     }
-    let r = libm::sqrt(x_tr.x * x_tr.x + x_tr.y * x_tr.y + (p.l3 - x_tr.z) * (p.l3 - x_tr.z));
+    let r = Real::sqrt(x_tr.x * x_tr.x + x_tr.y * x_tr.y + (p.l3 - x_tr.z) * (p.l3 - x_tr.z));
     if (r - p.l3).abs() > SPHERE_TOLERANCE {
         return Err(KinError::OffSphere);
     }

@@ -45,6 +45,15 @@ pub trait Real:
     }
 }
 
+#[cfg(feature = "std")]
+extern crate std;
+
+#[cfg(feature = "std")]
+#[inline(always)]
+fn std_sqrt(x: f64) -> f64 {
+    std::primitive::f64::sqrt(x)
+}
+
 impl Real for f64 {
     #[inline(always)]
     fn cst(x: f64) -> Self {
@@ -68,7 +77,18 @@ impl Real for f64 {
     }
     #[inline(always)]
     fn sqrt(self) -> Self {
-        libm::sqrt(self)
+        // With std, the compiler's own sqrt: one sqrtsd/vsqrtsd in the target's
+        // encoding. libm's is an inline-asm legacy-SSE sqrtsd, which in an AVX
+        // build (-C target-cpu=native) stalls on every call (SSE/AVX
+        // transition): the stateless core ran 5x slower. Same IEEE result.
+        #[cfg(feature = "std")]
+        {
+            std_sqrt(self)
+        }
+        #[cfg(not(feature = "std"))]
+        {
+            libm::sqrt(self)
+        }
     }
     #[inline(always)]
     fn asin(self) -> Self {

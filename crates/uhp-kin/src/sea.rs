@@ -96,7 +96,7 @@ pub fn sea_forward_kinematics(
         return Err(KinError::NoRealRoot);
     }
     // smaller root of qa z^2 + qb z + qc with qb < 0: 2 qc / (-qb + sqrt(disc))
-    let z = 2.0 * qc / (-qb + libm::sqrt(disc));
+    let z = 2.0 * qc / (-qb + Real::sqrt(disc));
     if z >= p.max_z_tr() {
         return Err(KinError::OutOfWorkspace);
     }
