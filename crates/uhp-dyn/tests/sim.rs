@@ -160,6 +160,19 @@ fn bad_configs_are_errors() {
         ),
         Err(SimError::Kinematics(_))
     ));
+    // Values that used to reach the integrator: a NaN gain, an infinite quantum, a NaN noise.
+    let mut c = SimConfig::default();
+    c.controller.kp[0] = f64::NAN;
+    assert!(matches!(Simulator::new(p, c), Err(SimError::Config(_))));
+    let mut c = SimConfig::default();
+    c.sensors.encoder_counts = f64::INFINITY;
+    assert!(matches!(Simulator::new(p, c), Err(SimError::Config(_))));
+    let mut c = SimConfig::default();
+    c.sensors.pot_noise = f64::NAN;
+    assert!(matches!(Simulator::new(p, c), Err(SimError::Config(_))));
+    let mut c = SimConfig::default();
+    c.motors.amplitude[1] = f64::INFINITY;
+    assert!(matches!(Simulator::new(p, c), Err(SimError::Config(_))));
     let mut bad = p;
     bad.l3 = -1.0;
     assert!(matches!(
