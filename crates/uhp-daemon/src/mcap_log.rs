@@ -610,6 +610,9 @@ impl std::io::Read for Counted {
     }
 }
 
+/// The largest record or decompressed chunk a log reader accepts (bytes).
+pub const MAX_RECORD_LEN: usize = 256 << 20;
+
 impl LogReader {
     pub fn open(path: &Path) -> std::io::Result<LogReader> {
         let read = std::rc::Rc::new(std::cell::Cell::new(0));
@@ -617,7 +620,11 @@ impl LogReader {
             file: File::open(path)?,
             read: read.clone(),
         };
-        let opts = mcap::sans_io::LinearReaderOptions::default().with_skip_end_magic(true);
+        // A corrupt length must be an error, not a huge allocation (found by
+        // the mcap_replay fuzz target): no record or chunk of ours comes near this.
+        let opts = mcap::sans_io::LinearReaderOptions::default()
+            .with_skip_end_magic(true)
+            .with_record_length_limit(MAX_RECORD_LEN);
         Ok(LogReader {
             inner: mcap::io::MessageReader::new_with_options(BufReader::new(f), opts),
             read,
