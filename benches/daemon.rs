@@ -53,6 +53,7 @@ fn benches(c: &mut Criterion) {
         publisher: &publisher,
         logger: &logger,
         block: false,
+        log: true,
         dropped: 0,
         published: 0,
     };

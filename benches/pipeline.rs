@@ -15,7 +15,8 @@
 //!   paced at 1 kHz, each cycle timed on its own (median, p99, p99.9, max),
 //!   and the latency from the arrival of a cycle's last frame to the
 //!   estimate being read by an iceoryx2 subscriber in another process
-//!   (this executable, `subscriber` mode);
+//!   (this executable, `subscriber` mode); `cycles <n> no-mcap` leaves the
+//!   MCAP queue out, to show what logging costs the loop;
 //! - `replay <seconds>`: record `seconds` of the simulated robot to MCAP with
 //!   the daemon's own loop, then replay that log as fast as possible with
 //!   logging on: frames per second;
@@ -73,7 +74,7 @@ fn subscriber(svc: &str, n: usize, out: &str) {
     std::fs::write(out, bytes).expect("write receive times");
 }
 
-fn cycles(n: usize) {
+fn cycles(n: usize, log: bool) {
     let dir = scratch("cycles");
     let svc = service("cycles");
     let p = pipeline(&dir, &svc, "kind = \"sim\"");
@@ -96,6 +97,7 @@ fn cycles(n: usize) {
         publisher: &publisher,
         logger: &logger,
         block: false,
+        log,
         dropped: 0,
         published: 0,
     };
@@ -132,8 +134,13 @@ fn cycles(n: usize) {
         })
         .collect();
     let received = lat.len();
-    println!("{{\"what\": \"cycle_path\", {}, \"log_dropped\": {}}}", dist(&mut path_ns), sink.dropped);
-    println!("{{\"what\": \"frame_to_subscriber\", {}, \"published\": {}, \"received\": {received}}}", dist(&mut lat), sink.published);
+    let tag = if log { "" } else { "_no_mcap" };
+    println!("{{\"what\": \"cycle_path{tag}\", {}, \"log_dropped\": {}}}", dist(&mut path_ns), sink.dropped);
+    println!(
+        "{{\"what\": \"frame_to_subscriber{tag}\", {}, \"published\": {}, \"received\": {received}}}",
+        dist(&mut lat),
+        sink.published
+    );
     drop(sink);
     let _ = logger.finish();
     let _ = std::fs::remove_dir_all(&dir);
@@ -385,7 +392,9 @@ fn main() {
         ["count", name, n] => count(name, n.parse().expect("n")),
         ["reference", dir] => reference(dir),
         ["cpu", name, n, reps] => cpu(name, n.parse().expect("n"), reps.parse().expect("reps")),
-        ["cycles", n] => cycles(n.parse().expect("n")),
+        ["cycles", n] => cycles(n.parse().expect("n"), true),
+        // The same without MCAP: what the logging costs the loop.
+        ["cycles", n, "no-mcap"] => cycles(n.parse().expect("n"), false),
         ["subscriber", svc, n, out] => subscriber(svc, n.parse().expect("n"), out),
         ["replay", secs] => replay(secs.parse().expect("seconds")),
         _ => eprintln!("usage: pipeline count <name> <n> | reference <dir> | cycles <n> | replay <seconds>"),

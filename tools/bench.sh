@@ -7,6 +7,8 @@
 # Env: UHP_BENCH_DIR (results, default target/bench), UHP_BENCH_VENV,
 # UHP_BENCH_CYCLES (100000), UHP_BENCH_QUICK=1 (short criterion runs).
 set -euo pipefail
+# numpy's OpenBLAS threads spin after each call and steal the second core.
+export OPENBLAS_NUM_THREADS=1
 cd "$(dirname "$0")/.."
 ROOT=$(pwd)
 OUT=${UHP_BENCH_DIR:-$ROOT/target/bench}
@@ -37,8 +39,12 @@ echo "== criterion: model functions, stateless core, Estimator step; daemon piec
 RUSTFLAGS="-C target-cpu=native" CARGO_TARGET_DIR=$NATIVE cargo bench --bench model -- "${CRIT_ARGS[@]}"
 RUSTFLAGS="-C target-cpu=native" CARGO_TARGET_DIR=$NATIVE cargo bench --bench daemon -- "${CRIT_ARGS[@]}"
 
+echo "== per-call thread CPU time (the time descheduled left out), 31 passes"
+for f in stateless_core dynamics_terms estimator_step; do pipeline cpu $f 200000 31; done | tee "$RES/cpu.jsonl"
+
 echo "== daemon: per-cycle path and frame-to-subscriber latency over $CYCLES cycles at 1 kHz"
 pipeline cycles "$CYCLES" | tee "$RES/cycles.jsonl"
+pipeline cycles 10000 no-mcap | tee "$RES/cycles_no_mcap.jsonl"
 echo "== daemon: replay with logging"
 pipeline replay 30 | tee "$RES/replay.jsonl"
 
@@ -66,9 +72,19 @@ fi
 echo "== Python peers (venv $VENV)"
 [ -x "$VENV/bin/python" ] || python3 -m venv "$VENV"
 "$VENV/bin/pip" install -q numpy casadi
-"$VENV/bin/pip" install -q ./crates/uhp-py || echo "!!! uhp-py did not install: its rows stay n/a"
+if [ "${UHP_BENCH_REINSTALL:-0}" = 1 ] || ! "$VENV/bin/python" -c "import uhp" 2>/dev/null; then
+  "$VENV/bin/pip" install -q ./crates/uhp-py || echo "!!! uhp-py did not install: its rows stay n/a"
+fi
 cd tools/peers
 "$VENV/bin/python" casadi_core.py "$OUT/ref" "$OUT/casadi" | tee "$RES/casadi.jsonl"
+if command -v valgrind >/dev/null; then
+  # The generated C's instruction count, built portable like the Rust count.
+  (cd "$OUT/casadi" && gcc -O3 -o casadi_core_portable driver.c uhp_core.c -lm)
+  ir() { valgrind --tool=callgrind --callgrind-out-file=/dev/null "$OUT/casadi/casadi_core_portable" \
+    "$OUT/ref/core_in.f64" /dev/null 8192 "$1" 2>&1 | awk '/Collected/ {print $4}'; }
+  a=$(ir 1); b=$(ir 3)
+  echo "{\"what\": \"instructions_casadi_c_core\", \"per_call\": $(( (b - a) / (2 * 8192) ))}" | tee "$RES/callgrind_casadi.jsonl"
+fi
 "$VENV/bin/python" core_peers.py "$OUT/ref" | tee "$RES/core_peers.jsonl"
 "$VENV/bin/python" estimator_loop.py "$OUT/ref" | tee "$RES/estimator_loop.jsonl"
 "$VENV/bin/python" uhp_py_bench.py "$OUT/ref" | tee "$RES/uhp_py.jsonl" || true

@@ -82,6 +82,8 @@ pub struct Sink<'a> {
     pub publisher: &'a EstimatePublisher,
     pub logger: &'a McapLogger,
     pub block: bool,
+    /// Queue records to the MCAP writer (false: to measure the rest alone).
+    pub log: bool,
     pub dropped: u64,
     pub published: u64,
 }
@@ -95,13 +97,13 @@ impl Sink<'_> {
         if self.publisher.publish(&msg).is_ok() {
             self.published += 1;
         }
-        if !self.logger.log(LogRecord::Estimate(msg), self.block) {
+        if self.log && !self.logger.log(LogRecord::Estimate(msg), self.block) {
             self.dropped += 1;
         }
     }
 
     pub fn log_frame(&mut self, f: &CanFrame) {
-        if !self.logger.log(LogRecord::Frame(*f), self.block) {
+        if self.log && !self.logger.log(LogRecord::Frame(*f), self.block) {
             self.dropped += 1;
         }
     }
