@@ -53,7 +53,13 @@ def main():
     cyc, lat, rep = r.get("cycle_path", {}), r.get("frame_to_subscriber", {}), r.get("replay", {})
     rss = r.get("daemon_rss", {})
     ratio = lambda a, b: f"{a / b:.2f}x" if a and b else "n/a"  # noqa: E731
+    cpu = lambda k: r.get("cpu_" + k, {}).get("median_ns")  # noqa: E731
     rows = [
+        ("Stateless core, Rust, thread CPU time (median of 31 passes)", fmt(cpu("stateless_core")), "<= 233 ns",
+         f"CasADi C CPU time / Rust = {ratio(r.get('casadi_c', {}).get('cpu_median_ns'), cpu('stateless_core'))}"),
+        ("`dynamics_terms`, thread CPU time", fmt(cpu("dynamics_terms")), "", ""),
+        ("`Estimator` step, thread CPU time", fmt(cpu("estimator_step")), "<= 600 ns", ""),
+        ("Stateless core, CasADi C, thread CPU time", fmt(r.get("casadi_c", {}).get("cpu_median_ns")), "", ""),
         ("Stateless core, Rust (`step/stateless_core`)", fmt(core), "<= 233 ns",
          f"CasADi C / Rust = {ratio(cas, core)}; numpy / Rust = {ratio(npb, core)}; Python / Rust = {ratio(pyl, core)}"),
         ("Stateless core, CasADi-generated C (gcc -O3 -march=native)", fmt(cas), "", ""),
@@ -68,6 +74,9 @@ def main():
         ("Frame to iceoryx2 subscriber (other process), median / p99 / p99.9 / max",
          " / ".join(fmt(lat.get(k)) for k in ("median_ns", "p99_ns", "p999_ns", "max_ns")), "p99 <= 50 us",
          f"{lat.get('received', '?')} of {lat.get('n', '?')} received"),
+        ("The same two without MCAP (10,000 cycles): per-cycle median / frame to subscriber median",
+         f"{fmt(r.get('cycle_path_no_mcap', {}).get('median_ns'))} / "
+         f"{fmt(r.get('frame_to_subscriber_no_mcap', {}).get('median_ns'))}", "", "what logging costs the loop"),
         ("Replay with MCAP logging", f"{fmt(rep.get('frames_per_s'), '')} frames/s", ">= 200,000 frames/s",
          f"{rep.get('frames', '?')} frames"),
         ("uhp-py streaming estimator, batches of 1000",
@@ -79,6 +88,10 @@ def main():
         ("Daemon RSS (VmHWM, 10 s sim run)", f"{rss.get('vmhwm_kib', 0) / 1024:.1f} MiB" if rss else "n/a",
          "< 30 MiB", ""),
     ]
+    ins = {k[len("instructions_"):]: v.get("per_call") for k, v in r.items() if k.startswith("instructions_")}
+    if ins:
+        rows.append(("callgrind instructions per call (portable x86-64 build, no AVX)",
+                     ", ".join(f"{k} {v:,}" for k, v in ins.items()), "", "the stable figure on a shared machine"))
     print("| what | median | budget | ratios / notes |\n|---|---|---|---|")
     for w, m, b, n in rows:
         print(f"| {w} | {m} | {b} | {n} |")
