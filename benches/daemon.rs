@@ -36,7 +36,9 @@ fn benches(c: &mut Criterion) {
     g.bench_function("assemble_cycle", |b| {
         b.iter(|| {
             for f in &frames[cyc * per..(cyc + 1) * per] {
-                asm.on_frame(&lapped(f, laps, ring_ns), &mut |c| closed += black_box(c).frames as u64);
+                asm.on_frame(&lapped(f, laps, ring_ns), &mut |c| {
+                    closed += black_box(c).frames as u64
+                });
             }
             cyc += 1;
             if cyc == CYCLES {

@@ -27,16 +27,25 @@ struct Set {
 
 fn set(p: &Params) -> Set {
     let core = core_inputs(RING);
-    let out: Vec<CoreOutput> = core.iter().map(|i| stateless_core(p, i).expect("inside the workspace")).collect();
+    let out: Vec<CoreOutput> = core
+        .iter()
+        .map(|i| stateless_core(p, i).expect("inside the workspace"))
+        .collect();
     let x_tr: Vec<_> = out.iter().map(|o| o.x_tr).collect();
-    let elong: Vec<_> =
-        core.iter().zip(&x_tr).map(|(i, x)| uhp_kin::spring_elongation(p, x, &i.q_m)).collect();
+    let elong: Vec<_> = core
+        .iter()
+        .zip(&x_tr)
+        .map(|(i, x)| uhp_kin::spring_elongation(p, x, &i.q_m))
+        .collect();
     Set {
         q: out.iter().map(|o| o.q).collect(),
         tension: out.iter().map(|o| o.tension).collect(),
         f_tr: out.iter().map(|o| o.f_tr).collect(),
         f_cn: out.iter().map(|o| o.f_cn).collect(),
-        incl: out.iter().map(|o| uhp_kin::inclinometer_from_q(&o.q)).collect(),
+        incl: out
+            .iter()
+            .map(|o| uhp_kin::inclinometer_from_q(&o.q))
+            .collect(),
         x_tr,
         elong,
         core,
@@ -61,37 +70,72 @@ fn kin(c: &mut Criterion) {
     let p = Params::default();
     let s = set(&p);
     let mut g = c.benchmark_group("kin");
-    ring!(g, "sea_forward_kinematics", |k| uhp_kin::sea_forward_kinematics(
+    ring!(g, "sea_forward_kinematics", |k| {
+        uhp_kin::sea_forward_kinematics(
+            black_box(&p),
+            black_box(&s.core[k].q_m),
+            black_box(&s.core[k].d_ab),
+        )
+    });
+    ring!(g, "sea_inverse_kinematics", |k| {
+        uhp_kin::sea_inverse_kinematics(
+            black_box(&p),
+            black_box(&s.x_tr[k]),
+            black_box(&s.core[k].q_m),
+        )
+    });
+    ring!(g, "cable_lengths", |k| uhp_kin::cable_lengths(
         black_box(&p),
-        black_box(&s.core[k].q_m),
-        black_box(&s.core[k].d_ab)
+        black_box(&s.x_tr[k])
     ));
-    ring!(g, "sea_inverse_kinematics", |k| uhp_kin::sea_inverse_kinematics(
+    ring!(g, "cable_directions", |k| uhp_kin::cable_directions(
         black_box(&p),
-        black_box(&s.x_tr[k]),
-        black_box(&s.core[k].q_m)
+        black_box(&s.x_tr[k])
     ));
-    ring!(g, "cable_lengths", |k| uhp_kin::cable_lengths(black_box(&p), black_box(&s.x_tr[k])));
-    ring!(g, "cable_directions", |k| uhp_kin::cable_directions(black_box(&p), black_box(&s.x_tr[k])));
     ring!(g, "spring_elongation", |k| uhp_kin::spring_elongation(
         black_box(&p),
         black_box(&s.x_tr[k]),
         black_box(&s.core[k].q_m)
     ));
-    ring!(g, "x_tr_from_q", |k| uhp_kin::x_tr_from_q(black_box(&p), black_box(&s.q[k])));
-    ring!(g, "q_from_x_tr", |k| uhp_kin::q_from_x_tr(black_box(&p), black_box(&s.x_tr[k])));
-    ring!(g, "slider_d1", |k| uhp_kin::slider_d1(black_box(&p), black_box(&s.x_tr[k])));
-    ring!(g, "x_cn_from_x_tr", |k| uhp_kin::x_cn_from_x_tr(black_box(&p), black_box(&s.x_tr[k])));
-    ring!(g, "x_cn_from_q", |k| uhp_kin::x_cn_from_q(black_box(&p), black_box(&s.q[k])));
-    ring!(g, "jacobian_x", |k| uhp_kin::jacobian_x(black_box(&p), black_box(&s.x_tr[k])));
-    ring!(g, "pose", |k| uhp_kin::pose(black_box(&p), black_box(&s.q[k])));
+    ring!(g, "x_tr_from_q", |k| uhp_kin::x_tr_from_q(
+        black_box(&p),
+        black_box(&s.q[k])
+    ));
+    ring!(g, "q_from_x_tr", |k| uhp_kin::q_from_x_tr(
+        black_box(&p),
+        black_box(&s.x_tr[k])
+    ));
+    ring!(g, "slider_d1", |k| uhp_kin::slider_d1(
+        black_box(&p),
+        black_box(&s.x_tr[k])
+    ));
+    ring!(g, "x_cn_from_x_tr", |k| uhp_kin::x_cn_from_x_tr(
+        black_box(&p),
+        black_box(&s.x_tr[k])
+    ));
+    ring!(g, "x_cn_from_q", |k| uhp_kin::x_cn_from_q(
+        black_box(&p),
+        black_box(&s.q[k])
+    ));
+    ring!(g, "jacobian_x", |k| uhp_kin::jacobian_x(
+        black_box(&p),
+        black_box(&s.x_tr[k])
+    ));
+    ring!(g, "pose", |k| uhp_kin::pose(
+        black_box(&p),
+        black_box(&s.q[k])
+    ));
     ring!(g, "contact_velocity", |k| uhp_kin::contact_velocity(
         black_box(&p),
         black_box(&s.q[k]),
         black_box(&s.core[k].qd)
     ));
-    ring!(g, "inclinometer_from_q", |k| uhp_kin::inclinometer_from_q(black_box(&s.q[k])));
-    ring!(g, "q_from_inclinometer", |k| uhp_kin::q_from_inclinometer(black_box(&s.incl[k])));
+    ring!(g, "inclinometer_from_q", |k| uhp_kin::inclinometer_from_q(
+        black_box(&s.q[k])
+    ));
+    ring!(g, "q_from_inclinometer", |k| uhp_kin::q_from_inclinometer(
+        black_box(&s.incl[k])
+    ));
     ring!(g, "tilt", |k| uhp_kin::tilt(black_box(&s.q[k])));
     g.finish();
 }
@@ -99,55 +143,84 @@ fn kin(c: &mut Criterion) {
 fn dyn_(c: &mut Criterion) {
     let p = Params::default();
     let s = set(&p);
-    let terms: Vec<_> =
-        s.core.iter().zip(&s.q).map(|(i, q)| uhp_dyn::dynamics_terms(&p, q, &i.qd).unwrap()).collect();
+    let terms: Vec<_> = s
+        .core
+        .iter()
+        .zip(&s.q)
+        .map(|(i, q)| uhp_dyn::dynamics_terms(&p, q, &i.qd).unwrap())
+        .collect();
     let mut g = c.benchmark_group("dyn");
-    ring!(g, "tensions", |k| uhp_dyn::tensions(black_box(&p), black_box(&s.elong[k])));
+    ring!(g, "tensions", |k| uhp_dyn::tensions(
+        black_box(&p),
+        black_box(&s.elong[k])
+    ));
     ring!(g, "transmission_force", |k| uhp_dyn::transmission_force(
         black_box(&p),
         black_box(&s.x_tr[k]),
         black_box(&s.tension[k])
     ));
-    ring!(g, "spring_torques", |k| uhp_dyn::spring_torques(black_box(&p), black_box(&s.tension[k])));
+    ring!(g, "spring_torques", |k| uhp_dyn::spring_torques(
+        black_box(&p),
+        black_box(&s.tension[k])
+    ));
     ring!(g, "motor_torque", |k| uhp_dyn::motor_torque(
         black_box(&p),
         black_box(&s.core[k].qd),
         black_box(&s.core[k].qdd),
         black_box(&s.core[k].q_m)
     ));
-    ring!(g, "spring_torque_from_motor", |k| uhp_dyn::spring_torque_from_motor(
-        black_box(&p),
-        black_box(&s.core[k].q_m),
-        black_box(&s.core[k].qd),
-        black_box(&s.core[k].qdd)
-    ));
-    ring!(g, "elongation_from_motor_torque", |k| uhp_dyn::elongation_from_motor_torque(
-        black_box(&p),
-        black_box(&s.x_tr[k]),
-        black_box(&s.core[k].q_m),
-        black_box(&s.core[k].qd),
-        black_box(&s.core[k].qdd)
-    ));
+    ring!(g, "spring_torque_from_motor", |k| {
+        uhp_dyn::spring_torque_from_motor(
+            black_box(&p),
+            black_box(&s.core[k].q_m),
+            black_box(&s.core[k].qd),
+            black_box(&s.core[k].qdd),
+        )
+    });
+    ring!(g, "elongation_from_motor_torque", |k| {
+        uhp_dyn::elongation_from_motor_torque(
+            black_box(&p),
+            black_box(&s.x_tr[k]),
+            black_box(&s.core[k].q_m),
+            black_box(&s.core[k].qd),
+            black_box(&s.core[k].qdd),
+        )
+    });
     ring!(g, "dynamics_terms", |k| uhp_dyn::dynamics_terms(
         black_box(&p),
         black_box(&s.q[k]),
         black_box(&s.core[k].qd)
     ));
-    ring!(g, "mass_matrix", |k| uhp_dyn::mass_matrix(black_box(&p), black_box(&s.q[k])));
-    ring!(g, "mass_matrix_derivative", |k| uhp_dyn::mass_matrix_derivative(black_box(&p), black_box(&s.q[k])));
-    ring!(g, "coriolis", |k| uhp_dyn::coriolis(black_box(&p), black_box(&s.q[k]), black_box(&s.core[k].qd)));
+    ring!(g, "mass_matrix", |k| uhp_dyn::mass_matrix(
+        black_box(&p),
+        black_box(&s.q[k])
+    ));
+    ring!(g, "mass_matrix_derivative", |k| {
+        uhp_dyn::mass_matrix_derivative(black_box(&p), black_box(&s.q[k]))
+    });
+    ring!(g, "coriolis", |k| uhp_dyn::coriolis(
+        black_box(&p),
+        black_box(&s.q[k]),
+        black_box(&s.core[k].qd)
+    ));
     ring!(g, "coriolis_matrix", |k| uhp_dyn::coriolis_matrix(
         black_box(&p),
         black_box(&s.q[k]),
         black_box(&s.core[k].qd)
     ));
-    ring!(g, "gravity", |k| uhp_dyn::gravity(black_box(&p), black_box(&s.q[k])));
+    ring!(g, "gravity", |k| uhp_dyn::gravity(
+        black_box(&p),
+        black_box(&s.q[k])
+    ));
     ring!(g, "kinetic_energy", |k| uhp_dyn::kinetic_energy(
         black_box(&p),
         black_box(&s.q[k]),
         black_box(&s.core[k].qd)
     ));
-    ring!(g, "potential_energy", |k| uhp_dyn::potential_energy(black_box(&p), black_box(&s.q[k])));
+    ring!(g, "potential_energy", |k| uhp_dyn::potential_energy(
+        black_box(&p),
+        black_box(&s.q[k])
+    ));
     ring!(g, "inverse_dynamics", |k| uhp_dyn::inverse_dynamics(
         black_box(&p),
         black_box(&s.q[k]),
@@ -162,17 +235,24 @@ fn dyn_(c: &mut Criterion) {
         black_box(&s.f_tr[k]),
         black_box(&s.f_cn[k])
     ));
-    ring!(g, "contact_force_min_norm", |k| uhp_dyn::contact_force_min_norm(
-        black_box(&s.out[k].j_cn),
-        black_box(&s.out[k].tau_c)
+    ring!(g, "contact_force_min_norm", |k| {
+        uhp_dyn::contact_force_min_norm(black_box(&s.out[k].j_cn), black_box(&s.out[k].tau_c))
+    });
+    ring!(g, "f_tr_tangent", |k| uhp_dyn::f_tr_tangent(
+        black_box(&s.out[k].j_tr),
+        black_box(&s.f_tr[k])
     ));
-    ring!(g, "f_tr_tangent", |k| uhp_dyn::f_tr_tangent(black_box(&s.out[k].j_tr), black_box(&s.f_tr[k])));
-    ring!(g, "f_cn_observable", |k| uhp_dyn::f_cn_observable(black_box(&s.out[k].j_cn), black_box(&s.f_cn[k])));
-    ring!(g, "f_tr_tangent_from_contact", |k| uhp_dyn::f_tr_tangent_from_contact(
-        black_box(&terms[k]),
-        black_box(&s.core[k].qdd),
+    ring!(g, "f_cn_observable", |k| uhp_dyn::f_cn_observable(
+        black_box(&s.out[k].j_cn),
         black_box(&s.f_cn[k])
     ));
+    ring!(g, "f_tr_tangent_from_contact", |k| {
+        uhp_dyn::f_tr_tangent_from_contact(
+            black_box(&terms[k]),
+            black_box(&s.core[k].qdd),
+            black_box(&s.f_cn[k]),
+        )
+    });
     g.finish();
 }
 
@@ -181,7 +261,10 @@ fn step(c: &mut Criterion) {
     let s = set(&p);
     let mut g = c.benchmark_group("step");
     // The budget's stateless core (benches/common: the public functions in turn).
-    ring!(g, "stateless_core", |k| stateless_core(black_box(&p), black_box(&s.core[k])));
+    ring!(g, "stateless_core", |k| stateless_core(
+        black_box(&p),
+        black_box(&s.core[k])
+    ));
 
     // One whole Estimator step on the simulated robot's noisy samples.
     let samples = samples(20_000);

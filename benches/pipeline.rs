@@ -62,7 +62,9 @@ fn subscriber(svc: &str, n: usize, out: &str) {
     let mut idle = 0;
     while got.len() < n && idle < 50 {
         let k = sub
-            .wait_and_drain(Duration::from_millis(100), &mut |m| got.push((m.header.sequence, realtime_ns())))
+            .wait_and_drain(Duration::from_millis(100), &mut |m| {
+                got.push((m.header.sequence, realtime_ns()))
+            })
             .expect("receive");
         idle = if k == 0 { idle + 1 } else { 0 };
     }
@@ -83,12 +85,19 @@ fn cycles(n: usize, log: bool) {
     let publisher = EstimatePublisher::new(&svc, QOS).expect("publisher");
     let recv_path = dir.join("received.bin");
     let mut child = std::process::Command::new(std::env::current_exe().unwrap())
-        .args(["subscriber", &svc, &n.to_string(), recv_path.to_str().unwrap()])
+        .args([
+            "subscriber",
+            &svc,
+            &n.to_string(),
+            recv_path.to_str().unwrap(),
+        ])
         .stdout(std::process::Stdio::piped())
         .spawn()
         .expect("subscriber process");
     let mut line = String::new();
-    std::io::BufReader::new(child.stdout.take().unwrap()).read_line(&mut line).unwrap();
+    std::io::BufReader::new(child.stdout.take().unwrap())
+        .read_line(&mut line)
+        .unwrap();
     assert_eq!(line.trim(), "ready");
     std::thread::sleep(Duration::from_millis(200));
     let logger = logger(&p);
@@ -124,7 +133,10 @@ fn cycles(n: usize, log: bool) {
     let status = child.wait().expect("subscriber exit");
     assert!(status.success(), "subscriber failed");
     let mut raw = Vec::new();
-    std::fs::File::open(&recv_path).unwrap().read_to_end(&mut raw).unwrap();
+    std::fs::File::open(&recv_path)
+        .unwrap()
+        .read_to_end(&mut raw)
+        .unwrap();
     let mut lat: Vec<u64> = raw
         .chunks_exact(16)
         .filter_map(|c| {
@@ -135,7 +147,11 @@ fn cycles(n: usize, log: bool) {
         .collect();
     let received = lat.len();
     let tag = if log { "" } else { "_no_mcap" };
-    println!("{{\"what\": \"cycle_path{tag}\", {}, \"log_dropped\": {}}}", dist(&mut path_ns), sink.dropped);
+    println!(
+        "{{\"what\": \"cycle_path{tag}\", {}, \"log_dropped\": {}}}",
+        dist(&mut path_ns),
+        sink.dropped
+    );
     println!(
         "{{\"what\": \"frame_to_subscriber{tag}\", {}, \"published\": {}, \"received\": {received}}}",
         dist(&mut lat),
@@ -149,7 +165,11 @@ fn cycles(n: usize, log: bool) {
 fn replay(seconds: u64) {
     let dir = scratch("replay");
     // Record: the daemon's loop on the simulated robot, as fast as possible.
-    let rec = pipeline(&dir, &service("record"), "kind = \"sim\"\npacing = \"fast\"");
+    let rec = pipeline(
+        &dir,
+        &service("record"),
+        "kind = \"sim\"\npacing = \"fast\"",
+    );
     let mut opts = RunOptions::new();
     opts.status = false;
     opts.duration = Some(Duration::from_secs(seconds));
@@ -158,7 +178,14 @@ fn replay(seconds: u64) {
     // Replay that MCAP file with logging on.
     let out = dir.join("replayed");
     std::fs::create_dir_all(&out).unwrap();
-    let rp = pipeline(&dir, &service("replay"), &format!("kind = \"mcap\"\npath = \"{}\"\npacing = \"fast\"", log.display()));
+    let rp = pipeline(
+        &dir,
+        &service("replay"),
+        &format!(
+            "kind = \"mcap\"\npath = \"{}\"\npacing = \"fast\"",
+            log.display()
+        ),
+    );
     let mut cfg = rp.config.clone();
     cfg.outputs.mcap_dir = out.clone();
     let rp = uhp_daemon::daemon::Pipeline::new(cfg).expect("replay pipeline");
@@ -180,7 +207,10 @@ fn replay(seconds: u64) {
 
 /// Nanoseconds this thread has run on a CPU (CLOCK_THREAD_CPUTIME_ID).
 fn thread_cpu_ns() -> u64 {
-    let mut t = libc::timespec { tv_sec: 0, tv_nsec: 0 };
+    let mut t = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
     // SAFETY: a valid timespec out-pointer and a constant clock id.
     let r = unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut t) };
     assert_eq!(r, 0, "clock_gettime");
@@ -223,7 +253,10 @@ fn count_quiet(name: &str, n: usize) -> f64 {
         let s = st.get_or_insert_with(|| {
             let p = Params::default();
             let inputs = core_inputs(1024);
-            let outs = inputs.iter().map(|i| stateless_core(&p, i).unwrap()).collect();
+            let outs = inputs
+                .iter()
+                .map(|i| stateless_core(&p, i).unwrap())
+                .collect();
             let samples = samples(2000);
             let mut est = Estimator::new(p, EstimatorConfig::default()).unwrap();
             for (k, x) in samples.iter().enumerate().take(200) {
@@ -231,15 +264,24 @@ fn count_quiet(name: &str, n: usize) -> f64 {
                 x.t = k as f64 * 1e-3;
                 est.step(&x);
             }
-            State { p, inputs, outs, samples, est, k: 200 }
+            State {
+                p,
+                inputs,
+                outs,
+                samples,
+                est,
+                k: 200,
+            }
         });
         let mut acc = 0.0;
         for k in 0..n {
             let i = &s.inputs[k & 1023];
             acc += match name {
                 "stateless_core" => stateless_core(&s.p, black_box(i)).map_or(0.0, |o| o.f_cn[0]),
-                "dynamics_terms" => uhp_dyn::dynamics_terms(&s.p, black_box(&s.outs[k & 1023].q), black_box(&i.qd))
-                    .map_or(0.0, |t| t.c[0]),
+                "dynamics_terms" => {
+                    uhp_dyn::dynamics_terms(&s.p, black_box(&s.outs[k & 1023].q), black_box(&i.qd))
+                        .map_or(0.0, |t| t.c[0])
+                }
                 "estimator_step" => {
                     let mut x = s.samples[s.k % s.samples.len()];
                     x.t = s.k as f64 * 1e-3;
@@ -256,7 +298,10 @@ fn count_quiet(name: &str, n: usize) -> f64 {
 fn count(name: &str, n: usize) {
     let p = Params::default();
     let inputs = core_inputs(1024);
-    let outs: Vec<CoreOutput> = inputs.iter().map(|i| stateless_core(&p, i).unwrap()).collect();
+    let outs: Vec<CoreOutput> = inputs
+        .iter()
+        .map(|i| stateless_core(&p, i).unwrap())
+        .collect();
     let samples = samples(2000);
     let mut est = Estimator::new(p, EstimatorConfig::default()).unwrap();
     // Warm the estimator past its start-up branch.
@@ -270,8 +315,10 @@ fn count(name: &str, n: usize) {
         let i = &inputs[k & 1023];
         acc += match name {
             "stateless_core" => stateless_core(&p, black_box(i)).map_or(0.0, |o| o.f_cn[0]),
-            "dynamics_terms" => uhp_dyn::dynamics_terms(&p, black_box(&outs[k & 1023].q), black_box(&i.qd))
-                .map_or(0.0, |t| t.c[0]),
+            "dynamics_terms" => {
+                uhp_dyn::dynamics_terms(&p, black_box(&outs[k & 1023].q), black_box(&i.qd))
+                    .map_or(0.0, |t| t.c[0])
+            }
             "pose" => uhp_kin::pose(&p, black_box(&outs[k & 1023].q)).map_or(0.0, |t| t.j_cn[0]),
             "tilt" => uhp_kin::tilt(black_box(&outs[k & 1023].q)),
             "estimator_step" => {
@@ -296,8 +343,15 @@ fn write_table(dir: &std::path::Path, name: &str, cols: &[(&str, usize)], rows: 
         }
     }
     std::fs::write(dir.join(format!("{name}.f64")), bytes).expect("write table");
-    let fields: Vec<String> = cols.iter().map(|(n, k)| format!("[\"{n}\", {k}]")).collect();
-    let json = format!("{{\"rows\": {}, \"columns\": [{}]}}\n", rows.len(), fields.join(", "));
+    let fields: Vec<String> = cols
+        .iter()
+        .map(|(n, k)| format!("[\"{n}\", {k}]"))
+        .collect();
+    let json = format!(
+        "{{\"rows\": {}, \"columns\": [{}]}}\n",
+        rows.len(),
+        fields.join(", ")
+    );
     std::fs::write(dir.join(format!("{name}.json")), json).expect("write index");
 }
 
@@ -310,8 +364,20 @@ fn reference(dir: &str) {
     let mut rout = Vec::new();
     for i in &inputs {
         let o = stateless_core(&p, i).expect("simulated poses are inside the workspace");
-        rin.push([i.q_m.as_slice(), i.d_ab.as_slice(), i.qd.as_slice(), i.qdd.as_slice()].concat());
-        let rowmajor = |m: &nalgebra::Matrix3x2<f64>| (0..3).flat_map(|r| [m[(r, 0)], m[(r, 1)]]).collect::<Vec<_>>();
+        rin.push(
+            [
+                i.q_m.as_slice(),
+                i.d_ab.as_slice(),
+                i.qd.as_slice(),
+                i.qdd.as_slice(),
+            ]
+            .concat(),
+        );
+        let rowmajor = |m: &nalgebra::Matrix3x2<f64>| {
+            (0..3)
+                .flat_map(|r| [m[(r, 0)], m[(r, 1)]])
+                .collect::<Vec<_>>()
+        };
         rout.push(
             [
                 o.x_tr.as_slice(),
@@ -330,7 +396,12 @@ fn reference(dir: &str) {
             .concat(),
         );
     }
-    write_table(dir, "core_in", &[("q_m", 2), ("d_ab", 2), ("qd", 2), ("qdd", 2)], &rin);
+    write_table(
+        dir,
+        "core_in",
+        &[("q_m", 2), ("d_ab", 2), ("qd", 2), ("qdd", 2)],
+        &rin,
+    );
     write_table(
         dir,
         "core_out",
@@ -359,14 +430,42 @@ fn reference(dir: &str) {
     for s in &samples {
         let e = est.step(s);
         sin.push(
-            [&[s.t][..], &s.q_m, &s.d_ab, &s.inclinometer.unwrap_or(nan2), &s.tau_m.unwrap_or(nan2)].concat(),
+            [
+                &[s.t][..],
+                &s.q_m,
+                &s.d_ab,
+                &s.inclinometer.unwrap_or(nan2),
+                &s.tau_m.unwrap_or(nan2),
+            ]
+            .concat(),
         );
         sout.push(
-            [&e.q[..], &e.qd, &e.qdd, &e.x_cn, &e.f_tr, &e.tau_c, &e.f_cn, &e.tau_c_observer, &[e.flags as f64]]
-                .concat(),
+            [
+                &e.q[..],
+                &e.qd,
+                &e.qdd,
+                &e.x_cn,
+                &e.f_tr,
+                &e.tau_c,
+                &e.f_cn,
+                &e.tau_c_observer,
+                &[e.flags as f64],
+            ]
+            .concat(),
         );
     }
-    write_table(dir, "est_in", &[("t", 1), ("q_m", 2), ("d_ab", 2), ("inclinometer", 2), ("tau_m", 2)], &sin);
+    write_table(
+        dir,
+        "est_in",
+        &[
+            ("t", 1),
+            ("q_m", 2),
+            ("d_ab", 2),
+            ("inclinometer", 2),
+            ("tau_m", 2),
+        ],
+        &sin,
+    );
     write_table(
         dir,
         "est_out",
@@ -387,8 +486,16 @@ fn reference(dir: &str) {
 }
 
 fn main() {
-    let args: Vec<String> = std::env::args().skip(1).filter(|a| a != "--bench").collect();
-    match args.iter().map(|s| s.as_str()).collect::<Vec<_>>().as_slice() {
+    let args: Vec<String> = std::env::args()
+        .skip(1)
+        .filter(|a| a != "--bench")
+        .collect();
+    match args
+        .iter()
+        .map(|s| s.as_str())
+        .collect::<Vec<_>>()
+        .as_slice()
+    {
         ["count", name, n] => count(name, n.parse().expect("n")),
         ["reference", dir] => reference(dir),
         ["cpu", name, n, reps] => cpu(name, n.parse().expect("n"), reps.parse().expect("reps")),
@@ -397,6 +504,8 @@ fn main() {
         ["cycles", n, "no-mcap"] => cycles(n.parse().expect("n"), false),
         ["subscriber", svc, n, out] => subscriber(svc, n.parse().expect("n"), out),
         ["replay", secs] => replay(secs.parse().expect("seconds")),
-        _ => eprintln!("usage: pipeline count <name> <n> | reference <dir> | cycles <n> | replay <seconds>"),
+        _ => eprintln!(
+            "usage: pipeline count <name> <n> | reference <dir> | cycles <n> | replay <seconds>"
+        ),
     }
 }

@@ -16,7 +16,10 @@ use uhp_daemon::source::sim::SimFeed;
 use uhp_daemon::source::{realtime_ns, FrameFeed};
 use uhp_dyn::estimator::Estimator;
 
-pub const QOS: Qos = Qos { subscriber_buffer: 1024, max_subscribers: 4 };
+pub const QOS: Qos = Qos {
+    subscriber_buffer: 1024,
+    max_subscribers: 4,
+};
 
 pub fn scratch(name: &str) -> PathBuf {
     let d = std::env::temp_dir().join(format!("uhp-bench-{name}-{}", std::process::id()));
@@ -27,7 +30,11 @@ pub fn scratch(name: &str) -> PathBuf {
 
 /// A service name no other process uses (the machine's iceoryx2 namespace is shared).
 pub fn service(tag: &str) -> String {
-    format!("uhp-bench/{tag}/{}-{}", std::process::id(), realtime_ns() % 1_000_000_000)
+    format!(
+        "uhp-bench/{tag}/{}-{}",
+        std::process::id(),
+        realtime_ns() % 1_000_000_000
+    )
 }
 
 fn dbc() -> PathBuf {
@@ -51,10 +58,19 @@ pub fn pipeline(dir: &Path, service: &str, source: &str) -> Pipeline {
 /// The simulated robot's frames for `cycles` cycles (SYNC + the TPDOs each).
 pub fn sim_frames(p: &Pipeline, cycles: usize) -> Vec<CanFrame> {
     let c = &p.config;
-    let mut feed =
-        SimFeed::new(c.params, c.sim, p.dbc.clone(), p.mapping.clone(), &c.bus, c.source.bitrate).expect("sim feed");
+    let mut feed = SimFeed::new(
+        c.params,
+        c.sim,
+        p.dbc.clone(),
+        p.mapping.clone(),
+        &c.bus,
+        c.source.bitrate,
+    )
+    .expect("sim feed");
     let per = p.mapping.expected.count_ones() as usize + usize::from(c.bus.sync);
-    (0..cycles * per).map(|_| feed.next_frame().expect("endless").expect("a frame")).collect()
+    (0..cycles * per)
+        .map(|_| feed.next_frame().expect("endless").expect("a frame"))
+        .collect()
 }
 
 /// The MCAP logger with the configured options (the daemon's `run` does the same).

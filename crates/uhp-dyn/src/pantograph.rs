@@ -97,7 +97,11 @@ fn inv_cos<S: Real>(u: V3<S>) -> (S, S) {
 fn bar_coefficients<S: Real>(p: &Params, s: S) -> (S, f64, f64) {
     let d = s - p.c_e2;
     let a = d * d * p.m_e2 + p.m_e1 * p.c_e1 * p.c_e1;
-    (a, p.m_e2, p.m_e3 * p.c_e3 * p.c_e3 + p.m_et * p.c_et * p.c_et)
+    (
+        a,
+        p.m_e2,
+        p.m_e3 * p.c_e3 * p.c_e3 + p.m_et * p.c_et * p.c_et,
+    )
 }
 
 /// The kinematic quantities the energies need, generic in the scalar: the
@@ -228,7 +232,11 @@ pub fn dynamics_terms(
     // Mass matrix and its time derivative: Jacobian columns as time duals.
     let time = |v: V3<Jet>| v.map(|f| f.re);
     let jac = |v: V3<Jet>, i: usize| v.map(|f| jac_time_dual(f, i));
-    let axes_t = Axes { u_a_x: l.u_a.x.re, s: l.s.re, u_t: time(l.u_t) };
+    let axes_t = Axes {
+        u_a_x: l.u_a.x.re,
+        s: l.s.re,
+        u_t: time(l.u_t),
+    };
     let mm = mass_matrix_g(
         p,
         &axes_t,
@@ -240,7 +248,11 @@ pub fn dynamics_terms(
     let m_dot = Matrix2::from_fn(|r, c| mm[r][c].eps[0]);
 
     // Kinetic energy as a function of q (q' held): its gradient is dT/dq.
-    let axes_q = Axes { u_a_x: q_dual(l.u_a.x), s: q_dual(l.s), u_t: l.u_t.map(q_dual) };
+    let axes_q = Axes {
+        u_a_x: q_dual(l.u_a.x),
+        s: q_dual(l.s),
+        u_t: l.u_t.map(q_dual),
+    };
     let qd_c = [QDual::cst(qd[0]), QDual::cst(qd[1])];
     let t = kinetic_energy_g(
         p,
@@ -473,7 +485,9 @@ mod tests {
         for i in -6..=6 {
             for j in -6..=6 {
                 let (a, b) = (i as f64 * 0.05, j as f64 * 0.05);
-                let Ok(l) = linkage(&p, QDual::var(a, 0), QDual::var(b, 1)) else { continue };
+                let Ok(l) = linkage(&p, QDual::var(a, 0), QDual::var(b, 1)) else {
+                    continue;
+                };
                 for qd in [[1.0, 0.0], [0.0, 1.0], [0.7, -1.3]] {
                     let rate = |f: QDual| f.eps[0] * qd[0] + f.eps[1] * qd[1];
                     let v = |c: V3<QDual>| c.map(rate);
@@ -485,7 +499,10 @@ mod tests {
                     let (ka, m2, kb) = bar_coefficients(&p, l.s.re);
                     let (ua, ut) = (v(l.u_a), v(l.u_t));
                     let bars = ka * ua.dot(ua) + m2 * rate(l.s) * rate(l.s) + kb * ut.dot(ut);
-                    assert!((sum - bars).abs() <= 1e-12 * sum.abs().max(1e-9), "q = ({a}, {b}): {sum} vs {bars}");
+                    assert!(
+                        (sum - bars).abs() <= 1e-12 * sum.abs().max(1e-9),
+                        "q = ({a}, {b}): {sum} vs {bars}"
+                    );
                 }
             }
         }

@@ -378,7 +378,9 @@ impl Simulator {
         let sn = &c.sensors;
         let quanta = [sn.encoder_counts, sn.pot_quantum, sn.inclinometer_quantum];
         if !quanta.iter().all(|v| v.is_finite() && *v > 0.0) {
-            return Err(SimError::Config("sensors: counts and quanta must be finite and positive"));
+            return Err(SimError::Config(
+                "sensors: counts and quanta must be finite and positive",
+            ));
         }
         let noises = [
             sn.pot_noise,
@@ -388,15 +390,24 @@ impl Simulator {
             sn.force_noise,
         ];
         if !noises.iter().all(|v| v.is_finite() && *v >= 0.0) {
-            return Err(SimError::Config("sensors: noise levels must be finite and >= 0"));
+            return Err(SimError::Config(
+                "sensors: noise levels must be finite and >= 0",
+            ));
         }
         let gains = c.controller.kp.iter().chain(&c.controller.kd);
         if !gains.into_iter().all(|v| v.is_finite() && *v >= 0.0) {
             return Err(SimError::Config("controller gains must be finite and >= 0"));
         }
-        let refs = c.motors.amplitude.iter().chain(&c.motors.phase).chain(&c.motors.offset);
+        let refs = c
+            .motors
+            .amplitude
+            .iter()
+            .chain(&c.motors.phase)
+            .chain(&c.motors.offset);
         if !refs.into_iter().all(|v| v.is_finite()) {
-            return Err(SimError::Config("motors: amplitude, phase and offset must be finite"));
+            return Err(SimError::Config(
+                "motors: amplitude, phase and offset must be finite",
+            ));
         }
         if !(c.start_ramp.is_finite() && c.start_ramp >= 0.0) {
             return Err(SimError::Config("start_ramp"));
