@@ -9,10 +9,13 @@
 //! - [`payload`], [`publish`]: the `#[repr(C)]` message and iceoryx2;
 //! - [`cdr`], [`mcap_log`]: MCAP logging on a writer thread;
 //! - [`daemon`]: the estimation loop that ties them together.
+//!
+//! [`publish`] and [`daemon`] need the `publish` feature (iceoryx2, default).
 
 pub mod assembly;
 pub mod cdr;
 pub mod config;
+#[cfg(feature = "publish")]
 pub mod daemon;
 pub mod dbc;
 pub mod diag;
@@ -21,5 +24,6 @@ pub mod mapping;
 pub mod mcap_log;
 pub mod notify;
 pub mod payload;
+#[cfg(feature = "publish")]
 pub mod publish;
 pub mod source;

@@ -3,7 +3,6 @@
 //! docs/daemon.md and printed by `uhp-daemon layout`.
 
 use crate::assembly::Cycle;
-use iceoryx2::prelude::ZeroCopySend;
 use uhp_dyn::Estimate;
 
 /// Bumped on any change of [`EstimateMessage`]'s layout.
@@ -46,7 +45,8 @@ pub struct EstimateMessage {
 
 // SAFETY: repr(C), only integers and f64 (no pointers), identical layout in
 // every language that mirrors it (checked by the layout test).
-unsafe impl ZeroCopySend for EstimateMessage {
+#[cfg(feature = "publish")]
+unsafe impl iceoryx2::prelude::ZeroCopySend for EstimateMessage {
     unsafe fn type_name() -> &'static str {
         TYPE_NAME
     }

@@ -1,12 +1,8 @@
-//! The configuration parser: any text is a Config or a ConfigError naming a
-//! line; never a panic.
+//! cargo-fuzz harness of `checks::config` (the body is shared with the stable
+//! corpus-replay test, crates/uhp-daemon/tests/fuzz_corpora.rs).
 #![no_main]
-use libfuzzer_sys::fuzz_target;
-use uhp_daemon::config::Config;
+#[allow(dead_code)]
+#[path = "../src/checks.rs"]
+mod checks;
 
-fuzz_target!(|data: &[u8]| {
-    let Ok(text) = std::str::from_utf8(data) else { return };
-    if let Err(e) = Config::parse(text, "fuzz.toml") {
-        let _ = e.to_string();
-    }
-});
+libfuzzer_sys::fuzz_target!(|data: &[u8]| checks::config(data));
