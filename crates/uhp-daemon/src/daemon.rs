@@ -420,12 +420,10 @@ pub fn run(
     notifier.stopping();
     let counters = d.counters;
     drop(out);
-    let log = match logger {
-        Some(l) => Some(l.finish()?),
-        None => None,
-    };
+    // The final status comes even when logging failed (then the error).
+    let log = logger.map(|l| l.finish()).transpose();
     if opts.status {
-        let files = log.as_ref().map(|l| {
+        let files = log.as_ref().ok().and_then(|l| l.as_ref()).map(|l| {
             l.files
                 .iter()
                 .map(|f| f.display().to_string())
@@ -438,6 +436,7 @@ pub fn run(
             files.unwrap_or_else(|| "off".into())
         );
     }
+    let log = log?;
     Ok(RunSummary {
         counters,
         log,

@@ -234,13 +234,30 @@ pub enum LogError {
         path: PathBuf,
         source: std::io::Error,
     },
-    #[error("MCAP log {path}: {source}")]
+    /// With the cause: the mcap crate's own text hides the io::Error
+    /// (e.g. "No space left on device").
+    #[error("MCAP log {path}: {}", with_causes(source))]
     Mcap {
         path: PathBuf,
         source: mcap::McapError,
     },
     #[error("MCAP writer thread panicked")]
     Panicked,
+}
+
+/// An error's text followed by each cause's (`a: b: c`).
+fn with_causes(e: &dyn std::error::Error) -> String {
+    let mut s = e.to_string();
+    let mut cause = e.source();
+    while let Some(c) = cause {
+        let t = c.to_string();
+        if !s.contains(&t) {
+            s += ": ";
+            s += &t;
+        }
+        cause = c.source();
+    }
+    s
 }
 
 #[derive(Clone, Debug)]
@@ -286,7 +303,16 @@ impl McapLogger {
         let (tx, rx) = bounded(opts.queue);
         let handle = std::thread::Builder::new()
             .name("uhp-mcap".into())
-            .spawn(move || writer_thread(opts, file, rx))
+            .spawn(move || {
+                // Said when it happens, not only at exit: the loop goes on
+                // publishing and counts every record it can no longer log.
+                writer_thread(opts, file, rx).inspect_err(|e| {
+                    eprintln!(
+                        "uhp-daemon: MCAP logging stopped: {e}; estimates are still published, \
+                         further records are dropped (counted as log drops, cycles flagged log_dropped)"
+                    )
+                })
+            })
             .map_err(|source| LogError::Io {
                 path: first_file.clone(),
                 source,

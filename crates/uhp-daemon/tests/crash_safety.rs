@@ -93,14 +93,32 @@ fn a_full_disk_stops_logging_with_a_clear_error_while_publishing_goes_on() {
     assert!(got.iter().enumerate().all(|(i, &s)| s == i as u64));
     // Logging stopped with a clear error (exit code 1 at the end).
     assert!(!exited.unwrap().success(), "{stderr}");
-    // The error names the file. It does not say ENOSPC (the mcap crate's
-    // error hides its io::Error) and comes only at exit: see
-    // docs/reliability.md.
+    // The error names the file and the cause, and is said when logging
+    // stops (before the run's final status), not only at exit.
     let file = uhp_daemon::mcap_log::log_files(&logs).unwrap()[0].clone();
-    assert!(
-        stderr.contains(&format!("uhp-daemon: error: MCAP log {}", file.display())),
-        "clear error: {stderr}"
+    let stopped = format!(
+        "uhp-daemon: MCAP logging stopped: MCAP log {}: ",
+        file.display()
     );
+    let at = stderr
+        .find(&stopped)
+        .unwrap_or_else(|| panic!("clear error: {stderr}"));
+    let line = stderr[at..].lines().next().unwrap();
+    assert!(
+        line.contains("No space left on device"),
+        "names ENOSPC: {line}"
+    );
+    assert!(line.contains("estimates are still published"), "{line}");
+    let end = stderr
+        .find("uhp-daemon: stopped; MCAP:")
+        .unwrap_or_else(|| panic!("final status: {stderr}"));
+    assert!(at < end, "said when it happened: {stderr}");
+    assert!(
+        stderr.contains(&format!("uhp-daemon: error: MCAP log {}", file.display()))
+            && stderr.contains("No space left on device"),
+        "exit error: {stderr}"
+    );
+    assert!(stderr.contains("log drops"), "{stderr}");
     eprintln!("full disk: {}", stderr.lines().last().unwrap_or(""));
     // What was written before the disk filled reads back.
     let files = uhp_daemon::mcap_log::log_files(&logs).unwrap();
