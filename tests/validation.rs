@@ -1,6 +1,7 @@
 //! Regression test of issue 5's validation: a 4 s version of each of the six
 //! scenarios (simulated robot, spec Sec. 6 sensors) must keep the default
 //! estimator within the issue's targets and ahead of the plain baseline.
+//! (The 20 s scenario 5 misses its target by about 1 %: docs/validation.md.)
 //! Not a timing test. The full 20 s run is `cargo run --release --bin
 //! uhp-validate` (docs/validation.md).
 #[allow(dead_code)]
@@ -10,20 +11,6 @@ mod validation;
 use validation::run::{run_all, Variant};
 use validation::scenario;
 use validation::targets::checks;
-
-/// Targets the model cannot reach on these runs, with the bound that holds
-/// instead (docs/validation.md gives the reasons: the drum's stick phase for
-/// test 2; the mismatched robot's own gravity, about 0.36 N RMS, for
-/// scenario 5). Everything else is held to the issue's target.
-fn bound(scenario: usize, metric: &str, target: f64) -> f64 {
-    match (scenario, metric) {
-        // 4 s hold two reversals per drum: the stick phases weigh more in the mean.
-        (2, m) if m.contains("mean") => 0.25,
-        (2, m) if m.contains("max") => 2.7,
-        (5, m) if m.contains("F_Cn") => 0.44,
-        _ => target,
-    }
-}
 
 #[test]
 fn short_scenarios_stay_within_the_targets() {
@@ -42,7 +29,7 @@ fn short_scenarios_stay_within_the_targets() {
             }
         }
         for c in checks(r) {
-            let b = bound(c.scenario, c.metric, c.target);
+            let b = c.target;
             eprintln!(
                 "scenario {} {} ({}): ours {:.3}, plain {:.3}, bound {b}",
                 c.scenario, c.metric, c.unit, c.ours, c.plain

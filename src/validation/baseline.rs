@@ -3,11 +3,13 @@
 //! Written here, not in the estimator, so that the estimator's gain over
 //! textbook signal processing is measured.
 //!
-//! Every measured channel (pose, drum angles, motor torques, force sensor)
-//! goes through the same low-pass, so that all of them carry the same delay;
-//! each backward difference is low-passed again (q' = LP(D LP(q)),
-//! q'' = LP(D q')). The filters run once per received sample with their
-//! 1 kHz coefficients; the differences divide by the real time step.
+//! The measured channels (pose, drum angles, motor torques, force sensor)
+//! are used as measured; the low-pass is on the backward differences
+//! (q' = LP(D q), q'' = LP(D q')), the textbook way to make derivatives
+//! usable. (Low-passing the pose as well delays it by about 15 ms: 1.2 mm of
+//! x_Cn on test 1, ten times the plain figure.) The filters run once
+//! per received sample with their 1 kHz coefficients; the differences divide
+//! by the real time step.
 use super::butterworth::Butterworth2;
 use nalgebra::{Vector2, Vector3};
 use uhp_dyn::pantograph::{
@@ -22,33 +24,32 @@ use uhp_kin::{
 /// Cut-off of the plain baseline's low-pass (Hz).
 pub const CUTOFF_HZ: f64 = 15.0;
 
-/// Filter, backward difference, filter, backward difference, filter.
+/// Backward difference, filter, backward difference, filter.
 #[derive(Clone, Copy, Debug)]
 struct Differentiator {
-    lp: [Butterworth2; 3],
+    lp: [Butterworth2; 2],
     last: Option<(f64, f64)>,
 }
 
 impl Differentiator {
     fn new(fs: f64) -> Self {
         Self {
-            lp: [Butterworth2::new(CUTOFF_HZ, fs); 3],
+            lp: [Butterworth2::new(CUTOFF_HZ, fs); 2],
             last: None,
         }
     }
 
-    /// (x, x', x'') after the filters, for a sample x of time step dt.
+    /// (x, x', x'') for a sample x of time step dt.
     fn step(&mut self, x: f64, dt: f64) -> [f64; 3] {
-        let xf = self.lp[0].step(x);
         let (v, a) = match self.last {
-            None => (self.lp[1].step(0.0), self.lp[2].step(0.0)),
+            None => (self.lp[0].step(0.0), self.lp[1].step(0.0)),
             Some((x0, v0)) => {
-                let v = self.lp[1].step((xf - x0) / dt);
-                (v, self.lp[2].step((v - v0) / dt))
+                let v = self.lp[0].step((x - x0) / dt);
+                (v, self.lp[1].step((v - v0) / dt))
             }
         };
-        self.last = Some((xf, v));
-        [xf, v, a]
+        self.last = Some((x, v));
+        [x, v, a]
     }
 }
 
@@ -62,8 +63,6 @@ pub struct PlainEstimator {
     sigma: [f64; 2],
     q: [Differentiator; 2],
     q_m: [Differentiator; 2],
-    tau_m: [Butterworth2; 2],
-    f_cn: [Butterworth2; 3],
     last_t: Option<f64>,
     nominal_dt: f64,
 }
@@ -77,8 +76,6 @@ impl PlainEstimator {
             sigma: [sigma_sea, sigma_incl],
             q: [Differentiator::new(fs); 2],
             q_m: [Differentiator::new(fs); 2],
-            tau_m: [Butterworth2::new(CUTOFF_HZ, fs); 2],
-            f_cn: [Butterworth2::new(CUTOFF_HZ, fs); 3],
             last_t: None,
             nominal_dt: 1.0 / fs,
         }
@@ -151,7 +148,7 @@ impl PlainEstimator {
             e.f_cn_unobservable = n.into();
         }
         if let Some(tm) = s.tau_m {
-            let tm = Vector2::new(self.tau_m[0].step(tm[0]), self.tau_m[1].step(tm[1]));
+            let tm = Vector2::from(tm);
             let qd_m = Vector2::new(ma[1], mb[1]);
             let qdd_m = Vector2::new(ma[2], mb[2]);
             if let Ok(d) = elongation_from_motor_torque(&p, &terms.x_tr, &tm, &qd_m, &qdd_m) {
@@ -159,7 +156,7 @@ impl PlainEstimator {
             }
         }
         if let Some(f) = s.f_cn {
-            let f = Vector3::from_fn(|i, _| self.f_cn[i].step(f[i]));
+            let f = Vector3::from(f);
             if let Ok(t) = f_tr_tangent_from_contact(&terms, &qdd, &f) {
                 e.f_tr_tangent_from_f_cn = t.into();
             }

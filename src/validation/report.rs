@@ -7,27 +7,36 @@ use nalgebra::Vector2;
 use std::fmt::Write;
 use uhp_dyn::EstimatorConfig;
 
-/// RMS of the observable F_Cn that the model error alone causes, at the true
-/// state: (M_true - M_nominal) q'' + (c, g differences), mapped like tau_c.
-/// No estimator without a force sensor can do better than this.
-pub fn model_error_floor(r: &ScenarioResult) -> f64 {
+/// Per sample at the true state: the observable F_Cn that the model error
+/// alone causes, (M_true - M_nominal) q'' + (c, g differences) mapped like
+/// tau_c; None where the dynamics are undefined.
+fn model_error_at_truth(r: &ScenarioResult) -> Vec<Option<nalgebra::Vector3<f64>>> {
     let pn = uhp_kin::Params::default();
     let pt = r.scenario.true_params;
+    r.truth
+        .iter()
+        .map(|t| {
+            let (q, qd, qdd) = (
+                Vector2::from(t.q),
+                Vector2::from(t.qd),
+                Vector2::from(t.qdd),
+            );
+            let a = uhp_dyn::pantograph::dynamics_terms(&pt, &q, &qd).ok()?;
+            let b = uhp_dyn::pantograph::dynamics_terms(&pn, &q, &qd).ok()?;
+            let d = a.required_force(&qdd) - b.required_force(&qdd);
+            uhp_dyn::pantograph::contact_force_min_norm(&b.j_cn, &d)
+                .ok()
+                .map(|(f, _)| f)
+        })
+        .collect()
+}
+
+/// RMS of the model error's F_Cn at the true state: no estimator without a
+/// force sensor can do better than this.
+pub fn model_error_floor(r: &ScenarioResult) -> f64 {
     let (mut s2, mut n) = (0.0, 0usize);
-    for t in r.truth.iter().filter(|t| t.t >= SETTLE_S) {
-        let (q, qd, qdd) = (
-            Vector2::from(t.q),
-            Vector2::from(t.qd),
-            Vector2::from(t.qdd),
-        );
-        let (Ok(a), Ok(b)) = (
-            uhp_dyn::pantograph::dynamics_terms(&pt, &q, &qd),
-            uhp_dyn::pantograph::dynamics_terms(&pn, &q, &qd),
-        ) else {
-            continue;
-        };
-        let d = a.required_force(&qdd) - b.required_force(&qdd);
-        if let Ok((f, _)) = uhp_dyn::pantograph::contact_force_min_norm(&b.j_cn, &d) {
+    for (t, f) in r.truth.iter().zip(model_error_at_truth(r)) {
+        if let (true, Some(f)) = (t.t >= SETTLE_S, f) {
             s2 += f.norm_squared();
             n += 1;
         }
@@ -35,8 +44,32 @@ pub fn model_error_floor(r: &ScenarioResult) -> f64 {
     (s2 / n.max(1) as f64).sqrt()
 }
 
-/// The stick-phase bound of test 2: while a drum sticks, its friction is
-/// anywhere in [-F_c, F_c] and Eq. 11 cannot tell where: F_c / (r (k_A + k_C)).
+/// The default estimator's own part of its F_Cn error: RMS of the estimate
+/// minus what the nominal model gives at the true state (truth minus the
+/// model error), and that part's correlation with the model error.
+pub fn estimator_part(r: &ScenarioResult) -> (f64, f64) {
+    let est = &r.main(super::run::Variant::ModelAided).est;
+    let (mut e2, mut f2, mut ef, mut n) = (0.0, 0.0, 0.0, 0usize);
+    for ((t, f), e) in r.truth.iter().zip(model_error_at_truth(r)).zip(est) {
+        let err = nalgebra::Vector3::from(e.f_cn) - nalgebra::Vector3::from(t.f_cn_observable);
+        if let (true, Some(f), true) = (t.t >= SETTLE_S, f, err.iter().all(|v| v.is_finite())) {
+            let own = err + f;
+            e2 += own.norm_squared();
+            f2 += f.norm_squared();
+            ef += -own.dot(&f);
+            n += 1;
+        }
+    }
+    let n = n.max(1) as f64;
+    (
+        (e2 / n).sqrt(),
+        (ef / n) / ((e2 / n).sqrt() * (f2 / n).sqrt()),
+    )
+}
+
+/// What ignoring the drum's stiction costs test 2: while a drum sticks, its
+/// friction sweeps [-F_c, F_c], which a friction model of the drum rate
+/// alone cannot see: F_c / (r (k_A + k_C)).
 pub fn stick_bound_mm() -> f64 {
     let p = uhp_kin::Params::default();
     1e3 * p.f_c[0] / (p.r_m[0] * (p.k_s[0] + p.k_s[2]))
@@ -52,22 +85,22 @@ fn f(v: f64, digits: usize) -> String {
 
 fn reason(c: &Check, r: &ScenarioResult) -> String {
     match (r.scenario.test, r.scenario.id) {
-        (_, 5) if c.unit == "N" && c.metric.contains("F_Cn") => format!(
-            "the 10 % heavier robot's own gravity and inertia, evaluated at the true state and mapped like \
-             tau_c, already amount to {:.3} N RMS of observable F_Cn: without a force sensor this part is \
-             indistinguishable from the patient's force. Our estimator adds {:.3} N in quadrature \
-             (the plain baseline: {:.3} N).",
-            model_error_floor(r),
-            (c.ours.powi(2) - model_error_floor(r).powi(2)).max(0.0).sqrt(),
-            c.plain
-        ),
-        (Test::Sea, _) if c.metric.contains("max") => format!(
-            "while a drum sticks at a reversal its friction sweeps [-F_c, F_c] with no motion to show it, \
-             so the motor model's prediction drifts by up to F_c / (r (k_A + k_C)) = {:.3} mm before the \
-             drum slips; what is left is torque noise and the potentiometer's own noise (vs the \
-             potentiometer) at that instant.",
-            stick_bound_mm()
-        ),
+        (_, 5) if c.unit == "N" && c.metric.contains("F_Cn") => {
+            let (own, corr) = estimator_part(r);
+            format!(
+                "the 10 % heavier robot's own gravity and inertia, evaluated at the true state and mapped \
+                 like tau_c, already amount to {:.3} N RMS of observable F_Cn: without a force sensor this \
+                 part is indistinguishable from the patient's force. The estimator's own error (its estimate \
+                 against what the nominal model gives at the true state) is {:.3} N, as on the nominal robot, \
+                 and correlates {:.2} with the model error, hence the total. Identifying the robot's \
+                 parameters from a log (docs/identification.md) removes the mismatch itself. \
+                 The plain baseline: {:.3} N.",
+                model_error_floor(r),
+                own,
+                corr,
+                c.plain
+            )
+        }
         _ => "see the scenario's table".into(),
     }
 }
@@ -270,11 +303,15 @@ pub fn markdown(
         measured F_Cn) carries the force sensor's 0.2 N noise times |J_Cn| / |J_Tr| (about 3.4), so its \
         mean error sits near 0.9 N whatever the estimator; the target is judged on the SEA path, which the \
         paper validates, against the true cable force.\n");
-    let _ = writeln!(o, "The plain baseline of this run is worse than the issue's plain figures on x_Cn and F_Tr: a causal \
-        2nd-order Butterworth at 15 Hz delays the pose by about 15 ms, and with the contact point moving at up to \
-        about 75 mm/s (test 1) that alone is about 1 mm of x_Cn error, 8,000 N/m of cables times the lagging \
-        x_Tr for F_Tr. The issue's 0.14 mm cannot come from a causal 15 Hz filter on these motions; the ratios \
-        above are against the baseline as the issue defines it, run here.\n");
+    let _ = writeln!(o, "The plain baseline uses the measured channels as they come and low-passes the backward \
+        differences (q' = LP(D q), q'' = LP(D q')), which reproduces the issue's plain figures to within the table's \
+        spread; low-passing the pose as well would delay it by about 15 ms, 1.2 mm of x_Cn on test 1.\n");
+    let _ = writeln!(o, "Test 2 (dA, dB from motor torque): Eq. 11's Coulomb term is evaluated with the drum's \
+        stiction. A drum whose encoder counts this sample slides, so its friction is F_c sign(q_m'); one that has \
+        not counted since may stick, and its friction is then whatever balances the motor, within [-F_c, F_c], \
+        while its springs change only as the pantograph moves the cables. Evaluating F_c tanh(beta q_m') on the \
+        filtered drum rate instead loses up to F_c / (r (k_A + k_C)) = {:.3} mm at every reversal (2.6 mm max \
+        before this change).\n", stick_bound_mm());
     let _ = writeln!(o, "Cost of one estimator step (release build, this machine, `std::time::Instant` over \
         100,000 steps of scenario 3's samples, median of 5 runs): **{step_ns:.0} ns**. `step` allocates \
         nothing (crates/uhp-dyn/tests/alloc.rs).\n");

@@ -16,7 +16,7 @@ use crate::observer::MomentumObserver;
 use crate::pantograph::{
     contact_force_min_norm, dynamics_terms, f_tr_tangent, f_tr_tangent_from_contact,
 };
-use crate::sea::{elongation_from_motor_torque, spring_torques, tensions, transmission_force};
+use crate::sea::{elongation_from_spring_torque, spring_torques, tensions, transmission_force};
 use crate::types::{Estimate, Flags, Sample};
 use nalgebra::{Vector2, Vector3};
 use uhp_kin::{
@@ -129,7 +129,7 @@ impl Default for EstimatorConfig {
             pose_source: PoseSource::Fused,
             motion_filter: MotionFilter::ModelAided,
             inclinometer_kind: InclinometerKind::RollPitch,
-            q_jerk_psd: 1.0,
+            q_jerk_psd: 0.7,
             q_sea_sigma: 3.0e-4,
             q_inclinometer_sigma: 9.0e-4,
             q_m_jerk_psd: 1.0e2,
@@ -145,7 +145,7 @@ impl Default for EstimatorConfig {
             tau_m_limit: 100.0,
             inclinometer_limit: core::f64::consts::FRAC_PI_2,
             f_cn_limit: 2000.0,
-            quasi_static_hz: 3.0,
+            quasi_static_hz: 5.0,
             contact_band: [1.5, 4.0],
             contact_window: 0.5,
             tau_m_jerk_psd: 3.0e3,
@@ -241,6 +241,9 @@ pub struct Estimator {
     tau_m_filter: [KalmanCa; 2],
     /// Per drum: the last encoder reading, when it last changed, and which way.
     encoder_tick: [(f64, f64, f64); 2],
+    /// Per drum, at its last count: the spring torque predicted from the motor
+    /// and the one from the cable kinematics (NaN until the first count).
+    drum_hold: [(f64, f64); 2],
     observer: MomentumObserver,
     /// The model's acceleration at the last estimate: the filter's input.
     model_accel: Vector2<f64>,
@@ -283,6 +286,7 @@ impl Estimator {
             q_m_filter: [KalmanCa::new(config.q_m_jerk_psd); 2],
             tau_m_filter: [KalmanCa::new(config.tau_m_jerk_psd); 2],
             encoder_tick: [(f64::NAN, f64::NAN, 0.0); 2],
+            drum_hold: [(f64::NAN, f64::NAN); 2],
             observer: MomentumObserver::new(config.observer_gain),
             model_accel: Vector2::zeros(),
             model_stiffness: Vector2::zeros(),
@@ -314,6 +318,7 @@ impl Estimator {
         }
         self.observer.reset();
         self.encoder_tick = [(f64::NAN, f64::NAN, 0.0); 2];
+        self.drum_hold = [(f64::NAN, f64::NAN); 2];
         self.model_accel = Vector2::zeros();
         self.model_stiffness = Vector2::zeros();
         self.last_t = f64::NAN;
@@ -510,6 +515,7 @@ impl Estimator {
             Ok(t) => t,
             Err(_) => {
                 self.model_accel = Vector2::zeros();
+                self.model_stiffness = Vector2::zeros();
                 e.flags = (flags | Flags::OUT_OF_WORKSPACE | Flags::DYNAMICS_INVALID).0;
                 return e;
             }
@@ -591,7 +597,13 @@ impl Estimator {
                     qdd = third + a - slow;
                     e.qdd = qdd.into();
                 }
-                None => self.model_accel = Vector2::zeros(),
+                None => {
+                    // Singular M: no model this sample, q'' is the third state.
+                    self.model_accel = Vector2::zeros();
+                    self.model_stiffness = Vector2::zeros();
+                    qdd = a_third;
+                    e.qdd = qdd.into();
+                }
             }
         }
         let tau_c = terms.required_force(&qdd) - tau_tr;
@@ -614,23 +626,15 @@ impl Estimator {
             _ => flags.insert(Flags::DYNAMICS_INVALID),
         }
 
-        // The paper's test 2: elongations from motor torque, and the check.
+        // The paper's test 2: elongations from motor torque (Eq. 11 backward,
+        // corrected Eq. 12), and the check against the potentiometers.
         if let Channel::Ok(_) = tau_m {
-            // The Coulomb term's expectation over the drum-rate estimate's
-            // uncertainty s: E[tanh(beta v)] ~ tanh(beta v / sqrt(1 + pi beta^2 s^2 / 2)).
-            let mut pm = p;
-            for j in 0..2 {
-                let s2 = self.q_m_filter[j].covariance()[(1, 1)].max(0.0);
-                pm.beta[j] = p.beta[j]
-                    / libm::sqrt(1.0 + 0.5 * core::f64::consts::PI * p.beta[j] * p.beta[j] * s2);
-            }
             let tm = [
                 self.tau_m_filter[0].state()[0],
                 self.tau_m_filter[1].state()[0],
             ];
             // The drum can only turn the way the encoder last counted, and no
-            // faster than one count since then: a stuck drum has no Coulomb
-            // sign, whatever the filter's extrapolation says.
+            // faster than one count since then.
             let qd_m = Vector2::from_fn(|j, _| {
                 let v = [ma[1], mb[1]][j];
                 let (_, t_tick, dir) = self.encoder_tick[j];
@@ -642,9 +646,26 @@ impl Estimator {
                 }
             });
             let qdd_m = Vector2::new(ma[2], mb[2]);
-            if let Ok(d) =
-                elongation_from_motor_torque(&pm, &terms.x_tr, &Vector2::from(tm), &qd_m, &qdd_m)
-            {
+            // The Coulomb term of Eq. 11 with the drum's stiction. A drum that
+            // counts now slides: F_c tanh(beta q') = F_c sign(q') (beta q' is
+            // in the hundreds at one count per sample). One that has not
+            // counted since may stick: its friction is then whatever balances,
+            // within [-F_c, F_c], and its springs change only as the
+            // pantograph moves the cables (tau_S from the kinematics).
+            let mut tau_s = Vector2::zeros();
+            for j in 0..2 {
+                let net = tm[j] - p.i_m[j] * qdd_m[j] - p.b_m[j] * qd_m[j];
+                let (_, t_tick, dir) = self.encoder_tick[j];
+                let (held, kin) = self.drum_hold[j];
+                if t_tick == s.t || !held.is_finite() {
+                    tau_s[j] = net - p.f_c[j] * dir;
+                    self.drum_hold[j] = (tau_s[j], e.tau_s[j]);
+                } else {
+                    let held = held + (e.tau_s[j] - kin);
+                    tau_s[j] = net - (net - held).clamp(-p.f_c[j], p.f_c[j]);
+                }
+            }
+            if let Ok(d) = elongation_from_spring_torque(&p, &terms.x_tr, &tau_s) {
                 e.d_ab_from_torque = d.into();
                 if let Channel::Ok(meas) = d_ab {
                     if (d - Vector2::from(meas)).amax() > cfg.elongation_disagreement

@@ -89,7 +89,20 @@ pub fn elongation_from_motor_torque(
     if !all.into_iter().all(|v| v.is_finite()) {
         return Err(KinError::NotFinite);
     }
-    let tau_s = spring_torque_from_motor(p, tau_m, qd_m, qdd_m);
+    elongation_from_spring_torque(p, x_tr, &spring_torque_from_motor(p, tau_m, qd_m, qdd_m))
+}
+
+/// dA, dB from the spring torques tau_S (the second half of
+/// [`elongation_from_motor_torque`]): T_A - T_C = tau_S1 / r_m1 closed with
+/// dA + dC = l_A + l_C - l1 - l2, likewise B with D.
+pub fn elongation_from_spring_torque(
+    p: &Params,
+    x_tr: &Vector3<f64>,
+    tau_s: &Vector2<f64>,
+) -> Result<Vector2<f64>, KinError> {
+    if !(x_tr.iter().chain(tau_s.iter()).all(|v| v.is_finite())) {
+        return Err(KinError::NotFinite);
+    }
     let l = cable_lengths(p, x_tr);
     let pair = |up: usize, low: usize, j: usize| {
         let dt = tau_s[j] / p.r_m[j]; // T_up - T_low

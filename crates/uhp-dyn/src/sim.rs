@@ -654,8 +654,9 @@ impl Simulator {
             f_tr: f_tr.into(),
             tau_s: tau_s.into(),
             f_cn: f_cn.into(),
+            // NaN, not a made-up zero, if the projection fails (only beyond the edge).
             f_cn_observable: f_cn_observable(&terms.j_cn, &f_cn)
-                .unwrap_or(Vector3::zeros())
+                .unwrap_or(Vector3::repeat(f64::NAN))
                 .into(),
             tau_c: (terms.j_cn.transpose() * f_cn).into(),
             end_stop,

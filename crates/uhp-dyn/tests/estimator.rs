@@ -314,3 +314,33 @@ fn test2_virtual_sensor_and_observer_on_the_locked_robot() {
     let mean = err / n as f64;
     assert!(mean < 0.5e-3, "test-2 mean error {mean}");
 }
+
+#[test]
+fn the_motor_model_holds_through_drum_reversals() {
+    // The paper's test 2: pantograph locked, drums reversing every 2.5 s. At
+    // each reversal a drum sticks while its friction sweeps [-F_c, F_c]
+    // (2.2 mm of dA, dB); the estimator's stiction handling must keep the
+    // prediction from the motor torque on the true elongation.
+    let p = Params::default();
+    let mut cfg = SimConfig::default();
+    cfg.human.enabled = false;
+    cfg.lock_pantograph = true;
+    let mut sim = Simulator::new(p, cfg).unwrap();
+    let mut est = Estimator::new(p, EstimatorConfig::default()).unwrap();
+    let (mut worst, mut sum, mut n) = (0.0f64, 0.0, 0);
+    for k in 0..6000 {
+        let s = sim.step();
+        let e = est.step(&s.sample);
+        if k >= 1000 {
+            for i in 0..2 {
+                let err = (e.d_ab_from_torque[i] - s.truth.elongation[i]).abs();
+                assert!(err.is_finite(), "sample {k}");
+                worst = worst.max(err);
+                sum += err;
+                n += 1;
+            }
+        }
+    }
+    assert!(worst < 1.0e-3, "max {worst}");
+    assert!(sum / (n as f64) < 0.1e-3, "mean {}", sum / n as f64);
+}
