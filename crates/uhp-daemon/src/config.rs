@@ -299,6 +299,9 @@ pub struct SystemConfig {
 pub struct Config {
     /// Robot model parameters (uhp_kin::Params, Table 1 by default).
     pub params: Params,
+    /// A parameter file (e.g. written by `uhp-daemon identify`), relative to
+    /// this file: its `[params]` are used instead of a `[params]` here.
+    pub params_file: Option<PathBuf>,
     pub estimator: EstimatorConfig,
     pub source: SourceConfig,
     /// Simulated robot (kind = "sim"); its true parameters are `[params]`.
@@ -328,7 +331,53 @@ impl Config {
         })?;
         let mut c = Config::parse(&text, &file)?;
         c.base_dir = path.parent().map(Path::to_path_buf).unwrap_or_default();
+        if let Some(pf) = c.params_file.clone() {
+            c.params = c.load_params_file(&pf)?;
+        }
         Ok(c)
+    }
+
+    /// The `[params]` of a parameter file, checked like the configuration's own.
+    fn load_params_file(&self, rel: &Path) -> Result<Params, ConfigError> {
+        let has_params = toml::from_str::<toml::Table>(&self.text)
+            .ok()
+            .and_then(|t| {
+                t.get("params")
+                    .and_then(|p| p.as_table().map(|p| !p.is_empty()))
+            })
+            .unwrap_or(false);
+        if has_params {
+            return Err(self.error_at(
+                "params_file",
+                "give the parameters either in [params] or in params_file, not both".into(),
+            ));
+        }
+        let path = self.base_dir.join(rel);
+        let text = std::fs::read_to_string(&path).map_err(|e| {
+            self.error_at(
+                "params_file",
+                format!("cannot read {}: {e}", path.display()),
+            )
+        })?;
+        let pf = path.display().to_string();
+        let f: crate::identify::output::ParamsFile =
+            toml::from_str(&text).map_err(|e| ConfigError {
+                file: pf.clone(),
+                line: e.span().map(|s| line_of_offset(&text, s.start)),
+                key: key_at(&text, e.span().map(|s| s.start)),
+                message: e.message().trim().to_string(),
+            })?;
+        if let Err(e) = f.params.validate() {
+            return Err(ConfigError {
+                file: pf,
+                line: locate(&text, &format!("params.{}", param_key(&e))),
+                key: format!("params.{}", param_key(&e)),
+                message: e.to_string(),
+            });
+        }
+        uhp_dyn::estimator::Estimator::new(f.params, self.estimator)
+            .map_err(|e| self.error_at("params_file", e.to_string()))?;
+        Ok(f.params)
     }
 
     pub fn parse(text: &str, file: &str) -> Result<Config, ConfigError> {

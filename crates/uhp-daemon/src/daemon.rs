@@ -58,6 +58,11 @@ impl Pipeline {
     pub fn new(config: Config) -> Result<Pipeline, DaemonError> {
         let dbc =
             Dbc::load(&config.dbc_path()).map_err(|e| config.error_at("bus.dbc", e.to_string()))?;
+        Pipeline::with_dbc(config, dbc)
+    }
+
+    /// With a DBC already read (e.g. the one stored in a log).
+    pub fn with_dbc(config: Config, dbc: Dbc) -> Result<Pipeline, DaemonError> {
         let mapping = Mapping::resolve(&config.mapping, &dbc).map_err(|e| {
             config.error_at(&e.key, format!("`{}` is not a signal of the DBC", e.signal))
         })?;

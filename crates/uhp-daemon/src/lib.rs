@@ -8,7 +8,8 @@
 //! - [`assembly`]: frames to cycles to `uhp_dyn::Sample`s;
 //! - [`payload`], [`publish`]: the `#[repr(C)]` message and iceoryx2;
 //! - [`cdr`], [`mcap_log`]: MCAP logging on a writer thread;
-//! - [`daemon`]: the estimation loop that ties them together.
+//! - [`daemon`]: the estimation loop that ties them together;
+//! - [`identify`]: grey-box parameter identification from a log.
 //!
 //! [`publish`] and [`daemon`] need the `publish` feature (iceoryx2, default).
 
@@ -20,6 +21,7 @@ pub mod daemon;
 pub mod dbc;
 pub mod diag;
 pub mod frame;
+pub mod identify;
 pub mod mapping;
 pub mod mcap_log;
 pub mod notify;

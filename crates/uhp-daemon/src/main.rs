@@ -1,4 +1,4 @@
-//! `uhp-daemon`: run | replay | check-config | echo | stats | recover | layout.
+//! `uhp-daemon`: run | replay | check-config | echo | stats | recover | layout | identify.
 //! Thin: parsing arguments and printing; the work is in the library.
 
 use clap::{Parser, Subcommand};
@@ -82,6 +82,27 @@ enum Cmd {
     Recover { input: PathBuf, output: PathBuf },
     /// Print the byte layout of the iceoryx2 payload.
     Layout,
+    /// Fit the robot's parameters to a recorded log (docs/identification.md).
+    Identify {
+        /// The log: an MCAP file or a directory of them.
+        log: PathBuf,
+        /// Configuration that decodes the log (DBC, mapping) and whose
+        /// parameters are the prior.
+        #[arg(short, long)]
+        config: PathBuf,
+        /// Parameter file to write (load it with `params_file = ...`).
+        #[arg(short, long, default_value = "robot-params.toml")]
+        out: PathBuf,
+        /// Measured-vs-predicted figure (PNG).
+        #[arg(long, default_value = "identification.png")]
+        plot: PathBuf,
+        /// Keep these parameters at the prior (Params names, e.g. m_e3).
+        #[arg(long)]
+        hold: Vec<String>,
+        /// Largest relative 1-sigma of an identified parameter (default: 3 sigma <= 2 %).
+        #[arg(long, default_value_t = 0.02 / 3.0)]
+        threshold: f64,
+    },
 }
 
 fn main() -> ExitCode {
@@ -130,6 +151,14 @@ fn real_main() -> Result<(), DaemonError> {
             );
             Ok(())
         }
+        Cmd::Identify {
+            log,
+            config,
+            out,
+            plot,
+            hold,
+            threshold,
+        } => identify(&log, &config, &out, &plot, hold, threshold),
         Cmd::Layout => {
             println!(
                 "type_name {}  size {}  align {}  layout_version {}",
@@ -194,6 +223,51 @@ fn start(c: Common, replay: Option<PathBuf>) -> Result<(), DaemonError> {
             "uhp-daemon: {} publish errors",
             summary.counters.publish_errors
         );
+    }
+    Ok(())
+}
+
+fn identify(
+    log: &PathBuf,
+    config: &PathBuf,
+    out: &PathBuf,
+    plot: &PathBuf,
+    hold: Vec<String>,
+    threshold: f64,
+) -> Result<(), DaemonError> {
+    use uhp_daemon::identify::{identify, samples_from_log, IdentOptions};
+    let sys = |e: uhp_daemon::identify::IdentError| DaemonError::System(e.to_string());
+    let (cfg, _) = load(config)?;
+    let prior = cfg.params;
+    let p = Pipeline::new(cfg)?;
+    let samples = samples_from_log(log, p.assembler()).map_err(sys)?;
+    let mut o = IdentOptions {
+        threshold,
+        ..Default::default()
+    };
+    o.hold.extend(hold);
+    let r = identify(&samples, &prior, &o).map_err(sys)?;
+    r.write_toml(out, &log.display().to_string()).map_err(sys)?;
+    println!(
+        "{}: {} samples, {:.1} s used, bar tilt up to {:.1} deg",
+        log.display(),
+        r.stats.samples,
+        r.stats.seconds,
+        r.stats.max_tilt_deg
+    );
+    for f in &r.fitted {
+        println!(
+            "  {:<8} {:>13.6e} +- {:<10.3e} prior {:>13.6e}  {}",
+            f.name, f.value, f.sigma, f.prior, f.note
+        );
+    }
+    for (g, n, a, b) in &r.residuals {
+        println!("  residual {g}: {n} rows, RMS {a:.4} with the prior, {b:.4} with the fit");
+    }
+    println!("wrote {}", out.display());
+    match r.plot(plot, 20.0) {
+        Ok(()) => println!("wrote {}", plot.display()),
+        Err(e) => eprintln!("uhp-daemon: no plot: {e}"),
     }
     Ok(())
 }

@@ -25,7 +25,7 @@ fn check(text: &str) -> (bool, String) {
 #[test]
 fn shipped_configs_are_valid() {
     let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config");
-    for f in ["sim.toml", "socketcan.toml"] {
+    for f in ["sim.toml", "socketcan.toml", "ident-excitation.toml"] {
         let out = Command::new(bin())
             .args(["check-config", root.join(f).to_str().unwrap()])
             .output()

@@ -27,7 +27,15 @@ pub struct MotorProfile {
     pub period: [f64; 2],
     pub phase: [f64; 2],
     pub offset: [f64; 2],
+    /// Further sinusoids added to each drum's reference, `[amplitude (rad),
+    /// period (s), phase (rad)]`; amplitude 0 leaves one unused. With the
+    /// main sinusoid they make a multisine, the excitation of parameter
+    /// identification (docs/identification.md).
+    pub multisine: [[[f64; 3]; MULTISINE_COMPONENTS]; 2],
 }
+
+/// Components of [`MotorProfile::multisine`] per drum.
+pub const MULTISINE_COMPONENTS: usize = 6;
 
 impl Default for MotorProfile {
     /// The paper's tests: sinusoids of 5 s period, here 90 deg apart.
@@ -37,6 +45,7 @@ impl Default for MotorProfile {
             period: [5.0, 5.0],
             phase: [0.0, PI / 2.0],
             offset: [0.0, 0.0],
+            multisine: [[[0.0, 1.0, 0.0]; MULTISINE_COMPONENTS]; 2],
         }
     }
 }
@@ -50,13 +59,21 @@ impl MotorProfile {
     /// The reference with its stroke faded in over the first `ramp` seconds
     /// (a C1 smoothstep; 0 = no fade), so that the robot starts at rest.
     pub fn reference_ramped(&self, j: usize, t: f64, ramp: f64) -> (f64, f64) {
-        let w = 2.0 * PI / self.period[j];
-        let (s, c) = libm::sincos(w * t + self.phase[j]);
         let (e, de) = envelope(t, ramp);
-        (
-            self.offset[j] + self.amplitude[j] * e * s,
-            self.amplitude[j] * (e * w * c + de * s),
-        )
+        let mut comps =
+            [[self.amplitude[j], self.period[j], self.phase[j]]; 1 + MULTISINE_COMPONENTS];
+        comps[1..].copy_from_slice(&self.multisine[j]);
+        let (mut q, mut qd) = (self.offset[j], 0.0);
+        for [a, period, phase] in comps {
+            if a == 0.0 {
+                continue;
+            }
+            let w = 2.0 * PI / period;
+            let (s, c) = libm::sincos(w * t + phase);
+            q += a * e * s;
+            qd += a * (e * w * c + de * s);
+        }
+        (q, qd)
     }
 }
 
@@ -370,6 +387,13 @@ impl Simulator {
         for j in 0..2 {
             if !(c.motors.period[j].is_finite() && c.motors.period[j] > 0.0) {
                 return Err(SimError::Config("motors.period"));
+            }
+            for [a, period, phase] in c.motors.multisine[j] {
+                if !(a.is_finite() && phase.is_finite() && period.is_finite() && period > 0.0) {
+                    return Err(SimError::Config(
+                        "motors.multisine: amplitude and phase finite, period positive",
+                    ));
+                }
             }
         }
         if !(c.human.period.is_finite() && c.human.period > 0.0) {

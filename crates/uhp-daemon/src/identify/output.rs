@@ -1,0 +1,300 @@
+//! What identification writes: the parameter file the daemon loads
+//! (`params_file = "..."` in its configuration) with the fitted values,
+//! their 1-sigma, identifiability and the residuals in an
+//! `[identification]` table beside `[params]`, and a PNG of measured vs
+//! predicted.
+
+use super::fit::{motor_prediction, pantograph_sides};
+use super::{IdentError, Identification};
+use plotters::prelude::*;
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+use uhp_kin::Params;
+
+/// One parameter's outcome, as written to the file.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ParameterRecord {
+    pub name: String,
+    pub prior: f64,
+    pub value: f64,
+    /// 1-sigma; for one not identified, what it would have been (inf: none).
+    pub sigma: f64,
+    pub identified: bool,
+    pub note: String,
+}
+
+/// One residual group.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ResidualRecord {
+    pub group: String,
+    pub rows: usize,
+    pub rms_prior: f64,
+    pub rms_fit: f64,
+}
+
+/// The `[identification]` table: how the parameters were obtained.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct IdentificationRecord {
+    pub log: String,
+    pub samples: usize,
+    pub seconds: f64,
+    pub contact_force_measured: bool,
+    pub max_tilt_deg: f64,
+    pub parameter: Vec<ParameterRecord>,
+    pub residual: Vec<ResidualRecord>,
+}
+
+/// A parameter file: `[params]` (what the daemon uses) and, when written
+/// by identification, `[identification]` (what it is based on).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ParamsFile {
+    pub params: Params,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub identification: Option<IdentificationRecord>,
+}
+
+impl Identification {
+    pub fn record(&self, log: &str) -> IdentificationRecord {
+        IdentificationRecord {
+            log: log.to_string(),
+            samples: self.stats.samples,
+            seconds: self.stats.seconds,
+            contact_force_measured: self.stats.contact_force_measured,
+            max_tilt_deg: self.stats.max_tilt_deg,
+            parameter: self
+                .fitted
+                .iter()
+                .map(|f| ParameterRecord {
+                    name: f.name.to_string(),
+                    prior: f.prior,
+                    value: f.value,
+                    sigma: f.sigma,
+                    identified: f.identified,
+                    note: f.note.clone(),
+                })
+                .collect(),
+            residual: self
+                .residuals
+                .iter()
+                .map(|(g, n, a, b)| ResidualRecord {
+                    group: g.clone(),
+                    rows: *n,
+                    rms_prior: *a,
+                    rms_fit: *b,
+                })
+                .collect(),
+        }
+    }
+
+    /// The parameter file's text.
+    pub fn to_toml(&self, log: &str) -> Result<String, IdentError> {
+        let file = ParamsFile {
+            params: self.params,
+            identification: Some(self.record(log)),
+        };
+        let body = toml::to_string(&file).map_err(|e| IdentError::Write {
+            path: "parameter file".into(),
+            reason: e.to_string(),
+        })?;
+        let mut head = String::from(
+            "# Robot parameters fitted by `uhp-daemon identify` (docs/identification.md).\n\
+             # Use them with `params_file = \"<this file>\"` in the daemon configuration.\n\
+             # [params] is what the estimator uses; [identification] records how each value\n\
+             # was obtained (1-sigma, identifiable or kept at the prior) and the residuals.\n",
+        );
+        for f in &self.fitted {
+            head += &format!(
+                "#   {:<8} {:>13.6e} +- {:<10.3e} (prior {:.6e}) {}\n",
+                f.name,
+                f.value,
+                f.sigma,
+                f.prior,
+                if f.identified {
+                    "identified"
+                } else if f.value == f.prior {
+                    "not identified, kept at the prior"
+                } else {
+                    "not identified on its own (joint fit)"
+                }
+            );
+        }
+        Ok(head + "\n" + &body)
+    }
+
+    pub fn write_toml(&self, path: &Path, log: &str) -> Result<(), IdentError> {
+        let text = self.to_toml(log)?;
+        std::fs::write(path, text).map_err(|e| IdentError::Write {
+            path: path.display().to_string(),
+            reason: e.to_string(),
+        })
+    }
+
+    /// Measured vs predicted, with the prior and with the fit: both motor
+    /// torques and both pantograph generalized forces, over `seconds`.
+    pub fn plot(&self, path: &Path, seconds: f64) -> Result<(), IdentError> {
+        let err = |reason: String| IdentError::Write {
+            path: path.display().to_string(),
+            reason,
+        };
+        ensure_font().map_err(err)?;
+        let t0 = self
+            .rows
+            .motor
+            .first()
+            .map(|r| r.t)
+            .unwrap_or(0.0)
+            .min(self.rows.pantograph.first().map(|r| r.t).unwrap_or(0.0));
+        let in_window = |t: f64| t - t0 <= seconds;
+        let beta0 = self.prior.beta;
+        let mut panels: Vec<(String, [Vec<(f64, f64)>; 3], [&str; 3])> = Vec::new();
+        for j in 0..2 {
+            let rows: Vec<_> = self
+                .rows
+                .motor
+                .iter()
+                .filter(|r| r.j == j && in_window(r.t))
+                .collect();
+            let pts = |f: &dyn Fn(&super::rows::MotorRow) -> f64| {
+                rows.iter().map(|r| (r.t - t0, f(r))).collect()
+            };
+            panels.push((
+                format!("motor {} torque tau_m{} (N m)", j + 1, j + 1),
+                [
+                    pts(&|r| r.tau),
+                    pts(&|r| motor_prediction(&self.prior, r, beta0[j])),
+                    pts(&|r| motor_prediction(&self.params, r, beta0[j])),
+                ],
+                ["measured", "Eq. 11 with the prior", "Eq. 11 with the fit"],
+            ));
+        }
+        for i in 0..2 {
+            let rows: Vec<_> = self
+                .rows
+                .pantograph
+                .iter()
+                .filter(|r| in_window(r.t))
+                .collect();
+            let pts = |p: &Params, inertial: bool| -> Vec<(f64, f64)> {
+                rows.iter()
+                    .map(|r| {
+                        let (c, m) = pantograph_sides(p, r, i);
+                        (r.t - t0, if inertial { m } else { c })
+                    })
+                    .collect()
+            };
+            panels.push((
+                format!(
+                    "pantograph, {}: J_Tr^T F_Tr + J_Cn^T F_Cn (springs) vs M q'' + c + g (N m)",
+                    ["alpha", "beta"][i]
+                ),
+                [
+                    pts(&self.params, false),
+                    pts(&self.prior, true),
+                    pts(&self.params, true),
+                ],
+                [
+                    "springs (fitted k, n0)",
+                    "M q'' + c + g with the prior",
+                    "M q'' + c + g with the fit",
+                ],
+            ));
+        }
+        let (width, panel_h) = (1400u32, 280u32);
+        let e = |x: &dyn std::fmt::Display| err(x.to_string());
+        let root = BitMapBackend::new(path, (width, 50 + panel_h * panels.len() as u32))
+            .into_drawing_area();
+        root.fill(&WHITE).map_err(|x| e(&x))?;
+        let root = root
+            .titled(
+                "uhp-daemon identify: measured vs predicted",
+                ("sans-serif", 22).into_font(),
+            )
+            .map_err(|x| e(&x))?;
+        let colors = [
+            RGBColor(0, 0, 0),
+            RGBColor(213, 94, 0),
+            RGBColor(0, 114, 178),
+        ];
+        for (area, (title, series, labels)) in
+            root.split_evenly((panels.len(), 1)).iter().zip(&panels)
+        {
+            let all = series.iter().flatten();
+            let (mut y0, mut y1) = all
+                .clone()
+                .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), p| {
+                    (a.min(p.1), b.max(p.1))
+                });
+            if !(y0.is_finite() && y1 > y0) {
+                (y0, y1) = (-1.0, 1.0);
+            }
+            let pad = 0.05 * (y1 - y0);
+            let x1 = all.map(|p| p.0).fold(1e-3, f64::max);
+            let mut chart = ChartBuilder::on(area)
+                .caption(title, ("sans-serif", 16))
+                .margin(8)
+                .margin_right(20)
+                .x_label_area_size(34)
+                .y_label_area_size(70)
+                .build_cartesian_2d(0.0..x1, (y0 - pad)..(y1 + pad))
+                .map_err(|x| e(&x))?;
+            chart
+                .configure_mesh()
+                .x_desc("t (s)")
+                .label_style(("sans-serif", 13))
+                .light_line_style(RGBColor(235, 235, 235))
+                .draw()
+                .map_err(|x| e(&x))?;
+            for (k, s) in series.iter().enumerate() {
+                let c = colors[k];
+                chart
+                    .draw_series(
+                        s.iter()
+                            .map(|p| Circle::new(*p, if k == 0 { 2 } else { 1 }, c.filled())),
+                    )
+                    .map_err(|x| e(&x))?
+                    .label(labels[k])
+                    .legend(move |(x, y)| Circle::new((x + 8, y), 3, c.filled()));
+            }
+            chart
+                .configure_series_labels()
+                .position(SeriesLabelPosition::UpperRight)
+                .background_style(WHITE.mix(0.85))
+                .border_style(RGBColor(180, 180, 180))
+                .label_font(("sans-serif", 13))
+                .draw()
+                .map_err(|x| e(&x))?;
+        }
+        root.present().map_err(|x| e(&x))?;
+        Ok(())
+    }
+}
+
+/// Fonts tried in order (as uhp-validate's figures); `UHP_FONT` names another.
+const FONT_CANDIDATES: [&str; 4] = [
+    "/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf",
+    "/usr/share/fonts/truetype/liberation/LiberationSans-Regular.ttf",
+    "/usr/share/fonts/TTF/DejaVuSans.ttf",
+    "/usr/share/fonts/dejavu/DejaVuSans.ttf",
+];
+
+fn ensure_font() -> Result<(), String> {
+    static FONT: std::sync::OnceLock<Result<(), String>> = std::sync::OnceLock::new();
+    FONT.get_or_init(|| {
+        let env = std::env::var("UHP_FONT").ok();
+        let path = env
+            .iter()
+            .map(String::as_str)
+            .chain(FONT_CANDIDATES)
+            .find(|p| Path::new(p).is_file())
+            .ok_or("no TrueType font for the plot: install fonts-dejavu-core or set UHP_FONT=/path/to/font.ttf")?;
+        let bytes = std::fs::read(path).map_err(|e| format!("reading font {path}: {e}"))?;
+        let bytes: &'static [u8] = Box::leak(bytes.into_boxed_slice());
+        plotters::style::register_font("sans-serif", FontStyle::Normal, bytes)
+            .map_err(|_| format!("{path} is not a usable TrueType font"))
+    })
+    .clone()
+}
