@@ -160,6 +160,7 @@ struct Outputs<'a> {
     publish_errors: u64,
     log_dropped: u64,
     untrusted: u64,
+    stuck: u64,
     pending_flags: u32,
     cycle_flags_seen: u32,
     estimate_flags_seen: u32,
@@ -199,6 +200,9 @@ impl Outputs<'_> {
         if est.flags().intersects(Flags::UNTRUSTED) {
             self.untrusted += 1;
         }
+        if est.flags().contains(Flags::SENSOR_STUCK) {
+            self.stuck += 1;
+        }
         self.cycle_flags_seen |= msg.header.cycle_flags;
         self.estimate_flags_seen |= est.flags;
         self.log(LogRecord::Estimate(msg));
@@ -209,6 +213,7 @@ impl Outputs<'_> {
         c.publish_errors = self.publish_errors;
         c.log_dropped = self.log_dropped;
         c.untrusted_estimates = self.untrusted;
+        c.stuck_sensor = self.stuck;
         c
     }
 }
@@ -291,6 +296,7 @@ pub fn run(
         publish_errors: 0,
         log_dropped: 0,
         untrusted: 0,
+        stuck: 0,
         pending_flags: 0,
         cycle_flags_seen: 0,
         estimate_flags_seen: 0,

@@ -92,6 +92,8 @@ pub struct Counters {
     pub publish_errors: u64,
     /// Cycles whose estimate carried any of uhp_dyn::Flags::UNTRUSTED.
     pub untrusted_estimates: u64,
+    /// Cycles whose estimate carried uhp_dyn::Flags::SENSOR_STUCK.
+    pub stuck_sensor: u64,
     /// Values the simulated robot had to clamp to fit the DBC.
     pub encode_clamped: u64,
 }

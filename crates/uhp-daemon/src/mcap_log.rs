@@ -56,7 +56,7 @@ uint32 missing_messages\nuint32 stale_messages\nuint64 t_first_frame_ns\nuint64 
 }
 
 /// The counters in a fixed order: one table for schema and encoding.
-pub fn counter_fields(c: &Counters) -> [(&'static str, u64); 27] {
+pub fn counter_fields(c: &Counters) -> [(&'static str, u64); 28] {
     [
         ("frames", c.frames),
         ("frames_decoded", c.frames_decoded),
@@ -82,6 +82,7 @@ pub fn counter_fields(c: &Counters) -> [(&'static str, u64); 27] {
         ("published", c.published),
         ("publish_errors", c.publish_errors),
         ("untrusted_estimates", c.untrusted_estimates),
+        ("stuck_sensor", c.stuck_sensor),
         ("encode_clamped", c.encode_clamped),
         ("bus_off", c.error_classes[6]),
         ("bus_error", c.error_classes[7]),

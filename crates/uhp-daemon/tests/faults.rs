@@ -533,31 +533,67 @@ fn a_jumping_encoder_is_flagged() {
     recovers(&o, FAULT.end);
 }
 
-#[test]
-fn a_stuck_potentiometer_runs_on_and_recovers_but_is_rarely_flagged() {
-    // Potentiometer A frozen for 1.2 s while the robot moves. Only flagged
-    // when the frozen value strays 6 mm from the torque prediction: NOT
-    // detected as such (docs/reliability.md); this checks the daemon runs on,
-    // loses nothing and recovers.
-    let stuck = 1000..2200;
-    let o = sim_run(
-        "faults-stuck",
-        vec![Fault::new(
-            stuck.clone(),
-            K::Stuck {
-                signal: "DRIVE1_TPDO2.analog_input_1",
-            },
-        )],
-    );
-    let n = stuck
+/// Cycles a frozen sensor may go unflagged: the stuck test (uhp_dyn::monitor)
+/// waits until the other sensors say it should have moved by several quanta
+/// (for the encoder 10 mrad: here the drum is slow, near a turning point).
+const STUCK_LATENCY: u64 = 250;
+
+/// `signals` frozen for 1.2 s while the robot moves: SENSOR_STUCK from at
+/// most `STUCK_LATENCY` cycles in until the end, on every cycle, counted;
+/// never before; clean again after.
+fn stuck(tag: &str, signals: &[&'static str]) {
+    let window = 1000..2200u64;
+    let faults = signals
+        .iter()
+        .map(|&signal| Fault::new(window.clone(), K::Stuck { signal }))
+        .collect();
+    let o = sim_run(tag, faults);
+    let is_stuck = |k: u64| {
+        o.at(k)
+            .is_some_and(|m| m.estimate.flags().contains(Flags::SENSOR_STUCK))
+    };
+    let first = window
         .clone()
-        .filter(|&k| untrusted(o.at(k).unwrap()))
-        .count();
+        .find(|&k| is_stuck(k))
+        .unwrap_or_else(|| panic!("{signals:?} stuck: never flagged"));
     eprintln!(
-        "stuck potentiometer: {n} of {} cycles flagged",
-        stuck.end - stuck.start
+        "{signals:?} stuck: flagged from cycle {} of the freeze to its end",
+        first - window.start
     );
-    recovers(&o, stuck.end);
+    assert!(
+        first - window.start <= STUCK_LATENCY,
+        "flagged late: {first}"
+    );
+    let gaps: Vec<u64> = (first..window.end).filter(|&k| !is_stuck(k)).collect();
+    assert!(gaps.is_empty(), "unflagged while stuck: {gaps:?}");
+    let before: Vec<u64> = (0..window.start).filter(|&k| is_stuck(k)).collect();
+    assert!(before.is_empty(), "flagged before the freeze: {before:?}");
+    let flagged = o
+        .estimates
+        .iter()
+        .filter(|m| m.estimate.flags().contains(Flags::SENSOR_STUCK))
+        .count() as u64;
+    assert_eq!(o.counters.stuck_sensor, flagged, "counted");
+    assert!(flagged >= window.end - first);
+    recovers(&o, window.end);
+}
+
+#[test]
+fn a_stuck_encoder_is_flagged_while_stuck() {
+    stuck("faults-stuck-enc", &["DRIVE1_TPDO1.position_actual"]);
+}
+
+#[test]
+fn a_stuck_potentiometer_is_flagged_while_stuck() {
+    stuck("faults-stuck-pot", &["DRIVE1_TPDO2.analog_input_1"]);
+}
+
+#[test]
+fn a_stuck_inclinometer_is_flagged_while_stuck() {
+    stuck(
+        "faults-stuck-incl",
+        &["INCLINOMETER_TPDO1.roll", "INCLINOMETER_TPDO1.pitch"],
+    );
 }
 
 /// The same faults on a replay: a clean simulated run logged to MCAP, then

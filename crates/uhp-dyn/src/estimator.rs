@@ -12,6 +12,7 @@
 //! 5. the checks: workspace, near-singular, slack, missing or out-of-range
 //!    channels, and the potentiometers against the motor-torque prediction.
 use crate::filter::KalmanCa;
+use crate::monitor::{Monitor, StuckConfig};
 use crate::observer::MomentumObserver;
 use crate::pantograph::{
     contact_force_min_norm, dynamics_terms, f_tr_tangent, f_tr_tangent_from_contact,
@@ -121,6 +122,8 @@ pub struct EstimatorConfig {
     pub tau_m_sigma: f64,
     /// Drum encoder increment (rad): bounds the drum speed between counts.
     pub q_m_quantum: f64,
+    /// The stuck-sensor test (SENSOR_STUCK), see [`crate::monitor`].
+    pub stuck: StuckConfig,
 }
 
 impl Default for EstimatorConfig {
@@ -151,6 +154,7 @@ impl Default for EstimatorConfig {
             tau_m_jerk_psd: 3.0e3,
             tau_m_sigma: 0.05,
             q_m_quantum: 2.0 * core::f64::consts::PI / 16384.0,
+            stuck: StuckConfig::default(),
         }
     }
 }
@@ -224,6 +228,9 @@ impl EstimatorConfig {
         if !(self.quasi_static_hz.is_finite() && self.quasi_static_hz >= 0.0) {
             return Err(EstimatorError::Config("quasi_static_hz"));
         }
+        if let Some(name) = self.stuck.invalid() {
+            return Err(EstimatorError::Config(name));
+        }
         if self.max_gap <= self.nominal_dt {
             return Err(EstimatorError::Config("max_gap"));
         }
@@ -258,6 +265,7 @@ pub struct Estimator {
     contact_ms: f64,
     /// The contact weight applied at the last sample.
     contact_w: f64,
+    monitor: Monitor,
 }
 
 fn finite<const N: usize>(v: &[f64; N]) -> bool {
@@ -295,6 +303,7 @@ impl Estimator {
             model_accel_slow: Vector2::repeat(f64::NAN),
             contact_ms: 0.0,
             contact_w: 0.0,
+            monitor: Monitor::new(),
         })
     }
 
@@ -326,6 +335,12 @@ impl Estimator {
         self.model_accel_slow = Vector2::repeat(f64::NAN);
         self.contact_ms = 0.0;
         self.contact_w = 0.0;
+        self.monitor.reset();
+    }
+
+    /// The channels the last step found stuck ([`Monitor`] bits).
+    pub fn stuck_channels(&self) -> u8 {
+        self.monitor.stuck()
     }
 
     fn check<const N: usize>(
@@ -682,6 +697,17 @@ impl Estimator {
                 e.f_tr_tangent_from_f_cn = t.into();
             }
         }
+        let stuck = self.monitor.step(
+            &cfg.stuck,
+            &p,
+            cfg.inclinometer_kind,
+            s,
+            q_sea,
+            q_inc,
+            e.d_ab_from_torque,
+            dt,
+        );
+        flags.set(Flags::SENSOR_STUCK, stuck);
         e.flags = flags.0;
         e
     }

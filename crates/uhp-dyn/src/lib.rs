@@ -8,12 +8,14 @@
 //!   dynamics, the generalized contact force and the minimum-norm F_Cn;
 //! - [`observer`]: the generalized-momentum observer;
 //! - [`estimator`]: the streaming, fixed-size estimator;
+//! - [`monitor`]: the stuck-sensor test it runs on every sample;
 //! - [`sim`]: a deterministic simulator of the whole robot.
 #![no_std]
 #![forbid(unsafe_code)]
 
 pub mod estimator;
 pub mod filter;
+pub mod monitor;
 pub mod observer;
 pub mod pantograph;
 pub mod rng;

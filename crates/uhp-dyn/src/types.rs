@@ -73,6 +73,9 @@ impl Flags {
     pub const DYNAMICS_INVALID: Flags = Flags(1 << 10);
     /// Set by the daemon: the cycle is missing frames or closed by timeout.
     pub const INCOMPLETE_CYCLE: Flags = Flags(1 << 11);
+    /// A sensor reading stayed bit-identical while the other sensors say it
+    /// should have moved (see `monitor`; which one: `Estimator::stuck_channels`).
+    pub const SENSOR_STUCK: Flags = Flags(1 << 12);
     /// Slack mask: bit 16 + i for spring i (A, B, C, D).
     pub const SLACK_A: Flags = Flags(1 << 16);
 
@@ -109,7 +112,8 @@ impl Flags {
             | Self::TIME_JUMP.0
             | Self::OUT_OF_RANGE.0
             | Self::DYNAMICS_INVALID.0
-            | Self::INCOMPLETE_CYCLE.0,
+            | Self::INCOMPLETE_CYCLE.0
+            | Self::SENSOR_STUCK.0,
     );
 }
 

@@ -84,6 +84,7 @@ fn flags(m: &Bound<'_, PyModule>) -> PyResult<()> {
         ("OUT_OF_RANGE", F::OUT_OF_RANGE),
         ("DYNAMICS_INVALID", F::DYNAMICS_INVALID),
         ("INCOMPLETE_CYCLE", F::INCOMPLETE_CYCLE),
+        ("SENSOR_STUCK", F::SENSOR_STUCK),
         ("SLACK_A", F::slack(0)),
         ("SLACK_B", F::slack(1)),
         ("SLACK_C", F::slack(2)),
