@@ -34,6 +34,22 @@ else
   record "install thumbv7em-none-eabihf" 1
 fi
 
+# The committed fuzz corpora and findings run on stable in cargo test
+# (crates/uhp-daemon/tests/fuzz_corpora.rs); here libFuzzer explores for a
+# bounded time. Unoptimised and without sanitizer: its cold build is minutes,
+# not the release+ASan build's ~25 min (docs/reliability.md).
+FUZZ_S=${UHP_FUZZ_SECONDS:-20}
+step "Fuzz: each uhp-daemon target for ${FUZZ_S} s (tools/fuzz.sh, nightly, dev build)"
+FUZZ_BUILD=dev FUZZ_SECONDS=$FUZZ_S CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-$ROOT/target}/fuzz" \
+  FUZZ_SCRATCH="$LOG_DIR/fuzz" tools/fuzz.sh 2>&1 | tee "$LOG_DIR/fuzz.log" | grep -E "^fuzz:|panicked|ERROR"
+rc=${PIPESTATUS[0]}
+if [ "$rc" -eq 2 ]; then
+  echo "!!! fuzzing could not run here (see the reason above): NOT checked, counted as failed"
+  record "fuzzing (skipped: $(grep -m1 SKIPPED "$LOG_DIR/fuzz.log" | sed 's/^fuzz: //'))" 1
+else
+  record "fuzz targets, ${FUZZ_S} s each" "$rc"
+fi
+
 step "Python: venv, test packages, uhp-py"
 if [ ! -x "$VENV/bin/python" ]; then "$PY" -m venv "$VENV" || { record "python venv" 1; }; fi
 if [ -x "$VENV/bin/python" ]; then

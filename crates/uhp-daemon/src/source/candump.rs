@@ -62,6 +62,12 @@ pub fn parse_line(line: &str) -> Result<CanFrame, LineError> {
         return Err(LineError::Identifier);
     }
     let mut word = u32::from_str_radix(id, 16).map_err(|_| LineError::Identifier)?;
+    // Eight digits: a 29-bit id, or an error frame (CAN_ERR_FLAG + class
+    // bits). The RTR and EFF flag bits are never part of the text (a fuzz
+    // finding: `57638894#60` became a remote frame and lost its data).
+    if id.len() == 8 && word & (CAN_EFF_FLAG | CAN_RTR_FLAG) != 0 {
+        return Err(LineError::Identifier);
+    }
     if id.len() == 8 && word & CAN_ERR_FLAG == 0 {
         word |= CAN_EFF_FLAG;
     }
@@ -220,6 +226,8 @@ mod tests {
             "(1.1) can0 123##1AA",
             "(1.1) can0 FFF#00",
             "(1.1) can0 080#R9",
+            "(1.1) can0 57638894#60",
+            "(1.1) can0 9FFFFFFF#00",
             "(99999999999999999999.1) can0 080#01",
         ] {
             assert!(parse_line(l).is_err(), "{l}");
