@@ -86,6 +86,9 @@ struct Freeze {
     /// Found stuck: stays so until the reading changes (the prediction may
     /// pass the frozen value again).
     stuck: bool,
+    /// Samples since the low-pass (re)started: no anchor holds before it
+    /// has settled (its start value carries one sample's full noise).
+    settled: u32,
 }
 
 impl Freeze {
@@ -96,6 +99,7 @@ impl Freeze {
         residual: f64::NAN,
         anchor: f64::NAN,
         stuck: false,
+        settled: 0,
     };
 
     fn step(
@@ -120,15 +124,20 @@ impl Freeze {
             self.source = source;
             self.residual = residual;
             self.anchor = f64::NAN;
+            self.settled = 0;
         } else if source != Source::None {
             self.residual += (residual - self.residual) * w;
+            self.settled = self.settled.saturating_add(1);
         }
+        // Three time constants.
+        let settling = (self.settled as f64) * w < 3.0;
         if !reading.is_finite() || reading.to_bits() != self.last.to_bits() {
             // A jump of the reading (e.g. the end of a freeze) restarts the
             // smoothing rather than leaving it to drift through a later hold;
             // well above the other sensors' noise, which must not restart it.
             if libm::fabs(residual - self.residual) > 4.0 * c.1 {
                 self.residual = residual;
+                self.settled = 0;
             }
             self.last = reading;
             self.held = 0;
@@ -137,7 +146,7 @@ impl Freeze {
             return false;
         }
         self.held = self.held.saturating_add(1);
-        if !self.anchor.is_finite() {
+        if !self.anchor.is_finite() || settling {
             self.anchor = self.residual;
         }
         self.stuck |= self.held >= c.0 && libm::fabs(self.residual - self.anchor) > c.1;

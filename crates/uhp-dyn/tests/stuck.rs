@@ -85,6 +85,13 @@ fn normal_runs_are_never_flagged() {
             c.seed = 7;
             c
         }),
+        // A still start: every reading repeats while the smoothing settles.
+        ("ramped start", {
+            let mut c = moving();
+            c.seed = 3;
+            c.start_ramp = 1.0;
+            c
+        }),
     ] {
         for incl in [true, false] {
             let r = run(cfg, Freeze::None, incl);
