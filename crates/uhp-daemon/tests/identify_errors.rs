@@ -1,0 +1,111 @@
+//! Identification on bad input: a clear typed error, never a panic or NaN.
+use uhp_daemon::config::Config;
+use uhp_daemon::identify::{identify, IdentError, IdentOptions};
+use uhp_dyn::sim::{SimConfig, Simulator};
+use uhp_dyn::Sample;
+use uhp_kin::Params;
+
+fn simulate(seconds: f64, amplitude: f64) -> Vec<Sample> {
+    let mut c = SimConfig {
+        start_ramp: 0.5,
+        ..Default::default()
+    };
+    c.motors.amplitude = [amplitude; 2];
+    let mut sim = Simulator::new(Params::default(), c).unwrap();
+    (0..(seconds * 1000.0) as usize)
+        .map(|_| sim.step().sample)
+        .collect()
+}
+
+fn fit(s: &[Sample]) -> Result<(), IdentError> {
+    identify(s, &Params::default(), &IdentOptions::default()).map(|_| ())
+}
+
+#[test]
+fn no_samples_is_an_error() {
+    assert!(matches!(fit(&[]), Err(IdentError::NoSamples)));
+}
+
+#[test]
+fn a_log_without_motor_torque_names_the_channel() {
+    let mut s = simulate(2.0, 0.5);
+    s.iter_mut().for_each(|x| x.tau_m = None);
+    let e = fit(&s).expect_err("no torque");
+    assert!(matches!(e, IdentError::MissingChannel(_)), "{e}");
+    assert!(e.to_string().contains("tau_m"), "{e}");
+}
+
+#[test]
+fn a_short_log_says_how_much_is_needed() {
+    let e = fit(&simulate(4.0, 0.5)).unwrap_err();
+    assert!(matches!(e, IdentError::TooShort { .. }), "{e}");
+    assert!(e.to_string().contains("at least 10.0 s"), "{e}");
+}
+
+#[test]
+fn a_log_without_excitation_is_refused() {
+    let e = fit(&simulate(12.0, 0.0)).unwrap_err();
+    assert!(matches!(e, IdentError::NoExcitation(_)), "{e}");
+}
+
+#[test]
+fn nan_and_gaps_split_the_log_instead_of_poisoning_it() {
+    // 24 s with NaN potentiometers and a gap in the middle: the segments
+    // either side are used, every reported value is finite.
+    let mut s = simulate(24.0, 0.5);
+    for x in &mut s[11_000..11_050] {
+        x.d_ab = [f64::NAN; 2];
+    }
+    s.drain(15_000..15_200);
+    let r = identify(&s, &Params::default(), &IdentOptions::default()).unwrap();
+    assert!(r.stats.segments >= 2, "{:?}", r.stats);
+    assert!(r
+        .fitted
+        .iter()
+        .all(|f| f.value.is_finite() && !f.sigma.is_nan()));
+    assert!(r.params.validate().is_ok());
+}
+
+#[test]
+fn an_unknown_held_parameter_is_an_options_error() {
+    let o = IdentOptions {
+        hold: vec!["m_e7".into()],
+        ..Default::default()
+    };
+    let Err(e) = identify(&simulate(2.0, 0.5), &Params::default(), &o) else {
+        panic!("accepted an unknown parameter")
+    };
+    assert!(
+        matches!(e, IdentError::Options(_)) && e.to_string().contains("m_e7"),
+        "{e}"
+    );
+}
+
+#[test]
+fn params_file_and_params_together_are_refused_with_the_line() {
+    let dir = std::path::Path::new(env!("CARGO_TARGET_TMPDIR"))
+        .join(format!("ident-pf-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    std::fs::write(
+        dir.join("p.toml"),
+        "[params]\nk_s = [4100.0, 4000.0, 4000.0, 3900.0]\n",
+    )
+    .unwrap();
+    let cfg = dir.join("a.toml");
+    std::fs::write(&cfg, "params_file = \"p.toml\"\n[params]\nl1 = 0.575\n").unwrap();
+    let e = Config::load(&cfg).unwrap_err();
+    assert_eq!((e.line, e.key.as_str()), (Some(1), "params_file"), "{e}");
+    std::fs::write(&cfg, "params_file = \"p.toml\"\n").unwrap();
+    assert_eq!(
+        Config::load(&cfg).unwrap().params.k_s,
+        [4100.0, 4000.0, 4000.0, 3900.0]
+    );
+    // A bad value inside the parameter file names that file and its line.
+    std::fs::write(
+        dir.join("p.toml"),
+        "[params]\n\nk_s = [4100.0, -1.0, 4000.0, 3900.0]\n",
+    )
+    .unwrap();
+    let e = Config::load(&cfg).unwrap_err();
+    assert!(e.file.ends_with("p.toml") && e.line == Some(3), "{e}");
+}
