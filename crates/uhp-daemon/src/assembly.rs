@@ -53,6 +53,14 @@ struct Open {
 
 const NEVER: u64 = u64::MAX;
 
+/// DLC and data, zero beyond the DLC: what makes two frames of an id equal.
+fn payload(f: &CanFrame) -> (u8, [u8; 8]) {
+    let mut d = [0u8; 8];
+    let n = (f.dlc as usize).min(8);
+    d[..n].copy_from_slice(&f.data[..n]);
+    (f.dlc, d)
+}
+
 pub struct Assembler {
     dbc: Dbc,
     map: Mapping,
@@ -67,6 +75,8 @@ pub struct Assembler {
     silent_ns: u64,
     values: Vec<f64>,
     last_cycle_of: Vec<u64>,
+    /// (DLC, data) of each message's frame in the open cycle.
+    payload_of: Vec<(u8, [u8; 8])>,
     open: Option<Open>,
     next_seq: u64,
     origin_ns: Option<u64>,
@@ -115,6 +125,7 @@ impl Assembler {
             silent_ns: bus.silent_after_ms as u64 * 1_000_000,
             values: vec![f64::NAN; slots],
             last_cycle_of: vec![NEVER; n],
+            payload_of: vec![(0, [0; 8]); n],
             open: None,
             next_seq: 0,
             origin_ns: None,
@@ -210,11 +221,19 @@ impl Assembler {
         if o.seen & (1 << mi) != 0 {
             self.counters.duplicates += 1;
             self.pending_flags |= cf::DUPLICATE;
-            return;
+            if self.payload_of[mi] == payload(f) {
+                return; // a copy: the first is as good
+            }
+            // Different data: synchronous TPDOs of one node come in order, so
+            // the first was the previous cycle's frame, late (or a lost
+            // SYNC merged two cycles). The newer one is this cycle's.
+            self.counters.late_frames += 1;
+            self.pending_flags |= cf::LATE_FRAME;
         }
         if self.decode_into(f, Some(&mut o)) {
             o.seen |= 1 << mi;
             self.last_cycle_of[mi] = o.seq;
+            self.payload_of[mi] = payload(f);
         }
         o.frames += 1;
         o.t_last_ns = o.t_last_ns.max(f.t_ns);
@@ -579,6 +598,37 @@ mod tests {
         assert!(c[3].cycle_flags & cf::MISSING_MESSAGE != 0);
         // The timeout (950 us) comes before the next SYNC (1000 us).
         assert!(c[1].cycle_flags & cf::TIMEOUT != 0);
+    }
+
+    #[test]
+    fn a_late_frame_then_the_fresh_one_keeps_the_fresh_one() {
+        let mut a = asm(BusConfig::default());
+        let mut fr = frames_of_cycle(&a, 1, 0, None);
+        // Cycle 2 lacks the inclinometer; its frame comes after SYNC 3,
+        // before cycle 3's own (other data), which is the one to use.
+        fr.extend(frames_of_cycle(&a, 2, 1_000_000, Some(0x190)));
+        let mut c3 = frames_of_cycle(&a, 3, 2_000_000, None);
+        let mi = a.dbc().messages.iter().position(|m| m.id == 0x190).unwrap();
+        let late = a.dbc().encode(mi, &vec![2.0; a.dbc().slots()], 2_000_100).0;
+        c3.insert(1, late);
+        fr.extend(c3);
+        // A plain copy is only a duplicate.
+        let mut c4 = frames_of_cycle(&a, 4, 3_000_000, None);
+        c4.insert(2, c4[1]);
+        fr.extend(c4);
+        fr.push(CanFrame::data(4_000_000, 0x080, &[5]));
+        let c = run(&mut a, &fr);
+        assert_eq!(c.len(), 4);
+        assert!(c[1].input_flags.contains(Flags::STALE_INPUT));
+        assert!(c[2].cycle_flags & cf::LATE_FRAME != 0);
+        assert!(c[2].cycle_flags & cf::DUPLICATE != 0);
+        assert_eq!(
+            c[2].sample.inclinometer, c[0].sample.inclinometer,
+            "the fresh frame"
+        );
+        assert_eq!(c[2].input_flags, Flags::empty());
+        assert!(c[3].cycle_flags & cf::DUPLICATE != 0 && c[3].cycle_flags & cf::LATE_FRAME == 0);
+        assert_eq!((a.counters.late_frames, a.counters.duplicates), (1, 2));
     }
 
     #[test]

@@ -20,7 +20,8 @@ pub mod cycle_flags {
     pub const OUT_OF_RANGE: u32 = 1 << 6;
     /// An error frame was received (bus errors; see diagnostics).
     pub const ERROR_FRAME: u32 = 1 << 7;
-    /// A message came twice in one cycle (the first was kept).
+    /// A message came twice in one cycle (a copy: the first was kept; other
+    /// data: see LATE_FRAME).
     pub const DUPLICATE: u32 = 1 << 8;
     /// A drive statusword has its fault bit set.
     pub const DRIVE_FAULT: u32 = 1 << 9;
@@ -38,8 +39,11 @@ pub mod cycle_flags {
     pub const AFTER_SILENCE: u32 = 1 << 15;
     /// A log record was dropped (writer queue full).
     pub const LOG_DROPPED: u32 = 1 << 16;
+    /// A message came twice with different data: the first was the previous
+    /// cycle's frame, arriving late; the second (this cycle's) was used.
+    pub const LATE_FRAME: u32 = 1 << 17;
 
-    pub const NAMES: [&str; 17] = [
+    pub const NAMES: [&str; 18] = [
         "sync_gap",
         "timeout",
         "missing_message",
@@ -57,6 +61,7 @@ pub mod cycle_flags {
         "end_of_stream",
         "after_silence",
         "log_dropped",
+        "late_frame",
     ];
 }
 
@@ -74,6 +79,8 @@ pub struct Counters {
     pub error_classes: [u64; 9],
     pub malformed_input: u64,
     pub duplicates: u64,
+    /// Duplicates with different data (a late frame, see LATE_FRAME).
+    pub late_frames: u64,
     /// Frames that belonged to no open cycle (before the first SYNC, after a
     /// cycle closed early, after a timeout).
     pub outside_cycle: u64,

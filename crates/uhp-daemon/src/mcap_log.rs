@@ -56,7 +56,7 @@ uint32 missing_messages\nuint32 stale_messages\nuint64 t_first_frame_ns\nuint64 
 }
 
 /// The counters in a fixed order: one table for schema and encoding.
-pub fn counter_fields(c: &Counters) -> [(&'static str, u64); 28] {
+pub fn counter_fields(c: &Counters) -> [(&'static str, u64); 29] {
     [
         ("frames", c.frames),
         ("frames_decoded", c.frames_decoded),
@@ -67,6 +67,7 @@ pub fn counter_fields(c: &Counters) -> [(&'static str, u64); 28] {
         ("error_frames", c.error_frames),
         ("malformed_input", c.malformed_input),
         ("duplicates", c.duplicates),
+        ("late_frames", c.late_frames),
         ("outside_cycle", c.outside_cycle),
         ("sync_frames", c.sync_frames),
         ("lost_sync", c.lost_sync),

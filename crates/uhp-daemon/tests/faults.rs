@@ -361,6 +361,37 @@ fn reordered_and_delayed_frames() {
 }
 
 #[test]
+fn a_frame_one_cycle_late_is_flagged_and_the_fresh_one_used() {
+    // The inclinometer frame of cycle 1000 arrives just after SYNC 1001,
+    // before that cycle's own: cycle 1000 holds the old reading (stale),
+    // cycle 1001 sees the message twice with different data, flags
+    // LATE_FRAME and uses the second (its own) frame.
+    let o = sim_run(
+        "faults-late",
+        vec![Fault::new(
+            1000..1001,
+            K::Delay {
+                id: 0x190,
+                frames: 2,
+            },
+        )],
+    );
+    let late = o.at(1000).unwrap();
+    assert!(late.header.cycle_flags & cf::STALE_MESSAGE != 0);
+    assert!(late.estimate.flags().contains(Flags::STALE_INPUT));
+    let next = o.at(1001).unwrap();
+    assert!(
+        next.header.cycle_flags & cf::LATE_FRAME != 0,
+        "cycle flags {:#x}",
+        next.header.cycle_flags
+    );
+    assert!(!untrusted(next), "its own, fresh reading");
+    assert_eq!(o.counters.late_frames, 1);
+    assert_eq!(o.counters.stale_messages, 1);
+    recovers(&o, 1001);
+}
+
+#[test]
 fn bursts_of_foreign_frames_and_batched_delivery() {
     // 40 unknown frames after every SYNC for 200 cycles.
     let o = sim_run(
