@@ -257,6 +257,68 @@ pub fn load_config<'py>(py: Python<'py>, path: PathBuf) -> PyResult<Bound<'py, P
     Ok(d)
 }
 
+/// `uhp-daemon identify` from Python (docs/identification.md): fit the robot's
+/// parameters to a daemon MCAP log decoded with `config` (whose `[params]`
+/// are the prior); optionally write the parameter file and the plot.
+/// Returns {"params": Params, "parameters": [dict], "residuals": [dict],
+/// "samples": int, "seconds": float}; bad input raises ValueError.
+#[pyfunction]
+#[pyo3(signature = (log, config, out=None, plot=None, hold=None, threshold=None))]
+pub fn identify<'py>(
+    py: Python<'py>,
+    log: PathBuf,
+    config: PathBuf,
+    out: Option<PathBuf>,
+    plot: Option<PathBuf>,
+    hold: Option<Vec<String>>,
+    threshold: Option<f64>,
+) -> PyResult<Bound<'py, PyDict>> {
+    use uhp_daemon::identify::{identify, samples_from_log, IdentOptions};
+    if !log.exists() {
+        return Err(PyFileNotFoundError::new_err(format!(
+            "log {} does not exist",
+            log.display()
+        )));
+    }
+    let p = pipeline(Some(&config))?;
+    let prior = p.config.params;
+    let err = |e: uhp_daemon::identify::IdentError| PyValueError::new_err(e.to_string());
+    let samples = samples_from_log(&log, p.assembler()).map_err(err)?;
+    let mut o = IdentOptions::default();
+    o.hold.extend(hold.unwrap_or_default());
+    if let Some(t) = threshold {
+        o.threshold = t;
+    }
+    let r = py.detach(|| identify(&samples, &prior, &o)).map_err(err)?;
+    let name = log.display().to_string();
+    if let Some(f) = &out {
+        r.write_toml(f, &name).map_err(err)?;
+    }
+    if let Some(f) = &plot {
+        r.plot(f, 20.0).map_err(err)?;
+    }
+    let rec = r.record(&name);
+    let d = PyDict::new(py);
+    d.set_item("params", PyParams { inner: r.params })?;
+    // By hand, not through JSON: an infinite sigma stays inf.
+    let params = PyList::empty(py);
+    for f in &rec.parameter {
+        let e = PyDict::new(py);
+        e.set_item("name", &f.name)?;
+        e.set_item("prior", f.prior)?;
+        e.set_item("value", f.value)?;
+        e.set_item("sigma", f.sigma)?;
+        e.set_item("identified", f.identified)?;
+        e.set_item("note", &f.note)?;
+        params.append(e)?;
+    }
+    d.set_item("parameters", params)?;
+    d.set_item("residuals", to_py(py, &rec.residual)?)?;
+    d.set_item("samples", rec.samples)?;
+    d.set_item("seconds", rec.seconds)?;
+    Ok(d)
+}
+
 // ---- frames from Python ------------------------------------------------------------
 
 /// A python-can `Message` as the daemon's frame; Err for what no classic CAN
@@ -834,6 +896,7 @@ pub fn add(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PySubscriber>()?;
     m.add_function(wrap_pyfunction!(read_mcap_arrays, m)?)?;
     m.add_function(wrap_pyfunction!(load_config, m)?)?;
+    m.add_function(wrap_pyfunction!(identify, m)?)?;
     m.add_function(wrap_pyfunction!(message_layout, m)?)?;
     m.add("HEADER_DTYPE", header_layout().dtype(py)?)?;
     m.add("MESSAGE_DTYPE", message_dtype(py)?)?;

@@ -280,6 +280,18 @@ class Simulator:
 def load_config(path: PathLike) -> Dict[str, Any]:
     """{"params": Params, "estimator": dict, "sim": dict} of a daemon configuration file."""
 
+def identify(
+    log: PathLike,
+    config: PathLike,
+    out: Optional[PathLike] = ...,
+    plot: Optional[PathLike] = ...,
+    hold: Optional[List[str]] = ...,
+    threshold: Optional[float] = ...,
+) -> Dict[str, Any]:
+    """`uhp-daemon identify`: fit the parameters to a daemon MCAP log decoded with `config`
+    (its [params] are the prior); {"params": Params, "parameters": [dict], "residuals": [dict],
+    "samples": int, "seconds": float}. Writes the parameter file / PNG when `out` / `plot` given."""
+
 def read_mcap_arrays(path: PathLike) -> Tuple[np.ndarray, np.ndarray, int, List[str]]:
     """(messages, frames, diagnostics count, problems) of daemon MCAP logs."""
 
