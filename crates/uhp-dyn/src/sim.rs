@@ -715,3 +715,44 @@ impl Simulator {
         }
     }
 }
+
+#[cfg(test)]
+mod multisine_tests {
+    use super::*;
+
+    /// The multisine adds its components to the main sinusoid, and the rate
+    /// it reports is the derivative of the angle (ramp included).
+    #[test]
+    fn multisine_reference_and_its_rate() {
+        let mut m = MotorProfile::default();
+        let plain = m.reference_ramped(0, 0.7, 1.0);
+        m.multisine[0][0] = [0.05, 0.3, 0.4];
+        m.multisine[0][3] = [0.01, 0.137, 1.0];
+        let (q, _) = m.reference_ramped(0, 0.7, 1.0);
+        let (e, _) = envelope(0.7, 1.0);
+        let extra = 0.05 * libm::sin(2.0 * PI * 0.7 / 0.3 + 0.4)
+            + 0.01 * libm::sin(2.0 * PI * 0.7 / 0.137 + 1.0);
+        assert!((q - plain.0 - e * extra).abs() < 1e-15);
+        for t in [0.3, 0.7, 1.4, 3.3] {
+            let h = 1e-6;
+            let fd = (m.reference_ramped(0, t + h, 1.0).0 - m.reference_ramped(0, t - h, 1.0).0)
+                / (2.0 * h);
+            let (_, qd) = m.reference_ramped(0, t, 1.0);
+            assert!(
+                (fd - qd).abs() < 1e-6 * (1.0 + qd.abs()),
+                "t {t}: {fd} vs {qd}"
+            );
+        }
+        // Drum 2 is untouched, and a zero-period component is refused.
+        assert_eq!(
+            m.reference(1, 0.7),
+            MotorProfile::default().reference(1, 0.7)
+        );
+        let mut c = SimConfig::default();
+        c.motors.multisine[1][2] = [0.1, 0.0, 0.0];
+        assert!(matches!(
+            Simulator::new(Params::default(), c),
+            Err(SimError::Config(_))
+        ));
+    }
+}
