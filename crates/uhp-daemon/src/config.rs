@@ -257,7 +257,9 @@ pub struct OutputsConfig {
     pub flush_ms: u64,
     /// Also fsync on each flush (survives power loss, costs disk writes).
     pub fsync: bool,
-    /// Records queued for the writer thread before new ones are dropped.
+    /// Records queued for the writer thread before new ones are dropped
+    /// (about 1 s of a 1 kHz bus; each slot holds a record once cycled, so
+    /// this sets most of the daemon's RSS).
     pub log_queue: usize,
     /// Status line on stderr every this many ms; 0 disables it.
     pub status_ms: u64,
@@ -278,7 +280,7 @@ impl Default for OutputsConfig {
             rotate_s: 3600,
             flush_ms: 1000,
             fsync: false,
-            log_queue: 32768,
+            log_queue: 8192,
             status_ms: 1000,
         }
     }
