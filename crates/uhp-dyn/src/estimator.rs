@@ -15,14 +15,16 @@ use crate::filter::KalmanCa;
 use crate::monitor::{Monitor, StuckConfig};
 use crate::observer::MomentumObserver;
 use crate::pantograph::{
-    contact_force_min_norm, dynamics_terms, f_tr_tangent, f_tr_tangent_from_contact,
+    contact_force_min_norm, dynamics_terms_lean, f_tr_tangent, f_tr_tangent_from_contact,
 };
-use crate::sea::{elongation_from_spring_torque, spring_torques, tensions, transmission_force};
+use crate::sea::{
+    elongation_from_spring_torque, spring_torques, tensions, transmission_force_from_directions,
+};
 use crate::types::{Estimate, Flags, Sample};
 use nalgebra::{Vector2, Vector3};
 use uhp_kin::{
-    q_from_inclinometer, q_from_x_tr, sea_forward_kinematics, spring_elongation, KinError,
-    ParamError, Params,
+    cable_geometry, q_from_inclinometer, q_from_x_tr, sea_forward_kinematics,
+    spring_elongation_from_lengths, KinError, ParamError, Params,
 };
 
 /// Which measurements of q the filter uses.
@@ -242,6 +244,8 @@ impl EstimatorConfig {
 #[derive(Clone, Debug)]
 pub struct Estimator {
     params: Params,
+    /// `params.max_tilt()`, an asin, once.
+    max_tilt: f64,
     config: EstimatorConfig,
     q_filter: [KalmanCa; 2],
     q_m_filter: [KalmanCa; 2],
@@ -289,6 +293,7 @@ impl Estimator {
         config.validate()?;
         Ok(Self {
             params,
+            max_tilt: params.max_tilt(),
             config,
             q_filter: [KalmanCa::new(config.q_jerk_psd); 2],
             q_m_filter: [KalmanCa::new(config.q_m_jerk_psd); 2],
@@ -526,7 +531,7 @@ impl Estimator {
         e.qd = qd.into();
         e.qdd = qdd.into();
 
-        let terms = match dynamics_terms(&p, &q, &qd) {
+        let terms = match dynamics_terms_lean(&p, &q, &qd, self.max_tilt) {
             Ok(t) => t,
             Err(_) => {
                 self.model_accel = Vector2::zeros();
@@ -547,14 +552,17 @@ impl Estimator {
             Channel::Ok(v) => Vector2::from(v),
             _ => Vector2::new(ma[0], mb[0]),
         };
-        let elong = spring_elongation(&p, &terms.x_tr, &q_m_now);
+        // Lengths and directions once, for the elongations, F_Tr and the
+        // stiffness.
+        let (lengths, u) = cable_geometry(&p, &terms.x_tr);
+        let elong = spring_elongation_from_lengths(&p, &lengths, &q_m_now);
         let (tension, slack) = tensions(&p, &elong);
         for (i, sl) in slack.iter().enumerate() {
             if *sl {
                 flags.insert(Flags::SLACK | Flags::slack(i));
             }
         }
-        let f_tr = transmission_force(&p, &terms.x_tr, &tension);
+        let f_tr = transmission_force_from_directions(&u, &tension);
         e.elongation = elong;
         e.tension = tension;
         e.f_tr = f_tr.into();
@@ -572,7 +580,6 @@ impl Estimator {
             match crate::pantograph::solve2(&terms.m, &(tau_tr - terms.c - terms.g)) {
                 Some(a) => {
                     self.model_accel = a;
-                    let u = uhp_kin::cable_directions(&p, &terms.x_tr);
                     let mut kc = nalgebra::Matrix3::zeros();
                     for i in 0..4 {
                         if !slack[i] {

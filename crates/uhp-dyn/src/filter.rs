@@ -18,6 +18,25 @@ pub struct KalmanCa {
     x: Vector3<f64>,
     p: Matrix3<f64>,
     initialized: bool,
+    /// The dt of the cached process noise `q` (NaN: none yet).
+    q_dt: f64,
+    /// Q for `q_dt`: (00, 01, 02, 11, 12, 22).
+    q: [f64; 6],
+}
+
+/// The process noise of white jerk over dt: jerk_psd [dt^5/20, dt^4/8,
+/// dt^3/6; dt^3/3, dt^2/2; dt], upper triangle row by row.
+fn process_noise(dt: f64, jerk_psd: f64) -> [f64; 6] {
+    let (d2, d3) = (dt * dt, dt * dt * dt);
+    let (d4, d5) = (d3 * dt, d3 * d2);
+    [
+        d5 / 20.0 * jerk_psd,
+        d4 / 8.0 * jerk_psd,
+        d3 / 6.0 * jerk_psd,
+        d3 / 3.0 * jerk_psd,
+        d2 / 2.0 * jerk_psd,
+        dt * jerk_psd,
+    ]
 }
 
 impl KalmanCa {
@@ -27,6 +46,8 @@ impl KalmanCa {
             x: Vector3::zeros(),
             p: Matrix3::zeros(),
             initialized: false,
+            q_dt: f64::NAN,
+            q: [0.0; 6],
         }
     }
 
@@ -67,39 +88,49 @@ impl KalmanCa {
     ///
     /// `stiffness` is -du/dx (1/s^2), the input's dependence on the position,
     /// so that the covariance follows the same dynamics as the mean.
+    ///
+    /// P' = Fc P Fc^T + Q with the transition's structure written out (its
+    /// last row is (0, 0, 1)) and P kept symmetric: about a third of the
+    /// operations of the dense product ([`tests`] checks it against that).
+    /// Q depends on dt only and is kept for the last dt.
     pub fn predict(&mut self, dt: f64, u: f64, stiffness: f64) {
-        let f = Matrix3::new(1.0, dt, 0.5 * dt * dt, 0.0, 1.0, dt, 0.0, 0.0, 1.0);
-        // The mean's input already carries the stiffness; the covariance needs
-        // it in the transition.
-        let w = stiffness * dt;
-        let fc = Matrix3::new(
-            1.0 - 0.5 * w * dt,
-            dt,
-            0.5 * dt * dt,
-            -w,
-            1.0,
-            dt,
-            0.0,
-            0.0,
-            1.0,
+        let h2 = 0.5 * dt * dt;
+        self.x = Vector3::new(
+            self.x[0] + dt * self.x[1] + h2 * self.x[2] + h2 * u,
+            self.x[1] + dt * self.x[2] + dt * u,
+            self.x[2],
         );
-        let (d2, d3) = (dt * dt, dt * dt * dt);
-        let (d4, d5) = (d3 * dt, d3 * d2);
-        let q = Matrix3::new(
-            d5 / 20.0,
-            d4 / 8.0,
-            d3 / 6.0,
-            d4 / 8.0,
-            d3 / 3.0,
-            d2 / 2.0,
-            d3 / 6.0,
-            d2 / 2.0,
-            dt,
-        ) * self.jerk_psd;
-        self.x = f * self.x + Vector3::new(0.5 * dt * dt * u, dt * u, 0.0);
-        self.p = fc * self.p * fc.transpose() + q;
+        // The mean's input already carries the stiffness; the covariance needs
+        // it in the transition: Fc = [1 - w dt/2, dt, dt^2/2; -w, 1, dt; 0, 0, 1].
+        let w = stiffness * dt;
+        let f00 = 1.0 - 0.5 * w * dt;
+        let p = &self.p;
+        let (p00, p01, p02) = (p[(0, 0)], p[(0, 1)], p[(0, 2)]);
+        let (p11, p12, p22) = (p[(1, 1)], p[(1, 2)], p[(2, 2)]);
+        // A = Fc P (rows 0 and 1; row 2 is P's).
+        let a0 = [
+            f00 * p00 + dt * p01 + h2 * p02,
+            f00 * p01 + dt * p11 + h2 * p12,
+            f00 * p02 + dt * p12 + h2 * p22,
+        ];
+        let a1 = [
+            -w * p00 + p01 + dt * p02,
+            -w * p01 + p11 + dt * p12,
+            -w * p02 + p12 + dt * p22,
+        ];
+        if dt != self.q_dt {
+            self.q_dt = dt;
+            self.q = process_noise(dt, self.jerk_psd);
+        }
+        let q = &self.q;
+        let n00 = f00 * a0[0] + dt * a0[1] + h2 * a0[2] + q[0];
+        let n01 = -w * a0[0] + a0[1] + dt * a0[2] + q[1];
+        let n02 = a0[2] + q[2];
+        let n11 = -w * a1[0] + a1[1] + dt * a1[2] + q[3];
+        let n12 = a1[2] + q[4];
+        let n22 = p22 + q[5];
+        self.p = Matrix3::new(n00, n01, n02, n01, n11, n12, n02, n12, n22);
     }
-
     /// The innovation z - x of a position measurement, before updating.
     pub fn innovation(&self, z: f64) -> f64 {
         z - self.x[0]
@@ -114,5 +145,65 @@ impl KalmanCa {
         // Joseph-free form is fine for a scalar update; keep P symmetric.
         let p = self.p - k * self.p.row(0);
         self.p = (p + p.transpose()) * 0.5;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The dense form the structured `predict` replaces.
+    fn predict_dense(k: &mut KalmanCa, dt: f64, u: f64, stiffness: f64) {
+        let f = Matrix3::new(1.0, dt, 0.5 * dt * dt, 0.0, 1.0, dt, 0.0, 0.0, 1.0);
+        let w = stiffness * dt;
+        let fc = Matrix3::new(1.0 - 0.5 * w * dt, dt, 0.5 * dt * dt, -w, 1.0, dt, 0.0, 0.0, 1.0);
+        let (d2, d3) = (dt * dt, dt * dt * dt);
+        let (d4, d5) = (d3 * dt, d3 * d2);
+        let q = Matrix3::new(
+            d5 / 20.0,
+            d4 / 8.0,
+            d3 / 6.0,
+            d4 / 8.0,
+            d3 / 3.0,
+            d2 / 2.0,
+            d3 / 6.0,
+            d2 / 2.0,
+            dt,
+        ) * k.jerk_psd;
+        k.x = f * k.x + Vector3::new(0.5 * dt * dt * u, dt * u, 0.0);
+        k.p = fc * k.p * fc.transpose() + q;
+    }
+
+    #[test]
+    fn structured_predict_matches_the_dense_product() {
+        let mut a = KalmanCa::new(3.0);
+        a.init(0.3, 1e-6, 1.0, 100.0);
+        let mut b = a;
+        let mut worst = 0.0f64;
+        for k in 0..2000 {
+            // Varying dt (the cache must follow it), input and stiffness.
+            let dt = if k % 7 == 0 { 1.3e-3 } else { 1e-3 };
+            let (u, st) = ((k as f64 * 0.01).sin() * 5.0, 400.0 + (k % 13) as f64 * 50.0);
+            a.predict(dt, u, st);
+            predict_dense(&mut b, dt, u, st);
+            let z = 0.3 + (k as f64 * 0.003).cos() * 0.1;
+            a.update(z, 1e-6);
+            b.update(z, 1e-6);
+            // The mean in units of its standard deviation, P relative to
+            // sqrt(P_ii P_jj): rounding-level differences only.
+            for i in 0..3 {
+                worst = worst.max((a.x[i] - b.x[i]).abs() / b.p[(i, i)].sqrt());
+                for j in 0..3 {
+                    let d = (a.p[(i, j)] - b.p[(i, j)]).abs()
+                        / (b.p[(i, i)] * b.p[(j, j)]).sqrt();
+                    worst = worst.max(d);
+                }
+            }
+            assert_eq!(a.p, a.p.transpose(), "P stays symmetric");
+        }
+        // Rounding differs (P's lower triangle is mirrored, not recomputed);
+        // over 2,000 steps of a stiff, strongly correlated P that stays near
+        // 1e-12 sigma. A wrong coefficient shows as 1e-4 or more.
+        assert!(worst < 1e-10, "structured vs dense: {worst:e}");
     }
 }

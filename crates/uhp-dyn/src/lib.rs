@@ -34,7 +34,7 @@ pub use pantograph::{
 };
 pub use sea::{
     elongation_from_motor_torque, motor_torque, spring_torque_from_motor, spring_torques, tensions,
-    transmission_force,
+    transmission_force, transmission_force_from_directions,
 };
 pub use sim::{SimConfig, SimError, SimStep, Simulator, Truth};
 pub use types::{Estimate, Flags, Sample};

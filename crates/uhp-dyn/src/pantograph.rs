@@ -220,6 +220,32 @@ pub fn dynamics_terms(
     q: &Vector2<f64>,
     qd: &Vector2<f64>,
 ) -> Result<DynTerms, KinError> {
+    dynamics_terms_impl(p, q, qd, p.max_tilt(), true)
+}
+
+/// [`dynamics_terms`] for the estimator's step: `max_tilt` given (the
+/// estimator computes its asin once) and `gamma_delta` left NaN (two libm
+/// calls the estimator has no use for). Every other field is the same, bit
+/// for bit.
+pub(crate) fn dynamics_terms_lean(
+    p: &Params,
+    q: &Vector2<f64>,
+    qd: &Vector2<f64>,
+    max_tilt: f64,
+) -> Result<DynTerms, KinError> {
+    dynamics_terms_impl(p, q, qd, max_tilt, false)
+}
+
+/// One copy for both (a run-time switch, not a generic): with two copies
+/// the compiler stops inlining `linkage` into them, which costs ~400
+/// instructions of copying per call (callgrind).
+fn dynamics_terms_impl(
+    p: &Params,
+    q: &Vector2<f64>,
+    qd: &Vector2<f64>,
+    max_tilt: f64,
+    gimbal_angles: bool,
+) -> Result<DynTerms, KinError> {
     check_finite(q)?;
     check_finite(qd)?;
     let seed = |i: usize| -> Jet {
@@ -283,9 +309,11 @@ pub fn dynamics_terms(
         j_tr,
         j_cn,
         d1: val(l.s) - p.l4,
-        gamma_delta: {
+        gamma_delta: if gimbal_angles {
             let (g, d) = uhp_kin::pantograph::gimbal_angles(l.u_t.map(val));
             Vector2::new(g, d)
+        } else {
+            Vector2::repeat(f64::NAN)
         },
         m,
         m_dot,
@@ -295,7 +323,7 @@ pub fn dynamics_terms(
         kinetic: t.re,
         potential: u.re,
         tilt: tl,
-        near_singular: tl > p.max_tilt() - p.near_singular_margin,
+        near_singular: tl > max_tilt - p.near_singular_margin,
     })
 }
 
@@ -474,6 +502,30 @@ pub const BODIES: [usize; 4] = [E1, E2, E3, ET];
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The estimator's lean call gives every field but the gimbal angles
+    /// bit for bit.
+    #[test]
+    fn lean_terms_are_the_full_terms_without_the_gimbal_angles() {
+        let p = Params::default();
+        let mut n = 0;
+        for i in -6..=6 {
+            for j in -6..=6 {
+                let q = Vector2::new(i as f64 * 0.05, j as f64 * 0.05);
+                let qd = Vector2::new(0.3 * j as f64, -0.2 * i as f64);
+                let Ok(full) = dynamics_terms(&p, &q, &qd) else {
+                    assert!(dynamics_terms_lean(&p, &q, &qd, p.max_tilt()).is_err());
+                    continue;
+                };
+                let mut lean = dynamics_terms_lean(&p, &q, &qd, p.max_tilt()).unwrap();
+                assert!(lean.gamma_delta.iter().all(|v| v.is_nan()));
+                lean.gamma_delta = full.gamma_delta;
+                assert_eq!(lean, full);
+                n += 1;
+            }
+        }
+        assert!(n > 100);
+    }
 
     /// [`bar_coefficients`] restate where the linkage puts the mass centres:
     /// the collapsed translational energy must equal sum_k m_k |v_k|^2 of the

@@ -21,7 +21,11 @@ pub fn tensions(p: &Params, elongation: &[f64; 4]) -> ([f64; 4], [bool; 4]) {
 
 /// F_Tr = sum_i T_i u_i (Eqs. 9-10): the force of the cables on the pantograph.
 pub fn transmission_force(p: &Params, x_tr: &Vector3<f64>, tension: &[f64; 4]) -> Vector3<f64> {
-    let u = cable_directions(p, x_tr);
+    transmission_force_from_directions(&cable_directions(p, x_tr), tension)
+}
+
+/// F_Tr from the cables' unit directions (e.g. of `uhp_kin::cable_geometry`).
+pub fn transmission_force_from_directions(u: &[Vector3<f64>; 4], tension: &[f64; 4]) -> Vector3<f64> {
     (0..4).fold(Vector3::zeros(), |f, i| f + u[i] * tension[i])
 }
 

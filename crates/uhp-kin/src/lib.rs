@@ -27,7 +27,7 @@ pub use pantograph::{
 pub use params::{Inertia, ParamError, Params, GRAVITY};
 pub use real::Real;
 pub use sea::{
-    cable_directions, cable_lengths, sea_forward_kinematics, sea_inverse_kinematics,
-    spring_elongation,
+    cable_directions, cable_geometry, cable_lengths, sea_forward_kinematics,
+    sea_inverse_kinematics, spring_elongation, spring_elongation_from_lengths,
 };
 pub use vec3::V3;

@@ -42,11 +42,30 @@ pub fn cable_directions(p: &Params, x_tr: &Vector3<f64>) -> [Vector3<f64>; 4] {
     })
 }
 
+/// The cables' lengths and unit directions together (one norm per cable),
+/// for a caller that needs both: the same values as [`cable_lengths`] and
+/// [`cable_directions`], bit for bit.
+pub fn cable_geometry(p: &Params, x_tr: &Vector3<f64>) -> ([f64; 4], [Vector3<f64>; 4]) {
+    let x = V3::from_na(x_tr);
+    let mut l = [0.0; 4];
+    let mut u = [Vector3::zeros(); 4];
+    for (i, a) in anchors::<f64>(p).into_iter().enumerate() {
+        let d = a - x;
+        l[i] = d.norm();
+        u[i] = (d * (1.0 / l[i])).re();
+    }
+    (l, u)
+}
+
 /// Spring elongations dA..dD relative to the equilibrium reading, with the
 /// corrected loop sign of the lower springs (spec Sec. 2, departure 1):
 /// dA = l_A - l1 + r_m1 q_m1, dC = l_C - l2 - r_m1 q_m1, likewise B, D.
 pub fn spring_elongations_g<T: Real>(p: &Params, x_tr: V3<T>, q_m: [T; 2]) -> [T; 4] {
-    let l = cable_lengths_g(p, x_tr);
+    elongations_from_lengths_g(p, cable_lengths_g(p, x_tr), q_m)
+}
+
+/// The same from the cable lengths l_A..l_D.
+pub fn elongations_from_lengths_g<T: Real>(p: &Params, l: [T; 4], q_m: [T; 2]) -> [T; 4] {
     let w1 = q_m[0] * p.r_m[0];
     let w2 = q_m[1] * p.r_m[1];
     [
@@ -60,6 +79,12 @@ pub fn spring_elongations_g<T: Real>(p: &Params, x_tr: V3<T>, q_m: [T; 2]) -> [T
 /// Spring elongations dA..dD (m) for x_Tr and the drum angles q_m (rad).
 pub fn spring_elongation(p: &Params, x_tr: &Vector3<f64>, q_m: &Vector2<f64>) -> [f64; 4] {
     spring_elongations_g(p, V3::from_na(x_tr), [q_m[0], q_m[1]])
+}
+
+/// Spring elongations dA..dD (m) from the cable lengths (e.g. of
+/// [`cable_geometry`]) and the drum angles q_m (rad).
+pub fn spring_elongation_from_lengths(p: &Params, l: &[f64; 4], q_m: &Vector2<f64>) -> [f64; 4] {
+    elongations_from_lengths_g(p, *l, [q_m[0], q_m[1]])
 }
 
 /// Closed-form SEA forward kinematics (Eqs. 5-6): x_Tr from the drum angles

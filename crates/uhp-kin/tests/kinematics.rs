@@ -302,3 +302,19 @@ fn params_validation() {
     assert_eq!(ParamError::NotPositive("k_s[1]").key(), "k_s[1]");
     assert_eq!(ParamError::L5Inconsistent.key(), "l5");
 }
+
+#[test]
+fn cable_geometry_is_lengths_and_directions_bit_for_bit() {
+    let p = Params::default();
+    for q in grid() {
+        let x = x_tr_from_q(&p, &q);
+        let (l, u) = cable_geometry(&p, &x);
+        assert_eq!(l, cable_lengths(&p, &x));
+        assert_eq!(u, cable_directions(&p, &x));
+        let q_m = Vector2::new(0.4 * q[0], -0.3 * q[1]);
+        assert_eq!(
+            spring_elongation_from_lengths(&p, &l, &q_m),
+            spring_elongation(&p, &x, &q_m)
+        );
+    }
+}
