@@ -241,6 +241,10 @@ pub struct OutputsConfig {
     /// Samples a subscriber can queue before the oldest is overwritten.
     pub subscriber_buffer: usize,
     pub max_subscribers: usize,
+    /// Notify the event service after each publish (wakes waiting
+    /// subscribers; a subscriber that polls on its own period needs none,
+    /// and the wake-up is most of the per-cycle cost).
+    pub notify: bool,
     /// Write MCAP logs.
     pub mcap: bool,
     /// MCAP directory, relative to the working directory.
@@ -271,6 +275,7 @@ impl Default for OutputsConfig {
             service: "uhp/estimate".into(),
             subscriber_buffer: 1024,
             max_subscribers: 8,
+            notify: true,
             mcap: true,
             mcap_dir: "logs".into(),
             mcap_prefix: "uhp".into(),

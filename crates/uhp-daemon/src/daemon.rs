@@ -257,7 +257,8 @@ pub fn run(
         subscriber_buffer: cfg.outputs.subscriber_buffer,
         max_subscribers: cfg.outputs.max_subscribers,
     };
-    let publisher = EstimatePublisher::new(&cfg.outputs.service, qos)?;
+    let mut publisher = EstimatePublisher::new(&cfg.outputs.service, qos)?;
+    publisher.set_notify(cfg.outputs.notify);
     let description = source.describe();
     let logger = if cfg.outputs.mcap {
         let mut metadata = BTreeMap::new();

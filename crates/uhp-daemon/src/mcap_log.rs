@@ -8,7 +8,7 @@ use crate::cdr;
 use crate::diag::{Counters, Diagnostics};
 use crate::frame::CanFrame;
 use crate::payload::{estimate_f64_fields, CycleHeader, EstimateMessage};
-use crossbeam_channel::{bounded, Receiver, RecvTimeoutError, Sender, TrySendError};
+use crossbeam_channel::{bounded, Receiver, Sender, TryRecvError, TrySendError};
 use mcap::records::MessageHeader;
 use std::collections::BTreeMap;
 use std::fs::{File, OpenOptions};
@@ -415,6 +415,9 @@ impl LogFile {
                 None
             })
             .chunk_size(Some(o.chunk_bytes))
+            // Compress on the writer thread itself: zstd's worker threads
+            // would compete with the estimation loop for the two cores.
+            .compression_threads(0)
             .create(sink)
             .map_err(mcap_err)?;
         let s_can = writer
@@ -519,6 +522,22 @@ impl LogFile {
     }
 }
 
+/// How long the writer sleeps between drains of the queue. At 1 kHz that
+/// is 40 records per wake-up; fast replay fills a tick's worth (~2,500
+/// records at 500,000 frames/s) far below the queue's default 32,768.
+pub const WRITER_TICK: Duration = Duration::from_millis(5);
+const DRAIN_BATCH: usize = 1024;
+
+/// The writer yields to the estimation loop: nice +10 for this thread only
+/// (Linux `setpriority` on a thread id; raising niceness needs no privilege).
+fn lower_priority() {
+    // SAFETY: plain syscalls; gettid has no arguments, setpriority takes ints.
+    unsafe {
+        let tid = libc::syscall(libc::SYS_gettid) as libc::id_t;
+        libc::setpriority(libc::PRIO_PROCESS, tid, 10);
+    }
+}
+
 fn writer_thread(
     o: LogOptions,
     first: LogFile,
@@ -527,13 +546,31 @@ fn writer_thread(
     let mut sum = LogSummary::default();
     let mut file = first;
     let mut buf = Vec::with_capacity(1024);
+    lower_priority();
     let mut next_flush = Instant::now() + o.flush_every;
     loop {
-        let timeout = next_flush.saturating_duration_since(Instant::now());
-        match rx.recv_timeout(timeout) {
-            Ok(rec) => file.write(&rec, &mut buf, &mut sum)?,
-            Err(RecvTimeoutError::Timeout) => {}
-            Err(RecvTimeoutError::Disconnected) => break,
+        // Drain what is queued, then sleep a tick: the writer never parks on
+        // the channel, so the loop's `try_send` never has a thread to wake
+        // (a futex syscall and a competing thread per record otherwise).
+        // At most DRAIN_BATCH records between looks at the clock: a queue
+        // kept full (fast replay) must not starve the periodic flush.
+        let mut open = true;
+        for _ in 0..DRAIN_BATCH {
+            match rx.try_recv() {
+                Ok(rec) => file.write(&rec, &mut buf, &mut sum)?,
+                Err(TryRecvError::Empty) => {
+                    let left = next_flush.saturating_duration_since(Instant::now());
+                    std::thread::sleep(WRITER_TICK.min(left));
+                    break;
+                }
+                Err(TryRecvError::Disconnected) => {
+                    open = false;
+                    break;
+                }
+            }
+        }
+        if !open {
+            break;
         }
         if Instant::now() >= next_flush {
             file.flush()?;

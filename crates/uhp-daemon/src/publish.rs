@@ -1,6 +1,6 @@
 //! iceoryx2: one publish-subscribe service carrying [`EstimateMessage`] and
-//! an event service of the same name, notified after every publish, so that
-//! subscribers can wait instead of polling.
+//! an event service of the same name, notified after every publish (unless
+//! `outputs.notify = false`), so that subscribers can wait instead of polling.
 
 use crate::payload::EstimateMessage;
 use iceoryx2::port::listener::Listener;
@@ -87,6 +87,7 @@ pub struct EstimatePublisher {
     publisher: Publisher<ipc::Service, EstimateMessage, ()>,
     notifier: Notifier<ipc::Service>,
     event_id: EventId,
+    notify: bool,
     _services: Services,
 }
 
@@ -113,12 +114,18 @@ impl EstimatePublisher {
             publisher,
             notifier,
             event_id: EventId::new(EVENT_NEW_ESTIMATE),
+            notify: true,
             _services: s,
         })
     }
 
-    /// Publish one message (zero-copy into shared memory) and notify;
-    /// returns how many subscribers received it.
+    /// Whether `publish` notifies the event service (on by default).
+    pub fn set_notify(&mut self, notify: bool) {
+        self.notify = notify;
+    }
+
+    /// Publish one message (zero-copy into shared memory) and notify (if
+    /// on); returns how many subscribers received it.
     pub fn publish(&self, msg: &EstimateMessage) -> Result<usize, PublishError> {
         let err = |what: &'static str, e: &dyn std::fmt::Debug| PublishError {
             service: self.service.clone(),
@@ -133,9 +140,11 @@ impl EstimatePublisher {
             .write_payload(*msg)
             .send()
             .map_err(|e| err("send failed", &e))?;
-        self.notifier
-            .notify_with_custom_event_id(self.event_id)
-            .map_err(|e| err("notify failed", &e))?;
+        if self.notify {
+            self.notifier
+                .notify_with_custom_event_id(self.event_id)
+                .map_err(|e| err("notify failed", &e))?;
+        }
         Ok(n)
     }
 }
@@ -194,6 +203,17 @@ impl EstimateSubscriber {
             n = self.drain(f, &err)?;
         }
         Ok(n)
+    }
+
+    /// Hand every queued message to `f` without waiting (a subscriber that
+    /// polls on its own period, e.g. a controller on its own core).
+    pub fn poll(&self, f: &mut dyn FnMut(&EstimateMessage)) -> Result<usize, PublishError> {
+        let err = |what: &'static str, e: &dyn std::fmt::Debug| PublishError {
+            service: self.service.clone(),
+            what,
+            detail: format!("{e:?}"),
+        };
+        self.drain(f, &err)
     }
 
     fn drain(
