@@ -16,7 +16,9 @@
 //!   and the latency from the arrival of a cycle's last frame to the
 //!   estimate being read by an iceoryx2 subscriber in another process
 //!   (this executable, `subscriber` mode); `cycles <n> no-mcap` leaves the
-//!   MCAP queue out, to show what logging costs the loop;
+//!   MCAP queue out, to show what logging costs the loop; `poll` turns the
+//!   publisher's notification off and busy-polls in the subscriber (a
+//!   controller on its own core) instead of waking it by the event;
 //! - `replay <seconds>`: record `seconds` of the simulated robot to MCAP with
 //!   the daemon's own loop, then replay that log as fast as possible with
 //!   logging on: frames per second;
@@ -53,20 +55,28 @@ fn dist(v: &mut [u64]) -> String {
     )
 }
 
-/// Child process: receive `n` estimates, note (sequence, receive time), write them out.
-fn subscriber(svc: &str, n: usize, out: &str) {
+/// Child process: receive `n` estimates, note (sequence, receive time),
+/// write them out. Woken by the event (`wait`) or busy-polling (`poll`: a
+/// controller spinning on its own core).
+fn subscriber(svc: &str, n: usize, out: &str, poll: bool) {
     let sub = EstimateSubscriber::new(svc, QOS).expect("subscriber");
     let mut got: Vec<(u64, u64)> = Vec::with_capacity(n);
     println!("ready");
     std::io::stdout().flush().unwrap();
-    let mut idle = 0;
-    while got.len() < n && idle < 50 {
-        let k = sub
-            .wait_and_drain(Duration::from_millis(100), &mut |m| {
-                got.push((m.header.sequence, realtime_ns()))
-            })
-            .expect("receive");
-        idle = if k == 0 { idle + 1 } else { 0 };
+    let mut last = Instant::now();
+    while got.len() < n && last.elapsed() < Duration::from_secs(5) {
+        let mut note = |m: &uhp_daemon::payload::EstimateMessage| {
+            got.push((m.header.sequence, realtime_ns()))
+        };
+        let k = if poll {
+            sub.poll(&mut note)
+        } else {
+            sub.wait_and_drain(Duration::from_millis(100), &mut note)
+        }
+        .expect("receive");
+        if k > 0 {
+            last = Instant::now();
+        }
     }
     let mut bytes = Vec::with_capacity(got.len() * 16);
     for (s, t) in &got {
@@ -76,17 +86,27 @@ fn subscriber(svc: &str, n: usize, out: &str) {
     std::fs::write(out, bytes).expect("write receive times");
 }
 
-fn cycles(n: usize, log: bool) {
+/// How the cycle benchmark runs: MCAP on or off; the subscriber woken by
+/// the event, or busy-polling with the publisher's notification off.
+#[derive(Clone, Copy)]
+struct CycleMode {
+    log: bool,
+    poll: bool,
+}
+
+fn cycles(n: usize, mode: CycleMode) {
+    let CycleMode { log, poll } = mode;
     let dir = scratch("cycles");
     let svc = service("cycles");
     let p = pipeline(&dir, &svc, "kind = \"sim\"");
     let frames = sim_frames(&p, n);
     let per = frames.len() / n;
-    let publisher = EstimatePublisher::new(&svc, QOS).expect("publisher");
+    let mut publisher = EstimatePublisher::new(&svc, QOS).expect("publisher");
+    publisher.set_notify(!poll);
     let recv_path = dir.join("received.bin");
     let mut child = std::process::Command::new(std::env::current_exe().unwrap())
         .args([
-            "subscriber",
+            if poll { "subscriber-poll" } else { "subscriber" },
             &svc,
             &n.to_string(),
             recv_path.to_str().unwrap(),
@@ -146,7 +166,12 @@ fn cycles(n: usize, log: bool) {
         })
         .collect();
     let received = lat.len();
-    let tag = if log { "" } else { "_no_mcap" };
+    let tag = match (log, poll) {
+        (true, false) => "",
+        (false, false) => "_no_mcap",
+        (true, true) => "_poll",
+        (false, true) => "_no_mcap_poll",
+    };
     println!(
         "{{\"what\": \"cycle_path{tag}\", {}, \"log_dropped\": {}}}",
         dist(&mut path_ns),
@@ -499,13 +524,20 @@ fn main() {
         ["count", name, n] => count(name, n.parse().expect("n")),
         ["reference", dir] => reference(dir),
         ["cpu", name, n, reps] => cpu(name, n.parse().expect("n"), reps.parse().expect("reps")),
-        ["cycles", n] => cycles(n.parse().expect("n"), true),
-        // The same without MCAP: what the logging costs the loop.
-        ["cycles", n, "no-mcap"] => cycles(n.parse().expect("n"), false),
-        ["subscriber", svc, n, out] => subscriber(svc, n.parse().expect("n"), out),
+        // `no-mcap`: what the logging costs the loop; `poll`: no notification,
+        // the subscriber busy-polls.
+        ["cycles", n, opts @ ..] => cycles(
+            n.parse().expect("n"),
+            CycleMode {
+                log: !opts.contains(&"no-mcap"),
+                poll: opts.contains(&"poll"),
+            },
+        ),
+        ["subscriber", svc, n, out] => subscriber(svc, n.parse().expect("n"), out, false),
+        ["subscriber-poll", svc, n, out] => subscriber(svc, n.parse().expect("n"), out, true),
         ["replay", secs] => replay(secs.parse().expect("seconds")),
         _ => eprintln!(
-            "usage: pipeline count <name> <n> | reference <dir> | cycles <n> | replay <seconds>"
+            "usage: pipeline count <name> <n> | cpu <name> <n> <reps> | reference <dir> | cycles <n> [no-mcap] [poll] | replay <seconds>"
         ),
     }
 }

@@ -1,11 +1,13 @@
 #!/usr/bin/env bash
 # The performance run of docs/performance.md, in one command:
-#   tools/bench.sh            (about 15 min on the 2-core machine, plus the builds)
+#   tools/bench.sh            (about 15 min on the 2-core machine, plus the builds;
+#                              UHP_BENCH_QUICK=1: about 5 min)
 # Rust benches (criterion) built with -C target-cpu=native, as the CasADi C is
 # compiled with -march=native; callgrind instruction counts on a portable
 # build (valgrind cannot run AVX-512); the peers in a venv; the table at the end.
 # Env: UHP_BENCH_DIR (results, default target/bench), UHP_BENCH_VENV,
-# UHP_BENCH_CYCLES (100000), UHP_BENCH_QUICK=1 (short criterion runs).
+# UHP_BENCH_CYCLES (100000), UHP_BENCH_QUICK=1 (short runs),
+# UHP_BENCH_REINSTALL=0 (keep the venv's uhp-py).
 set -euo pipefail
 # numpy's OpenBLAS threads spin after each call and steal the second core.
 export OPENBLAS_NUM_THREADS=1
@@ -13,14 +15,18 @@ cd "$(dirname "$0")/.."
 ROOT=$(pwd)
 OUT=${UHP_BENCH_DIR:-$ROOT/target/bench}
 VENV=${UHP_BENCH_VENV:-$OUT/venv}
-CYCLES=${UHP_BENCH_CYCLES:-100000}
+QUICK=${UHP_BENCH_QUICK:-0}
+# The quick run (~5 min plus the builds): shorter criterion runs, fewer
+# cycles and passes, a shorter replay, fewer peer repetitions.
+if [ "$QUICK" = 1 ]; then CYCLES=${UHP_BENCH_CYCLES:-20000}; SHORT=3000; PASSES=11; REPLAY_S=10; export UHP_PEER_REPS=${UHP_PEER_REPS:-8}
+else CYCLES=${UHP_BENCH_CYCLES:-100000}; SHORT=10000; PASSES=31; REPLAY_S=30; fi
 PORTABLE=${CARGO_TARGET_DIR:-$ROOT/target}
 NATIVE=$PORTABLE/native
 RES=$OUT/results
 mkdir -p "$RES"
 rm -f "$RES"/*.jsonl
 CRIT_ARGS=()
-if [ "${UHP_BENCH_QUICK:-0}" = 1 ]; then CRIT_ARGS=(--warm-up-time 1 --measurement-time 3); fi
+if [ "$QUICK" = 1 ]; then CRIT_ARGS=(--warm-up-time 1 --measurement-time 3); fi
 
 { echo "date: $(date -Is)"; echo "uptime: $(uptime)"; lscpu | grep -E 'Model name|^CPU\(s\)|Thread|MHz|L2|L3|Hypervisor'; \
   rustc --version; gcc --version | head -1; } > "$RES/machine.txt"
@@ -39,14 +45,17 @@ echo "== criterion: model functions, stateless core, Estimator step; daemon piec
 RUSTFLAGS="-C target-cpu=native" CARGO_TARGET_DIR=$NATIVE cargo bench --bench model -- "${CRIT_ARGS[@]}"
 RUSTFLAGS="-C target-cpu=native" CARGO_TARGET_DIR=$NATIVE cargo bench --bench daemon -- "${CRIT_ARGS[@]}"
 
-echo "== per-call thread CPU time (the time descheduled left out), 31 passes"
-for f in stateless_core dynamics_terms estimator_step; do pipeline cpu $f 200000 31; done | tee "$RES/cpu.jsonl"
+echo "== per-call thread CPU time (the time descheduled left out), $PASSES passes"
+for f in stateless_core dynamics_terms estimator_step; do pipeline cpu $f 200000 $PASSES; done | tee "$RES/cpu.jsonl"
 
 echo "== daemon: per-cycle path and frame-to-subscriber latency over $CYCLES cycles at 1 kHz"
 pipeline cycles "$CYCLES" | tee "$RES/cycles.jsonl"
-pipeline cycles 10000 no-mcap | tee "$RES/cycles_no_mcap.jsonl"
+pipeline cycles $SHORT no-mcap | tee "$RES/cycles_no_mcap.jsonl"
+echo "== the same with no notification and a busy-polling subscriber (a controller on its own core)"
+pipeline cycles $SHORT poll | tee "$RES/cycles_poll.jsonl"
+pipeline cycles $SHORT no-mcap poll | tee "$RES/cycles_no_mcap_poll.jsonl"
 echo "== daemon: replay with logging"
-pipeline replay 30 | tee "$RES/replay.jsonl"
+pipeline replay $REPLAY_S | tee "$RES/replay.jsonl"
 
 echo "== daemon RSS: 10 s on the simulated robot in real time"
 cfg=$OUT/rss.toml
@@ -72,8 +81,11 @@ fi
 echo "== Python peers (venv $VENV)"
 [ -x "$VENV/bin/python" ] || python3 -m venv "$VENV"
 "$VENV/bin/pip" install -q numpy casadi
-if [ "${UHP_BENCH_REINSTALL:-0}" = 1 ] || ! "$VENV/bin/python" -c "import uhp" 2>/dev/null; then
-  "$VENV/bin/pip" install -q ./crates/uhp-py || echo "!!! uhp-py did not install: its rows stay n/a"
+# Always the current source (UHP_BENCH_REINSTALL=0 keeps an installed one),
+# built in its own target dir so that a rerun is incremental.
+if [ "${UHP_BENCH_REINSTALL:-1}" = 1 ] || ! "$VENV/bin/python" -c "import uhp" 2>/dev/null; then
+  CARGO_TARGET_DIR=$PORTABLE/py "$VENV/bin/pip" install -q --force-reinstall --no-deps ./crates/uhp-py \
+    || echo "!!! uhp-py did not install: its rows stay n/a"
 fi
 cd tools/peers
 "$VENV/bin/python" casadi_core.py "$OUT/ref" "$OUT/casadi" | tee "$RES/casadi.jsonl"

@@ -68,15 +68,25 @@ def main():
         ("Stateless core, plain Python per sample", fmt(pyl), "", ""),
         ("`dynamics_terms` (M, dM/dt, dT/dq, g, J's)", fmt(dyn), "", ""),
         ("One whole `Estimator` step", fmt(step), "<= 600 ns", ""),
-        ("Daemon per-cycle path, median / p99.9 (100k cycles at 1 kHz)",
+        (f"Daemon per-cycle path, median / p99.9 ({fmt(cyc.get('n'), '')} cycles at 1 kHz)",
          f"{fmt(cyc.get('median_ns'))} / {fmt(cyc.get('p999_ns'))} (max {fmt(cyc.get('max_ns'))})",
          "<= 10 us / <= 50 us", ""),
         ("Frame to iceoryx2 subscriber (other process), median / p99 / p99.9 / max",
          " / ".join(fmt(lat.get(k)) for k in ("median_ns", "p99_ns", "p999_ns", "max_ns")), "p99 <= 50 us",
          f"{lat.get('received', '?')} of {lat.get('n', '?')} received"),
-        ("The same two without MCAP (10,000 cycles): per-cycle median / frame to subscriber median",
+        (f"The same two without MCAP ({fmt(r.get('cycle_path_no_mcap', {}).get('n'), '')} cycles): per-cycle median / "
+         "frame to subscriber median",
          f"{fmt(r.get('cycle_path_no_mcap', {}).get('median_ns'))} / "
          f"{fmt(r.get('frame_to_subscriber_no_mcap', {}).get('median_ns'))}", "", "what logging costs the loop"),
+        ("Busy-polling subscriber, no notification (`outputs.notify = false`, "
+         f"{fmt(r.get('cycle_path_poll', {}).get('n'), '')} cycles): per-cycle median / p99.9; "
+         "frame to subscriber median / p99",
+         f"{fmt(r.get('cycle_path_poll', {}).get('median_ns'))} / {fmt(r.get('cycle_path_poll', {}).get('p999_ns'))}; "
+         f"{fmt(r.get('frame_to_subscriber_poll', {}).get('median_ns'))} / "
+         f"{fmt(r.get('frame_to_subscriber_poll', {}).get('p99_ns'))}", "",
+         "a controller spinning on its own core; without MCAP: "
+         f"{fmt(r.get('cycle_path_no_mcap_poll', {}).get('median_ns'))} / "
+         f"{fmt(r.get('frame_to_subscriber_no_mcap_poll', {}).get('median_ns'))}"),
         ("Replay with MCAP logging", f"{fmt(rep.get('frames_per_s'), '')} frames/s", ">= 200,000 frames/s",
          f"{rep.get('frames', '?')} frames"),
         ("uhp-py streaming estimator, batches of 1000",
