@@ -58,7 +58,10 @@ fn a_full_disk_stops_logging_with_a_clear_error_while_publishing_goes_on() {
         &dir,
         &svc,
         "kind = \"sim\"\npacing = \"fast\"",
-        "compression = \"none\"",
+        // 64 KiB chunks close by size: what was logged before the disk
+        // filled reads back however fast the run goes (with the 4 MiB
+        // default only the periodic flush closes one below 2 MiB).
+        "compression = \"none\"\nchunk_bytes = 65536",
         "",
     );
     let sub = subscriber(&svc);
