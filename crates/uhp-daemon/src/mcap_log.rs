@@ -524,7 +524,7 @@ impl LogFile {
 
 /// How long the writer sleeps between drains of the queue. At 1 kHz that
 /// is 40 records per wake-up; fast replay fills a tick's worth (~2,500
-/// records at 500,000 frames/s) far below the queue's default 32,768.
+/// records at 500,000 frames/s) well below the queue's default 8,192.
 pub const WRITER_TICK: Duration = Duration::from_millis(5);
 const DRAIN_BATCH: usize = 1024;
 
