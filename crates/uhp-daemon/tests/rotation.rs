@@ -16,7 +16,9 @@ fn rotated_logs_replay_as_one_run() {
         &dir,
         &service("rotation"),
         "kind = \"sim\"\npacing = \"fast\"",
-        "rotate_mib = 1",
+        // Rotation is decided at each flush: flush often enough that a fast
+        // run (8 s of frames in well under a second) crosses several.
+        "rotate_mib = 1\nflush_ms = 10",
         "",
     );
     run_ok(&[

@@ -85,7 +85,8 @@ fn soak_no_memory_growth_no_lost_cycle() {
             if let Some(r) = rss_kib(pid) {
                 rss.push(r);
             }
-            next_rss += Duration::from_millis(200);
+            // Fast pacing runs 20 s of frames in about a second of wall time.
+            next_rss += Duration::from_millis(if pacing == "fast" { 10 } else { 200 });
         }
         if exited.is_none() {
             exited = child.try_wait().unwrap();
