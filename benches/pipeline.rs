@@ -65,9 +65,8 @@ fn subscriber(svc: &str, n: usize, out: &str, poll: bool) {
     std::io::stdout().flush().unwrap();
     let mut last = Instant::now();
     while got.len() < n && last.elapsed() < Duration::from_secs(5) {
-        let mut note = |m: &uhp_daemon::payload::EstimateMessage| {
-            got.push((m.header.sequence, realtime_ns()))
-        };
+        let mut note =
+            |m: &uhp_daemon::payload::EstimateMessage| got.push((m.header.sequence, realtime_ns()));
         let k = if poll {
             sub.poll(&mut note)
         } else {
@@ -106,7 +105,11 @@ fn cycles(n: usize, mode: CycleMode) {
     let recv_path = dir.join("received.bin");
     let mut child = std::process::Command::new(std::env::current_exe().unwrap())
         .args([
-            if poll { "subscriber-poll" } else { "subscriber" },
+            if poll {
+                "subscriber-poll"
+            } else {
+                "subscriber"
+            },
             &svc,
             &n.to_string(),
             recv_path.to_str().unwrap(),

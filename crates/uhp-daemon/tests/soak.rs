@@ -143,7 +143,10 @@ fn soak_no_memory_growth_no_lost_cycle() {
     let timeline: Vec<String> = (0..=10)
         .map(|i| rss[(rss.len() - 1) * i / 10].to_string())
         .collect();
-    eprintln!("soak: VmRSS KiB per tenth of the run: {}", timeline.join(" "));
+    eprintln!(
+        "soak: VmRSS KiB per tenth of the run: {}",
+        timeline.join(" ")
+    );
     assert!(
         late <= early + 2048,
         "RSS grew from {early} KiB to {late} KiB"

@@ -156,7 +156,17 @@ mod tests {
     fn predict_dense(k: &mut KalmanCa, dt: f64, u: f64, stiffness: f64) {
         let f = Matrix3::new(1.0, dt, 0.5 * dt * dt, 0.0, 1.0, dt, 0.0, 0.0, 1.0);
         let w = stiffness * dt;
-        let fc = Matrix3::new(1.0 - 0.5 * w * dt, dt, 0.5 * dt * dt, -w, 1.0, dt, 0.0, 0.0, 1.0);
+        let fc = Matrix3::new(
+            1.0 - 0.5 * w * dt,
+            dt,
+            0.5 * dt * dt,
+            -w,
+            1.0,
+            dt,
+            0.0,
+            0.0,
+            1.0,
+        );
         let (d2, d3) = (dt * dt, dt * dt * dt);
         let (d4, d5) = (d3 * dt, d3 * d2);
         let q = Matrix3::new(
@@ -183,7 +193,10 @@ mod tests {
         for k in 0..2000 {
             // Varying dt (the cache must follow it), input and stiffness.
             let dt = if k % 7 == 0 { 1.3e-3 } else { 1e-3 };
-            let (u, st) = ((k as f64 * 0.01).sin() * 5.0, 400.0 + (k % 13) as f64 * 50.0);
+            let (u, st) = (
+                (k as f64 * 0.01).sin() * 5.0,
+                400.0 + (k % 13) as f64 * 50.0,
+            );
             a.predict(dt, u, st);
             predict_dense(&mut b, dt, u, st);
             let z = 0.3 + (k as f64 * 0.003).cos() * 0.1;
@@ -194,8 +207,7 @@ mod tests {
             for i in 0..3 {
                 worst = worst.max((a.x[i] - b.x[i]).abs() / b.p[(i, i)].sqrt());
                 for j in 0..3 {
-                    let d = (a.p[(i, j)] - b.p[(i, j)]).abs()
-                        / (b.p[(i, i)] * b.p[(j, j)]).sqrt();
+                    let d = (a.p[(i, j)] - b.p[(i, j)]).abs() / (b.p[(i, i)] * b.p[(j, j)]).sqrt();
                     worst = worst.max(d);
                 }
             }

@@ -25,7 +25,10 @@ pub fn transmission_force(p: &Params, x_tr: &Vector3<f64>, tension: &[f64; 4]) -
 }
 
 /// F_Tr from the cables' unit directions (e.g. of `uhp_kin::cable_geometry`).
-pub fn transmission_force_from_directions(u: &[Vector3<f64>; 4], tension: &[f64; 4]) -> Vector3<f64> {
+pub fn transmission_force_from_directions(
+    u: &[Vector3<f64>; 4],
+    tension: &[f64; 4],
+) -> Vector3<f64> {
     (0..4).fold(Vector3::zeros(), |f, i| f + u[i] * tension[i])
 }
 

@@ -56,7 +56,11 @@ pub fn write_config(
     extra: &str,
 ) -> PathBuf {
     // flush_ms 200 unless the test sets its own.
-    let flush = if outputs.contains("flush_ms") { "" } else { "flush_ms = 200\n" };
+    let flush = if outputs.contains("flush_ms") {
+        ""
+    } else {
+        "flush_ms = 200\n"
+    };
     let text = format!(
         "[source]\n{source}\n\n[bus]\ndbc = \"{}\"\n\n[outputs]\nservice = \"{service}\"\nsubscriber_buffer = 16384\nmcap_dir = \"{}\"\n{flush}status_ms = 0\n{outputs}\n\n{extra}\n",
         dbc_path().display(),
