@@ -65,8 +65,8 @@ fn benches(c: &mut Criterion) {
         b.iter(|| {
             for f in &frames[cyc * per..(cyc + 1) * per] {
                 let f = lapped(f, laps, ring_ns);
-                sink.log_frame(&f);
                 asm.on_frame(&f, &mut |c| sink.on_cycle(c));
+                sink.log_frame(&f);
             }
             cyc += 1;
             if cyc == CYCLES {

@@ -18,7 +18,10 @@
 //!   (this executable, `subscriber` mode); `cycles <n> no-mcap` leaves the
 //!   MCAP queue out, to show what logging costs the loop; `poll` turns the
 //!   publisher's notification off and busy-polls in the subscriber (a
-//!   controller on its own core) instead of waking it by the event;
+//!   controller on its own core) instead of waking it by the event; `rt`
+//!   runs the loop with the daemon's `[system]` real-time settings
+//!   (SCHED_FIFO 80, mlockall, pinned to the last CPU; needs root or
+//!   LimitRTPRIO/LimitMEMLOCK);
 //! - `replay <seconds>`: record `seconds` of the simulated robot to MCAP with
 //!   the daemon's own loop, then replay that log as fast as possible with
 //!   logging on: frames per second;
@@ -91,13 +94,23 @@ fn subscriber(svc: &str, n: usize, out: &str, poll: bool) {
 struct CycleMode {
     log: bool,
     poll: bool,
+    /// The loop runs with `[system]` realtime_priority = 80, lock_memory,
+    /// pinned to the last CPU (the subscriber and the MCAP writer keep
+    /// normal scheduling), applied by the daemon's own `system::apply`.
+    rt: bool,
 }
 
 fn cycles(n: usize, mode: CycleMode) {
-    let CycleMode { log, poll } = mode;
+    let CycleMode { log, poll, rt } = mode;
     let dir = scratch("cycles");
     let svc = service("cycles");
-    let p = pipeline(&dir, &svc, "kind = \"sim\"");
+    let system = if rt {
+        let last = std::thread::available_parallelism().map_or(1, |n| n.get()) - 1;
+        format!("[system]\nrealtime_priority = 80\nlock_memory = true\ncpus = [{last}]\n")
+    } else {
+        String::new()
+    };
+    let p = pipeline_with(&dir, &svc, "kind = \"sim\"", &system);
     let frames = sim_frames(&p, n);
     let per = frames.len() / n;
     let mut publisher = EstimatePublisher::new(&svc, QOS).expect("publisher");
@@ -124,6 +137,8 @@ fn cycles(n: usize, mode: CycleMode) {
     assert_eq!(line.trim(), "ready");
     std::thread::sleep(Duration::from_millis(200));
     let logger = logger(&p);
+    // After the subscriber and the writer thread exist, as in `run`.
+    uhp_daemon::system::apply(&p.config.system).expect("[system] settings (run as root)");
     let mut sink = Sink {
         estimator: Estimator::new(p.config.params, p.config.estimator).unwrap(),
         publisher: &publisher,
@@ -148,8 +163,8 @@ fn cycles(n: usize, mode: CycleMode) {
         let t0 = Instant::now();
         for f in &frames[k * per..(k + 1) * per] {
             arrival[k] = realtime_ns();
-            sink.log_frame(f);
             asm.on_frame(f, &mut |c| sink.on_cycle(c));
+            sink.log_frame(f);
         }
         path_ns.push(t0.elapsed().as_nanos() as u64);
     }
@@ -169,12 +184,12 @@ fn cycles(n: usize, mode: CycleMode) {
         })
         .collect();
     let received = lat.len();
-    let tag = match (log, poll) {
-        (true, false) => "",
-        (false, false) => "_no_mcap",
-        (true, true) => "_poll",
-        (false, true) => "_no_mcap_poll",
-    };
+    let tag = format!(
+        "{}{}{}",
+        if log { "" } else { "_no_mcap" },
+        if poll { "_poll" } else { "" },
+        if rt { "_rt" } else { "" }
+    );
     println!(
         "{{\"what\": \"cycle_path{tag}\", {}, \"log_dropped\": {}}}",
         dist(&mut path_ns),
@@ -528,19 +543,20 @@ fn main() {
         ["reference", dir] => reference(dir),
         ["cpu", name, n, reps] => cpu(name, n.parse().expect("n"), reps.parse().expect("reps")),
         // `no-mcap`: what the logging costs the loop; `poll`: no notification,
-        // the subscriber busy-polls.
+        // the subscriber busy-polls; `rt`: the loop with real-time [system] settings.
         ["cycles", n, opts @ ..] => cycles(
             n.parse().expect("n"),
             CycleMode {
                 log: !opts.contains(&"no-mcap"),
                 poll: opts.contains(&"poll"),
+                rt: opts.contains(&"rt"),
             },
         ),
         ["subscriber", svc, n, out] => subscriber(svc, n.parse().expect("n"), out, false),
         ["subscriber-poll", svc, n, out] => subscriber(svc, n.parse().expect("n"), out, true),
         ["replay", secs] => replay(secs.parse().expect("seconds")),
         _ => eprintln!(
-            "usage: pipeline count <name> <n> | cpu <name> <n> <reps> | reference <dir> | cycles <n> [no-mcap] [poll] | replay <seconds>"
+            "usage: pipeline count <name> <n> | cpu <name> <n> <reps> | reference <dir> | cycles <n> [no-mcap] [poll] [rt] | replay <seconds>"
         ),
     }
 }

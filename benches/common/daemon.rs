@@ -12,7 +12,6 @@ use uhp_daemon::frame::CanFrame;
 use uhp_daemon::mcap_log::{LogOptions, LogRecord, McapLogger};
 use uhp_daemon::payload::EstimateMessage;
 use uhp_daemon::publish::{EstimatePublisher, Qos};
-use uhp_daemon::source::sim::SimFeed;
 use uhp_daemon::source::{realtime_ns, FrameFeed};
 use uhp_dyn::estimator::Estimator;
 
@@ -43,8 +42,13 @@ fn dbc() -> PathBuf {
 
 /// The default configuration with `source` as the [source] body.
 pub fn pipeline(dir: &Path, service: &str, source: &str) -> Pipeline {
+    pipeline_with(dir, service, source, "")
+}
+
+/// The same, with `extra` sections appended (e.g. `[system]`).
+pub fn pipeline_with(dir: &Path, service: &str, source: &str, extra: &str) -> Pipeline {
     let text = format!(
-        "[source]\n{source}\n\n[bus]\ndbc = \"{}\"\n\n[outputs]\nservice = \"{service}\"\nmcap_dir = \"{}\"\nstatus_ms = 0\nsubscriber_buffer = {}\nmax_subscribers = {}\n",
+        "[source]\n{source}\n\n[bus]\ndbc = \"{}\"\n\n[outputs]\nservice = \"{service}\"\nmcap_dir = \"{}\"\nstatus_ms = 0\nsubscriber_buffer = {}\nmax_subscribers = {}\n\n{extra}",
         dbc().display(),
         dir.join("logs").display(),
         QOS.subscriber_buffer,
@@ -58,15 +62,7 @@ pub fn pipeline(dir: &Path, service: &str, source: &str) -> Pipeline {
 /// The simulated robot's frames for `cycles` cycles (SYNC + the TPDOs each).
 pub fn sim_frames(p: &Pipeline, cycles: usize) -> Vec<CanFrame> {
     let c = &p.config;
-    let mut feed = SimFeed::new(
-        c.params,
-        c.sim,
-        p.dbc.clone(),
-        p.mapping.clone(),
-        &c.bus,
-        c.source.bitrate,
-    )
-    .expect("sim feed");
+    let mut feed = p.sim_feed().expect("sim feed");
     let per = p.mapping.expected.count_ones() as usize + usize::from(c.bus.sync);
     (0..cycles * per)
         .map(|_| feed.next_frame().expect("endless").expect("a frame"))

@@ -298,6 +298,9 @@ pub struct SystemConfig {
     pub realtime_priority: i32,
     /// mlockall(MCL_CURRENT | MCL_FUTURE) at start.
     pub lock_memory: bool,
+    /// CPUs the estimation thread may run on (e.g. `[1]`, a core kept free
+    /// of other load); empty = any.
+    pub cpus: Vec<usize>,
 }
 
 /// The whole file.
@@ -517,6 +520,16 @@ impl Config {
                 "must be in 0..=99".into(),
             ));
         }
+        let cpus = &self.system.cpus;
+        if let Some(c) = cpus.iter().find(|&&c| c >= CPU_SETSIZE) {
+            return Err((
+                "system.cpus".into(),
+                format!("CPU {c} is out of range 0..{CPU_SETSIZE}"),
+            ));
+        }
+        if (1..cpus.len()).any(|i| cpus[..i].contains(&cpus[i])) {
+            return Err(("system.cpus".into(), "lists a CPU twice".into()));
+        }
         match self.source.kind {
             SourceKind::Candump | SourceKind::Mcap if self.source.path.is_none() => {
                 return Err(("source.path".into(), "a replay source needs a path".into()));
@@ -532,6 +545,9 @@ impl Config {
         Ok(())
     }
 }
+
+/// glibc's cpu_set_t holds CPUs 0..1024.
+const CPU_SETSIZE: usize = 1024;
 
 fn param_key(e: &uhp_kin::ParamError) -> String {
     e.key().to_string()
@@ -624,5 +640,48 @@ mod tests {
             (Some(3), "estimator.max_gap"),
             "{e}"
         );
+    }
+
+    #[test]
+    fn system_keys() {
+        let c = Config::parse(
+            "[system]\nrealtime_priority = 80\nlock_memory = true\ncpus = [1]\n",
+            "x.toml",
+        )
+        .unwrap();
+        assert_eq!(
+            c.system,
+            SystemConfig {
+                realtime_priority: 80,
+                lock_memory: true,
+                cpus: vec![1],
+            }
+        );
+        assert_eq!(
+            Config::parse("", "x.toml").unwrap().system,
+            SystemConfig::default()
+        );
+        for (text, line, key) in [
+            (
+                "[system]\n\nrealtime_priority = 100\n",
+                3,
+                "system.realtime_priority",
+            ),
+            (
+                "[system]\nrealtime_priority = -1\n",
+                2,
+                "system.realtime_priority",
+            ),
+            ("[system]\ncpus = [0, 1024]\n", 2, "system.cpus"),
+            ("[system]\ncpus = [1, 1]\n", 2, "system.cpus"),
+        ] {
+            let e = Config::parse(text, "x.toml").unwrap_err();
+            assert_eq!((e.line, e.key.as_str()), (Some(line), key), "{text}: {e}");
+        }
+        // Type errors come from toml, with the line.
+        let e = Config::parse("[system]\ncpus = [-1]\n", "x.toml").unwrap_err();
+        assert_eq!(e.line, Some(2), "{e}");
+        let e = Config::parse("[system]\nlock_memory = \"yes\"\n", "x.toml").unwrap_err();
+        assert_eq!(e.line, Some(2), "{e}");
     }
 }

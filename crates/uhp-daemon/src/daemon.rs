@@ -5,7 +5,7 @@
 //! for the status line, or on errors).
 
 use crate::assembly::{Assembler, AssemblyError, Cycle};
-use crate::config::{Config, ConfigError, SourceKind, SystemConfig};
+use crate::config::{Config, ConfigError, SourceKind};
 use crate::dbc::{Dbc, DbcError};
 use crate::diag::{cycle_flags as cf, Counters, Diagnostics};
 use crate::mapping::{Mapping, MappingError};
@@ -43,6 +43,8 @@ pub enum DaemonError {
     Publish(#[from] PublishError),
     #[error("{0}")]
     Log(#[from] LogError),
+    #[error("{0}")]
+    Realtime(#[from] crate::system::SystemError),
     #[error("system: {0}")]
     System(String),
 }
@@ -81,23 +83,26 @@ impl Pipeline {
             .expect("checked in Pipeline::new")
     }
 
+    /// The simulated robot of this configuration, frames unpaced.
+    pub fn sim_feed(&self) -> Result<SimFeed, SourceError> {
+        let c = &self.config;
+        SimFeed::new(
+            c.params,
+            c.sim,
+            self.dbc.clone(),
+            self.mapping.clone(),
+            &c.bus,
+            c.source.bitrate,
+        )
+    }
+
     /// Open the configured source.
     pub fn open_source(&self) -> Result<Box<dyn CanSource>, DaemonError> {
         let c = &self.config;
         let pacing = c.source.pacing;
         let path = c.source_path();
         Ok(match c.source.kind {
-            SourceKind::Sim => Box::new(Paced::new(
-                SimFeed::new(
-                    c.params,
-                    c.sim,
-                    self.dbc.clone(),
-                    self.mapping.clone(),
-                    &c.bus,
-                    c.source.bitrate,
-                )?,
-                pacing,
-            )),
+            SourceKind::Sim => Box::new(Paced::new(self.sim_feed()?, pacing)),
             SourceKind::Socketcan => Box::new(SocketCanSource::open(
                 &c.source.interface,
                 c.source.rx_buffer_bytes,
@@ -218,32 +223,6 @@ impl Outputs<'_> {
     }
 }
 
-fn apply_system(s: &SystemConfig) -> Result<(), DaemonError> {
-    if s.lock_memory {
-        // SAFETY: plain syscall with constant flags.
-        if unsafe { libc::mlockall(libc::MCL_CURRENT | libc::MCL_FUTURE) } != 0 {
-            return Err(DaemonError::System(format!(
-                "system.lock_memory: mlockall failed: {} (raise LimitMEMLOCK)",
-                std::io::Error::last_os_error()
-            )));
-        }
-    }
-    if s.realtime_priority > 0 {
-        let p = libc::sched_param {
-            sched_priority: s.realtime_priority,
-        };
-        // SAFETY: valid sched_param; pid 0 = this thread.
-        if unsafe { libc::sched_setscheduler(0, libc::SCHED_FIFO, &p) } != 0 {
-            return Err(DaemonError::System(format!(
-                "system.realtime_priority: SCHED_FIFO {} failed: {} (raise LimitRTPRIO or grant CAP_SYS_NICE)",
-                s.realtime_priority,
-                std::io::Error::last_os_error()
-            )));
-        }
-    }
-    Ok(())
-}
-
 /// Run until the source ends, the duration is reached or `stop` is set.
 pub fn run(
     p: &Pipeline,
@@ -286,7 +265,7 @@ pub fn run(
         None
     };
     // After the writer thread exists, so only this thread runs SCHED_FIFO.
-    apply_system(&cfg.system)?;
+    crate::system::apply(&cfg.system)?;
     let fast = source.is_fast();
     let mut out = Outputs {
         estimator,
@@ -364,8 +343,10 @@ pub fn run(
                     break;
                 }
                 src_t = src_t.max(f.t_ns);
-                out.log(LogRecord::Frame(f));
+                // The frame that closes a cycle is logged after the
+                // estimate is published: the controller's latency first.
                 asm.on_frame(&f, &mut |c| out.on_cycle(c));
+                out.log(LogRecord::Frame(f));
             }
             SourceEvent::Idle => {
                 if let Some(now) = source.now_ns() {

@@ -9,6 +9,7 @@
 //! - [`payload`], [`publish`]: the `#[repr(C)]` message and iceoryx2;
 //! - [`cdr`], [`mcap_log`]: MCAP logging on a writer thread;
 //! - [`daemon`]: the estimation loop that ties them together;
+//! - [`system`]: real-time scheduling, locked memory, CPU affinity;
 //! - [`identify`]: grey-box parameter identification from a log.
 //!
 //! [`publish`] and [`daemon`] need the `publish` feature (iceoryx2, default).
@@ -29,3 +30,4 @@ pub mod payload;
 #[cfg(feature = "publish")]
 pub mod publish;
 pub mod source;
+pub mod system;

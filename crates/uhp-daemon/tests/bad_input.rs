@@ -10,7 +10,6 @@ use uhp_daemon::daemon::{run, Pipeline, RunOptions};
 use uhp_daemon::diag::cycle_flags as cf;
 use uhp_daemon::frame::{err_class, CanFrame};
 use uhp_daemon::source::candump::{format_line, CandumpFeed};
-use uhp_daemon::source::sim::SimFeed;
 use uhp_daemon::source::{FrameFeed, Paced};
 use uhp_dyn::Flags;
 
@@ -18,16 +17,7 @@ const N: usize = 2000;
 
 /// N clean cycles of the simulated robot, one Vec of frames per cycle.
 fn clean_cycles(p: &Pipeline) -> Vec<Vec<CanFrame>> {
-    let c = &p.config;
-    let mut feed = SimFeed::new(
-        c.params,
-        c.sim,
-        p.dbc.clone(),
-        p.mapping.clone(),
-        &c.bus,
-        c.source.bitrate,
-    )
-    .unwrap();
+    let mut feed = p.sim_feed().unwrap();
     let mut cycles: Vec<Vec<CanFrame>> = Vec::new();
     while cycles.len() < N || cycles.last().unwrap().len() < 7 {
         let f = feed.next_frame().unwrap().unwrap();

@@ -19,7 +19,6 @@ use uhp_daemon::frame::err_class;
 use uhp_daemon::payload::EstimateMessage;
 use uhp_daemon::source::faults::{Fault, FaultKind as K, FaultLog, FaultyFeed};
 use uhp_daemon::source::mcap_replay::McapFeed;
-use uhp_daemon::source::sim::SimFeed;
 use uhp_daemon::source::{FrameFeed, Paced};
 use uhp_dyn::Flags;
 
@@ -61,19 +60,6 @@ fn pipeline(tag: &str, source: &str) -> (PathBuf, Pipeline) {
     let config = write_config(&dir, &service(tag), source, "", "[sim]\nseed = 11\n");
     let p = Pipeline::new(Config::load(&config).unwrap()).unwrap();
     (dir, p)
-}
-
-fn sim_feed(p: &Pipeline) -> SimFeed {
-    let c = &p.config;
-    SimFeed::new(
-        c.params,
-        c.sim,
-        p.dbc.clone(),
-        p.mapping.clone(),
-        &c.bus,
-        c.source.bitrate,
-    )
-    .unwrap()
 }
 
 /// Run `feed` with `faults` through the daemon (fast pacing) for `CYCLES` ms
@@ -195,7 +181,7 @@ fn window() -> BTreeSet<u64> {
 
 fn sim_run(tag: &str, faults: Vec<Fault>) -> Outcome {
     let (dir, p) = pipeline(tag, "kind = \"sim\"\npacing = \"fast\"");
-    let feed = sim_feed(&p);
+    let feed = p.sim_feed().unwrap();
     run_faulty(&dir, &p, feed, faults)
 }
 
@@ -407,7 +393,7 @@ fn bursts_of_foreign_frames_and_batched_delivery() {
     // (the 1024-cycle discipline to the receive clock).
     let batch = |tag: &str, cycles: std::ops::Range<u64>| {
         let (dir, p) = pipeline(tag, "kind = \"sim\"\npacing = \"fast\"");
-        let feed = sim_feed(&p);
+        let feed = p.sim_feed().unwrap();
         run_faulty(&dir, &p, feed, vec![Fault::new(cycles, K::Batch)])
     };
     let o = batch("faults-batch", 1000..1050);
@@ -632,7 +618,7 @@ fn a_stuck_inclinometer_is_flagged_while_stuck() {
 #[test]
 fn faults_on_an_mcap_replay() {
     let (dir, p) = pipeline("faults-replay-rec", "kind = \"sim\"\npacing = \"fast\"");
-    let feed = sim_feed(&p);
+    let feed = p.sim_feed().unwrap();
     let rec = run_faulty(&dir, &p, feed, vec![]);
     recovers(&rec, 0);
     let log = only_log(&dir);

@@ -10,7 +10,6 @@ use common::*;
 use std::time::Duration;
 use uhp_daemon::config::Config;
 use uhp_daemon::daemon::{run, Pipeline, RunOptions};
-use uhp_daemon::source::sim::SimFeed;
 use uhp_daemon::source::socketcan::{kernel_has_can, SocketCanSource};
 use uhp_daemon::source::{realtime_ns, CanSource, FrameFeed, SourceEvent};
 
@@ -79,16 +78,7 @@ fn real_bus(iface: &str) {
         "",
     );
     let p = Pipeline::new(Config::load(&config).unwrap()).unwrap();
-    let c = &p.config;
-    let mut feed = SimFeed::new(
-        c.params,
-        c.sim,
-        p.dbc.clone(),
-        p.mapping.clone(),
-        &c.bus,
-        1_000_000,
-    )
-    .unwrap();
+    let mut feed = p.sim_feed().unwrap();
     let source = p.open_source().unwrap();
     let mut opts = RunOptions::new();
     opts.status = false;
