@@ -60,9 +60,15 @@ fn dist(v: &mut [u64]) -> String {
 
 /// Child process: receive `n` estimates, note (sequence, receive time),
 /// write them out. Woken by the event (`wait`) or busy-polling (`poll`: a
-/// controller spinning on its own core).
-fn subscriber(svc: &str, n: usize, out: &str, poll: bool) {
+/// controller spinning on its own core). `rt_priority` > 0: SCHED_FIFO at
+/// that priority (a real-time controller below the daemon's loop).
+fn subscriber(svc: &str, n: usize, out: &str, poll: bool, rt_priority: i32) {
     let sub = EstimateSubscriber::new(svc, QOS).expect("subscriber");
+    uhp_daemon::system::apply(&uhp_daemon::config::SystemConfig {
+        realtime_priority: rt_priority,
+        ..Default::default()
+    })
+    .expect("subscriber SCHED_FIFO (run as root)");
     let mut got: Vec<(u64, u64)> = Vec::with_capacity(n);
     println!("ready");
     std::io::stdout().flush().unwrap();
@@ -95,8 +101,10 @@ struct CycleMode {
     log: bool,
     poll: bool,
     /// The loop runs with `[system]` realtime_priority = 80, lock_memory,
-    /// pinned to the last CPU (the subscriber and the MCAP writer keep
-    /// normal scheduling), applied by the daemon's own `system::apply`.
+    /// pinned to the last CPU (the MCAP writer keeps normal scheduling),
+    /// applied by the daemon's own `system::apply`; an event-woken
+    /// subscriber runs SCHED_FIFO 70 (a busy-polling one cannot: it would
+    /// take its CPU from everything else on a 2-core machine).
     rt: bool,
 }
 
@@ -126,6 +134,7 @@ fn cycles(n: usize, mode: CycleMode) {
             &svc,
             &n.to_string(),
             recv_path.to_str().unwrap(),
+            if rt && !poll { "70" } else { "0" },
         ])
         .stdout(std::process::Stdio::piped())
         .spawn()
@@ -552,8 +561,20 @@ fn main() {
                 rt: opts.contains(&"rt"),
             },
         ),
-        ["subscriber", svc, n, out] => subscriber(svc, n.parse().expect("n"), out, false),
-        ["subscriber-poll", svc, n, out] => subscriber(svc, n.parse().expect("n"), out, true),
+        ["subscriber", svc, n, out, prio] => subscriber(
+            svc,
+            n.parse().expect("n"),
+            out,
+            false,
+            prio.parse().expect("priority"),
+        ),
+        ["subscriber-poll", svc, n, out, prio] => subscriber(
+            svc,
+            n.parse().expect("n"),
+            out,
+            true,
+            prio.parse().expect("priority"),
+        ),
         ["replay", secs] => replay(secs.parse().expect("seconds")),
         _ => eprintln!(
             "usage: pipeline count <name> <n> | cpu <name> <n> <reps> | reference <dir> | cycles <n> [no-mcap] [poll] [rt] | replay <seconds>"
