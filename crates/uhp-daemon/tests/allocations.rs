@@ -1,7 +1,10 @@
 //! The estimation loop makes no heap allocation of its own per cycle in
 //! steady state: a 6 s run allocates (on the loop's thread) what a 1 s run
 //! does plus what iceoryx2 itself allocates per publish (measured here: one
-//! small Arc per loaned sample in iceoryx2 0.10), give or take a constant.
+//! per loan in iceoryx2 0.10: `ChunkMutSharedState::new` puts the sample's
+//! shared state in an `Rc`, the ipc service's single-threaded
+//! `ArcSyncPolicy`; `send_copy` loans the same way and no publisher setting
+//! avoids it), give or take a constant.
 //! Writer-thread allocations (compression) are not counted: that thread is
 //! not the 1 kHz loop.
 
