@@ -306,8 +306,19 @@ pub fn estimate_layout() -> Layout {
 pub fn estimates_to_py<'py>(py: Python<'py>, es: &[Estimate]) -> PyResult<Bound<'py, PyAny>> {
     let layout = estimate_layout();
     let mut rows = Rows::new(layout.itemsize, es.len());
-    for (i, e) in es.iter().enumerate() {
-        write_estimate(&mut rows, i, 0, e);
+    // ESTIMATE_DTYPE is the #[repr(C)] Estimate itself (the offsets above
+    // are offset_of!, the item size its size, and it holds f64 and u32
+    // only): one copy of the bytes instead of a write per field.
+    const _: () = assert!(size_of::<Estimate>() % 8 == 0);
+    // SAFETY: `rows.buf` holds es.len() * size_of::<Estimate>() bytes
+    // (Rows::new with that item size), the regions do not overlap, and
+    // every bit pattern is a valid f64.
+    unsafe {
+        core::ptr::copy_nonoverlapping(
+            es.as_ptr().cast::<u8>(),
+            rows.buf.as_mut_ptr().cast::<u8>(),
+            core::mem::size_of_val(es),
+        );
     }
     rows.into_py(py, layout.dtype(py)?)
 }
@@ -498,17 +509,15 @@ pub fn samples_from_py(
             "samples: `t` must have one time per sample",
         ));
     }
-    let opt = |a: &Option<Arg>, i: usize, k: usize| -> Option<Vec<f64>> {
-        a.as_ref().map(|a| a.row(i)[..k].to_vec())
-    };
+    // No allocation per sample: each channel row is copied into the Sample.
     let samples = (0..n.unwrap_or(1))
         .map(|i| Sample {
             t: t.row(i)[0],
             q_m: q_m.a::<2>(i),
             d_ab: d_ab.a::<2>(i),
-            inclinometer: opt(&inc, i, 2).map(|v| [v[0], v[1]]),
-            tau_m: opt(&tau, i, 2).map(|v| [v[0], v[1]]),
-            f_cn: opt(&f, i, 3).map(|v| [v[0], v[1], v[2]]),
+            inclinometer: inc.as_ref().map(|a| a.a::<2>(i)),
+            tau_m: tau.as_ref().map(|a| a.a::<2>(i)),
+            f_cn: f.as_ref().map(|a| a.a::<3>(i)),
         })
         .collect();
     Ok((n, samples))
