@@ -266,6 +266,16 @@ fn step(c: &mut Criterion) {
         black_box(&s.core[k])
     ));
 
+    // The same core as one call (uhp_dyn::ContactForceModel, what the batch
+    // API runs): no repeated cable geometry, no gimbal angles.
+    let model = uhp_dyn::ContactForceModel::new(p).unwrap();
+    ring!(g, "contact_force_estimate", |k| model.estimate(
+        black_box(&s.core[k].q_m),
+        black_box(&s.core[k].d_ab),
+        black_box(&s.core[k].qd),
+        black_box(&s.core[k].qdd)
+    ));
+
     // One whole Estimator step on the simulated robot's noisy samples.
     let samples = samples(20_000);
     let mut est = Estimator::new(p, EstimatorConfig::default()).unwrap();

@@ -292,6 +292,7 @@ thread_local! {
 /// Inputs and a warmed-up estimator, built once per process.
 struct State {
     p: Params,
+    model: uhp_dyn::ContactForceModel,
     inputs: Vec<CoreInput>,
     outs: Vec<CoreOutput>,
     samples: Vec<uhp_dyn::Sample>,
@@ -317,6 +318,7 @@ fn count_quiet(name: &str, n: usize) -> f64 {
                 est.step(&x);
             }
             State {
+                model: uhp_dyn::ContactForceModel::new(p).unwrap(),
                 p,
                 inputs,
                 outs,
@@ -330,6 +332,10 @@ fn count_quiet(name: &str, n: usize) -> f64 {
             let i = &s.inputs[k & 1023];
             acc += match name {
                 "stateless_core" => stateless_core(&s.p, black_box(i)).map_or(0.0, |o| o.f_cn[0]),
+                "contact_force_estimate" => s
+                    .model
+                    .estimate(black_box(&i.q_m), black_box(&i.d_ab), &i.qd, &i.qdd)
+                    .map_or(0.0, |o| o.f_cn[0]),
                 "dynamics_terms" => {
                     uhp_dyn::dynamics_terms(&s.p, black_box(&s.outs[k & 1023].q), black_box(&i.qd))
                         .map_or(0.0, |t| t.c[0])
@@ -355,6 +361,7 @@ fn count(name: &str, n: usize) {
         .map(|i| stateless_core(&p, i).unwrap())
         .collect();
     let samples = samples(2000);
+    let model = uhp_dyn::ContactForceModel::new(p).unwrap();
     let mut est = Estimator::new(p, EstimatorConfig::default()).unwrap();
     // Warm the estimator past its start-up branch.
     for (k, s) in samples.iter().enumerate().take(200) {
@@ -367,6 +374,9 @@ fn count(name: &str, n: usize) {
         let i = &inputs[k & 1023];
         acc += match name {
             "stateless_core" => stateless_core(&p, black_box(i)).map_or(0.0, |o| o.f_cn[0]),
+            "contact_force_estimate" => model
+                .estimate(black_box(&i.q_m), black_box(&i.d_ab), &i.qd, &i.qdd)
+                .map_or(0.0, |o| o.f_cn[0]),
             "dynamics_terms" => {
                 uhp_dyn::dynamics_terms(&p, black_box(&outs[k & 1023].q), black_box(&i.qd))
                     .map_or(0.0, |t| t.c[0])

@@ -46,7 +46,7 @@ RUSTFLAGS="-C target-cpu=native" CARGO_TARGET_DIR=$NATIVE cargo bench --bench mo
 RUSTFLAGS="-C target-cpu=native" CARGO_TARGET_DIR=$NATIVE cargo bench --bench daemon -- "${CRIT_ARGS[@]}"
 
 echo "== per-call thread CPU time (the time descheduled left out), $PASSES passes"
-for f in stateless_core dynamics_terms estimator_step; do pipeline cpu $f 200000 $PASSES; done | tee "$RES/cpu.jsonl"
+for f in stateless_core contact_force_estimate dynamics_terms estimator_step; do pipeline cpu $f 200000 $PASSES; done | tee "$RES/cpu.jsonl"
 
 echo "== daemon: per-cycle path and frame-to-subscriber latency over $CYCLES cycles at 1 kHz"
 pipeline cycles "$CYCLES" | tee "$RES/cycles.jsonl"
@@ -72,7 +72,7 @@ if command -v valgrind >/dev/null; then
   echo "== callgrind instructions per call (portable build)"
   BIN=$(ls -t "$PORTABLE"/release/deps/pipeline-* | grep -v '\.d$' | head -1)
   ir() { valgrind --tool=callgrind --callgrind-out-file=/dev/null "$BIN" count "$1" "$2" 2>&1 | awk '/Collected/ {print $4}'; }
-  for f in stateless_core dynamics_terms pose estimator_step; do
+  for f in stateless_core contact_force_estimate dynamics_terms pose estimator_step; do
     a=$(ir $f 0); b=$(ir $f 20000)
     echo "{\"what\": \"instructions_$f\", \"per_call\": $(( (b - a) / 20000 ))}"
   done | tee "$RES/callgrind.jsonl"

@@ -18,6 +18,11 @@ TERMS_FIELDS = [
     "q", "qd", "x_tr", "x_cn", "x_cn_dot", "j_tr", "j_cn", "d1", "gamma_delta", "m", "m_dot",
     "c", "g", "dt_dq", "kinetic", "potential", "tilt", "near_singular", "observer_beta", "momentum",
 ]
+CONTACT_FIELDS = [
+    "x_tr", "q", "x_cn", "j_tr", "j_cn", "elongation", "tension", "slack", "f_tr", "m", "c", "g",
+    "tau_c", "f_cn", "normal", "near_singular",
+]
+DICT_FIELDS = {"pose": POSE_FIELDS, "dynamics_terms": TERMS_FIELDS, "contact_force_estimate": CONTACT_FIELDS}
 # Functions without a Params argument.
 NO_PARAMS = {"inclinometer_from_q", "q_from_inclinometer", "tilt", "contact_force_min_norm",
              "f_tr_tangent", "f_cn_observable"}
@@ -46,9 +51,9 @@ def _flatten(name, result):
         "x_tr_from_q", "inclinometer_from_q", "tilt", "tensions", "transmission_force",
         "spring_torques", "motor_torque", "spring_torque_from_motor",
     }
-    if name in ("pose", "dynamics_terms"):
+    if name in DICT_FIELDS:
         d, ok = result
-        fields = POSE_FIELDS if name == "pose" else TERMS_FIELDS
+        fields = DICT_FIELDS[name]
         assert list(d.keys()) == fields
         outs = [d[k] for k in fields]
     elif fallible:
@@ -74,7 +79,8 @@ def _function_names(ref):
 def test_every_binding_has_a_reference(uhp_rust_reference):
     names = set(_function_names(uhp_rust_reference))
     public = {n for n in uhp.__all__ if callable(getattr(uhp, n)) and n[0].islower()}
-    helpers = {"flag_names", "to_dataframe", "decode", "run", "play", "read_mcap", "load_config", "identify"}
+    helpers = {"flag_names", "to_dataframe", "decode", "run", "play", "read_mcap", "load_config", "identify",
+               "set_num_threads", "get_num_threads"}
     assert public - helpers == names
 
 
@@ -91,6 +97,7 @@ def test_params_match_rust_defaults(uhp_rust_reference):
     "mass_matrix_derivative", "coriolis", "coriolis_matrix", "gravity", "kinetic_energy",
     "potential_energy", "inverse_dynamics", "forward_dynamics", "contact_force_min_norm",
     "f_tr_tangent", "f_cn_observable", "f_tr_tangent_from_contact", "dynamics_terms",
+    "contact_force_estimate",
 ])
 def test_batch_and_scalar_equal_rust(uhp_rust_reference, name):
     case = uhp_rust_reference["functions"][name]
@@ -346,3 +353,29 @@ def test_stubs_cover_the_extension():
         obj = getattr(uhp._uhp, name)
         if callable(obj):
             assert obj.__doc__ and len(obj.__doc__) > 20, f"{name} has no docstring"
+
+
+def test_threads_give_the_same_numbers(uhp_rust_reference):
+    """A batch split over threads equals the single-threaded batch, bit for bit
+    (every batch function shares the loop; two of them checked)."""
+    ref = uhp_rust_reference
+    args = _inputs(ref, ["q_m", "d_ab", "qd", "qdd"])
+    big = [np.tile(a, (40, 1)) for a in args]  # 12,000 samples: several threads
+    old = uhp.set_num_threads(1)
+    try:
+        one, ok1 = uhp.contact_force_estimate(P, *big)
+        t1, _ = uhp.dynamics_terms(P, big[0], big[2])
+        uhp.set_num_threads(3)
+        assert uhp.get_num_threads() == 3
+        three, ok3 = uhp.contact_force_estimate(P, *big)
+        t3, _ = uhp.dynamics_terms(P, big[0], big[2])
+    finally:
+        uhp.set_num_threads(old)
+    np.testing.assert_array_equal(ok1, ok3)
+    assert 0 < ok1.sum() < len(ok1)
+    for k in CONTACT_FIELDS:
+        np.testing.assert_array_equal(one[k], three[k])
+    for k in TERMS_FIELDS:
+        np.testing.assert_array_equal(t1[k], t3[k])
+    with pytest.raises(ValueError, match="at least 1"):
+        uhp.set_num_threads(0)

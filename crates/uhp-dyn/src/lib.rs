@@ -6,6 +6,8 @@
 //!   paper's test-2 virtual sensor;
 //! - [`pantograph`]: M, c, g in q = (alpha, beta), inverse and forward
 //!   dynamics, the generalized contact force and the minimum-norm F_Cn;
+//! - [`contact`]: the stateless core of one estimate (pose, F_Tr, M, c, g,
+//!   tau_c, F_Cn) as one call, for batches;
 //! - [`observer`]: the generalized-momentum observer;
 //! - [`estimator`]: the streaming, fixed-size estimator;
 //! - [`monitor`]: the stuck-sensor test it runs on every sample;
@@ -13,6 +15,7 @@
 #![no_std]
 #![forbid(unsafe_code)]
 
+pub mod contact;
 pub mod estimator;
 pub mod filter;
 pub mod monitor;
@@ -23,6 +26,7 @@ pub mod sea;
 pub mod sim;
 pub mod types;
 
+pub use contact::{ContactForceEstimate, ContactForceModel};
 pub use estimator::{
     Estimator, EstimatorConfig, EstimatorError, InclinometerKind, MotionFilter, PoseSource,
 };

@@ -265,7 +265,8 @@ impl Params {
     /// The workspace edge as the height of P_Tr: l3 (1 - sqrt(1 - (l6/l10)^2)).
     pub fn max_z_tr(&self) -> f64 {
         let r = self.l6 / self.l10;
-        self.l3 * (1.0 - libm::sqrt(1.0 - r * r))
+        // Real::sqrt, not libm's: see real.rs (SSE/AVX transition with std).
+        self.l3 * (1.0 - crate::real::Real::sqrt(1.0 - r * r))
     }
 }
 

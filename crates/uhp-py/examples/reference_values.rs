@@ -497,6 +497,47 @@ fn main() {
         ),
     );
 
+    // The fused core, computed here by the chain of public functions it
+    // replaces (so the binding is checked against the composition).
+    add(
+        "contact_force_estimate",
+        case(
+            &["q_m", "d_ab", "qd", "qdd"],
+            &[3, 2, 3, 6, 6, 4, 4, 4, 3, 4, 2, 2, 2, 3, 3, 1],
+            n,
+            true,
+            |i| {
+                let (q_m, d_ab) = (v2(&q_m[i]), v2(&d_ab[i]));
+                let x_tr = uhp_kin::sea_forward_kinematics(&p, &q_m, &d_ab)?;
+                let q = uhp_kin::q_from_x_tr(&p, &x_tr)?;
+                let t = uhp_dyn::dynamics_terms(&p, &q, &v2(&qd[i]))?;
+                let elong = uhp_kin::spring_elongation(&p, &x_tr, &q_m);
+                let (tension, slack) = uhp_dyn::tensions(&p, &elong);
+                let f_tr = uhp_dyn::transmission_force(&p, &x_tr, &tension);
+                let tau_c = uhp_dyn::inverse_dynamics(&p, &q, &v2(&qd[i]), &v2(&qdd[i]), &f_tr)?;
+                let (f_cn, normal) = uhp_dyn::contact_force_min_norm(&t.j_cn, &tau_c)?;
+                Ok(vec![
+                    x_tr.as_slice().to_vec(),
+                    q.as_slice().to_vec(),
+                    t.x_cn.as_slice().to_vec(),
+                    m32(&t.j_tr),
+                    m32(&t.j_cn),
+                    elong.to_vec(),
+                    tension.to_vec(),
+                    slack.iter().map(|b| *b as u8 as f64).collect(),
+                    f_tr.as_slice().to_vec(),
+                    m2(&t.m),
+                    t.c.as_slice().to_vec(),
+                    t.g.as_slice().to_vec(),
+                    tau_c.as_slice().to_vec(),
+                    f_cn.as_slice().to_vec(),
+                    normal.as_slice().to_vec(),
+                    vec![t.near_singular as u8 as f64],
+                ])
+            },
+        ),
+    );
+
     // A simulated run with a patient, its estimates, and the observer fed
     // from the true state.
     let steps = 1500;

@@ -7,7 +7,8 @@
 use numpy::{PyArray1, PyArrayDyn, PyArrayMethods, PyUntypedArrayMethods};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
-use pyo3::types::PyTuple;
+use pyo3::types::{PySlice, PyTuple};
+use std::sync::atomic::{AtomicUsize, Ordering};
 
 /// One checked argument, owned (no reference into Python memory).
 pub struct Arg {
@@ -167,73 +168,218 @@ pub fn common_n(args: &[(&str, &Arg)]) -> PyResult<Option<usize>> {
     Ok(n.map(|(k, _)| k))
 }
 
-/// One output buffer: N rows of the per-sample shape `tail`.
-pub struct Out {
-    pub tail: &'static [usize],
-    pub data: Vec<f64>,
+/// The outputs of one batch in one allocation, output after output (each
+/// N rows of its per-sample shape). One buffer, not one per output: the
+/// allocator keeps a freed block of this size for the next call, where
+/// separate buffers went back to the kernel and every call page-faulted
+/// all its outputs in again (a quarter of the time of `dynamics_terms`).
+pub struct Outs<const NO: usize> {
+    pub tails: [&'static [usize]; NO],
+    starts: [usize; NO],
+    count: usize,
+    data: Vec<f64>,
 }
 
-impl Out {
-    pub fn width(&self) -> usize {
-        self.tail.iter().product::<usize>().max(1)
+fn width(tail: &[usize]) -> usize {
+    tail.iter().product::<usize>().max(1)
+}
+
+impl<const NO: usize> Outs<NO> {
+    /// Zeroed buffers for `count` samples.
+    fn new(tails: [&'static [usize]; NO], count: usize) -> Self {
+        let mut at = 0;
+        let starts = tails.map(|t| {
+            let s = at;
+            at += count * width(t);
+            s
+        });
+        Outs {
+            tails,
+            starts,
+            count,
+            data: vec![0.0; at],
+        }
+    }
+
+    /// Output `j`'s N rows, flat.
+    pub fn get(&self, j: usize) -> &[f64] {
+        let s = self.starts[j];
+        &self.data[s..s + self.count * width(self.tails[j])]
+    }
+
+    /// Every output as numpy: shape `tail` for a single sample, `(N, *tail)`
+    /// for a batch (views of one array); a scalar output of a single sample
+    /// is a Python float; the outputs listed in `bools` (0/1) become bool arrays.
+    pub fn into_py<'py>(
+        self,
+        py: Python<'py>,
+        n: Option<usize>,
+        bools: &[usize],
+    ) -> PyResult<Vec<Bound<'py, PyAny>>> {
+        let shape =
+            |tail: &[usize]| -> Vec<usize> { n.into_iter().chain(tail.iter().copied()).collect() };
+        let mut items: Vec<Option<Bound<'py, PyAny>>> = (0..NO).map(|_| None).collect();
+        for &j in bools {
+            let b: Vec<bool> = self.get(j).iter().map(|x| *x == 1.0).collect();
+            items[j] = Some(bools_to_py(py, n, self.tails[j], b)?);
+        }
+        if n.is_none() {
+            for j in 0..NO {
+                if items[j].is_none() && self.tails[j].is_empty() {
+                    items[j] = Some(self.get(j)[0].into_pyobject(py)?.into_any());
+                }
+            }
+        }
+        let (tails, starts, count) = (self.tails, self.starts, self.count);
+        let base = PyArray1::from_vec(py, self.data);
+        let mut out = Vec::with_capacity(NO);
+        for (j, item) in items.into_iter().enumerate() {
+            out.push(match item {
+                Some(v) => v,
+                None => {
+                    let s = starts[j];
+                    let view = base.get_item(PySlice::new(
+                        py,
+                        s as isize,
+                        (s + count * width(tails[j])) as isize,
+                        1,
+                    ))?;
+                    view.call_method1("reshape", (PyTuple::new(py, shape(tails[j]))?,))?
+                }
+            });
+        }
+        Ok(out)
     }
 }
 
-/// Run `f(i, outputs)` for every sample with the GIL released. `f` writes
-/// each output's row and returns whether the sample is valid; the rows of an
+/// Outputs computed outside `run_batch` (one output, `count` rows).
+pub fn single_output(tail: &'static [usize], count: usize, data: Vec<f64>) -> Outs<1> {
+    debug_assert_eq!(data.len(), count * width(tail));
+    Outs {
+        tails: [tail],
+        starts: [0],
+        count,
+        data,
+    }
+}
+
+/// Worker threads of the batch loops: `UHP_NUM_THREADS` at import, else
+/// the machine's parallelism; `uhp.set_num_threads` changes it.
+static THREADS: AtomicUsize = AtomicUsize::new(0);
+
+pub fn num_threads() -> usize {
+    match THREADS.load(Ordering::Relaxed) {
+        0 => {
+            let n = std::env::var("UHP_NUM_THREADS")
+                .ok()
+                .and_then(|v| v.trim().parse::<usize>().ok())
+                .filter(|n| *n > 0)
+                .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+            THREADS.store(n, Ordering::Relaxed);
+            n
+        }
+        n => n,
+    }
+}
+
+/// Set the number of threads the batch functions use (>= 1); returns the
+/// previous number.
+#[pyfunction]
+pub fn set_num_threads(n: usize) -> PyResult<usize> {
+    if n == 0 {
+        return Err(PyValueError::new_err(
+            "set_num_threads: n must be at least 1",
+        ));
+    }
+    let old = num_threads();
+    THREADS.store(n, Ordering::Relaxed);
+    Ok(old)
+}
+
+/// The number of threads the batch functions use.
+#[pyfunction]
+pub fn get_num_threads() -> usize {
+    num_threads()
+}
+
+/// Below this many samples per thread a batch runs on the calling thread
+/// alone (starting a thread costs about as much as 100 samples).
+const MIN_PER_THREAD: usize = 2048;
+
+/// Run `f(i, outputs)` for every sample with the GIL released, the samples
+/// split into contiguous ranges over [`num_threads`] threads. `f` writes each
+/// output's row and returns whether the sample is valid; the rows of an
 /// invalid sample are NaN.
 pub fn run_batch<const NO: usize, F>(
     py: Python<'_>,
     n: Option<usize>,
     tails: [&'static [usize]; NO],
     f: F,
-) -> ([Out; NO], Vec<bool>)
+) -> (Outs<NO>, Vec<bool>)
 where
     F: Fn(usize, &mut [&mut [f64]; NO]) -> bool + Send + Sync,
 {
     let count = n.unwrap_or(1);
+    let threads = num_threads().min(count / MIN_PER_THREAD).max(1);
     py.detach(move || {
-        let mut outs: [Out; NO] = core::array::from_fn(|j| {
-            let w = tails[j].iter().product::<usize>().max(1);
-            Out {
-                tail: tails[j],
-                data: vec![f64::NAN; count * w],
-            }
-        });
-        let widths: [usize; NO] = core::array::from_fn(|j| outs[j].width());
+        let mut outs = Outs::new(tails, count);
+        let widths: [usize; NO] = tails.map(width);
         let mut ok = vec![false; count];
-        for (i, ok_i) in ok.iter_mut().enumerate() {
-            let mut rows: [&mut [f64]; NO] = {
-                let mut it = outs.iter_mut().zip(widths.iter());
-                core::array::from_fn(|_| {
-                    let (o, w) = it.next().expect("one row per output");
-                    &mut o.data[i * w..(i + 1) * w]
-                })
-            };
-            *ok_i = f(i, &mut rows);
-            if !*ok_i {
-                for r in rows.iter_mut() {
-                    r.fill(f64::NAN);
+        let per = count.div_ceil(threads);
+        // Each output's buffer, split off the one allocation.
+        let mut rest: [&mut [f64]; NO] = {
+            let mut tail = outs.data.as_mut_slice();
+            core::array::from_fn(|j| {
+                let (a, b) = core::mem::take(&mut tail).split_at_mut(count * widths[j]);
+                tail = b;
+                a
+            })
+        };
+        let mut ok_rest = ok.as_mut_slice();
+        let mut ranges = Vec::with_capacity(threads);
+        let mut start = 0;
+        while start < count {
+            let len = per.min(count - start);
+            let mine: [&mut [f64]; NO] = core::array::from_fn(|j| {
+                let (a, b) = core::mem::take(&mut rest[j]).split_at_mut(len * widths[j]);
+                rest[j] = b;
+                a
+            });
+            let (ok_mine, r) = core::mem::take(&mut ok_rest).split_at_mut(len);
+            ok_rest = r;
+            ranges.push((start, mine, ok_mine));
+            start += len;
+        }
+        let f = &f;
+        let run = move |(start, mut mine, ok_mine): (usize, [&mut [f64]; NO], &mut [bool])| {
+            for (k, ok_i) in ok_mine.iter_mut().enumerate() {
+                let mut rows: [&mut [f64]; NO] = {
+                    let mut it = mine.iter_mut().zip(widths.iter());
+                    core::array::from_fn(|_| {
+                        let (o, w) = it.next().expect("one row per output");
+                        &mut o[k * w..(k + 1) * w]
+                    })
+                };
+                *ok_i = f(start + k, &mut rows);
+                if !*ok_i {
+                    for r in rows.iter_mut() {
+                        r.fill(f64::NAN);
+                    }
                 }
             }
-        }
+        };
+        let mut ranges = ranges.into_iter();
+        let first = ranges.next();
+        std::thread::scope(|s| {
+            for r in ranges {
+                s.spawn(move || run(r));
+            }
+            if let Some(r) = first {
+                run(r);
+            }
+        });
         (outs, ok)
     })
-}
-
-/// Numpy array for an output: shape `tail` for a single sample, `(N, *tail)`
-/// for a batch; a scalar output of a single sample is a Python float.
-pub fn out_to_py<'py>(py: Python<'py>, n: Option<usize>, o: Out) -> PyResult<Bound<'py, PyAny>> {
-    if n.is_none() && o.tail.is_empty() {
-        return Ok(o.data[0].into_pyobject(py)?.into_any());
-    }
-    let mut shape: Vec<usize> = Vec::with_capacity(o.tail.len() + 1);
-    if let Some(k) = n {
-        shape.push(k);
-    }
-    shape.extend_from_slice(o.tail);
-    let flat = PyArray1::from_vec(py, o.data);
-    Ok(flat.reshape(shape)?.into_any())
 }
 
 /// A boolean mask: a Python bool for a single sample, a bool array for a batch.
@@ -270,13 +416,10 @@ pub fn bools_to_py<'py>(
 pub fn outs_to_py<'py, const NO: usize>(
     py: Python<'py>,
     n: Option<usize>,
-    outs: [Out; NO],
+    outs: Outs<NO>,
     ok: Option<Vec<bool>>,
 ) -> PyResult<Bound<'py, PyAny>> {
-    let mut items: Vec<Bound<'py, PyAny>> = Vec::with_capacity(NO + 1);
-    for o in outs {
-        items.push(out_to_py(py, n, o)?);
-    }
+    let mut items = outs.into_py(py, n, &[])?;
     if let Some(ok) = ok {
         items.push(mask_to_py(py, n, ok)?);
     }

@@ -28,13 +28,9 @@ pub fn tensions<'py>(
         }
         true
     });
-    let [t, s] = outs;
-    let slack: Vec<bool> = s.data.iter().map(|x| *x == 1.0).collect();
-    pair(
-        py,
-        crate::array::out_to_py(py, n, t)?,
-        crate::array::bools_to_py(py, n, &[4], slack)?,
-    )
+    let [t, slack]: [Bound<'py, PyAny>; 2] =
+        outs.into_py(py, n, &[1])?.try_into().expect("two outputs");
+    pair(py, t, slack)
 }
 
 /// F_Tr = sum_i T_i u_i (Eqs. 9-10): the force of the cables on the pantograph.
@@ -630,4 +626,88 @@ pub fn dynamics_terms<'py>(
     });
     let d = fields_dict(py, n, &TERMS_FIELDS.map(|f| f.0), outs, &["near_singular"])?;
     pair(py, d.into_any(), mask_to_py(py, n, ok)?)
+}
+
+const CONTACT_FIELDS: [(&str, &[usize]); 16] = [
+    ("x_tr", &[3]),
+    ("q", &[2]),
+    ("x_cn", &[3]),
+    ("j_tr", &[3, 2]),
+    ("j_cn", &[3, 2]),
+    ("elongation", &[4]),
+    ("tension", &[4]),
+    ("slack", &[4]),
+    ("f_tr", &[3]),
+    ("m", &[2, 2]),
+    ("c", &[2]),
+    ("g", &[2]),
+    ("tau_c", &[2]),
+    ("f_cn", &[3]),
+    ("normal", &[3]),
+    ("near_singular", &[]),
+];
+
+/// The stateless core of one estimate in one call (uhp_dyn::ContactForceModel):
+/// SEA forward kinematics, q, x_Cn, J_Tr, J_Cn, elongations, tensions and
+/// F_Tr (Eqs. 1-10), M, c, g (Eqs. 13-20), tau_c = M q'' + c + g - J_Tr^T F_Tr
+/// and the minimum-norm F_Cn. The same numbers as chaining
+/// sea_forward_kinematics, q_from_x_tr, dynamics_terms, spring_elongation,
+/// tensions, transmission_force, inverse_dynamics and contact_force_min_norm,
+/// without their repeated work; a batch runs on `get_num_threads()` threads.
+///
+/// q_m, d_ab, qd, qdd (2,)|(N, 2) -> (dict, ok). The dict holds x_tr, q,
+/// x_cn, j_tr, j_cn, elongation, tension, slack, f_tr, m, c, g, tau_c, f_cn,
+/// normal and near_singular, each with a leading N axis for a batch; the rows
+/// of a sample outside the workspace are NaN (False for the flags).
+#[pyfunction]
+pub fn contact_force_estimate<'py>(
+    py: Python<'py>,
+    params: PyRef<'py, PyParams>,
+    q_m: &Bound<'py, PyAny>,
+    d_ab: &Bound<'py, PyAny>,
+    qd: &Bound<'py, PyAny>,
+    qdd: &Bound<'py, PyAny>,
+) -> PyResult<Bound<'py, PyAny>> {
+    let model = uhp_dyn::ContactForceModel::new(params.inner)
+        .map_err(|e| pyo3::exceptions::PyValueError::new_err(format!("params: {e}")))?;
+    let a = arg(py, q_m, "q_m", &[2])?;
+    let b = arg(py, d_ab, "d_ab", &[2])?;
+    let c = arg(py, qd, "qd", &[2])?;
+    let d = arg(py, qdd, "qdd", &[2])?;
+    let n = common_n(&[("q_m", &a), ("d_ab", &b), ("qd", &c), ("qdd", &d)])?;
+    let tails = CONTACT_FIELDS.map(|f| f.1);
+    let (outs, ok) = run_batch(py, n, tails, |i, o| {
+        match model.estimate(&a.v2(i), &b.v2(i), &c.v2(i), &d.v2(i)) {
+            Ok(e) => {
+                o[0].copy_from_slice(e.x_tr.as_slice());
+                o[1].copy_from_slice(e.q.as_slice());
+                o[2].copy_from_slice(e.x_cn.as_slice());
+                put_m32(o[3], &e.j_tr);
+                put_m32(o[4], &e.j_cn);
+                o[5].copy_from_slice(&e.elongation);
+                o[6].copy_from_slice(&e.tension);
+                for k in 0..4 {
+                    o[7][k] = if e.slack[k] { 1.0 } else { 0.0 };
+                }
+                o[8].copy_from_slice(e.f_tr.as_slice());
+                put_m2(o[9], &e.m);
+                o[10].copy_from_slice(e.c.as_slice());
+                o[11].copy_from_slice(e.g.as_slice());
+                o[12].copy_from_slice(e.tau_c.as_slice());
+                o[13].copy_from_slice(e.f_cn.as_slice());
+                o[14].copy_from_slice(e.normal.as_slice());
+                o[15][0] = if e.near_singular { 1.0 } else { 0.0 };
+                true
+            }
+            Err(_) => false,
+        }
+    });
+    let dict = fields_dict(
+        py,
+        n,
+        &CONTACT_FIELDS.map(|f| f.0),
+        outs,
+        &["slack", "near_singular"],
+    )?;
+    pair(py, dict.into_any(), mask_to_py(py, n, ok)?)
 }

@@ -2,11 +2,13 @@
 use crate::array::{arg, common_n, outs_to_py, Arg};
 use crate::convert::{from_py, merge_kwargs, to_py};
 use crate::params::PyParams;
-use crate::records::{estimates_to_py, samples_from_py, samples_to_py, truths_to_py};
+use crate::records::{
+    estimate_layout, estimate_rows, estimates_to_py, samples_from_py, samples_to_py, truths_to_py,
+};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyTuple};
-use uhp_dyn::{Estimate, Estimator, EstimatorConfig, MomentumObserver, SimConfig, Simulator};
+use uhp_dyn::{Estimator, EstimatorConfig, MomentumObserver, SimConfig, Simulator};
 use uhp_kin::Params;
 
 fn params_or_default(p: Option<PyRef<'_, PyParams>>) -> Params {
@@ -74,8 +76,8 @@ impl PyEstimator {
     ) -> PyResult<Bound<'py, PyAny>> {
         let (_, s) = samples_from_py(py, samples)?;
         let est = &mut self.inner;
-        let out: Vec<Estimate> = py.detach(move || s.iter().map(|x| est.step(x)).collect());
-        estimates_to_py(py, &out)
+        let rows = py.detach(move || estimate_rows(s.len(), s.iter().map(|x| est.step(x))));
+        rows.into_py(py, estimate_layout().dtype(py)?)
     }
 
     /// Restart the filters and the observer; the next sample initialises them.
@@ -198,8 +200,7 @@ impl PyObserver {
             }
             out
         });
-        let o = crate::array::Out { tail: &[2], data };
-        outs_to_py(py, n, [o], None)
+        outs_to_py(py, n, crate::array::single_output(&[2], count, data), None)
     }
 }
 

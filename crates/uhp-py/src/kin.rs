@@ -5,7 +5,7 @@
 //! `Result` returns its value(s) followed by an `ok` mask: rows where the
 //! model has no answer (out of workspace, off the sphere, no real root) are
 //! NaN and `ok` is False there.
-use crate::array::{arg, common_n, outs_to_py, run_batch, Out};
+use crate::array::{arg, common_n, outs_to_py, run_batch, Outs};
 use crate::params::PyParams;
 use nalgebra::{Matrix3, Matrix3x2};
 use pyo3::prelude::*;
@@ -449,18 +449,12 @@ pub fn fields_dict<'py, const NO: usize>(
     py: Python<'py>,
     n: Option<usize>,
     names: &[&str; NO],
-    outs: [Out; NO],
+    outs: Outs<NO>,
     flags: &[&str],
 ) -> PyResult<Bound<'py, PyDict>> {
+    let bools: Vec<usize> = (0..NO).filter(|j| flags.contains(&names[*j])).collect();
     let d = PyDict::new(py);
-    for (name, o) in names.iter().zip(outs) {
-        let v = if flags.contains(name) {
-            let tail = o.tail;
-            let b: Vec<bool> = o.data.iter().map(|x| *x == 1.0).collect();
-            crate::array::bools_to_py(py, n, tail, b)?
-        } else {
-            crate::array::out_to_py(py, n, o)?
-        };
+    for (name, v) in names.iter().zip(outs.into_py(py, n, &bools)?) {
         d.set_item(*name, v)?;
     }
     Ok(d)

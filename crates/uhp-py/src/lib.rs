@@ -59,6 +59,9 @@ fn _uhp(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(dynamics::f_cn_observable, m)?)?;
     m.add_function(wrap_pyfunction!(dynamics::f_tr_tangent_from_contact, m)?)?;
     m.add_function(wrap_pyfunction!(dynamics::dynamics_terms, m)?)?;
+    m.add_function(wrap_pyfunction!(dynamics::contact_force_estimate, m)?)?;
+    m.add_function(wrap_pyfunction!(array::set_num_threads, m)?)?;
+    m.add_function(wrap_pyfunction!(array::get_num_threads, m)?)?;
     m.add("SAMPLE_DTYPE", records::sample_layout().dtype(py)?)?;
     m.add("ESTIMATE_DTYPE", records::estimate_layout().dtype(py)?)?;
     m.add("TRUTH_DTYPE", records::truth_layout().dtype(py)?)?;

@@ -140,9 +140,8 @@ impl Rows {
 
     pub fn f64s(&mut self, row: usize, offset: usize, v: &[f64]) {
         debug_assert!(offset.is_multiple_of(8));
-        for (k, x) in v.iter().enumerate() {
-            *self.word(row, offset + 8 * k) = *x;
-        }
+        let at = row * self.words + offset / 8;
+        self.buf[at..at + v.len()].copy_from_slice(v);
     }
 
     /// Store bytes at an arbitrary byte offset, inside the row's words.
@@ -304,23 +303,17 @@ pub fn estimate_layout() -> Layout {
 }
 
 pub fn estimates_to_py<'py>(py: Python<'py>, es: &[Estimate]) -> PyResult<Bound<'py, PyAny>> {
-    let layout = estimate_layout();
-    let mut rows = Rows::new(layout.itemsize, es.len());
-    // ESTIMATE_DTYPE is the #[repr(C)] Estimate itself (the offsets above
-    // are offset_of!, the item size its size, and it holds f64 and u32
-    // only): one copy of the bytes instead of a write per field.
-    const _: () = assert!(size_of::<Estimate>() % 8 == 0);
-    // SAFETY: `rows.buf` holds es.len() * size_of::<Estimate>() bytes
-    // (Rows::new with that item size), the regions do not overlap, and
-    // every bit pattern is a valid f64.
-    unsafe {
-        core::ptr::copy_nonoverlapping(
-            es.as_ptr().cast::<u8>(),
-            rows.buf.as_mut_ptr().cast::<u8>(),
-            core::mem::size_of_val(es),
-        );
+    estimate_rows(es.len(), es.iter().copied()).into_py(py, estimate_layout().dtype(py)?)
+}
+
+/// Rows of ESTIMATE_DTYPE filled as the estimates come (e.g. from a loop
+/// with the GIL released): no intermediate `Vec<Estimate>`.
+pub fn estimate_rows(n: usize, es: impl Iterator<Item = Estimate>) -> Rows {
+    let mut rows = Rows::new(size_of::<Estimate>(), n);
+    for (i, e) in es.take(n).enumerate() {
+        write_estimate(&mut rows, i, 0, &e);
     }
-    rows.into_py(py, layout.dtype(py)?)
+    rows
 }
 
 pub fn samples_to_py<'py>(py: Python<'py>, ss: &[Sample]) -> PyResult<Bound<'py, PyAny>> {

@@ -13,7 +13,10 @@ Conventions of every model function:
 * bad shapes, non-numeric dtypes, NaN or infinite inputs raise ValueError;
 * a function whose Rust version can fail (``Result``) returns its value(s)
   followed by a boolean ``ok`` mask; rows the model cannot answer (out of
-  workspace, off the sphere, no real root) are NaN with ``ok`` False.
+  workspace, off the sphere, no real root) are NaN with ``ok`` False;
+* a batch of at least 4,096 samples is shared by ``get_num_threads()``
+  threads (``UHP_NUM_THREADS`` at import, else every core;
+  ``set_num_threads(n)`` changes it).
 """
 from __future__ import annotations
 
@@ -37,6 +40,7 @@ from ._uhp import (
     Simulator,
     cable_directions,
     cable_lengths,
+    contact_force_estimate,
     contact_force_min_norm,
     contact_velocity,
     coriolis,
@@ -47,6 +51,7 @@ from ._uhp import (
     f_tr_tangent,
     f_tr_tangent_from_contact,
     forward_dynamics,
+    get_num_threads,
     gravity,
     inclinometer_from_q,
     inverse_dynamics,
@@ -61,6 +66,7 @@ from ._uhp import (
     q_from_x_tr,
     sea_forward_kinematics,
     sea_inverse_kinematics,
+    set_num_threads,
     slider_d1,
     spring_elongation,
     spring_torque_from_motor,
@@ -105,6 +111,7 @@ __all__ = [
     "Simulator",
     "cable_directions",
     "cable_lengths",
+    "contact_force_estimate",
     "contact_force_min_norm",
     "contact_velocity",
     "coriolis",
@@ -116,6 +123,7 @@ __all__ = [
     "f_tr_tangent_from_contact",
     "flag_names",
     "forward_dynamics",
+    "get_num_threads",
     "gravity",
     "inclinometer_from_q",
     "inverse_dynamics",
@@ -130,6 +138,7 @@ __all__ = [
     "q_from_x_tr",
     "sea_forward_kinematics",
     "sea_inverse_kinematics",
+    "set_num_threads",
     "slider_d1",
     "spring_elongation",
     "spring_torque_from_motor",

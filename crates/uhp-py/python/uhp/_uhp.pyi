@@ -231,6 +231,16 @@ def dynamics_terms(params: Params, q: ArrayLike, qd: ArrayLike) -> Tuple[Dict[st
     """Every term of the dynamics at (q, q') (the Rust DynTerms, plus
     observer_beta and momentum): (dict, ok)."""
 
+def contact_force_estimate(params: Params, q_m: ArrayLike, d_ab: ArrayLike, qd: ArrayLike, qdd: ArrayLike) -> Tuple[Dict[str, Any], Mask]:
+    """The stateless core of one estimate in one call: x_tr, q, x_cn, j_tr, j_cn,
+    elongation, tension, slack, f_tr, m, c, g, tau_c, f_cn, normal, near_singular: (dict, ok)."""
+
+def set_num_threads(n: int) -> int:
+    """Threads the batch functions use (>= 1); returns the previous number."""
+
+def get_num_threads() -> int:
+    """Threads the batch functions use (UHP_NUM_THREADS at import, else every core)."""
+
 # ---- estimator, observer, simulator -----------------------------------------------------
 
 SampleLike = Union[Mapping[str, Any], np.void, np.ndarray]
