@@ -48,6 +48,7 @@ def main():
     dyn = criterion(crit, "dyn/dynamics_terms")
     cas, npb, pyl = get("casadi_c"), get("numpy_blocked"), get("python_loop")
     up1, up2 = get("uhp_py_core_1t"), get("uhp_py_core_2t")
+    uf1, uf2 = get("uhp_py_fused_1t"), get("uhp_py_fused_2t")
     est_b = get("uhp_py_estimator_batch1000")
     est_loop = get("python_estimator_loop")
     cyc, lat, rep = r.get("cycle_path", {}), r.get("frame_to_subscriber", {}), r.get("replay", {})
@@ -93,8 +94,11 @@ def main():
          f"{fmt(est_b)} = {fmt(1e9 / est_b if est_b else None, '')} samples/s", ">= 1,000,000 samples/s",
          f"Python loop of the filter / uhp-py = {ratio(est_loop, est_b)} (>= 100x)"),
         ("Python per-sample estimator loop", fmt(est_loop), "", ""),
-        ("uhp-py stateless core in batch, 1 thread / 2 threads", f"{fmt(up1)} / {fmt(up2)}", ">= 8x numpy",
-         f"numpy / uhp-py = {ratio(npb, up1)} (1 thread), {ratio(npb, up2)} (2 threads)"),
+        ("uhp-py stateless core in batch, one call (`contact_force_estimate`), 1 thread / 2 threads",
+         f"{fmt(uf1)} / {fmt(uf2)}", ">= 8x numpy",
+         f"numpy / uhp-py = {ratio(npb, uf1)} (1 thread), {ratio(npb, uf2)} (2 threads)"),
+        ("uhp-py stateless core chained from 8 model functions, 1 / 2 Python threads", f"{fmt(up1)} / {fmt(up2)}",
+         "", f"numpy / uhp-py = {ratio(npb, up1)} (1 thread), {ratio(npb, up2)} (2 threads)"),
         ("Daemon RSS (VmHWM, 10 s sim run)", f"{rss.get('vmhwm_kib', 0) / 1024:.1f} MiB" if rss else "n/a",
          "< 30 MiB", ""),
     ]

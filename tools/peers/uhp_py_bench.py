@@ -3,7 +3,9 @@ the stateless core through the batch model functions, against the peers.
 
     python uhp_py_bench.py REF_DIR  ->  JSON lines
 
-The core through uhp-py is what a user calls: sea_forward_kinematics,
+`uhp_py_fused_*`: the core as one call, uhp.contact_force_estimate (threads
+inside Rust: uhp.set_num_threads). `uhp_py_core_*`: the core chained from
+the single model functions, sea_forward_kinematics,
 q_from_x_tr, dynamics_terms, spring_elongation, tensions,
 transmission_force, inverse_dynamics, contact_force_min_norm, each on a
 block of samples (the Rust loop runs with the GIL released). With
@@ -37,6 +39,35 @@ def core_block(p, x):
                            tension, f_tr, terms["m"].reshape(n, 4), terms["c"], terms["g"], tau_c, f_cn], axis=1)
 
 
+def fused_block(p, x):
+    """The same core as one uhp-py call (uhp.contact_force_estimate); its
+    batch loop shares the block over uhp.get_num_threads() threads."""
+    q_m, d_ab, qd, qdd = x[:, 0:2], x[:, 2:4], x[:, 4:6], x[:, 6:8]
+    d, ok = uhp.contact_force_estimate(p, q_m, d_ab, qd, qdd)
+    n = x.shape[0]
+    return np.concatenate([d["x_tr"], d["q"], d["x_cn"], d["j_tr"].reshape(n, 6), d["j_cn"].reshape(n, 6),
+                           d["tension"], d["f_tr"], d["m"].reshape(n, 4), d["c"], d["g"], d["tau_c"], d["f_cn"]],
+                          axis=1)
+
+
+def time_fused(p, big, block, threads, reps):
+    """ns per sample of the fused call in blocks (threads inside Rust)."""
+    old = uhp.set_num_threads(threads)
+    try:
+        def run():
+            for s in range(0, big.shape[0], block):
+                fused_block(p, big[s:s + block])
+        run()
+        times = []
+        for _ in range(reps):
+            t0 = time.perf_counter_ns()
+            run()
+            times.append((time.perf_counter_ns() - t0) / big.shape[0])
+        return statistics.median(times), min(times)
+    finally:
+        uhp.set_num_threads(old)
+
+
 def run_blocks(p, x, block, threads):
     out = np.empty((x.shape[0], 40))
     starts = list(range(0, x.shape[0], block))
@@ -63,6 +94,7 @@ def main():
     block = int(os.environ.get("UHP_NUMPY_BLOCK", "8192"))
     x, rust = load(ref, "core_in"), load(ref, "core_out")
     big = np.tile(x, (8, 1))  # 65,536 samples: 8 blocks
+    uhp.set_num_threads(1)  # the chained rows: threads are Python's
     for threads in (1, 2):
         out = run_blocks(p, big, block, threads)
         times = []
@@ -73,6 +105,12 @@ def main():
         print(json.dumps({"peer": f"uhp_py_core_{threads}t", "ns_per_sample": statistics.median(times),
                           "min": min(times), "block": block, "threads": threads, "samples": big.shape[0],
                           "max_rel_err_vs_rust": rel_err(out[:x.shape[0]], rust)}))
+    # The same core as one call per block (what a user would call for it).
+    for threads in (1, 2):
+        med, lo = time_fused(p, big, block, threads, reps)
+        print(json.dumps({"peer": f"uhp_py_fused_{threads}t", "ns_per_sample": med, "min": lo, "block": block,
+                          "threads": threads, "samples": big.shape[0],
+                          "max_rel_err_vs_rust": rel_err(fused_block(p, x), rust)}))
     # The streaming estimator: batches of samples through Estimator.run.
     s = load(ref, "est_in")
     n = s.shape[0]

@@ -119,13 +119,17 @@ pub fn arg_opts(
             shape_str(&shape)
         )));
     };
-    let ro = a.readonly();
-    // as_slice() also accepts Fortran order, whose memory order is not the
-    // logical one: only a C-contiguous array is copied as a slice.
-    let data: Vec<f64> = match ro.as_slice() {
-        Ok(s) if a.is_c_contiguous() => s.to_vec(),
-        _ => ro.as_array().iter().copied().collect(),
+    // A strided view (e.g. columns of an (N, 8) array) or Fortran order is
+    // made C-contiguous by numpy: iterating an IxDyn view element by element
+    // cost about 100 ns per element.
+    let a = if a.is_c_contiguous() {
+        a
+    } else {
+        py.import("numpy")?
+            .call_method1("ascontiguousarray", (a,))?
+            .cast_into::<PyArrayDyn<f64>>()?
     };
+    let data: Vec<f64> = a.readonly().as_slice()?.to_vec();
     if let Some(k) = data
         .iter()
         .position(|v| !(v.is_finite() || allow_nan && v.is_nan()))
