@@ -60,15 +60,20 @@ fn dist(v: &mut [u64]) -> String {
 
 /// Child process: receive `n` estimates, note (sequence, receive time),
 /// write them out. Woken by the event (`wait`) or busy-polling (`poll`: a
-/// controller spinning on its own core). `rt_priority` > 0: SCHED_FIFO at
-/// that priority (a real-time controller below the daemon's loop).
-fn subscriber(svc: &str, n: usize, out: &str, poll: bool, rt_priority: i32) {
+/// controller spinning on its own core). `rt`: the controller of a
+/// real-time deployment, on the CPUs the loop leaves free, SCHED_FIFO 70
+/// (below the loop) when event-woken; a busy-polling one stays at normal
+/// priority (SCHED_FIFO would take its CPU from everything else here).
+fn subscriber(svc: &str, n: usize, out: &str, poll: bool, rt: bool) {
     let sub = EstimateSubscriber::new(svc, QOS).expect("subscriber");
-    uhp_daemon::system::apply(&uhp_daemon::config::SystemConfig {
-        realtime_priority: rt_priority,
-        ..Default::default()
-    })
-    .expect("subscriber SCHED_FIFO (run as root)");
+    if rt {
+        uhp_daemon::system::apply(&uhp_daemon::config::SystemConfig {
+            realtime_priority: if poll { 0 } else { 70 },
+            lock_memory: false,
+            cpus: (0..last_cpu()).collect(),
+        })
+        .expect("subscriber SCHED_FIFO (run as root)");
+    }
     let mut got: Vec<(u64, u64)> = Vec::with_capacity(n);
     println!("ready");
     std::io::stdout().flush().unwrap();
@@ -102,10 +107,14 @@ struct CycleMode {
     poll: bool,
     /// The loop runs with `[system]` realtime_priority = 80, lock_memory,
     /// pinned to the last CPU (the MCAP writer keeps normal scheduling),
-    /// applied by the daemon's own `system::apply`; an event-woken
-    /// subscriber runs SCHED_FIFO 70 (a busy-polling one cannot: it would
-    /// take its CPU from everything else on a 2-core machine).
+    /// applied by the daemon's own `system::apply`; the subscriber runs on
+    /// the other CPUs (see `subscriber`).
     rt: bool,
+}
+
+/// The CPU a real-time loop is pinned to: the last one.
+fn last_cpu() -> usize {
+    std::thread::available_parallelism().map_or(1, |n| n.get()) - 1
 }
 
 fn cycles(n: usize, mode: CycleMode) {
@@ -113,8 +122,10 @@ fn cycles(n: usize, mode: CycleMode) {
     let dir = scratch("cycles");
     let svc = service("cycles");
     let system = if rt {
-        let last = std::thread::available_parallelism().map_or(1, |n| n.get()) - 1;
-        format!("[system]\nrealtime_priority = 80\nlock_memory = true\ncpus = [{last}]\n")
+        format!(
+            "[system]\nrealtime_priority = 80\nlock_memory = true\ncpus = [{}]\n",
+            last_cpu()
+        )
     } else {
         String::new()
     };
@@ -134,7 +145,7 @@ fn cycles(n: usize, mode: CycleMode) {
             &svc,
             &n.to_string(),
             recv_path.to_str().unwrap(),
-            if rt && !poll { "70" } else { "0" },
+            if rt { "rt" } else { "-" },
         ])
         .stdout(std::process::Stdio::piped())
         .spawn()
@@ -571,20 +582,12 @@ fn main() {
                 rt: opts.contains(&"rt"),
             },
         ),
-        ["subscriber", svc, n, out, prio] => subscriber(
-            svc,
-            n.parse().expect("n"),
-            out,
-            false,
-            prio.parse().expect("priority"),
-        ),
-        ["subscriber-poll", svc, n, out, prio] => subscriber(
-            svc,
-            n.parse().expect("n"),
-            out,
-            true,
-            prio.parse().expect("priority"),
-        ),
+        ["subscriber", svc, n, out, rt] => {
+            subscriber(svc, n.parse().expect("n"), out, false, *rt == "rt")
+        }
+        ["subscriber-poll", svc, n, out, rt] => {
+            subscriber(svc, n.parse().expect("n"), out, true, *rt == "rt")
+        }
         ["replay", secs] => replay(secs.parse().expect("seconds")),
         _ => eprintln!(
             "usage: pipeline count <name> <n> | cpu <name> <n> <reps> | reference <dir> | cycles <n> [no-mcap] [poll] [rt] | replay <seconds>"
