@@ -39,11 +39,16 @@ def core_block(p, x):
                            tension, f_tr, terms["m"].reshape(n, 4), terms["c"], terms["g"], tau_c, f_cn], axis=1)
 
 
+def fused_call(p, x):
+    """The same core as one uhp-py call (uhp.contact_force_estimate), from
+    the columns of the block as a user holds them; its batch loop shares the
+    block over uhp.get_num_threads() threads. The dict is the result."""
+    return uhp.contact_force_estimate(p, x[:, 0:2], x[:, 2:4], x[:, 4:6], x[:, 6:8])
+
+
 def fused_block(p, x):
-    """The same core as one uhp-py call (uhp.contact_force_estimate); its
-    batch loop shares the block over uhp.get_num_threads() threads."""
-    q_m, d_ab, qd, qdd = x[:, 0:2], x[:, 2:4], x[:, 4:6], x[:, 6:8]
-    d, ok = uhp.contact_force_estimate(p, q_m, d_ab, qd, qdd)
+    """The fused call's outputs as the 40 reference columns (for the check)."""
+    d, ok = fused_call(p, x)
     n = x.shape[0]
     return np.concatenate([d["x_tr"], d["q"], d["x_cn"], d["j_tr"].reshape(n, 6), d["j_cn"].reshape(n, 6),
                            d["tension"], d["f_tr"], d["m"].reshape(n, 4), d["c"], d["g"], d["tau_c"], d["f_cn"]],
@@ -56,7 +61,7 @@ def time_fused(p, big, block, threads, reps):
     try:
         def run():
             for s in range(0, big.shape[0], block):
-                fused_block(p, big[s:s + block])
+                fused_call(p, big[s:s + block])
         run()
         times = []
         for _ in range(reps):

@@ -69,9 +69,6 @@ impl ContactForceModel {
 
     /// The core for drum angles q_m, potentiometers (d_A, d_B) and q', q''.
     /// A non-finite input or a pose outside the workspace is an error.
-    /// Inlined so that a caller reading a few fields does not copy the whole
-    /// result (`memmove` was 8 % of a uhp-py batch).
-    #[inline]
     pub fn estimate(
         &self,
         q_m: &Vector2<f64>,

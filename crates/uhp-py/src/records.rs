@@ -222,11 +222,30 @@ macro_rules! estimate_fields {
         /// The f64 fields of `Estimate` with their element counts, in order.
         const ESTIMATE_F64: &[(&str, usize, usize)] =
             &[$((stringify!($f), $k, offset_of!(Estimate, $f))),*];
-        /// Write one Estimate at byte offset `base` of each row.
+        /// Write one Estimate at byte offset `base` (a multiple of 8) of each
+        /// row. The record is taken as one fixed-size array, so every offset
+        /// is a constant and nothing is bounds-checked per field (field by
+        /// field through `Rows` this was 9 % of `Estimator.run`).
         pub fn write_estimate(rows: &mut Rows, row: usize, base: usize, e: &Estimate) {
-            $( rows.f64s(row, base + offset_of!(Estimate, $f), F64s::as_f64s(&e.$f)); )*
-            rows.bytes(row, base + offset_of!(Estimate, flags), &e.flags.to_ne_bytes());
-            rows.bytes(row, base + offset_of!(Estimate, reserved), &e.reserved.to_ne_bytes());
+            const W: usize = size_of::<Estimate>() / 8;
+            debug_assert!(base.is_multiple_of(8));
+            let at = row * rows.words + base / 8;
+            let r: &mut [f64; W] = (&mut rows.buf[at..at + W])
+                .try_into()
+                .expect("a whole Estimate inside the row");
+            $( {
+                const O: usize = offset_of!(Estimate, $f) / 8;
+                r[O..O + $k].copy_from_slice(F64s::as_f64s(&e.$f));
+            } )*
+            // flags and reserved: the two u32 of the last word.
+            const _: () = assert!(
+                offset_of!(Estimate, flags) % 8 == 0
+                    && offset_of!(Estimate, reserved) == offset_of!(Estimate, flags) + 4
+            );
+            let mut word = [0u8; 8];
+            word[..4].copy_from_slice(&e.flags.to_ne_bytes());
+            word[4..].copy_from_slice(&e.reserved.to_ne_bytes());
+            r[offset_of!(Estimate, flags) / 8] = f64::from_ne_bytes(word);
         }
         // Every byte of Estimate is covered: a field added to the Rust struct
         // and not listed here fails to compile.
