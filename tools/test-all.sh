@@ -80,6 +80,9 @@ fi
 
 if [ -x tests/vm/run-all.sh ]; then
   step "SocketCAN in a QEMU guest (tests/vm/run-all.sh)"
+  # The release daemon of the Python stage, if it was built (saves a cold
+  # static build); the VM test builds its own otherwise.
+  if [ -z "${UHP_VM_DAEMON_BIN:-}" ] && [ -x "${UHP_DAEMON_BIN:-}" ]; then export UHP_VM_DAEMON_BIN="$UHP_DAEMON_BIN"; fi
   tests/vm/run-all.sh 2>&1 | tee "$LOG_DIR/vm.log"
   record "SocketCAN VM tests" "${PIPESTATUS[0]}"
 fi

@@ -12,7 +12,7 @@
 # reproducing the live estimates bit for bit.
 #
 # Usage: tests/vm/daemon-socketcan.sh [CYCLES]   (default 1000: 4 s at 250 Hz)
-# Environment: UHP_VM_DAEMON_BIN (a static uhp-daemon; default: build it),
+# Environment: UHP_VM_DAEMON_BIN (a uhp-daemon, static or not; default: build a static one),
 # UHP_VM_PYTHON (a python with the `mcap` package; default: a venv in the
 # cache), UHP_VM_PERIOD_US (robot cycle, default 4000), UHP_VM_SMP (guest
 # CPUs, default 1), UHP_VM_TIMEOUT (QEMU bound, default 300 s),
@@ -35,7 +35,7 @@ if [[ "${UHP_VM_KEEP:-0}" == 1 ]]; then log "work directory $work"; else trap 'r
 share="$work/share"
 mkdir -p "$share/out"
 
-# --- a static daemon (the guest has no Rust runtime libraries) ---------------
+# --- the daemon (the guest has no libraries of its own) ----------------------
 bin="${UHP_VM_DAEMON_BIN:-}"
 if [[ -z "$bin" ]]; then
     tdir="${CARGO_TARGET_DIR:-$repo/target}"
@@ -47,7 +47,16 @@ if [[ -z "$bin" ]]; then
     bin="$tdir/x86_64-unknown-linux-gnu/release/uhp-daemon"
 fi
 [[ -x "$bin" ]] || fail "no uhp-daemon binary at $bin"
-if ldd "$bin" 2>&1 | grep -q '=>'; then fail "$bin is dynamically linked: the guest cannot run it"; fi
+# A dynamically linked daemon (the suite passes its release build, which
+# saves a second cold build) brings its loader and libraries along, at the
+# paths ldd gives; the guest copies them into its root before running it.
+if ldd "$bin" 2>&1 | grep -q '=>'; then
+    for lib in $(ldd "$bin" | grep -o '/[^ ]*'); do
+        mkdir -p "$share/sysroot$(dirname "$lib")"
+        cp -L "$lib" "$share/sysroot$lib" || fail "cannot copy $lib for the guest"
+    done
+    log "dynamically linked daemon: $(ls -R "$share/sysroot" | grep -c '\.so') libraries for the guest"
+fi
 for sub in run echo check-config; do
     "$bin" help "$sub" >/dev/null 2>&1 || fail "uhp-daemon has no '$sub' subcommand (this test needs run, echo, check-config)"
 done
@@ -148,6 +157,7 @@ finish() {
 trap finish EXIT
 mkdir -p /tmp/w /tmp/mcap
 cd /tmp/w
+if [ -d /mnt/share/sysroot ]; then cp -r /mnt/share/sysroot/. /; fi
 cp /mnt/share/uhp-daemon /mnt/share/vm.toml /mnt/share/uhp.dbc /mnt/share/robot.log .
 # SO_RCVBUF is capped at rmem_max.
 sysctl -qw net.core.rmem_max=16777216
