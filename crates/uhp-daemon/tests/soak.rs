@@ -10,10 +10,28 @@ use common::*;
 use std::time::{Duration, Instant};
 use uhp_daemon::publish::{EstimateSubscriber, Qos};
 
-fn rss_kib(pid: u32) -> Option<u64> {
+/// VmRSS and its parts (KiB): anonymous (the heap, where a leak shows),
+/// file-backed (the binary and libraries), shared memory (iceoryx2 slots).
+#[derive(Clone, Copy)]
+struct Rss {
+    total: u64,
+    anon: u64,
+    file: u64,
+    shmem: u64,
+}
+
+fn rss_kib(pid: u32) -> Option<Rss> {
     let s = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
-    let l = s.lines().find(|l| l.starts_with("VmRSS:"))?;
-    l.split_whitespace().nth(1)?.parse().ok()
+    let field = |name: &str| -> Option<u64> {
+        let l = s.lines().find(|l| l.starts_with(name))?;
+        l.split_whitespace().nth(1)?.parse().ok()
+    };
+    Some(Rss {
+        total: field("VmRSS:")?,
+        anon: field("RssAnon:")?,
+        file: field("RssFile:")?,
+        shmem: field("RssShmem:")?,
+    })
 }
 
 fn pct(v: &mut [u64], p: f64) -> u64 {
@@ -30,11 +48,18 @@ fn soak_no_memory_growth_no_lost_cycle() {
     let pacing = std::env::var("UHP_SOAK_PACING").unwrap_or("fast".into());
     let dir = scratch("soak");
     let svc = service("soak");
+    // The MCAP writer keeps one chunk index per chunk (about 300 bytes, one
+    // chunk per flush) for the file's summary and frees them when the file
+    // is closed. In real time, files rotate every quarter of the run, so the
+    // early and the late window each hold a file's worth of index and a
+    // growth between them is ours. (Rotation counts wall time: the fast run
+    // stays in one file of a few chunks.)
+    let rotate_s = (secs / 4).max(1);
     let config = write_config(
         &dir,
         &svc,
         &format!("kind = \"sim\"\npacing = \"{pacing}\""),
-        "",
+        &format!("rotate_s = {rotate_s}"),
         "",
     );
     let sub = EstimateSubscriber::new(
@@ -53,7 +78,7 @@ fn soak_no_memory_growth_no_lost_cycle() {
         &secs.to_string(),
     ]);
     let pid = child.id();
-    let mut rss: Vec<u64> = Vec::new();
+    let mut rss: Vec<Rss> = Vec::new();
     let mut next_seq = 0u64;
     let mut lost = 0u64;
     // Latency per 1/10 of the run, at the subscriber: receive - SYNC receive
@@ -130,25 +155,28 @@ fn soak_no_memory_growth_no_lost_cycle() {
         );
     }
     // Memory: after the first quarter (buffers, chunk, iceoryx2 segments),
-    // VmRSS must not keep growing.
+    // the heap (RssAnon, where a leak shows) must not keep growing; VmRSS
+    // (with the binary's pages and iceoryx2's shared memory) has the budget.
     assert!(rss.len() >= 8, "only {} RSS samples", rss.len());
     let q = rss.len() / 4;
-    let early = *rss[q..2 * q].iter().max().unwrap();
-    let late = *rss[rss.len() - q..].iter().max().unwrap();
-    eprintln!(
-        "soak: VmRSS KiB first {} after warm-up {early} end {late} max {}",
-        rss[0],
-        rss.iter().max().unwrap()
-    );
-    let timeline: Vec<String> = (0..=10)
-        .map(|i| rss[(rss.len() - 1) * i / 10].to_string())
-        .collect();
-    eprintln!(
-        "soak: VmRSS KiB per tenth of the run: {}",
-        timeline.join(" ")
-    );
+    let max = |r: &[Rss], f: fn(&Rss) -> u64| r.iter().map(f).max().unwrap();
+    let timeline = |name: &str, f: fn(&Rss) -> u64| {
+        let t: Vec<String> = (0..=10)
+            .map(|i| f(&rss[(rss.len() - 1) * i / 10]).to_string())
+            .collect();
+        eprintln!("soak: {name} KiB per tenth of the run: {}", t.join(" "));
+    };
+    timeline("VmRSS", |r| r.total);
+    timeline("RssAnon", |r| r.anon);
+    timeline("RssFile", |r| r.file);
+    timeline("RssShmem", |r| r.shmem);
+    let early = max(&rss[q..2 * q], |r| r.anon);
+    let late = max(&rss[rss.len() - q..], |r| r.anon);
+    let peak = max(&rss, |r| r.total);
+    eprintln!("soak: RssAnon KiB after warm-up {early} end {late}; VmRSS max {peak}");
     assert!(
         late <= early + 2048,
-        "RSS grew from {early} KiB to {late} KiB"
+        "heap (RssAnon) grew from {early} KiB to {late} KiB"
     );
+    assert!(peak < 30 * 1024, "VmRSS reached {peak} KiB (budget 30 MiB)");
 }

@@ -323,6 +323,40 @@ pub fn run_batch<const NO: usize, F>(
 where
     F: Fn(usize, &mut [&mut [f64]; NO]) -> bool + Send + Sync,
 {
+    let widths: [usize; NO] = tails.map(width);
+    run_ranges(py, n, tails, |start, mine, ok_mine| {
+        for (k, ok_i) in ok_mine.iter_mut().enumerate() {
+            let mut rows: [&mut [f64]; NO] = {
+                let mut it = mine.iter_mut().zip(widths.iter());
+                core::array::from_fn(|_| {
+                    let (o, w) = it.next().expect("one row per output");
+                    &mut o[k * w..(k + 1) * w]
+                })
+            };
+            *ok_i = f(start + k, &mut rows);
+            if !*ok_i {
+                for r in rows.iter_mut() {
+                    r.fill(f64::NAN);
+                }
+            }
+        }
+    })
+}
+
+/// Run `f(start, outputs, ok)` over contiguous ranges of the samples with the
+/// GIL released, one range per thread of [`num_threads`]: `outputs[j]` holds
+/// output `j`'s rows of samples `start..start + ok.len()`; `f` fills them and
+/// `ok` (and NaN in the rows of an invalid sample). For kernels that take
+/// several samples at once; [`run_batch`] is the per-sample form.
+pub fn run_ranges<const NO: usize, F>(
+    py: Python<'_>,
+    n: Option<usize>,
+    tails: [&'static [usize]; NO],
+    f: F,
+) -> (Outs<NO>, Vec<bool>)
+where
+    F: Fn(usize, &mut [&mut [f64]; NO], &mut [bool]) + Send + Sync,
+{
     let count = n.unwrap_or(1);
     let threads = num_threads().min(count / MIN_PER_THREAD).max(1);
     py.detach(move || {
@@ -356,21 +390,7 @@ where
         }
         let f = &f;
         let run = move |(start, mut mine, ok_mine): (usize, [&mut [f64]; NO], &mut [bool])| {
-            for (k, ok_i) in ok_mine.iter_mut().enumerate() {
-                let mut rows: [&mut [f64]; NO] = {
-                    let mut it = mine.iter_mut().zip(widths.iter());
-                    core::array::from_fn(|_| {
-                        let (o, w) = it.next().expect("one row per output");
-                        &mut o[k * w..(k + 1) * w]
-                    })
-                };
-                *ok_i = f(start + k, &mut rows);
-                if !*ok_i {
-                    for r in rows.iter_mut() {
-                        r.fill(f64::NAN);
-                    }
-                }
-            }
+            f(start, &mut mine, ok_mine)
         };
         let mut ranges = ranges.into_iter();
         let first = ranges.next();
