@@ -184,7 +184,7 @@ pub struct Outs<const NO: usize> {
     data: Vec<f64>,
 }
 
-fn width(tail: &[usize]) -> usize {
+pub fn width(tail: &[usize]) -> usize {
     tail.iter().product::<usize>().max(1)
 }
 
@@ -326,13 +326,7 @@ where
     let widths: [usize; NO] = tails.map(width);
     run_ranges(py, n, tails, |start, mine, ok_mine| {
         for (k, ok_i) in ok_mine.iter_mut().enumerate() {
-            let mut rows: [&mut [f64]; NO] = {
-                let mut it = mine.iter_mut().zip(widths.iter());
-                core::array::from_fn(|_| {
-                    let (o, w) = it.next().expect("one row per output");
-                    &mut o[k * w..(k + 1) * w]
-                })
-            };
+            let mut rows = rows_at(mine, &widths, k);
             *ok_i = f(start + k, &mut rows);
             if !*ok_i {
                 for r in rows.iter_mut() {
@@ -340,6 +334,19 @@ where
                 }
             }
         }
+    })
+}
+
+/// Row `k` of every output of a range (`widths` from the outputs' tails).
+pub fn rows_at<'a, const NO: usize>(
+    outputs: &'a mut [&mut [f64]; NO],
+    widths: &[usize; NO],
+    k: usize,
+) -> [&'a mut [f64]; NO] {
+    let mut it = outputs.iter_mut().zip(widths.iter());
+    core::array::from_fn(|_| {
+        let (o, w) = it.next().expect("one row per output");
+        &mut o[k * w..(k + 1) * w]
     })
 }
 
