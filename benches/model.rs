@@ -276,6 +276,30 @@ fn step(c: &mut Criterion) {
         black_box(&s.core[k].qdd)
     ));
 
+    // The same core on LANES samples at once (estimate_lanes): the time of
+    // one call of LANES samples; per sample it is that / LANES.
+    let lane_inputs: Vec<uhp_dyn::ContactForceInput> = s
+        .core
+        .iter()
+        .map(|c| uhp_dyn::ContactForceInput {
+            q_m: c.q_m,
+            d_ab: c.d_ab,
+            qd: c.qd,
+            qdd: c.qdd,
+        })
+        .collect();
+    let groups: Vec<[uhp_dyn::ContactForceInput; uhp_dyn::LANES]> = lane_inputs
+        .chunks_exact(uhp_dyn::LANES)
+        .map(|c| c.try_into().unwrap())
+        .collect();
+    let mut n = 0usize;
+    g.bench_function("contact_force_estimate_lanes", |b| {
+        b.iter(|| {
+            n += 1;
+            model.estimate_lanes(black_box(&groups[n % groups.len()]))
+        })
+    });
+
     // One whole Estimator step on the simulated robot's noisy samples.
     let samples = samples(20_000);
     let mut est = Estimator::new(p, EstimatorConfig::default()).unwrap();

@@ -6,6 +6,9 @@
 //! - `cpu <name> <n> <reps>`: the same calls timed by this thread's CPU time
 //!   (CLOCK_THREAD_CPUTIME_ID), reps passes of n calls: per call median
 //!   and min. On a shared machine it leaves out the time spent descheduled;
+//!   `contact_force_estimate2`/`4`/`8` run the core in lanes of 2, 4, 8
+//!   (`ContactForceModel::estimate_lanes`), n samples in n / L calls, so
+//!   their figures are per sample like `contact_force_estimate`'s;
 //! - `reference <dir>`: the stateless core's inputs and outputs, and the
 //!   estimator's samples and estimates, as raw little-endian f64 files with
 //!   a JSON index, for the peers in tools/peers to check themselves against;
@@ -305,6 +308,7 @@ struct State {
     p: Params,
     model: uhp_dyn::ContactForceModel,
     inputs: Vec<CoreInput>,
+    lane_inputs: Vec<uhp_dyn::ContactForceInput>,
     outs: Vec<CoreOutput>,
     samples: Vec<uhp_dyn::Sample>,
     est: Estimator,
@@ -331,6 +335,7 @@ fn count_quiet(name: &str, n: usize) -> f64 {
             State {
                 model: uhp_dyn::ContactForceModel::new(p).unwrap(),
                 p,
+                lane_inputs: lane_inputs(&inputs),
                 inputs,
                 outs,
                 samples,
@@ -339,6 +344,10 @@ fn count_quiet(name: &str, n: usize) -> f64 {
             }
         });
         let mut acc = 0.0;
+        // The lanes: n samples, L per call.
+        if let Some(acc) = lanes(&s.model, &s.lane_inputs, name, n) {
+            return black_box(acc);
+        }
         for k in 0..n {
             let i = &s.inputs[k & 1023];
             acc += match name {
@@ -364,6 +373,51 @@ fn count_quiet(name: &str, n: usize) -> f64 {
     })
 }
 
+/// The core's inputs in the batch API's type.
+fn lane_inputs(inputs: &[CoreInput]) -> Vec<uhp_dyn::ContactForceInput> {
+    inputs
+        .iter()
+        .map(|i| uhp_dyn::ContactForceInput {
+            q_m: i.q_m,
+            d_ab: i.d_ab,
+            qd: i.qd,
+            qdd: i.qdd,
+        })
+        .collect()
+}
+
+/// `contact_force_estimate<L>`: n samples through `estimate_lanes::<L>`
+/// (n / L calls), None for any other name.
+fn lanes(
+    model: &uhp_dyn::ContactForceModel,
+    inputs: &[uhp_dyn::ContactForceInput],
+    name: &str,
+    n: usize,
+) -> Option<f64> {
+    fn run<const L: usize>(
+        model: &uhp_dyn::ContactForceModel,
+        inputs: &[uhp_dyn::ContactForceInput],
+        n: usize,
+    ) -> f64 {
+        let mut acc = 0.0;
+        for k in (0..n).step_by(L) {
+            let at = k & 1023 & !(L - 1);
+            let group: &[uhp_dyn::ContactForceInput; L] =
+                inputs[at..at + L].try_into().unwrap();
+            for r in model.estimate_lanes(black_box(group)) {
+                acc += r.map_or(0.0, |o| o.f_cn[0]);
+            }
+        }
+        acc
+    }
+    Some(match name {
+        "contact_force_estimate2" => run::<2>(model, inputs, n),
+        "contact_force_estimate4" => run::<4>(model, inputs, n),
+        "contact_force_estimate8" => run::<8>(model, inputs, n),
+        _ => return None,
+    })
+}
+
 fn count(name: &str, n: usize) {
     let p = Params::default();
     let inputs = core_inputs(1024);
@@ -379,6 +433,10 @@ fn count(name: &str, n: usize) {
         let mut s = *s;
         s.t = k as f64 * 1e-3;
         est.step(&s);
+    }
+    if let Some(acc) = lanes(&model, &lane_inputs(&inputs), name, n) {
+        println!("{name} x {n}: {acc}");
+        return;
     }
     let mut acc = 0.0;
     for k in 0..n {

@@ -7,14 +7,34 @@
 //! `DynTerms::contact_torque` and `contact_force_min_norm` (bit for bit,
 //! tested), without the work the chain repeats: the cables' lengths and
 //! directions once, no gimbal angles, `max_tilt` (an asin) once per model.
+//!
+//! [`ContactForceModel::estimate_lanes`] runs the same generic code on `L`
+//! samples at once (SIMD lanes, `uhp_kin::F64s`): each result is
+//! [`ContactForceModel::estimate`]'s bit for bit, errors included.
 use nalgebra::{Matrix2, Matrix3x2, Vector2, Vector3};
 use uhp_kin::{
-    cable_geometry, q_from_x_tr, sea_forward_kinematics, spring_elongation_from_lengths, KinError,
-    ParamError, Params,
+    cable_geometry_g, elongations_from_lengths_g, q_from_x_tr_checked,
+    sea_forward_kinematics_checked, F64s, KinError, LaneMask, Lanes, ParamError, Params,
 };
 
-use crate::pantograph::{contact_force_min_norm, dynamics_terms_lean};
-use crate::sea::{tensions, transmission_force_from_directions};
+use crate::pantograph::{contact_force_min_norm_g, dynamics_terms_impl};
+use crate::sea::{tensions_g, transmission_force_g};
+
+/// The lane width [`ContactForceModel::estimate_lanes`] runs fastest at here
+/// (measured: see the lanes report in docs/performance.md).
+pub const LANES: usize = 4;
+
+/// One sample's inputs to the core (SI units).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct ContactForceInput {
+    /// Drum angles q_m1, q_m2 (rad).
+    pub q_m: Vector2<f64>,
+    /// Potentiometer elongations d_A, d_B (m).
+    pub d_ab: Vector2<f64>,
+    /// q' and q'' (rad/s, rad/s^2).
+    pub qd: Vector2<f64>,
+    pub qdd: Vector2<f64>,
+}
 
 /// Checked parameters with what every call derives from them.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -23,35 +43,63 @@ pub struct ContactForceModel {
     max_tilt: f64,
 }
 
-/// Everything the core computes for one sample (SI units).
+/// Everything the core computes for one sample (SI units); with `V` lanes
+/// (`uhp_kin::F64s`), for several samples side by side.
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub struct ContactForceEstimate {
+pub struct ContactForceEstimate<V: Lanes = f64> {
     /// P_Tr from the SEA forward kinematics (Eqs. 1-8).
-    pub x_tr: Vector3<f64>,
+    pub x_tr: Vector3<V>,
     /// q = (alpha, beta) on the sphere of P_Tr.
-    pub q: Vector2<f64>,
+    pub q: Vector2<V>,
     /// The handle's contact point x_Cn(q) and its Jacobians J_Tr, J_Cn.
-    pub x_cn: Vector3<f64>,
-    pub j_tr: Matrix3x2<f64>,
-    pub j_cn: Matrix3x2<f64>,
+    pub x_cn: Vector3<V>,
+    pub j_tr: Matrix3x2<V>,
+    pub j_cn: Matrix3x2<V>,
     /// Spring elongations d_A..d_D, cable tensions (Eq. 9) and slack flags.
-    pub elongation: [f64; 4],
-    pub tension: [f64; 4],
-    pub slack: [bool; 4],
+    pub elongation: [V; 4],
+    pub tension: [V; 4],
+    pub slack: [V::Mask; 4],
     /// F_Tr (Eq. 10).
-    pub f_tr: Vector3<f64>,
+    pub f_tr: Vector3<V>,
     /// M(q), c(q, q'), g(q) (Eqs. 13-20).
-    pub m: Matrix2<f64>,
-    pub c: Vector2<f64>,
-    pub g: Vector2<f64>,
+    pub m: Matrix2<V>,
+    pub c: Vector2<V>,
+    pub g: Vector2<V>,
     /// tau_c = M q'' + c + g - J_Tr^T F_Tr.
-    pub tau_c: Vector2<f64>,
+    pub tau_c: Vector2<V>,
     /// The minimum-norm F_Cn = J_Cn (J_Cn^T J_Cn)^-1 tau_c and the unit
     /// normal of the plane the handle moves in (the unobservable direction).
-    pub f_cn: Vector3<f64>,
-    pub normal: Vector3<f64>,
+    pub f_cn: Vector3<V>,
+    pub normal: Vector3<V>,
     /// The bar is within `near_singular_margin` of its largest tilt.
-    pub near_singular: bool,
+    pub near_singular: V::Mask,
+}
+
+impl<const L: usize> ContactForceEstimate<F64s<L>> {
+    /// Lane `k` as one sample's estimate.
+    #[inline(always)]
+    fn lane(&self, k: usize) -> ContactForceEstimate {
+        let v = |x: &F64s<L>| x.0[k];
+        let m = |x: &LaneMask<L>| x.0[k];
+        ContactForceEstimate {
+            x_tr: self.x_tr.map(|x| v(&x)),
+            q: self.q.map(|x| v(&x)),
+            x_cn: self.x_cn.map(|x| v(&x)),
+            j_tr: self.j_tr.map(|x| v(&x)),
+            j_cn: self.j_cn.map(|x| v(&x)),
+            elongation: self.elongation.each_ref().map(v),
+            tension: self.tension.each_ref().map(v),
+            slack: self.slack.each_ref().map(m),
+            f_tr: self.f_tr.map(|x| v(&x)),
+            m: self.m.map(|x| v(&x)),
+            c: self.c.map(|x| v(&x)),
+            g: self.g.map(|x| v(&x)),
+            tau_c: self.tau_c.map(|x| v(&x)),
+            f_cn: self.f_cn.map(|x| v(&x)),
+            normal: self.normal.map(|x| v(&x)),
+            near_singular: m(&self.near_singular),
+        }
+    }
 }
 
 impl ContactForceModel {
@@ -76,35 +124,87 @@ impl ContactForceModel {
         qd: &Vector2<f64>,
         qdd: &Vector2<f64>,
     ) -> Result<ContactForceEstimate, KinError> {
+        let a = |v: &Vector2<f64>| [v[0], v[1]];
+        self.estimate_g(a(q_m), a(d_ab), a(qd), a(qdd), &mut ())
+    }
+
+    /// [`Self::estimate`] for `L` samples at once, in SIMD lanes: result `k`
+    /// is `estimate` of `inputs[k]` bit for bit, errors included (a lane that
+    /// fails a check is recomputed alone, for its exact error). No heap, no
+    /// panic. [`LANES`] is the width to use.
+    pub fn estimate_lanes<const L: usize>(
+        &self,
+        inputs: &[ContactForceInput; L],
+    ) -> [Result<ContactForceEstimate, KinError>; L] {
+        let (all, failed) = self.estimate_in_lanes(inputs);
+        core::array::from_fn(|k| match &all {
+            Ok(e) if !failed.0[k] => Ok(e.lane(k)),
+            _ => {
+                let x = &inputs[k];
+                self.estimate(&x.q_m, &x.d_ab, &x.qd, &x.qdd)
+            }
+        })
+    }
+
+    /// The core on `L` samples side by side, and the lanes that failed a check.
+    #[inline(always)]
+    fn estimate_in_lanes<const L: usize>(
+        &self,
+        inputs: &[ContactForceInput; L],
+    ) -> (Result<ContactForceEstimate<F64s<L>>, KinError>, LaneMask<L>) {
+        let lanes = |f: fn(&ContactForceInput) -> &Vector2<f64>| {
+            [0, 1].map(|i| F64s(core::array::from_fn(|k| f(&inputs[k])[i])))
+        };
+        let mut failed = LaneMask::<L>::default();
+        let all = self.estimate_g(
+            lanes(|x| &x.q_m),
+            lanes(|x| &x.d_ab),
+            lanes(|x| &x.qd),
+            lanes(|x| &x.qdd),
+            &mut failed,
+        );
+        (all, failed)
+    }
+
+    /// The one implementation of the core, for one sample or for lanes
+    /// (Eqs. 1-8, 9-10, 13-20; see the module doc).
+    #[inline(always)]
+    fn estimate_g<V: Lanes>(
+        &self,
+        q_m: [V; 2],
+        d_ab: [V; 2],
+        qd: [V; 2],
+        qdd: [V; 2],
+        failed: &mut V::Failed,
+    ) -> Result<ContactForceEstimate<V>, KinError> {
         let p = &self.params;
-        if !qdd.iter().all(|v| v.is_finite()) {
-            return Err(KinError::NotFinite);
-        }
-        let x_tr = sea_forward_kinematics(p, q_m, d_ab)?;
-        let q = q_from_x_tr(p, &x_tr)?;
-        let t = dynamics_terms_lean(p, &q, qd, self.max_tilt)?;
-        let (lengths, u) = cable_geometry(p, &x_tr);
-        let elongation = spring_elongation_from_lengths(p, &lengths, q_m);
-        let (tension, slack) = tensions(p, &elongation);
-        let f_tr = transmission_force_from_directions(&u, &tension);
-        let tau_c = t.contact_torque(qdd, &f_tr);
-        let (f_cn, normal) = contact_force_min_norm(&t.j_cn, &tau_c)?;
+        let finite = qdd[0].is_finite() & qdd[1].is_finite();
+        V::check(failed, finite, KinError::NotFinite)?;
+        let x_tr = sea_forward_kinematics_checked(p, q_m, d_ab, failed)?;
+        let q = q_from_x_tr_checked(p, x_tr, failed)?;
+        let t = dynamics_terms_impl(p, q, qd, self.max_tilt, false, failed)?;
+        let (lengths, u) = cable_geometry_g(p, x_tr);
+        let elongation = elongations_from_lengths_g(p, lengths, q_m);
+        let (tension, slack) = tensions_g(p, &elongation);
+        let f_tr = transmission_force_g(&u, &tension);
+        let tau_c = t.contact_torque_g(qdd, f_tr);
+        let (f_cn, normal) = contact_force_min_norm_g(&t.j_cn, tau_c, failed)?;
         Ok(ContactForceEstimate {
-            x_tr,
-            q,
+            x_tr: x_tr.na(),
+            q: Vector2::new(q[0], q[1]),
             x_cn: t.x_cn,
             j_tr: t.j_tr,
             j_cn: t.j_cn,
             elongation,
             tension,
             slack,
-            f_tr,
+            f_tr: f_tr.na(),
             m: t.m,
             c: t.c,
             g: t.g,
-            tau_c,
-            f_cn,
-            normal,
+            tau_c: Vector2::new(tau_c[0], tau_c[1]),
+            f_cn: f_cn.na(),
+            normal: normal.na(),
             near_singular: t.near_singular,
         })
     }
@@ -113,9 +213,9 @@ impl ContactForceModel {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::pantograph::dynamics_terms;
-    use crate::sea::transmission_force;
-    use uhp_kin::spring_elongation;
+    use crate::pantograph::{contact_force_min_norm, dynamics_terms};
+    use crate::sea::{tensions, transmission_force};
+    use uhp_kin::{q_from_x_tr, sea_forward_kinematics, spring_elongation};
 
     /// Bit for bit the chain of public functions, over the workspace.
     #[test]
@@ -173,6 +273,168 @@ mod tests {
             }
         }
         assert!(n > 150, "only {n} poses inside the workspace");
+    }
+
+    extern crate std;
+    use std::vec::Vec;
+
+    /// Every f64 of a result as bits (so 0.0 and -0.0 differ) with its flags.
+    fn bits(r: &Result<ContactForceEstimate, KinError>) -> Result<(Vec<u64>, Vec<bool>), KinError> {
+        let e = r.as_ref().map_err(|e| *e)?;
+        let f: Vec<u64> = (e.x_tr.iter())
+            .chain(e.q.iter())
+            .chain(e.x_cn.iter())
+            .chain(e.j_tr.iter())
+            .chain(e.j_cn.iter())
+            .chain(e.elongation.iter())
+            .chain(e.tension.iter())
+            .chain(e.f_tr.iter())
+            .chain(e.m.iter())
+            .chain(e.c.iter())
+            .chain(e.g.iter())
+            .chain(e.tau_c.iter())
+            .chain(e.f_cn.iter())
+            .chain(e.normal.iter())
+            .map(|v| v.to_bits())
+            .collect();
+        let mut flags: Vec<bool> = e.slack.to_vec();
+        flags.push(e.near_singular);
+        Ok((f, flags))
+    }
+
+    /// What one comparison of lanes against the scalar core saw.
+    #[derive(Default)]
+    struct Seen {
+        ok: usize,
+        errors: Vec<KinError>,
+        slack: usize,
+        near_singular: usize,
+        /// Groups with both a valid lane and a failed one.
+        mixed: usize,
+    }
+
+    /// `estimate_lanes::<L>` against `estimate`, sample by sample, bit for bit.
+    fn lanes_against_scalar<const L: usize>(
+        model: &ContactForceModel,
+        inputs: &[ContactForceInput],
+        seen: &mut Seen,
+    ) {
+        for group in inputs.chunks_exact(L) {
+            let group: &[ContactForceInput; L] = group.try_into().unwrap();
+            let got = model.estimate_lanes(group);
+            let (_, failed) = model.estimate_in_lanes(group);
+            let mut kinds = [false; 2];
+            for (k, (x, got)) in group.iter().zip(&got).enumerate() {
+                let want = model.estimate(&x.q_m, &x.d_ab, &x.qd, &x.qdd);
+                assert_eq!(bits(got), bits(&want), "lanes {L} at {x:?}");
+                // A valid sample is served by the lanes, not by the fallback.
+                assert_eq!(failed.0[k], want.is_err(), "lane mask at {x:?}");
+                match want {
+                    Ok(e) => {
+                        seen.ok += 1;
+                        seen.slack += e.slack.iter().any(|&s| s) as usize;
+                        seen.near_singular += e.near_singular as usize;
+                        kinds[0] = true;
+                    }
+                    Err(e) => {
+                        seen.errors.push(e);
+                        kinds[1] = true;
+                    }
+                }
+            }
+            seen.mixed += (kinds[0] && kinds[1]) as usize;
+        }
+    }
+
+    /// The grid of `equals_the_chain_of_model_functions` in lanes of 2, 4, 8.
+    #[test]
+    fn lanes_equal_the_scalar_core_over_the_workspace() {
+        let p = Params::default();
+        let model = ContactForceModel::new(p).unwrap();
+        let mut inputs = Vec::new();
+        for i in 0..16 {
+            for j in 0..16 {
+                let q = Vector2::new(-0.25 + 0.035 * i as f64, -0.25 + 0.035 * j as f64);
+                let x = uhp_kin::x_tr_from_q(&p, &q);
+                let q_m = Vector2::new(0.3 * q[0] - 0.1, 0.2 * q[1] + 0.05);
+                inputs.push(ContactForceInput {
+                    q_m,
+                    d_ab: uhp_kin::sea_inverse_kinematics(&p, &x, &q_m),
+                    qd: Vector2::new(0.7 - 0.1 * i as f64, 0.05 * j as f64 - 0.3),
+                    qdd: Vector2::new(3.0 - 0.4 * j as f64, 0.2 * i as f64 - 1.5),
+                });
+            }
+        }
+        let mut seen = Seen::default();
+        lanes_against_scalar::<LANES>(&model, &inputs, &mut seen);
+        assert!(seen.ok > 150, "only {} poses inside the workspace", seen.ok);
+        assert!(seen.near_singular > 0 && seen.mixed > 0);
+        lanes_against_scalar::<2>(&model, &inputs, &mut Seen::default());
+        lanes_against_scalar::<8>(&model, &inputs, &mut Seen::default());
+    }
+
+    /// Random samples over and beyond the workspace, with slack cables,
+    /// near-singular poses and bad values (NaN, infinity, stretched springs)
+    /// mixed into the groups, so that the selects and the fallback both run.
+    #[test]
+    fn lanes_equal_the_scalar_core_on_random_and_bad_inputs() {
+        let p = Params::default();
+        let model = ContactForceModel::new(p).unwrap();
+        let mut rng = crate::rng::Rng::new(7);
+        let mut u = |a: f64, b: f64| a + (b - a) * rng.uniform();
+        let edge = p.max_tilt();
+        let mut inputs = Vec::new();
+        for _ in 0..4000 {
+            // A tilt up to 5 % beyond the edge, in any direction.
+            let (t, phi) = (edge * 1.05 * u(0.0, 1.0).sqrt(), u(-3.2, 3.2));
+            let q = Vector2::new(t * libm::cos(phi), t * libm::sin(phi));
+            let x = uhp_kin::x_tr_from_q(&p, &q);
+            // Drum angles that take some springs below their pretension.
+            let q_m = Vector2::new(u(-0.08, 0.08) / p.r_m[0], u(-0.08, 0.08) / p.r_m[1]);
+            let mut s = ContactForceInput {
+                q_m,
+                d_ab: uhp_kin::sea_inverse_kinematics(&p, &x, &q_m),
+                qd: Vector2::new(u(-3.0, 3.0), u(-3.0, 3.0)),
+                qdd: Vector2::new(u(-30.0, 30.0), u(-30.0, 30.0)),
+            };
+            let bad = [f64::NAN, f64::INFINITY, -f64::INFINITY, 0.5, -0.5, 1e300];
+            if u(0.0, 1.0) < 0.1 {
+                let v = bad[(u(0.0, 6.0) as usize).min(5)];
+                match (u(0.0, 8.0) as usize).min(7) {
+                    0 => s.q_m[0] = v,
+                    1 => s.q_m[1] = v,
+                    2 => s.d_ab[0] = v,
+                    3 => s.d_ab[1] = v,
+                    4 => s.qd[0] = v,
+                    5 => s.qd[1] = v,
+                    6 => s.qdd[0] = v,
+                    _ => s.qdd[1] = v,
+                }
+            }
+            inputs.push(s);
+        }
+        let mut seen = Seen::default();
+        lanes_against_scalar::<LANES>(&model, &inputs, &mut seen);
+        assert!(seen.ok > 2000 && seen.slack > 100 && seen.near_singular > 100);
+        assert!(seen.mixed > 100, "{} mixed groups", seen.mixed);
+        for kind in [
+            KinError::NotFinite,
+            KinError::OutOfWorkspace,
+            KinError::InvalidCableLength,
+        ] {
+            assert!(seen.errors.contains(&kind), "no {kind:?} among the errors");
+        }
+        lanes_against_scalar::<2>(&model, &inputs, &mut Seen::default());
+        lanes_against_scalar::<8>(&model, &inputs, &mut Seen::default());
+        // A group where every lane fails.
+        let nan = Vector2::new(f64::NAN, 0.0);
+        let all_bad = [ContactForceInput {
+            qdd: nan,
+            ..Default::default()
+        }; LANES];
+        for r in model.estimate_lanes(&all_bad) {
+            assert_eq!(r, Err(KinError::NotFinite));
+        }
     }
 
     #[test]

@@ -26,7 +26,7 @@ pub mod sea;
 pub mod sim;
 pub mod types;
 
-pub use contact::{ContactForceEstimate, ContactForceModel};
+pub use contact::{ContactForceEstimate, ContactForceInput, ContactForceModel, LANES};
 pub use estimator::{
     Estimator, EstimatorConfig, EstimatorError, InclinometerKind, MotionFilter, PoseSource,
 };

@@ -9,39 +9,71 @@
 //! velocity and the derivative of that velocity along q: enough for M, dM/dt,
 //! dT/dq and so c = dM/dt q' - dT/dq, with no second hand-written formula.
 use nalgebra::{Matrix2, Matrix3x2, Vector2, Vector3};
-use uhp_kin::pantograph::{axis_tilt, linkage, E1, E2, E3, ET};
-use uhp_kin::{Dual, KinError, Params, Real, V3};
+use uhp_kin::pantograph::{axis_tilt, linkage_checked, E1, E2, E3, ET};
+use uhp_kin::{Dual, KinError, Lanes, Params, Real, V3};
 
-/// Time direction (along q'), inner part of [`Jet`].
-type TimeDual = Dual<f64, 1>;
+/// Time direction (along q'), inner part of [`Jet`]. `V` is the value
+/// type: `f64`, or lanes of samples (`uhp_kin::F64s`).
+type TimeDual<V> = Dual<V, 1>;
 /// Gradient over q (2 directions) of quantities carrying their time derivative.
-type Jet = Dual<TimeDual, 2>;
+type Jet<V> = Dual<TimeDual<V>, 2>;
 /// A quantity with its gradient over q.
-type QDual = Dual<f64, 2>;
+type QDual<V = f64> = Dual<V, 2>;
 
 #[inline(always)]
-fn val(f: Jet) -> f64 {
+fn val<V: Lanes>(f: Jet<V>) -> V {
     f.re.re
 }
 /// d/dt of the quantity along q'.
 #[inline(always)]
-fn rate(f: Jet) -> f64 {
+fn rate<V: Lanes>(f: Jet<V>) -> V {
     f.re.eps[0]
 }
 /// The quantity as a function of q with its gradient.
 #[inline(always)]
-fn q_dual(f: Jet) -> QDual {
+fn q_dual<V: Lanes>(f: Jet<V>) -> QDual<V> {
     Dual::new(f.re.re, [f.eps[0].re, f.eps[1].re])
 }
 /// Its time derivative as a function of q (q' held) with its gradient.
 #[inline(always)]
-fn rate_q_dual(f: Jet) -> QDual {
+fn rate_q_dual<V: Lanes>(f: Jet<V>) -> QDual<V> {
     Dual::new(f.re.eps[0], [f.eps[0].eps[0], f.eps[1].eps[0]])
 }
 /// Column i of the Jacobian, with its time derivative.
 #[inline(always)]
-fn jac_time_dual(f: Jet, i: usize) -> TimeDual {
+fn jac_time_dual<V: Lanes>(f: Jet<V>, i: usize) -> TimeDual<V> {
     f.eps[i]
+}
+
+/// `m x` in nalgebra's order (column by column: m[:,0] x0, then + m[:,1] x1),
+/// so that the generic code gives nalgebra's f64 results bit for bit.
+#[inline(always)]
+pub(crate) fn mat2_vec<V: Lanes>(m: &Matrix2<V>, x: [V; 2]) -> [V; 2] {
+    let mut y = [m[(0, 0)] * x[0], m[(1, 0)] * x[0]];
+    for (i, y) in y.iter_mut().enumerate() {
+        *y = m[(i, 1)] * x[1] + *y;
+    }
+    y
+}
+
+/// `j x` for a 3x2 `j`, in nalgebra's order.
+#[inline(always)]
+pub(crate) fn mat32_vec<V: Lanes>(j: &Matrix3x2<V>, x: [V; 2]) -> V3<V> {
+    let c = |i: usize| j[(i, 1)] * x[1] + j[(i, 0)] * x[0];
+    V3::new(c(0), c(1), c(2))
+}
+
+/// `j^T v` for a 3x2 `j`, in nalgebra's order (`j.transpose() * v`).
+#[inline(always)]
+pub(crate) fn mat32_tr_vec<V: Lanes>(j: &Matrix3x2<V>, v: V3<V>) -> [V; 2] {
+    let c = |i: usize| j[(2, i)] * v.z + (j[(1, i)] * v.y + j[(0, i)] * v.x);
+    [c(0), c(1)]
+}
+
+/// `j^T j` for a 3x2 `j`, in nalgebra's order.
+#[inline(always)]
+fn gram<V: Lanes>(j: &Matrix3x2<V>) -> Matrix2<V> {
+    Matrix2::from_fn(|r, c| j[(2, r)] * j[(2, c)] + (j[(1, r)] * j[(1, c)] + j[(0, r)] * j[(0, c)]))
 }
 
 fn masses(p: &Params) -> [f64; 4] {
@@ -173,37 +205,38 @@ fn mass_matrix_g<S: Real>(
 }
 
 /// All the terms of the equation of motion at (q, q'), from one evaluation.
+/// `V` is `f64`, or lanes of samples (`uhp_kin::F64s`) for the batch core.
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub struct DynTerms {
-    pub q: Vector2<f64>,
-    pub qd: Vector2<f64>,
-    pub x_tr: Vector3<f64>,
-    pub x_cn: Vector3<f64>,
+pub struct DynTerms<V: Lanes = f64> {
+    pub q: Vector2<V>,
+    pub qd: Vector2<V>,
+    pub x_tr: Vector3<V>,
+    pub x_cn: Vector3<V>,
     /// x_Cn' = J_Cn q'.
-    pub x_cn_dot: Vector3<f64>,
-    pub j_tr: Matrix3x2<f64>,
-    pub j_cn: Matrix3x2<f64>,
+    pub x_cn_dot: Vector3<V>,
+    pub j_tr: Matrix3x2<V>,
+    pub j_cn: Matrix3x2<V>,
     /// Slider extension d1 (m).
-    pub d1: f64,
+    pub d1: V,
     /// Transverse line angles (gamma, delta).
-    pub gamma_delta: Vector2<f64>,
+    pub gamma_delta: Vector2<V>,
     /// M(q).
-    pub m: Matrix2<f64>,
+    pub m: Matrix2<V>,
     /// dM/dt = sum_k dM/dq_k q'_k.
-    pub m_dot: Matrix2<f64>,
+    pub m_dot: Matrix2<V>,
     /// c(q, q') = dM/dt q' - dT/dq.
-    pub c: Vector2<f64>,
+    pub c: Vector2<V>,
     /// g(q) = dU/dq.
-    pub g: Vector2<f64>,
+    pub g: Vector2<V>,
     /// dT/dq = 1/2 q'^T (dM/dq) q'; the observer's beta = g - dT/dq.
-    pub dt_dq: Vector2<f64>,
+    pub dt_dq: Vector2<V>,
     /// Kinetic energy T (J).
-    pub kinetic: f64,
+    pub kinetic: V,
     /// Potential energy U = sum m g z (J), zero at z = 0.
-    pub potential: f64,
+    pub potential: V,
     /// Bar tilt (rad) and the near-singular flag.
-    pub tilt: f64,
-    pub near_singular: bool,
+    pub tilt: V,
+    pub near_singular: V::Mask,
 }
 
 fn check_finite(v: &Vector2<f64>) -> Result<(), KinError> {
@@ -214,13 +247,18 @@ fn check_finite(v: &Vector2<f64>) -> Result<(), KinError> {
     }
 }
 
+#[inline(always)]
+fn arr<V: Lanes>(v: &Vector2<V>) -> [V; 2] {
+    [v[0], v[1]]
+}
+
 /// Every term of the dynamics at (q, q').
 pub fn dynamics_terms(
     p: &Params,
     q: &Vector2<f64>,
     qd: &Vector2<f64>,
 ) -> Result<DynTerms, KinError> {
-    dynamics_terms_impl(p, q, qd, p.max_tilt(), true)
+    dynamics_terms_impl(p, arr(q), arr(qd), p.max_tilt(), true, &mut ())
 }
 
 /// [`dynamics_terms`] for the estimator's step: `max_tilt` given (the
@@ -233,31 +271,41 @@ pub(crate) fn dynamics_terms_lean(
     qd: &Vector2<f64>,
     max_tilt: f64,
 ) -> Result<DynTerms, KinError> {
-    dynamics_terms_impl(p, q, qd, max_tilt, false)
+    dynamics_terms_impl(p, arr(q), arr(qd), max_tilt, false, &mut ())
 }
 
 /// One copy for both (a run-time switch, not a generic): with two copies
 /// the compiler stops inlining `linkage` into them, which costs ~400
-/// instructions of copying per call (callgrind).
-fn dynamics_terms_impl(
+/// instructions of copying per call (callgrind). Generic in the value type
+/// (one sample or lanes of samples); a lane failing a check joins `failed`.
+pub(crate) fn dynamics_terms_impl<V: Lanes>(
     p: &Params,
-    q: &Vector2<f64>,
-    qd: &Vector2<f64>,
+    q: [V; 2],
+    qd: [V; 2],
     max_tilt: f64,
     gimbal_angles: bool,
-) -> Result<DynTerms, KinError> {
-    check_finite(q)?;
-    check_finite(qd)?;
-    let seed = |i: usize| -> Jet {
+    failed: &mut V::Failed,
+) -> Result<DynTerms<V>, KinError> {
+    V::check(
+        failed,
+        q[0].is_finite() & q[1].is_finite(),
+        KinError::NotFinite,
+    )?;
+    V::check(
+        failed,
+        qd[0].is_finite() & qd[1].is_finite(),
+        KinError::NotFinite,
+    )?;
+    let seed = |i: usize| -> Jet<V> {
         let mut eps = [TimeDual::cst(0.0); 2];
         eps[i] = TimeDual::cst(1.0);
         Dual::new(Dual::new(q[i], [qd[i]]), eps)
     };
-    let l = linkage(p, seed(0), seed(1))?;
+    let l = linkage_checked(p, seed(0), seed(1), failed)?;
 
     // Mass matrix and its time derivative: Jacobian columns as time duals.
-    let time = |v: V3<Jet>| v.map(|f| f.re);
-    let jac = |v: V3<Jet>, i: usize| v.map(|f| jac_time_dual(f, i));
+    let time = |v: V3<Jet<V>>| v.map(|f| f.re);
+    let jac = |v: V3<Jet<V>>, i: usize| v.map(|f| jac_time_dual(f, i));
     let axes_t = Axes {
         u_a_x: l.u_a.x.re,
         s: l.s.re,
@@ -279,7 +327,8 @@ fn dynamics_terms_impl(
         s: q_dual(l.s),
         u_t: l.u_t.map(q_dual),
     };
-    let qd_c = [QDual::cst(qd[0]), QDual::cst(qd[1])];
+    let held = |v: V| Dual::new(v, [V::cst(0.0); 2]);
+    let qd_c = [held(qd[0]), held(qd[1])];
     let t = kinetic_energy_g(
         p,
         &axes_q,
@@ -292,20 +341,21 @@ fn dynamics_terms_impl(
 
     // Potential energy (Eq. 20, every body including ET) and its gradient.
     let ms = masses(p);
-    let mut u = QDual::cst(0.0);
+    let mut u = QDual::<V>::cst(0.0);
     for k in 0..4 {
         u += q_dual(l.centres[k].z) * (ms[k] * p.gravity);
     }
-    let col = |f: V3<Jet>, i: usize| Vector3::new(f.x.eps[i].re, f.y.eps[i].re, f.z.eps[i].re);
+    let col = |f: V3<Jet<V>>, i: usize| Vector3::new(f.x.eps[i].re, f.y.eps[i].re, f.z.eps[i].re);
     let j_tr = Matrix3x2::from_columns(&[col(l.x_tr, 0), col(l.x_tr, 1)]);
     let j_cn = Matrix3x2::from_columns(&[col(l.x_cn, 0), col(l.x_cn, 1)]);
     let tl = axis_tilt(l.u_a.map(val));
+    let m_dot_qd = mat2_vec(&m_dot, qd);
     Ok(DynTerms {
-        q: *q,
-        qd: *qd,
-        x_tr: l.x_tr.map(val).re(),
-        x_cn: l.x_cn.map(val).re(),
-        x_cn_dot: l.x_cn.map(rate).re(),
+        q: Vector2::new(q[0], q[1]),
+        qd: Vector2::new(qd[0], qd[1]),
+        x_tr: l.x_tr.map(val).na(),
+        x_cn: l.x_cn.map(val).na(),
+        x_cn_dot: l.x_cn.map(rate).na(),
         j_tr,
         j_cn,
         d1: val(l.s) - p.l4,
@@ -313,17 +363,17 @@ fn dynamics_terms_impl(
             let (g, d) = uhp_kin::pantograph::gimbal_angles(l.u_t.map(val));
             Vector2::new(g, d)
         } else {
-            Vector2::repeat(f64::NAN)
+            Vector2::repeat(V::cst(f64::NAN))
         },
         m,
         m_dot,
-        c: m_dot * qd - dt_dq,
+        c: Vector2::new(m_dot_qd[0] - dt_dq[0], m_dot_qd[1] - dt_dq[1]),
         g: Vector2::new(u.eps[0], u.eps[1]),
         dt_dq,
         kinetic: t.re,
         potential: u.re,
         tilt: tl,
-        near_singular: tl > max_tilt - p.near_singular_margin,
+        near_singular: tl.gt(V::cst(max_tilt - p.near_singular_margin)),
     })
 }
 
@@ -385,7 +435,8 @@ impl DynTerms {
     /// The generalized contact force by inverse dynamics:
     /// tau_c = M q'' + c + g - J_Tr^T F_Tr (spec Sec. 4).
     pub fn contact_torque(&self, qdd: &Vector2<f64>, f_tr: &Vector3<f64>) -> Vector2<f64> {
-        self.required_force(qdd) - self.j_tr.transpose() * f_tr
+        let [a, b] = self.contact_torque_g(arr(qdd), V3::from_na(f_tr));
+        Vector2::new(a, b)
     }
 
     /// Forward dynamics: q'' = M^-1 (J_Tr^T F_Tr + J_Cn^T F_Cn - c - g).
@@ -401,6 +452,16 @@ impl DynTerms {
     /// The momentum observer's beta(q, q') = g - dT/dq (= g - C^T q').
     pub fn observer_beta(&self) -> Vector2<f64> {
         self.g - self.dt_dq
+    }
+}
+
+impl<V: Lanes> DynTerms<V> {
+    /// [`DynTerms::contact_torque`] for any value type (nalgebra's order).
+    #[inline(always)]
+    pub(crate) fn contact_torque_g(&self, qdd: [V; 2], f_tr: V3<V>) -> [V; 2] {
+        let mq = mat2_vec(&self.m, qdd);
+        let jf = mat32_tr_vec(&self.j_tr, f_tr);
+        [0, 1].map(|i| mq[i] + self.c[i] + self.g[i] - jf[i])
     }
 }
 
@@ -435,16 +496,27 @@ pub fn forward_dynamics(
 
 /// Solve the 2x2 system A x = b; None if A is singular.
 pub fn solve2(a: &Matrix2<f64>, b: &Vector2<f64>) -> Option<Vector2<f64>> {
+    let (x, ok) = solve2_g(a, arr(b));
+    ok.then(|| Vector2::new(x[0], x[1]))
+}
+
+/// [`solve2`] for any value type: the solution and where it is valid.
+#[inline(always)]
+fn solve2_g<V: Lanes>(a: &Matrix2<V>, b: [V; 2]) -> ([V; 2], V::Mask) {
     let det = a[(0, 0)] * a[(1, 1)] - a[(0, 1)] * a[(1, 0)];
-    let scale = a.abs().max().max(f64::MIN_POSITIVE);
-    if !(det.abs() > 1e-14 * scale * scale) {
-        return None;
+    let mut scale = a[(0, 0)].abs();
+    for v in [a[(1, 0)], a[(0, 1)], a[(1, 1)]] {
+        let v = v.abs();
+        scale = V::select(v.gt(scale), v, scale);
     }
-    let x = Vector2::new(
+    let tiny = V::cst(f64::MIN_POSITIVE);
+    let scale = V::select(scale.lt(tiny), tiny, scale);
+    let regular = det.abs().gt(scale * 1e-14 * scale);
+    let x = [
         (a[(1, 1)] * b[0] - a[(0, 1)] * b[1]) / det,
         (a[(0, 0)] * b[1] - a[(1, 0)] * b[0]) / det,
-    );
-    x.iter().all(|v| v.is_finite()).then_some(x)
+    ];
+    (x, regular & x[0].is_finite() & x[1].is_finite())
 }
 
 /// The minimum-norm contact force for a generalized contact force:
@@ -454,13 +526,30 @@ pub fn contact_force_min_norm(
     j_cn: &Matrix3x2<f64>,
     tau_c: &Vector2<f64>,
 ) -> Result<(Vector3<f64>, Vector3<f64>), KinError> {
-    let w = solve2(&(j_cn.transpose() * j_cn), tau_c).ok_or(KinError::OutOfWorkspace)?;
-    let n = j_cn.column(0).cross(&j_cn.column(1));
-    let nn = Real::sqrt(n.norm_squared());
-    if !(nn > 0.0) {
-        return Err(KinError::OutOfWorkspace);
-    }
-    Ok((j_cn * w, n / nn))
+    let (f, n) = contact_force_min_norm_g(j_cn, arr(tau_c), &mut ())?;
+    Ok((f.na(), n.na()))
+}
+
+/// [`contact_force_min_norm`] for any value type; a lane failing a check
+/// joins `failed`.
+#[inline(always)]
+pub(crate) fn contact_force_min_norm_g<V: Lanes>(
+    j_cn: &Matrix3x2<V>,
+    tau_c: [V; 2],
+    failed: &mut V::Failed,
+) -> Result<(V3<V>, V3<V>), KinError> {
+    let (w, regular) = solve2_g(&gram(j_cn), tau_c);
+    V::check(failed, regular, KinError::OutOfWorkspace)?;
+    let col = |c: usize| V3::new(j_cn[(0, c)], j_cn[(1, c)], j_cn[(2, c)]);
+    let (a, b) = (col(0), col(1));
+    let n = V3::new(
+        a.y * b.z - a.z * b.y,
+        a.z * b.x - a.x * b.z,
+        a.x * b.y - a.y * b.x,
+    );
+    let nn = n.norm();
+    V::check(failed, nn.gt(V::cst(0.0)), KinError::OutOfWorkspace)?;
+    Ok((mat32_vec(j_cn, w), V3::new(n.x / nn, n.y / nn, n.z / nn)))
 }
 
 /// The projector onto the column space of a 3x2 Jacobian, J (J^T J)^-1 J^T.
@@ -502,6 +591,7 @@ pub const BODIES: [usize; 4] = [E1, E2, E3, ET];
 #[cfg(test)]
 mod tests {
     use super::*;
+    use uhp_kin::linkage;
 
     /// The estimator's lean call gives every field but the gimbal angles
     /// bit for bit.

@@ -1,20 +1,25 @@
 //! Dynamics of the drive system (spec Sec. 2, paper Eqs. 9-12).
 use nalgebra::{Vector2, Vector3};
 use uhp_kin::sea::{A, B, C, D};
-use uhp_kin::{cable_directions, cable_lengths, KinError, Params};
+use uhp_kin::{cable_directions, cable_lengths, KinError, Lanes, Params, V3};
 
 /// Cable tensions with pretension, T_i = k_i (n0_i + d_i) (spec departure 2).
 /// A cable that would push is slack: tension 0 and its flag set.
 pub fn tensions(p: &Params, elongation: &[f64; 4]) -> ([f64; 4], [bool; 4]) {
-    let mut t = [0.0; 4];
-    let mut slack = [false; 4];
+    tensions_g(p, elongation)
+}
+
+/// [`tensions`] for any value type (the slack test as a lane-wise select).
+#[inline(always)]
+pub(crate) fn tensions_g<V: Lanes>(p: &Params, elongation: &[V; 4]) -> ([V; 4], [V::Mask; 4]) {
+    let zero = V::cst(0.0);
+    let mut t = [zero; 4];
+    let mut slack = [zero.gt(zero); 4];
     for i in 0..4 {
-        let v = p.k_s[i] * (p.n0[i] + elongation[i]);
-        if v > 0.0 {
-            t[i] = v;
-        } else {
-            slack[i] = true;
-        }
+        let v = (elongation[i] + p.n0[i]) * p.k_s[i];
+        let pulls = v.gt(zero);
+        t[i] = V::select(pulls, v, zero);
+        slack[i] = !pulls;
     }
     (t, slack)
 }
@@ -29,7 +34,14 @@ pub fn transmission_force_from_directions(
     u: &[Vector3<f64>; 4],
     tension: &[f64; 4],
 ) -> Vector3<f64> {
-    (0..4).fold(Vector3::zeros(), |f, i| f + u[i] * tension[i])
+    transmission_force_g(&u.map(|v| V3::from_na(&v)), tension).na()
+}
+
+/// [`transmission_force_from_directions`] for any value type, in the same
+/// order (from zero, cable by cable).
+#[inline(always)]
+pub(crate) fn transmission_force_g<V: Lanes>(u: &[V3<V>; 4], tension: &[V; 4]) -> V3<V> {
+    (0..4).fold(V3::cst(0.0, 0.0, 0.0), |f, i| f + u[i].scale(tension[i]))
 }
 
 /// Spring torques on the drums, corrected Eq. 12 (spec departure 1):

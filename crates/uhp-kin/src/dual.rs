@@ -165,6 +165,7 @@ impl<T: Real, const N: usize> MulAssign for Dual<T, N> {
 }
 
 impl<T: Real, const N: usize> Real for Dual<T, N> {
+    type Value = T::Value;
     #[inline(always)]
     fn cst(x: f64) -> Self {
         Self {
@@ -173,8 +174,8 @@ impl<T: Real, const N: usize> Real for Dual<T, N> {
         }
     }
     #[inline(always)]
-    fn re(self) -> f64 {
-        self.re.re()
+    fn value(self) -> T::Value {
+        self.re.value()
     }
     #[inline(always)]
     fn sin(self) -> Self {

@@ -21,13 +21,15 @@ pub mod vec3;
 pub use dual::Dual;
 pub use error::KinError;
 pub use pantograph::{
-    contact_velocity, inclinometer_from_q, jacobian_x, linkage, pose, q_from_inclinometer,
-    q_from_x_tr, slider_d1, tilt, x_cn_from_q, x_cn_from_x_tr, x_tr_from_q, Linkage, Pose,
+    contact_velocity, inclinometer_from_q, jacobian_x, linkage, linkage_checked, pose,
+    q_from_inclinometer, q_from_x_tr, q_from_x_tr_checked, slider_d1, tilt, x_cn_from_q,
+    x_cn_from_x_tr, x_tr_from_q, Linkage, Pose,
 };
 pub use params::{Inertia, ParamError, Params, GRAVITY};
-pub use real::Real;
+pub use real::{F64s, Failed, LaneMask, Lanes, Mask, Real, Single};
 pub use sea::{
-    cable_directions, cable_geometry, cable_lengths, sea_forward_kinematics,
-    sea_inverse_kinematics, spring_elongation, spring_elongation_from_lengths,
+    cable_directions, cable_geometry, cable_geometry_g, cable_lengths, elongations_from_lengths_g,
+    sea_forward_kinematics, sea_forward_kinematics_checked, sea_inverse_kinematics,
+    spring_elongation, spring_elongation_from_lengths,
 };
 pub use vec3::V3;

@@ -8,7 +8,7 @@
 use crate::dual::Dual;
 use crate::error::KinError;
 use crate::params::Params;
-use crate::real::Real;
+use crate::real::{Failed, Lanes, Real, Single};
 use crate::vec3::V3;
 use nalgebra::{Matrix3, Matrix3x2, Vector2, Vector3};
 
@@ -66,19 +66,30 @@ fn eq16_discriminant<T: Real>(p: &Params, c: T) -> T {
 ///
 /// The minus branch of Eq. 16 is taken (d1 = 0 at equilibrium). A tilt at or
 /// beyond the edge is [`KinError::OutOfWorkspace`].
-pub fn linkage<T: Real>(p: &Params, alpha: T, beta: T) -> Result<Linkage<T>, KinError> {
-    if !(alpha.re().is_finite() && beta.re().is_finite()) {
-        return Err(KinError::NotFinite);
-    }
+pub fn linkage<T: Single>(p: &Params, alpha: T, beta: T) -> Result<Linkage<T>, KinError> {
+    linkage_checked(p, alpha, beta, &mut ())
+}
+
+/// [`linkage`] for any scalar, lanes too: a lane failing a check joins
+/// `failed` (see [`Lanes::check`]).
+#[inline]
+pub fn linkage_checked<T: Real>(
+    p: &Params,
+    alpha: T,
+    beta: T,
+    failed: &mut Failed<T>,
+) -> Result<Linkage<T>, KinError> {
+    let finite = alpha.value().is_finite() & beta.value().is_finite();
+    T::Value::check(failed, finite, KinError::NotFinite)?;
     let u_a = gimbal_axis(alpha, beta);
     let p_e = V3::cst(0.0, 0.0, p.l3);
     let p_g = V3::cst(0.0, 0.0, p.l3 + p.l10);
     let x_tr = p_e - u_a * p.l3;
     let c = u_a.z;
     let disc = eq16_discriminant(p, c);
-    if !(disc.re() > 0.0) || c.re() <= 0.0 {
-        return Err(KinError::OutOfWorkspace);
-    }
+    let zero = T::Value::cst(0.0);
+    let inside = disc.value().gt(zero) & !c.value().le(zero);
+    T::Value::check(failed, inside, KinError::OutOfWorkspace)?;
     // |s u_a - l10 e_z| = l6  =>  s = l10 c - sqrt(disc)  (Eq. 16, minus sign)
     let s = c * p.l10 - disc.sqrt();
     let p_f = p_e + u_a.scale(s);
@@ -111,8 +122,8 @@ pub fn tilt(q: &Vector2<f64>) -> f64 {
 /// The angle of a unit up axis u from vertical, atan2(|u_xy|, u_z): the
 /// tilt from an axis the caller already has, with no trigonometry of q.
 #[inline]
-pub fn axis_tilt(u: V3<f64>) -> f64 {
-    libm::atan2(Real::sqrt(u.x * u.x + u.y * u.y), u.z)
+pub fn axis_tilt<T: Real>(u: V3<T>) -> T {
+    (u.x * u.x + u.y * u.y).sqrt().atan2(u.z)
 }
 
 /// x_Tr from q: P_E - l3 u_a = (-l3 sin b, l3 sin a cos b, l3 (1 - cos a cos b)).
@@ -124,27 +135,44 @@ pub fn x_tr_from_q(p: &Params, q: &Vector2<f64>) -> Vector3<f64> {
 pub const SPHERE_TOLERANCE: f64 = 1e-6;
 
 fn check_on_sphere(p: &Params, x_tr: &Vector3<f64>) -> Result<(), KinError> {
-    if !x_tr.iter().all(|v| v.is_finite()) {
-        return Err(KinError::NotFinite);
-    }
-    let r = Real::sqrt(x_tr.x * x_tr.x + x_tr.y * x_tr.y + (p.l3 - x_tr.z) * (p.l3 - x_tr.z));
-    if (r - p.l3).abs() > SPHERE_TOLERANCE {
-        return Err(KinError::OffSphere);
-    }
-    if x_tr.z >= p.max_z_tr() {
-        return Err(KinError::OutOfWorkspace);
-    }
-    Ok(())
+    check_on_sphere_g(p, V3::from_na(x_tr), &mut ())
+}
+
+#[inline(always)]
+fn check_on_sphere_g<V: Lanes>(
+    p: &Params,
+    x: V3<V>,
+    failed: &mut V::Failed,
+) -> Result<(), KinError> {
+    let finite = x.x.is_finite() & x.y.is_finite() & x.z.is_finite();
+    V::check(failed, finite, KinError::NotFinite)?;
+    let dz = V::cst(p.l3) - x.z;
+    let r = (x.x * x.x + x.y * x.y + dz * dz).sqrt();
+    let off = (r - p.l3).abs().gt(V::cst(SPHERE_TOLERANCE));
+    V::check(failed, !off, KinError::OffSphere)?;
+    V::check(
+        failed,
+        !x.z.ge(V::cst(p.max_z_tr())),
+        KinError::OutOfWorkspace,
+    )
 }
 
 /// q from x_Tr: b = -asin(x / l3), a = atan2(y, l3 - z) (spec Sec. 4).
 pub fn q_from_x_tr(p: &Params, x_tr: &Vector3<f64>) -> Result<Vector2<f64>, KinError> {
-    check_on_sphere(p, x_tr)?;
-    let sb = (-x_tr.x / p.l3).clamp(-1.0, 1.0);
-    Ok(Vector2::new(
-        libm::atan2(x_tr.y, p.l3 - x_tr.z),
-        libm::asin(sb),
-    ))
+    let [a, b] = q_from_x_tr_checked(p, V3::from_na(x_tr), &mut ())?;
+    Ok(Vector2::new(a, b))
+}
+
+/// [`q_from_x_tr`] for any value type, lanes too (see [`Lanes::check`]).
+#[inline(always)]
+pub fn q_from_x_tr_checked<V: Lanes>(
+    p: &Params,
+    x_tr: V3<V>,
+    failed: &mut V::Failed,
+) -> Result<[V; 2], KinError> {
+    check_on_sphere_g(p, x_tr, failed)?;
+    let sb = ((-x_tr.x) / p.l3).clamp(-1.0, 1.0);
+    Ok([x_tr.y.atan2(V::cst(p.l3) - x_tr.z), sb.asin()])
 }
 
 /// The slider extension d1 from x_Tr (Eq. 16, minus branch).
@@ -153,7 +181,7 @@ pub fn slider_d1(p: &Params, x_tr: &Vector3<f64>) -> Result<f64, KinError> {
     eq16_d1(p, x_tr.z)
 }
 
-fn eq16_d1<T: Real>(p: &Params, z_tr: T) -> Result<T, KinError> {
+fn eq16_d1<T: Single>(p: &Params, z_tr: T) -> Result<T, KinError> {
     let w = z_tr * (p.l10 / p.l3) - p.l10;
     let disc = w * w - p.l10 * p.l10 + p.l6 * p.l6;
     if !(disc.re() > 0.0) {
@@ -164,7 +192,7 @@ fn eq16_d1<T: Real>(p: &Params, z_tr: T) -> Result<T, KinError> {
 
 /// x_Cn as the paper writes it (Eq. 14 with d1 from Eq. 16), as a function
 /// of all three components of x_Tr. Generic, so that J_x (Eq. 17) is exact.
-pub fn x_cn_eq14<T: Real>(p: &Params, x_tr: V3<T>) -> Result<V3<T>, KinError> {
+pub fn x_cn_eq14<T: Single>(p: &Params, x_tr: V3<T>) -> Result<V3<T>, KinError> {
     let s = eq16_d1(p, x_tr.z)? + p.l4;
     let k = -(s * (p.l8 / (p.l3 * p.l6)));
     let z0 = (s - p.l10) * (p.l8 / p.l6) + (p.l3 + p.l10);

@@ -2,7 +2,7 @@
 //! paper Eqs. 1-8).
 use crate::error::KinError;
 use crate::params::Params;
-use crate::real::Real;
+use crate::real::{Lanes, Real};
 use crate::vec3::V3;
 use nalgebra::{Vector2, Vector3};
 
@@ -46,13 +46,19 @@ pub fn cable_directions(p: &Params, x_tr: &Vector3<f64>) -> [Vector3<f64>; 4] {
 /// for a caller that needs both: the same values as [`cable_lengths`] and
 /// [`cable_directions`], bit for bit.
 pub fn cable_geometry(p: &Params, x_tr: &Vector3<f64>) -> ([f64; 4], [Vector3<f64>; 4]) {
-    let x = V3::from_na(x_tr);
-    let mut l = [0.0; 4];
-    let mut u = [Vector3::zeros(); 4];
-    for (i, a) in anchors::<f64>(p).into_iter().enumerate() {
-        let d = a - x;
+    let (l, u) = cable_geometry_g(p, V3::from_na(x_tr));
+    (l, u.map(V3::na))
+}
+
+/// [`cable_geometry`] generic in the scalar.
+#[inline(always)]
+pub fn cable_geometry_g<T: Real>(p: &Params, x_tr: V3<T>) -> ([T; 4], [V3<T>; 4]) {
+    let mut l = [T::cst(0.0); 4];
+    let mut u = [V3::cst(0.0, 0.0, 0.0); 4];
+    for (i, a) in anchors::<T>(p).into_iter().enumerate() {
+        let d = a - x_tr;
         l[i] = d.norm();
-        u[i] = (d * (1.0 / l[i])).re();
+        u[i] = d.scale(l[i].recip());
     }
     (l, u)
 }
@@ -99,38 +105,52 @@ pub fn sea_forward_kinematics(
     q_m: &Vector2<f64>,
     d_ab: &Vector2<f64>,
 ) -> Result<Vector3<f64>, KinError> {
-    if !(q_m.iter().all(|v| v.is_finite()) && d_ab.iter().all(|v| v.is_finite())) {
-        return Err(KinError::NotFinite);
-    }
-    let la = d_ab[0] + p.l1 - p.r_m[0] * q_m[0];
-    let lb = d_ab[1] + p.l1 - p.r_m[1] * q_m[1];
-    if la <= 0.0 || lb <= 0.0 {
-        return Err(KinError::InvalidCableLength);
-    }
+    let x = sea_forward_kinematics_checked(p, [q_m[0], q_m[1]], [d_ab[0], d_ab[1]], &mut ())?;
+    Ok(x.na())
+}
+
+/// [`sea_forward_kinematics`] for any value type, lanes too (see
+/// [`Lanes::check`]).
+#[inline(always)]
+pub fn sea_forward_kinematics_checked<V: Lanes>(
+    p: &Params,
+    q_m: [V; 2],
+    d_ab: [V; 2],
+    failed: &mut V::Failed,
+) -> Result<V3<V>, KinError> {
+    let finite =
+        q_m[0].is_finite() & q_m[1].is_finite() & d_ab[0].is_finite() & d_ab[1].is_finite();
+    V::check(failed, finite, KinError::NotFinite)?;
+    let zero = V::cst(0.0);
+    let la = d_ab[0] + p.l1 - q_m[0] * p.r_m[0];
+    let lb = d_ab[1] + p.l1 - q_m[1] * p.r_m[1];
+    V::check(
+        failed,
+        !(la.le(zero) | lb.le(zero)),
+        KinError::InvalidCableLength,
+    )?;
     let (l1, l3) = (p.l1, p.l3);
     // x = a0 + a1 z, y = b0 + b1 z
     let a0 = (la * la - l1 * l1) / (2.0 * l1);
     let a1 = -l3 / l1;
-    let b0 = (l1 * l1 - lb * lb) / (2.0 * l1);
+    let b0 = (V::cst(l1 * l1) - lb * lb) / (2.0 * l1);
     let b1 = l3 / l1;
     let qa = a1 * a1 + b1 * b1 + 1.0;
-    let qb = 2.0 * (a0 * a1 + b0 * b1) - 2.0 * l3;
+    let qb = (a0 * a1 + b0 * b1) * 2.0 - 2.0 * l3;
     let qc = a0 * a0 + b0 * b0;
-    let disc = qb * qb - 4.0 * qa * qc;
-    if disc < 0.0 || qb >= 0.0 {
-        return Err(KinError::NoRealRoot);
-    }
+    let disc = qb * qb - qc * (4.0 * qa);
+    V::check(failed, !(disc.lt(zero) | qb.ge(zero)), KinError::NoRealRoot)?;
     // smaller root of qa z^2 + qb z + qc with qb < 0: 2 qc / (-qb + sqrt(disc))
-    let z = 2.0 * qc / (-qb + Real::sqrt(disc));
-    if z >= p.max_z_tr() {
-        return Err(KinError::OutOfWorkspace);
-    }
-    let x = Vector3::new(a0 + a1 * z, b0 + b1 * z, z);
-    if x.iter().all(|v| v.is_finite()) {
-        Ok(x)
-    } else {
-        Err(KinError::NoRealRoot)
-    }
+    let z = qc * 2.0 / (-qb + disc.sqrt());
+    V::check(
+        failed,
+        !z.ge(V::cst(p.max_z_tr())),
+        KinError::OutOfWorkspace,
+    )?;
+    let x = V3::new(a0 + z * a1, b0 + z * b1, z);
+    let finite = x.x.is_finite() & x.y.is_finite() & x.z.is_finite();
+    V::check(failed, finite, KinError::NoRealRoot)?;
+    Ok(x)
 }
 
 /// The inverse of [`sea_forward_kinematics`]: the (dA, dB) a calibrated

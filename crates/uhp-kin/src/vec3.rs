@@ -2,7 +2,7 @@
 //!
 //! The public f64 API speaks nalgebra; this type only exists so that dual
 //! numbers can flow through the geometry without nalgebra's scalar traits.
-use crate::real::Real;
+use crate::real::{Real, Single};
 use core::ops::{Add, Mul, Neg, Sub};
 
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -41,16 +41,32 @@ impl<T: Real> V3<T> {
             z: f(self.z),
         }
     }
+    /// The same vector in nalgebra's type.
+    #[inline(always)]
+    pub fn na(self) -> nalgebra::Vector3<T>
+    where
+        T: nalgebra::Scalar,
+    {
+        nalgebra::Vector3::new(self.x, self.y, self.z)
+    }
+}
+
+impl<T: Single> V3<T> {
+    /// The value part, as nalgebra's f64 vector.
     #[inline(always)]
     pub fn re(self) -> nalgebra::Vector3<f64> {
         nalgebra::Vector3::new(self.x.re(), self.y.re(), self.z.re())
     }
 }
 
-impl V3<f64> {
+impl<T: nalgebra::Scalar + Copy> V3<T> {
     #[inline(always)]
-    pub fn from_na(v: &nalgebra::Vector3<f64>) -> Self {
-        Self::new(v.x, v.y, v.z)
+    pub fn from_na(v: &nalgebra::Vector3<T>) -> Self {
+        Self {
+            x: v.x,
+            y: v.y,
+            z: v.z,
+        }
     }
 }
 

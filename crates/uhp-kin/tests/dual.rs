@@ -81,10 +81,11 @@ macro_rules! impl_real {
             }
         }
         impl Real for W<$t> {
+            type Value = f64;
             fn cst(x: f64) -> Self {
                 W(<$t>::from(x))
             }
-            fn re(self) -> f64 {
+            fn value(self) -> f64 {
                 self.0.re
             }
             fn sin(self) -> Self {
