@@ -137,13 +137,14 @@ impl ContactForceModel {
         inputs: &[ContactForceInput; L],
     ) -> [Result<ContactForceEstimate, KinError>; L] {
         let (all, failed) = self.estimate_in_lanes(inputs);
-        core::array::from_fn(|k| match &all {
-            Ok(e) if !failed.0[k] => Ok(e.lane(k)),
-            _ => {
-                let x = &inputs[k];
-                self.estimate(&x.q_m, &x.d_ab, &x.qd, &x.qdd)
-            }
-        })
+        let mut out = [Err(KinError::NotFinite); L];
+        for (k, (out, x)) in out.iter_mut().zip(inputs).enumerate() {
+            *out = match &all {
+                Ok(e) if !failed.0[k] => Ok(e.lane(k)),
+                _ => self.estimate(&x.q_m, &x.d_ab, &x.qd, &x.qdd),
+            };
+        }
+        out
     }
 
     /// The core on `L` samples side by side, and the lanes that failed a check.

@@ -274,10 +274,11 @@ pub(crate) fn dynamics_terms_lean(
     dynamics_terms_impl(p, arr(q), arr(qd), max_tilt, false, &mut ())
 }
 
-/// One copy for both (a run-time switch, not a generic): with two copies
-/// the compiler stops inlining `linkage` into them, which costs ~400
-/// instructions of copying per call (callgrind). Generic in the value type
-/// (one sample or lanes of samples); a lane failing a check joins `failed`.
+/// One implementation for both (a run-time switch), generic in the value
+/// type (one sample or lanes of samples); a lane failing a check joins
+/// `failed`. Always inlined, like `linkage_checked`: the terms are ~50
+/// numbers of `V` that a call would copy out.
+#[inline(always)]
 pub(crate) fn dynamics_terms_impl<V: Lanes>(
     p: &Params,
     q: [V; 2],

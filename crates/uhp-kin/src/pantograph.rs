@@ -71,8 +71,9 @@ pub fn linkage<T: Single>(p: &Params, alpha: T, beta: T) -> Result<Linkage<T>, K
 }
 
 /// [`linkage`] for any scalar, lanes too: a lane failing a check joins
-/// `failed` (see [`Lanes::check`]).
-#[inline]
+/// `failed` (see [`Lanes::check`]). Always inlined: its result is 30
+/// numbers of the caller's scalar, which a call would copy out.
+#[inline(always)]
 pub fn linkage_checked<T: Real>(
     p: &Params,
     alpha: T,
