@@ -293,10 +293,12 @@ fn step(c: &mut Criterion) {
         .map(|c| c.try_into().unwrap())
         .collect();
     let mut n = 0usize;
+    let mut out = [Err(uhp_kin::KinError::NotFinite); uhp_dyn::LANES];
     g.bench_function("contact_force_estimate_lanes", |b| {
         b.iter(|| {
             n += 1;
-            model.estimate_lanes(black_box(&groups[n % groups.len()]))
+            model.estimate_lanes(black_box(&groups[n % groups.len()]), &mut out);
+            black_box(&out);
         })
     });
 

@@ -400,12 +400,13 @@ fn lanes(
         n: usize,
     ) -> f64 {
         let mut acc = 0.0;
+        let mut out = [Err(uhp_kin::KinError::NotFinite); L];
         for k in (0..n).step_by(L) {
             let at = k & 1023 & !(L - 1);
-            let group: &[uhp_dyn::ContactForceInput; L] =
-                inputs[at..at + L].try_into().unwrap();
-            for r in model.estimate_lanes(black_box(group)) {
-                acc += r.map_or(0.0, |o| o.f_cn[0]);
+            let group: &[uhp_dyn::ContactForceInput; L] = inputs[at..at + L].try_into().unwrap();
+            model.estimate_lanes(black_box(group), &mut out);
+            for r in &out {
+                acc += r.as_ref().map_or(0.0, |o| o.f_cn[0]);
             }
         }
         acc

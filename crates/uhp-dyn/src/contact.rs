@@ -128,23 +128,23 @@ impl ContactForceModel {
         self.estimate_g(a(q_m), a(d_ab), a(qd), a(qdd), &mut ())
     }
 
-    /// [`Self::estimate`] for `L` samples at once, in SIMD lanes: result `k`
-    /// is `estimate` of `inputs[k]` bit for bit, errors included (a lane that
-    /// fails a check is recomputed alone, for its exact error). No heap, no
-    /// panic. [`LANES`] is the width to use.
+    /// [`Self::estimate`] for `L` samples at once, in SIMD lanes: `out[k]`
+    /// becomes `estimate` of `inputs[k]` bit for bit, errors included (a
+    /// lane that fails a check is recomputed alone, for its exact error).
+    /// No heap, no panic. [`LANES`] is the width to use; the results are
+    /// written in place (a returned array would be copied once more).
     pub fn estimate_lanes<const L: usize>(
         &self,
         inputs: &[ContactForceInput; L],
-    ) -> [Result<ContactForceEstimate, KinError>; L] {
+        out: &mut [Result<ContactForceEstimate, KinError>; L],
+    ) {
         let (all, failed) = self.estimate_in_lanes(inputs);
-        let mut out = [Err(KinError::NotFinite); L];
         for (k, (out, x)) in out.iter_mut().zip(inputs).enumerate() {
             *out = match &all {
                 Ok(e) if !failed.0[k] => Ok(e.lane(k)),
                 _ => self.estimate(&x.q_m, &x.d_ab, &x.qd, &x.qdd),
             };
         }
-        out
     }
 
     /// The core on `L` samples side by side, and the lanes that failed a check.
@@ -322,7 +322,8 @@ mod tests {
     ) {
         for group in inputs.chunks_exact(L) {
             let group: &[ContactForceInput; L] = group.try_into().unwrap();
-            let got = model.estimate_lanes(group);
+            let mut got = [Err(KinError::NotFinite); L];
+            model.estimate_lanes(group, &mut got);
             let (_, failed) = model.estimate_in_lanes(group);
             let mut kinds = [false; 2];
             for (k, (x, got)) in group.iter().zip(&got).enumerate() {
@@ -428,12 +429,15 @@ mod tests {
         lanes_against_scalar::<2>(&model, &inputs, &mut Seen::default());
         lanes_against_scalar::<8>(&model, &inputs, &mut Seen::default());
         // A group where every lane fails.
+        let z = Vector2::zeros();
         let nan = Vector2::new(f64::NAN, 0.0);
         let all_bad = [ContactForceInput {
             qdd: nan,
             ..Default::default()
         }; LANES];
-        for r in model.estimate_lanes(&all_bad) {
+        let mut out = [Ok(model.estimate(&z, &z, &z, &z).unwrap()); LANES];
+        model.estimate_lanes(&all_bad, &mut out);
+        for r in out {
             assert_eq!(r, Err(KinError::NotFinite));
         }
     }

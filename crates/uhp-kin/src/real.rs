@@ -96,8 +96,8 @@ pub trait Lanes: Real<Value = Self> + PartialEq + 'static {
         Self::select(x.gt(hi), hi, x)
     }
     /// A check that must hold (`ok`): for `f64`, `err` if it does not; for
-    /// lanes, the failing lanes join `failed`, and `err` only once every
-    /// lane has failed.
+    /// lanes, the failing lanes join `failed` and the lanes go on (no
+    /// branch: the caller reads `failed` at the end).
     fn check(failed: &mut Self::Failed, ok: Self::Mask, err: KinError) -> Result<(), KinError>;
 }
 
@@ -269,8 +269,8 @@ impl<const L: usize> F64s<L> {
     #[inline(always)]
     fn cmp(self, o: Self, f: impl Fn(f64, f64) -> bool) -> LaneMask<L> {
         let mut m = [false; L];
-        for i in 0..L {
-            m[i] = f(self.0[i], o.0[i]);
+        for ((m, a), b) in m.iter_mut().zip(self.0).zip(o.0) {
+            *m = f(a, b);
         }
         LaneMask(m)
     }
@@ -324,14 +324,14 @@ macro_rules! mask_ops {
             fn $f(self, o: Self) -> Self {
                 let mut r = self.0;
                 for (v, b) in r.iter_mut().zip(o.0) {
-                    *v = *v $op b;
+                    *v $op b;
                 }
                 LaneMask(r)
             }
         }
     )*};
 }
-mask_ops!(BitAnd bitand &, BitOr bitor |);
+mask_ops!(BitAnd bitand &=, BitOr bitor |=);
 
 impl<const L: usize> Not for LaneMask<L> {
     type Output = Self;
@@ -419,20 +419,16 @@ impl<const L: usize> Lanes for F64s<L> {
     #[inline(always)]
     fn select(m: LaneMask<L>, a: Self, b: Self) -> Self {
         let mut r = b.0;
-        for i in 0..L {
-            if m.0[i] {
-                r[i] = a.0[i];
+        for ((r, m), a) in r.iter_mut().zip(m.0).zip(a.0) {
+            if m {
+                *r = a;
             }
         }
         F64s(r)
     }
     #[inline(always)]
-    fn check(failed: &mut LaneMask<L>, ok: LaneMask<L>, err: KinError) -> Result<(), KinError> {
+    fn check(failed: &mut LaneMask<L>, ok: LaneMask<L>, _: KinError) -> Result<(), KinError> {
         *failed = *failed | !ok;
-        if failed.all() {
-            Err(err)
-        } else {
-            Ok(())
-        }
+        Ok(())
     }
 }
