@@ -76,28 +76,52 @@ pub struct ContactForceEstimate<V: Lanes = f64> {
 }
 
 impl<const L: usize> ContactForceEstimate<F64s<L>> {
-    /// Lane `k` as one sample's estimate.
+    /// Lane `k` written into one sample's estimate, field by field in place:
+    /// building a whole estimate and moving it in costs a 384-byte copy per
+    /// lane (7 % of the lanes' time, perf).
     #[inline(always)]
-    fn lane(&self, k: usize) -> ContactForceEstimate {
+    fn write_lane(&self, k: usize, o: &mut ContactForceEstimate) {
         let v = |x: &F64s<L>| x.0[k];
         let m = |x: &LaneMask<L>| x.0[k];
+        o.x_tr = self.x_tr.map(|x| v(&x));
+        o.q = self.q.map(|x| v(&x));
+        o.x_cn = self.x_cn.map(|x| v(&x));
+        o.j_tr = self.j_tr.map(|x| v(&x));
+        o.j_cn = self.j_cn.map(|x| v(&x));
+        o.elongation = self.elongation.each_ref().map(v);
+        o.tension = self.tension.each_ref().map(v);
+        o.slack = self.slack.each_ref().map(m);
+        o.f_tr = self.f_tr.map(|x| v(&x));
+        o.m = self.m.map(|x| v(&x));
+        o.c = self.c.map(|x| v(&x));
+        o.g = self.g.map(|x| v(&x));
+        o.tau_c = self.tau_c.map(|x| v(&x));
+        o.f_cn = self.f_cn.map(|x| v(&x));
+        o.normal = self.normal.map(|x| v(&x));
+        o.near_singular = m(&self.near_singular);
+    }
+}
+
+impl ContactForceEstimate {
+    /// Every number zero, every flag false: a slot to write into.
+    fn zero() -> Self {
         ContactForceEstimate {
-            x_tr: self.x_tr.map(|x| v(&x)),
-            q: self.q.map(|x| v(&x)),
-            x_cn: self.x_cn.map(|x| v(&x)),
-            j_tr: self.j_tr.map(|x| v(&x)),
-            j_cn: self.j_cn.map(|x| v(&x)),
-            elongation: self.elongation.each_ref().map(v),
-            tension: self.tension.each_ref().map(v),
-            slack: self.slack.each_ref().map(m),
-            f_tr: self.f_tr.map(|x| v(&x)),
-            m: self.m.map(|x| v(&x)),
-            c: self.c.map(|x| v(&x)),
-            g: self.g.map(|x| v(&x)),
-            tau_c: self.tau_c.map(|x| v(&x)),
-            f_cn: self.f_cn.map(|x| v(&x)),
-            normal: self.normal.map(|x| v(&x)),
-            near_singular: m(&self.near_singular),
+            x_tr: Vector3::zeros(),
+            q: Vector2::zeros(),
+            x_cn: Vector3::zeros(),
+            j_tr: Matrix3x2::zeros(),
+            j_cn: Matrix3x2::zeros(),
+            elongation: [0.0; 4],
+            tension: [0.0; 4],
+            slack: [false; 4],
+            f_tr: Vector3::zeros(),
+            m: Matrix2::zeros(),
+            c: Vector2::zeros(),
+            g: Vector2::zeros(),
+            tau_c: Vector2::zeros(),
+            f_cn: Vector3::zeros(),
+            normal: Vector3::zeros(),
+            near_singular: false,
         }
     }
 }
@@ -140,10 +164,17 @@ impl ContactForceModel {
     ) {
         let (all, failed) = self.estimate_in_lanes(inputs);
         for (k, (out, x)) in out.iter_mut().zip(inputs).enumerate() {
-            *out = match &all {
-                Ok(e) if !failed.0[k] => Ok(e.lane(k)),
-                _ => self.estimate(&x.q_m, &x.d_ab, &x.qd, &x.qdd),
-            };
+            match &all {
+                Ok(e) if !failed.0[k] => {
+                    if out.is_err() {
+                        *out = Ok(ContactForceEstimate::zero());
+                    }
+                    if let Ok(o) = out {
+                        e.write_lane(k, o);
+                    }
+                }
+                _ => *out = self.estimate(&x.q_m, &x.d_ab, &x.qd, &x.qdd),
+            }
         }
     }
 
@@ -320,9 +351,10 @@ mod tests {
         inputs: &[ContactForceInput],
         seen: &mut Seen,
     ) {
+        // One buffer for every group: the lanes also overwrite earlier results.
+        let mut got = [Err(KinError::NotFinite); L];
         for group in inputs.chunks_exact(L) {
             let group: &[ContactForceInput; L] = group.try_into().unwrap();
-            let mut got = [Err(KinError::NotFinite); L];
             model.estimate_lanes(group, &mut got);
             let (_, failed) = model.estimate_in_lanes(group);
             let mut kinds = [false; 2];
