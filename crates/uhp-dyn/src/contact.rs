@@ -20,8 +20,9 @@ use uhp_kin::{
 use crate::pantograph::{contact_force_min_norm_g, dynamics_terms_impl};
 use crate::sea::{tensions_g, transmission_force_g};
 
-/// The lane width [`ContactForceModel::estimate_lanes`] runs fastest at here
-/// (measured: see the lanes report in docs/performance.md).
+/// The lane width [`ContactForceModel::estimate_lanes`] runs fastest at:
+/// measured (benches/pipeline.rs `cpu contact_force_estimate2/4/8`), 4 beats
+/// 2 and 8 both in a portable (SSE2) and a `target-cpu=native` build.
 pub const LANES: usize = 4;
 
 /// One sample's inputs to the core (SI units).
