@@ -1,10 +1,13 @@
 //! uhp_dyn in Python: SEA and pantograph dynamics (spec Sec. 2 and 4).
 //! Same conventions as `kin`: one sample or N, `ok` mask for `Result`s.
-use crate::array::{arg, common_n, mask_to_py, outs_to_py, pair, run_batch, Arg};
+use crate::array::{
+    arg, common_n, mask_to_py, outs_to_py, pair, run_batch, run_ranges, width, Arg,
+};
 use crate::kin::{fields_dict, put_m2, put_m32};
 use crate::params::PyParams;
 use nalgebra::{Vector2, Vector3};
 use pyo3::prelude::*;
+use uhp_dyn::{ContactForceInput, LANES};
 use uhp_kin::Params;
 
 /// Cable tensions with pretension, T_i = k_i (n0_i + d_i) (spec departure 2).
@@ -647,6 +650,46 @@ const CONTACT_FIELDS: [(&str, &[usize]); 16] = [
     ("near_singular", &[]),
 ];
 
+/// Row `k` of every output of `contact_force_estimate` (CONTACT_FIELDS
+/// order), each written with its width known at compile time (a row array
+/// or a copy of run-time length per output cost a memmove call each).
+fn put_contact_estimate(o: &mut [&mut [f64]; 16], k: usize, e: &uhp_dyn::ContactForceEstimate) {
+    fn put<const W: usize>(o: &mut [f64], k: usize, v: [f64; W]) {
+        o[k * W..(k + 1) * W].copy_from_slice(&v);
+    }
+    let t = |m: &nalgebra::Matrix3x2<f64>| {
+        [
+            m[(0, 0)],
+            m[(0, 1)],
+            m[(1, 0)],
+            m[(1, 1)],
+            m[(2, 0)],
+            m[(2, 1)],
+        ]
+    };
+    let b = |x: bool| if x { 1.0 } else { 0.0 };
+    put(o[0], k, e.x_tr.into());
+    put(o[1], k, e.q.into());
+    put(o[2], k, e.x_cn.into());
+    put(o[3], k, t(&e.j_tr));
+    put(o[4], k, t(&e.j_cn));
+    put(o[5], k, e.elongation);
+    put(o[6], k, e.tension);
+    put(o[7], k, e.slack.map(b));
+    put(o[8], k, e.f_tr.into());
+    put(
+        o[9],
+        k,
+        [e.m[(0, 0)], e.m[(0, 1)], e.m[(1, 0)], e.m[(1, 1)]],
+    );
+    put(o[10], k, e.c.into());
+    put(o[11], k, e.g.into());
+    put(o[12], k, e.tau_c.into());
+    put(o[13], k, e.f_cn.into());
+    put(o[14], k, e.normal.into());
+    put(o[15], k, [b(e.near_singular)]);
+}
+
 /// The stateless core of one estimate in one call (uhp_dyn::ContactForceModel):
 /// SEA forward kinematics, q, x_Cn, J_Tr, J_Cn, elongations, tensions and
 /// F_Tr (Eqs. 1-10), M, c, g (Eqs. 13-20), tau_c = M q'' + c + g - J_Tr^T F_Tr
@@ -676,30 +719,41 @@ pub fn contact_force_estimate<'py>(
     let d = arg(py, qdd, "qdd", &[2])?;
     let n = common_n(&[("q_m", &a), ("d_ab", &b), ("qd", &c), ("qdd", &d)])?;
     let tails = CONTACT_FIELDS.map(|f| f.1);
-    let (outs, ok) = run_batch(py, n, tails, |i, o| {
-        match model.estimate(&a.v2(i), &b.v2(i), &c.v2(i), &d.v2(i)) {
-            Ok(e) => {
-                o[0].copy_from_slice(e.x_tr.as_slice());
-                o[1].copy_from_slice(e.q.as_slice());
-                o[2].copy_from_slice(e.x_cn.as_slice());
-                put_m32(o[3], &e.j_tr);
-                put_m32(o[4], &e.j_cn);
-                o[5].copy_from_slice(&e.elongation);
-                o[6].copy_from_slice(&e.tension);
-                for k in 0..4 {
-                    o[7][k] = if e.slack[k] { 1.0 } else { 0.0 };
-                }
-                o[8].copy_from_slice(e.f_tr.as_slice());
-                put_m2(o[9], &e.m);
-                o[10].copy_from_slice(e.c.as_slice());
-                o[11].copy_from_slice(e.g.as_slice());
-                o[12].copy_from_slice(e.tau_c.as_slice());
-                o[13].copy_from_slice(e.f_cn.as_slice());
-                o[14].copy_from_slice(e.normal.as_slice());
-                o[15][0] = if e.near_singular { 1.0 } else { 0.0 };
-                true
+    let widths = tails.map(width);
+    // LANES samples per call of the core (SIMD lanes; bit for bit the scalar
+    // core); the last group of a range is padded with its last sample.
+    let (outs, ok) = run_ranges(py, n, tails, |start, mine, ok_mine| {
+        let len = ok_mine.len();
+        let mut results = [Err(uhp_kin::KinError::NotFinite); LANES];
+        let mut inputs = [ContactForceInput::default(); LANES];
+        let mut k = 0;
+        while k < len {
+            let g = (len - k).min(LANES);
+            for (l, x) in inputs.iter_mut().enumerate() {
+                let i = start + k + l.min(g - 1);
+                *x = ContactForceInput {
+                    q_m: a.v2(i),
+                    d_ab: b.v2(i),
+                    qd: c.v2(i),
+                    qdd: d.v2(i),
+                };
             }
-            Err(_) => false,
+            model.estimate_lanes(&inputs, &mut results);
+            for (l, r) in results[..g].iter().enumerate() {
+                ok_mine[k + l] = match r {
+                    Ok(e) => {
+                        put_contact_estimate(mine, k + l, e);
+                        true
+                    }
+                    Err(_) => {
+                        for (o, w) in mine.iter_mut().zip(&widths) {
+                            o[(k + l) * w..(k + l + 1) * w].fill(f64::NAN);
+                        }
+                        false
+                    }
+                };
+            }
+            k += g;
         }
     });
     let dict = fields_dict(
