@@ -8,6 +8,7 @@ use numpy::{PyArray1, PyArrayDyn, PyArrayMethods, PyUntypedArrayMethods};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::{PySlice, PyTuple};
+use std::mem::MaybeUninit;
 use std::sync::atomic::{AtomicUsize, Ordering};
 
 /// One checked argument, owned (no reference into Python memory).
@@ -189,8 +190,10 @@ pub fn width(tail: &[usize]) -> usize {
 }
 
 impl<const NO: usize> Outs<NO> {
-    /// Zeroed buffers for `count` samples.
-    fn new(tails: [&'static [usize]; NO], count: usize) -> Self {
+    /// Buffers for `count` samples, allocated but not yet initialised: the
+    /// threads of [`run_ranges`] zero their own parts (zeroing 3 MB on the
+    /// calling thread first was a serial 5 % of a batch).
+    fn uninit(tails: [&'static [usize]; NO], count: usize) -> Self {
         let mut at = 0;
         let starts = tails.map(|t| {
             let s = at;
@@ -201,7 +204,7 @@ impl<const NO: usize> Outs<NO> {
             tails,
             starts,
             count,
-            data: vec![0.0; at],
+            data: Vec::with_capacity(at),
         }
     }
 
@@ -367,13 +370,14 @@ where
     let count = n.unwrap_or(1);
     let threads = num_threads().min(count / MIN_PER_THREAD).max(1);
     py.detach(move || {
-        let mut outs = Outs::new(tails, count);
+        let mut outs = Outs::uninit(tails, count);
         let widths: [usize; NO] = tails.map(width);
+        let total: usize = widths.iter().map(|w| w * count).sum();
         let mut ok = vec![false; count];
         let per = count.div_ceil(threads);
         // Each output's buffer, split off the one allocation.
-        let mut rest: [&mut [f64]; NO] = {
-            let mut tail = outs.data.as_mut_slice();
+        let mut rest: [&mut [MaybeUninit<f64>]; NO] = {
+            let mut tail = &mut outs.data.spare_capacity_mut()[..total];
             core::array::from_fn(|j| {
                 let (a, b) = core::mem::take(&mut tail).split_at_mut(count * widths[j]);
                 tail = b;
@@ -385,7 +389,7 @@ where
         let mut start = 0;
         while start < count {
             let len = per.min(count - start);
-            let mine: [&mut [f64]; NO] = core::array::from_fn(|j| {
+            let mine: [&mut [MaybeUninit<f64>]; NO] = core::array::from_fn(|j| {
                 let (a, b) = core::mem::take(&mut rest[j]).split_at_mut(len * widths[j]);
                 rest[j] = b;
                 a
@@ -396,9 +400,16 @@ where
             start += len;
         }
         let f = &f;
-        let run = move |(start, mut mine, ok_mine): (usize, [&mut [f64]; NO], &mut [bool])| {
-            f(start, &mut mine, ok_mine)
-        };
+        let run =
+            move |(start, mine, ok_mine): (usize, [&mut [MaybeUninit<f64>]; NO], &mut [bool])| {
+                let mut mine = mine.map(|m| {
+                    m.fill(MaybeUninit::new(0.0));
+                    // SAFETY: every element was just initialised, and
+                    // MaybeUninit<f64> has the layout of f64.
+                    unsafe { &mut *(m as *mut [MaybeUninit<f64>] as *mut [f64]) }
+                });
+                f(start, &mut mine, ok_mine)
+            };
         let mut ranges = ranges.into_iter();
         let first = ranges.next();
         std::thread::scope(|s| {
@@ -409,6 +420,9 @@ where
                 run(r);
             }
         });
+        // SAFETY: the ranges cover all `total` elements (count samples of
+        // every output) and each range's thread initialised its part.
+        unsafe { outs.data.set_len(total) };
         (outs, ok)
     })
 }
