@@ -26,7 +26,7 @@ pub use pantograph::{
     x_cn_from_x_tr, x_tr_from_q, Linkage, Pose,
 };
 pub use params::{Inertia, ParamError, Params, GRAVITY};
-pub use real::{F64s, Failed, LaneMask, Lanes, Mask, Real, Single};
+pub use real::{F64s, Failed, LaneMask, Lanes, Real, Single};
 pub use sea::{
     cable_directions, cable_geometry, cable_geometry_g, cable_lengths, elongations_from_lengths_g,
     sea_forward_kinematics, sea_forward_kinematics_checked, sea_inverse_kinematics,

@@ -103,8 +103,6 @@ pub trait Lanes: Real<Value = Self> + PartialEq + 'static {
 
 /// The lanes-failed accumulator of a [`Real`] type's value.
 pub type Failed<T> = <<T as Real>::Value as Lanes>::Failed;
-/// The lane mask of a [`Real`] type's value.
-pub type Mask<T> = <<T as Real>::Value as Lanes>::Mask;
 
 #[cfg(feature = "std")]
 extern crate std;
@@ -231,17 +229,6 @@ impl<const L: usize> Default for LaneMask<L> {
     #[inline(always)]
     fn default() -> Self {
         LaneMask([false; L])
-    }
-}
-
-impl<const L: usize> LaneMask<L> {
-    #[inline(always)]
-    pub fn all(self) -> bool {
-        self.0.iter().all(|&b| b)
-    }
-    #[inline(always)]
-    pub fn any(self) -> bool {
-        self.0.iter().any(|&b| b)
     }
 }
 

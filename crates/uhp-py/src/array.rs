@@ -185,7 +185,7 @@ pub struct Outs<const NO: usize> {
     data: Vec<f64>,
 }
 
-pub fn width(tail: &[usize]) -> usize {
+fn width(tail: &[usize]) -> usize {
     tail.iter().product::<usize>().max(1)
 }
 
@@ -316,7 +316,7 @@ const MIN_PER_THREAD: usize = 2048;
 /// Run `f(i, outputs)` for every sample with the GIL released, the samples
 /// split into contiguous ranges over [`num_threads`] threads. `f` writes each
 /// output's row and returns whether the sample is valid; the rows of an
-/// invalid sample are NaN.
+/// invalid sample are NaN (set by [`run_ranges`]).
 pub fn run_batch<const NO: usize, F>(
     py: Python<'_>,
     n: Option<usize>,
@@ -329,19 +329,13 @@ where
     let widths: [usize; NO] = tails.map(width);
     run_ranges(py, n, tails, |start, mine, ok_mine| {
         for (k, ok_i) in ok_mine.iter_mut().enumerate() {
-            let mut rows = rows_at(mine, &widths, k);
-            *ok_i = f(start + k, &mut rows);
-            if !*ok_i {
-                for r in rows.iter_mut() {
-                    r.fill(f64::NAN);
-                }
-            }
+            *ok_i = f(start + k, &mut rows_at(mine, &widths, k));
         }
     })
 }
 
 /// Row `k` of every output of a range (`widths` from the outputs' tails).
-pub fn rows_at<'a, const NO: usize>(
+fn rows_at<'a, const NO: usize>(
     outputs: &'a mut [&mut [f64]; NO],
     widths: &[usize; NO],
     k: usize,
@@ -356,8 +350,9 @@ pub fn rows_at<'a, const NO: usize>(
 /// Run `f(start, outputs, ok)` over contiguous ranges of the samples with the
 /// GIL released, one range per thread of [`num_threads`]: `outputs[j]` holds
 /// output `j`'s rows of samples `start..start + ok.len()`; `f` fills them and
-/// `ok` (and NaN in the rows of an invalid sample). For kernels that take
-/// several samples at once; [`run_batch`] is the per-sample form.
+/// `ok`, and the rows of every sample it marks invalid become NaN. For
+/// kernels that take several samples at once; [`run_batch`] is the
+/// per-sample form.
 pub fn run_ranges<const NO: usize, F>(
     py: Python<'_>,
     n: Option<usize>,
@@ -408,7 +403,12 @@ where
                     // MaybeUninit<f64> has the layout of f64.
                     unsafe { &mut *(m as *mut [MaybeUninit<f64>] as *mut [f64]) }
                 });
-                f(start, &mut mine, ok_mine)
+                f(start, &mut mine, ok_mine);
+                for (k, _) in ok_mine.iter().enumerate().filter(|(_, ok)| !**ok) {
+                    for r in rows_at(&mut mine, &widths, k) {
+                        r.fill(f64::NAN);
+                    }
+                }
             };
         let mut ranges = ranges.into_iter();
         let first = ranges.next();

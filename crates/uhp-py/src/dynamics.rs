@@ -1,8 +1,6 @@
 //! uhp_dyn in Python: SEA and pantograph dynamics (spec Sec. 2 and 4).
 //! Same conventions as `kin`: one sample or N, `ok` mask for `Result`s.
-use crate::array::{
-    arg, common_n, mask_to_py, outs_to_py, pair, run_batch, run_ranges, width, Arg,
-};
+use crate::array::{arg, common_n, mask_to_py, outs_to_py, pair, run_batch, run_ranges, Arg};
 use crate::kin::{fields_dict, put_m2, put_m32};
 use crate::params::PyParams;
 use nalgebra::{Vector2, Vector3};
@@ -719,7 +717,6 @@ pub fn contact_force_estimate<'py>(
     let d = arg(py, qdd, "qdd", &[2])?;
     let n = common_n(&[("q_m", &a), ("d_ab", &b), ("qd", &c), ("qdd", &d)])?;
     let tails = CONTACT_FIELDS.map(|f| f.1);
-    let widths = tails.map(width);
     // LANES samples per call of the core (SIMD lanes; bit for bit the scalar
     // core); the last group of a range is padded with its last sample.
     let (outs, ok) = run_ranges(py, n, tails, |start, mine, ok_mine| {
@@ -740,18 +737,10 @@ pub fn contact_force_estimate<'py>(
             }
             model.estimate_lanes(&inputs, &mut results);
             for (l, r) in results[..g].iter().enumerate() {
-                ok_mine[k + l] = match r {
-                    Ok(e) => {
-                        put_contact_estimate(mine, k + l, e);
-                        true
-                    }
-                    Err(_) => {
-                        for (o, w) in mine.iter_mut().zip(&widths) {
-                            o[(k + l) * w..(k + l + 1) * w].fill(f64::NAN);
-                        }
-                        false
-                    }
-                };
+                if let Ok(e) = r {
+                    put_contact_estimate(mine, k + l, e);
+                }
+                ok_mine[k + l] = r.is_ok();
             }
             k += g;
         }
