@@ -14,9 +14,7 @@
 use crate::filter::KalmanCa;
 use crate::monitor::{Monitor, StuckConfig};
 use crate::observer::MomentumObserver;
-use crate::pantograph::{
-    contact_force_min_norm, dynamics_terms_lean, f_tr_tangent, f_tr_tangent_from_contact,
-};
+use crate::pantograph::{dynamics_terms_lean, f_tr_tangent_from_required, Factor2, JacobianGram};
 use crate::sea::{
     elongation_from_spring_torque, spring_torques, tensions, transmission_force_from_directions,
 };
@@ -370,8 +368,6 @@ impl Estimator {
 
     /// Estimate from one sample.
     pub fn step(&mut self, s: &Sample) -> Estimate {
-        let cfg = self.config;
-        let p = self.params;
         let mut flags = Flags::empty();
         if !s.t.is_finite() {
             return Estimate::invalid(
@@ -382,13 +378,15 @@ impl Estimator {
 
         // Time: a non-increasing or too long step restarts the filters.
         let mut dt = s.t - self.last_t;
-        if self.last_t.is_finite() && !(dt > 0.0 && dt <= cfg.max_gap) {
+        if self.last_t.is_finite() && !(dt > 0.0 && dt <= self.config.max_gap) {
             flags.insert(Flags::TIME_JUMP);
             self.reset();
         }
         if !self.last_t.is_finite() {
-            dt = cfg.nominal_dt;
+            dt = self.config.nominal_dt;
         }
+        // Borrowed, not copied: the two structs are ~650 bytes.
+        let (cfg, p) = (&self.config, &self.params);
 
         // Channels, each checked for presence and range.
         let note = |c: &Channel<_>, flags: &mut Flags| match c {
@@ -417,8 +415,8 @@ impl Estimator {
         // Pose measurements.
         let q_sea = match (&q_m, &d_ab) {
             (Channel::Ok(qm), Channel::Ok(d)) => {
-                match sea_forward_kinematics(&p, &Vector2::from(*qm), &Vector2::from(*d))
-                    .and_then(|x| q_from_x_tr(&p, &x))
+                match sea_forward_kinematics(p, &Vector2::from(*qm), &Vector2::from(*d))
+                    .and_then(|x| q_from_x_tr(p, &x))
                 {
                     Ok(q) => Some(q),
                     Err(KinError::NotFinite) => {
@@ -531,7 +529,7 @@ impl Estimator {
         e.qd = qd.into();
         e.qdd = qdd.into();
 
-        let terms = match dynamics_terms_lean(&p, &q, &qd, self.max_tilt) {
+        let terms = match dynamics_terms_lean(p, &q, &qd, self.max_tilt) {
             Ok(t) => t,
             Err(_) => {
                 self.model_accel = Vector2::zeros();
@@ -554,9 +552,9 @@ impl Estimator {
         };
         // Lengths and directions once, for the elongations, F_Tr and the
         // stiffness.
-        let (lengths, u) = cable_geometry(&p, &terms.x_tr);
-        let elong = spring_elongation_from_lengths(&p, &lengths, &q_m_now);
-        let (tension, slack) = tensions(&p, &elong);
+        let (lengths, u) = cable_geometry(p, &terms.x_tr);
+        let elong = spring_elongation_from_lengths(p, &lengths, &q_m_now);
+        let (tension, slack) = tensions(p, &elong);
         for (i, sl) in slack.iter().enumerate() {
             if *sl {
                 flags.insert(Flags::SLACK | Flags::slack(i));
@@ -566,30 +564,43 @@ impl Estimator {
         e.elongation = elong;
         e.tension = tension;
         e.f_tr = f_tr.into();
-        e.tau_s = spring_torques(&p, &tension).into();
-        if let Ok(t) = f_tr_tangent(&terms.j_tr, &f_tr) {
+        e.tau_s = spring_torques(p, &tension).into();
+        // J_Tr^T F_Tr and J_Tr's gram serve F_Tr's tangential part, tau_c
+        // and test 3.
+        let tau_tr = terms.j_tr.transpose() * f_tr;
+        let j_tr = JacobianGram::new(&terms.j_tr);
+        if let Ok(t) = j_tr.lift(&tau_tr) {
             e.f_tr_tangent = t.into();
         }
 
         // Contact force: inverse dynamics and the momentum observer.
-        let tau_tr = terms.j_tr.transpose() * f_tr;
-        if self.config.motion_filter == MotionFilter::ModelAided {
+        if cfg.motion_filter == MotionFilter::ModelAided {
             // The model's acceleration at this estimate drives the next
             // prediction; q'' is re-expressed with it so that M q'' + c + g -
             // J_Tr^T F_Tr = M a (the disturbance state) exactly.
-            match crate::pantograph::solve2(&terms.m, &(tau_tr - terms.c - terms.g)) {
+            let m = Factor2::new(&terms.m);
+            match m.solve2(&(tau_tr - terms.c - terms.g)) {
                 Some(a) => {
                     self.model_accel = a;
-                    let mut kc = nalgebra::Matrix3::zeros();
+                    // diag(M^-1 J_Tr^T K_c J_Tr) with K_c = sum k_i u_i u_i^T
+                    // over the taut cables, as sum k_i v_i v_i^T, v_i = J_Tr^T u_i.
+                    let mut kq = [0.0; 3];
                     for i in 0..4 {
                         if !slack[i] {
-                            kc += u[i] * u[i].transpose() * p.k_s[i];
+                            let v = terms.j_tr.transpose() * u[i];
+                            let k = p.k_s[i];
+                            kq[0] += k * v[0] * v[0];
+                            kq[1] += k * v[0] * v[1];
+                            kq[2] += k * v[1] * v[1];
                         }
                     }
-                    let kq = terms.j_tr.transpose() * kc * terms.j_tr;
-                    if let Some(minv) = terms.m.try_inverse() {
-                        let s = minv * kq;
-                        self.model_stiffness = Vector2::new(s[(0, 0)], s[(1, 1)]);
+                    let det = m.det();
+                    if det != 0.0 {
+                        let mm = &terms.m;
+                        self.model_stiffness = Vector2::new(
+                            (mm[(1, 1)] * kq[0] - mm[(0, 1)] * kq[1]) / det,
+                            (mm[(0, 0)] * kq[2] - mm[(1, 0)] * kq[1]) / det,
+                        );
                     }
                     // Split off the quasi-static part: the filter is driven by
                     // the rest, and tau_c = M (third state - slow part).
@@ -628,17 +639,17 @@ impl Estimator {
                 }
             }
         }
-        let tau_c = terms.required_force(&qdd) - tau_tr;
+        let required = terms.required_force(&qdd);
+        let tau_c = required - tau_tr;
         let r = self
             .observer
             .step(dt, &(terms.m * qd), &tau_tr, &terms.observer_beta());
         e.tau_c = tau_c.into();
         e.tau_c_observer = r.into();
-        match (
-            contact_force_min_norm(&terms.j_cn, &tau_c),
-            contact_force_min_norm(&terms.j_cn, &r),
-        ) {
-            (Ok((f, n)), Ok((fo, _))) => {
+        // The minimum-norm F_Cn of both, with one J_Cn^T J_Cn.
+        let j_cn = JacobianGram::new(&terms.j_cn);
+        match (j_cn.lift(&tau_c), j_cn.lift(&r), j_cn.normal()) {
+            (Ok(f), Ok(fo), Some(n)) => {
                 let w = (dt / cfg.contact_window).min(1.0);
                 self.contact_ms += (f.norm_squared() - self.contact_ms) * w;
                 e.f_cn = f.into();
@@ -687,7 +698,7 @@ impl Estimator {
                     tau_s[j] = net - (net - held).clamp(-p.f_c[j], p.f_c[j]);
                 }
             }
-            if let Ok(d) = elongation_from_spring_torque(&p, &terms.x_tr, &tau_s) {
+            if let Ok(d) = elongation_from_spring_torque(p, &terms.x_tr, &tau_s) {
                 e.d_ab_from_torque = d.into();
                 if let Channel::Ok(meas) = d_ab {
                     if (d - Vector2::from(meas)).amax() > cfg.elongation_disagreement
@@ -700,13 +711,13 @@ impl Estimator {
         }
         // The paper's test 3: F_Tr from the pantograph model and a measured F_Cn.
         if let Channel::Ok(f) = f_cn_meas {
-            if let Ok(t) = f_tr_tangent_from_contact(&terms, &qdd, &Vector3::from(f)) {
+            if let Ok(t) = f_tr_tangent_from_required(&j_tr, &terms.j_cn, &required, &Vector3::from(f)) {
                 e.f_tr_tangent_from_f_cn = t.into();
             }
         }
         let stuck = self.monitor.step(
             &cfg.stuck,
-            &p,
+            p,
             cfg.inclinometer_kind,
             s,
             q_sea,

@@ -138,13 +138,22 @@ impl KalmanCa {
 
     /// Apply a position measurement z of variance r.
     pub fn update(&mut self, z: f64, r: f64) {
-        let s = self.p[(0, 0)] + r;
-        let k = self.p.column(0) / s;
+        let p = &self.p;
+        let (p00, p01, p02) = (p[(0, 0)], p[(0, 1)], p[(0, 2)]);
+        let (p11, p12, p22) = (p[(1, 1)], p[(1, 2)], p[(2, 2)]);
+        let s = p00 + r;
+        let k = [p00 / s, p01 / s, p02 / s];
         let y = z - self.x[0];
-        self.x += k * y;
-        // Joseph-free form is fine for a scalar update; keep P symmetric.
-        let p = self.p - k * self.p.row(0);
-        self.p = (p + p.transpose()) * 0.5;
+        self.x += Vector3::from(k) * y;
+        // Joseph-free form is fine for a scalar update: P - k P[0,:], whose
+        // upper triangle is mirrored, so P stays symmetric.
+        let n00 = p00 - k[0] * p00;
+        let n01 = p01 - k[0] * p01;
+        let n02 = p02 - k[0] * p02;
+        let n11 = p11 - k[1] * p01;
+        let n12 = p12 - k[1] * p02;
+        let n22 = p22 - k[2] * p02;
+        self.p = Matrix3::new(n00, n01, n02, n01, n11, n12, n02, n12, n22);
     }
 }
 
@@ -182,6 +191,42 @@ mod tests {
         ) * k.jerk_psd;
         k.x = f * k.x + Vector3::new(0.5 * dt * dt * u, dt * u, 0.0);
         k.p = fc * k.p * fc.transpose() + q;
+    }
+
+    /// The dense, symmetrised form the structured `update` replaces.
+    fn update_dense(k: &mut KalmanCa, z: f64, r: f64) {
+        let s = k.p[(0, 0)] + r;
+        let g = k.p.column(0) / s;
+        k.x += g * (z - k.x[0]);
+        let p = k.p - g * k.p.row(0);
+        k.p = (p + p.transpose()) * 0.5;
+    }
+
+    #[test]
+    fn structured_update_matches_the_dense_form() {
+        let mut a = KalmanCa::new(3.0);
+        a.init(0.3, 1e-6, 1.0, 100.0);
+        let mut b = a;
+        let mut worst = 0.0f64;
+        for k in 0..2000 {
+            a.predict(1e-3, 0.0, 500.0);
+            b.predict(1e-3, 0.0, 500.0);
+            // Two measurements per step, as the fused estimator applies them.
+            for (z, r) in [(0.3 + (k as f64 * 0.003).cos() * 0.1, 1e-6), (0.31, 1e-5)] {
+                a.update(z, r);
+                update_dense(&mut b, z, r);
+            }
+            for i in 0..3 {
+                worst = worst.max((a.x[i] - b.x[i]).abs() / b.p[(i, i)].sqrt());
+                for j in 0..3 {
+                    let d = (a.p[(i, j)] - b.p[(i, j)]).abs() / (b.p[(i, i)] * b.p[(j, j)]).sqrt();
+                    worst = worst.max(d);
+                }
+            }
+            assert_eq!(a.p, a.p.transpose(), "P stays symmetric");
+        }
+        assert!(worst > 0.0 || a.p == b.p);
+        assert!(worst < 1e-10, "structured vs dense update: {worst:e}");
     }
 
     #[test]

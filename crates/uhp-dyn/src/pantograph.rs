@@ -504,20 +504,114 @@ pub fn solve2(a: &Matrix2<f64>, b: &Vector2<f64>) -> Option<Vector2<f64>> {
 /// [`solve2`] for any value type: the solution and where it is valid.
 #[inline(always)]
 fn solve2_g<V: Lanes>(a: &Matrix2<V>, b: [V; 2]) -> ([V; 2], V::Mask) {
-    let det = a[(0, 0)] * a[(1, 1)] - a[(0, 1)] * a[(1, 0)];
-    let mut scale = a[(0, 0)].abs();
-    for v in [a[(1, 0)], a[(0, 1)], a[(1, 1)]] {
-        let v = v.abs();
-        scale = V::select(v.gt(scale), v, scale);
+    Factor2::new(a).solve(b)
+}
+
+/// A 2x2 matrix with its determinant and regularity test, for several
+/// right-hand sides: each [`Factor2::solve`] is bit for bit [`solve2`].
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct Factor2<V: Lanes = f64> {
+    a: Matrix2<V>,
+    det: V,
+    regular: V::Mask,
+}
+
+impl<V: Lanes> Factor2<V> {
+    #[inline(always)]
+    pub(crate) fn new(a: &Matrix2<V>) -> Self {
+        let det = a[(0, 0)] * a[(1, 1)] - a[(0, 1)] * a[(1, 0)];
+        let mut scale = a[(0, 0)].abs();
+        for v in [a[(1, 0)], a[(0, 1)], a[(1, 1)]] {
+            let v = v.abs();
+            scale = V::select(v.gt(scale), v, scale);
+        }
+        let tiny = V::cst(f64::MIN_POSITIVE);
+        let scale = V::select(scale.lt(tiny), tiny, scale);
+        let regular = det.abs().gt(scale * 1e-14 * scale);
+        Self { a: *a, det, regular }
     }
-    let tiny = V::cst(f64::MIN_POSITIVE);
-    let scale = V::select(scale.lt(tiny), tiny, scale);
-    let regular = det.abs().gt(scale * 1e-14 * scale);
-    let x = [
-        (a[(1, 1)] * b[0] - a[(0, 1)] * b[1]) / det,
-        (a[(0, 0)] * b[1] - a[(1, 0)] * b[0]) / det,
-    ];
-    (x, regular & x[0].is_finite() & x[1].is_finite())
+
+    /// A x = b and where it is valid.
+    #[inline(always)]
+    pub(crate) fn solve(&self, b: [V; 2]) -> ([V; 2], V::Mask) {
+        let (a, det) = (&self.a, self.det);
+        let x = [
+            (a[(1, 1)] * b[0] - a[(0, 1)] * b[1]) / det,
+            (a[(0, 0)] * b[1] - a[(1, 0)] * b[0]) / det,
+        ];
+        (x, self.regular & x[0].is_finite() & x[1].is_finite())
+    }
+}
+
+impl Factor2 {
+    /// The determinant a00 a11 - a01 a10.
+    pub(crate) fn det(&self) -> f64 {
+        self.det
+    }
+
+    /// [`solve2`] with this matrix.
+    #[inline(always)]
+    pub(crate) fn solve2(&self, b: &Vector2<f64>) -> Option<Vector2<f64>> {
+        let (x, ok) = self.solve(arr(b));
+        ok.then(|| Vector2::new(x[0], x[1]))
+    }
+}
+
+/// The gram matrix J^T J of a 3x2 Jacobian, factored once for several
+/// projections through J (the estimator's F_Cn and the observer's, or the
+/// two tangential F_Tr): each result is bit for bit the single-use
+/// function's.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct JacobianGram {
+    j: Matrix3x2<f64>,
+    gram: Factor2,
+}
+
+impl JacobianGram {
+    #[inline(always)]
+    pub(crate) fn new(j: &Matrix3x2<f64>) -> Self {
+        Self {
+            j: *j,
+            gram: Factor2::new(&gram(j)),
+        }
+    }
+
+    /// J (J^T J)^-1 tau: [`contact_force_min_norm`]'s force without the
+    /// normal; with tau = J^T v, the projection of v onto J's columns.
+    #[inline(always)]
+    pub(crate) fn lift(&self, tau: &Vector2<f64>) -> Result<Vector3<f64>, KinError> {
+        let (w, ok) = self.gram.solve(arr(tau));
+        if ok {
+            Ok(mat32_vec(&self.j, w).na())
+        } else {
+            Err(KinError::OutOfWorkspace)
+        }
+    }
+
+    /// The unit normal of J's column space, as [`contact_force_min_norm`]
+    /// gives it (None where J's columns are parallel).
+    #[inline(always)]
+    pub(crate) fn normal(&self) -> Option<Vector3<f64>> {
+        let (n, ok) = column_normal(&self.j);
+        ok.then(|| n.na())
+    }
+}
+
+/// a x b of the columns of a 3x2 `j`, normalised, and whether it has a length.
+#[inline(always)]
+fn column_normal<V: Lanes>(j_cn: &Matrix3x2<V>) -> (V3<V>, V::Mask) {
+    let col = |c: usize| V3::new(j_cn[(0, c)], j_cn[(1, c)], j_cn[(2, c)]);
+    let (a, b) = (col(0), col(1));
+    let n = V3::new(
+        a.y * b.z - a.z * b.y,
+        a.z * b.x - a.x * b.z,
+        a.x * b.y - a.y * b.x,
+    );
+    let nn = n.norm();
+    (
+        V3::new(n.x / nn, n.y / nn, n.z / nn),
+        nn.gt(V::cst(0.0)),
+    )
 }
 
 /// The minimum-norm contact force for a generalized contact force:
@@ -541,27 +635,20 @@ pub(crate) fn contact_force_min_norm_g<V: Lanes>(
 ) -> Result<(V3<V>, V3<V>), KinError> {
     let (w, regular) = solve2_g(&gram(j_cn), tau_c);
     V::check(failed, regular, KinError::OutOfWorkspace)?;
-    let col = |c: usize| V3::new(j_cn[(0, c)], j_cn[(1, c)], j_cn[(2, c)]);
-    let (a, b) = (col(0), col(1));
-    let n = V3::new(
-        a.y * b.z - a.z * b.y,
-        a.z * b.x - a.x * b.z,
-        a.x * b.y - a.y * b.x,
-    );
-    let nn = n.norm();
-    V::check(failed, nn.gt(V::cst(0.0)), KinError::OutOfWorkspace)?;
-    Ok((mat32_vec(j_cn, w), V3::new(n.x / nn, n.y / nn, n.z / nn)))
+    let (n, has_length) = column_normal(j_cn);
+    V::check(failed, has_length, KinError::OutOfWorkspace)?;
+    Ok((mat32_vec(j_cn, w), n))
 }
 
 /// The projector onto the column space of a 3x2 Jacobian, J (J^T J)^-1 J^T.
-fn tangent_projection(j: &Matrix3x2<f64>, v: &Vector3<f64>) -> Option<Vector3<f64>> {
-    solve2(&(j.transpose() * j), &(j.transpose() * v)).map(|w| j * w)
+fn tangent_projection(j: &Matrix3x2<f64>, v: &Vector3<f64>) -> Result<Vector3<f64>, KinError> {
+    JacobianGram::new(j).lift(&(j.transpose() * v))
 }
 
 /// The part of F_Tr tangent to the sphere of P_Tr, J_Tr (J_Tr^T J_Tr)^-1 J_Tr^T F_Tr:
 /// the part the pantograph model determines (spec Sec. 4, paper test 3).
 pub fn f_tr_tangent(j_tr: &Matrix3x2<f64>, f_tr: &Vector3<f64>) -> Result<Vector3<f64>, KinError> {
-    tangent_projection(j_tr, f_tr).ok_or(KinError::OutOfWorkspace)
+    tangent_projection(j_tr, f_tr)
 }
 
 /// The observable part of a contact force, J_Cn (J_Cn^T J_Cn)^-1 J_Cn^T F_Cn.
@@ -569,7 +656,7 @@ pub fn f_cn_observable(
     j_cn: &Matrix3x2<f64>,
     f_cn: &Vector3<f64>,
 ) -> Result<Vector3<f64>, KinError> {
-    tangent_projection(j_cn, f_cn).ok_or(KinError::OutOfWorkspace)
+    tangent_projection(j_cn, f_cn)
 }
 
 /// Paper test 3, pantograph path: the tangential F_Tr that the pantograph
@@ -580,10 +667,23 @@ pub fn f_tr_tangent_from_contact(
     qdd: &Vector2<f64>,
     f_cn: &Vector3<f64>,
 ) -> Result<Vector3<f64>, KinError> {
-    let tau_tr = terms.required_force(qdd) - terms.j_cn.transpose() * f_cn;
-    solve2(&(terms.j_tr.transpose() * terms.j_tr), &tau_tr)
-        .map(|w| terms.j_tr * w)
-        .ok_or(KinError::OutOfWorkspace)
+    f_tr_tangent_from_required(
+        &JacobianGram::new(&terms.j_tr),
+        &terms.j_cn,
+        &terms.required_force(qdd),
+        f_cn,
+    )
+}
+
+/// [`f_tr_tangent_from_contact`] from J_Tr's gram and M q'' + c + g.
+#[inline(always)]
+pub(crate) fn f_tr_tangent_from_required(
+    j_tr: &JacobianGram,
+    j_cn: &Matrix3x2<f64>,
+    required: &Vector2<f64>,
+    f_cn: &Vector3<f64>,
+) -> Result<Vector3<f64>, KinError> {
+    j_tr.lift(&(required - j_cn.transpose() * f_cn))
 }
 
 /// Indices of bodies, re-exported for callers that name them.
