@@ -711,7 +711,9 @@ impl Estimator {
         }
         // The paper's test 3: F_Tr from the pantograph model and a measured F_Cn.
         if let Channel::Ok(f) = f_cn_meas {
-            if let Ok(t) = f_tr_tangent_from_required(&j_tr, &terms.j_cn, &required, &Vector3::from(f)) {
+            if let Ok(t) =
+                f_tr_tangent_from_required(&j_tr, &terms.j_cn, &required, &Vector3::from(f))
+            {
                 e.f_tr_tangent_from_f_cn = t.into();
             }
         }

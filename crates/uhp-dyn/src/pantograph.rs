@@ -528,7 +528,11 @@ impl<V: Lanes> Factor2<V> {
         let tiny = V::cst(f64::MIN_POSITIVE);
         let scale = V::select(scale.lt(tiny), tiny, scale);
         let regular = det.abs().gt(scale * 1e-14 * scale);
-        Self { a: *a, det, regular }
+        Self {
+            a: *a,
+            det,
+            regular,
+        }
     }
 
     /// A x = b and where it is valid.
@@ -608,10 +612,7 @@ fn column_normal<V: Lanes>(j_cn: &Matrix3x2<V>) -> (V3<V>, V::Mask) {
         a.x * b.y - a.y * b.x,
     );
     let nn = n.norm();
-    (
-        V3::new(n.x / nn, n.y / nn, n.z / nn),
-        nn.gt(V::cst(0.0)),
-    )
+    (V3::new(n.x / nn, n.y / nn, n.z / nn), nn.gt(V::cst(0.0)))
 }
 
 /// The minimum-norm contact force for a generalized contact force:
