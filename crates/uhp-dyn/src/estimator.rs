@@ -12,7 +12,9 @@
 //! 5. the checks: workspace, near-singular, slack, missing or out-of-range
 //!    channels, and the potentiometers against the motor-torque prediction.
 use crate::filter::KalmanCa;
-use crate::monitor::{Monitor, StuckConfig};
+use crate::monitor::{
+    cable_offsets, inclinometer_from_x_tr, x_tr_from_axis, Monitor, Predictions, StuckConfig,
+};
 use crate::observer::MomentumObserver;
 use crate::pantograph::{dynamics_terms_lean, f_tr_tangent_from_required, Factor2, JacobianGram};
 use crate::sea::{
@@ -21,8 +23,8 @@ use crate::sea::{
 use crate::types::{Estimate, Flags, Sample};
 use nalgebra::{Vector2, Vector3};
 use uhp_kin::{
-    cable_geometry, q_from_inclinometer, q_from_x_tr, sea_forward_kinematics,
-    spring_elongation_from_lengths, KinError, ParamError, Params,
+    cable_geometry, q_and_axis_from_inclinometer, q_from_x_tr, sea_forward_kinematics,
+    spring_elongation_from_lengths, x_tr_from_q, KinError, ParamError, Params,
 };
 
 /// Which measurements of q the filter uses.
@@ -412,12 +414,17 @@ impl Estimator {
             flags.insert(Flags::OUT_OF_RANGE);
         }
 
-        // Pose measurements.
+        // Pose measurements, with x_Tr from the SEA and the bar's axis from
+        // the inclinometer for the stuck-sensor test.
+        let mut x_tr_sea = None;
         let q_sea = match (&q_m, &d_ab) {
             (Channel::Ok(qm), Channel::Ok(d)) => {
-                match sea_forward_kinematics(p, &Vector2::from(*qm), &Vector2::from(*d))
-                    .and_then(|x| q_from_x_tr(p, &x))
-                {
+                match sea_forward_kinematics(p, &Vector2::from(*qm), &Vector2::from(*d)).and_then(
+                    |x| {
+                        x_tr_sea = Some(x);
+                        q_from_x_tr(p, &x)
+                    },
+                ) {
                     Ok(q) => Some(q),
                     Err(KinError::NotFinite) => {
                         flags.insert(Flags::MISSING_INPUT);
@@ -431,12 +438,18 @@ impl Estimator {
             }
             _ => None,
         };
-        let q_inc = match incl {
+        let (q_inc, x_tr_inc) = match incl {
             Channel::Ok(v) => match cfg.inclinometer_kind {
-                InclinometerKind::RollPitch => q_from_inclinometer(&Vector2::from(v)).ok(),
-                InclinometerKind::AlphaBeta => Some(Vector2::from(v)),
+                InclinometerKind::RollPitch => match q_and_axis_from_inclinometer(&v.into()) {
+                    Ok((q, u)) => (Some(q), Some(x_tr_from_axis(p, &u))),
+                    Err(_) => (None, None),
+                },
+                InclinometerKind::AlphaBeta => {
+                    let q = Vector2::from(v);
+                    (Some(q), Some(x_tr_from_q(p, &q)))
+                }
             },
-            _ => None,
+            _ => (None, None),
         };
         if let (Some(a), Some(b)) = (q_sea, q_inc) {
             if (a - b).amax() > cfg.pose_disagreement {
@@ -717,16 +730,18 @@ impl Estimator {
                 e.f_tr_tangent_from_f_cn = t.into();
             }
         }
-        let stuck = self.monitor.step(
-            &cfg.stuck,
-            p,
-            cfg.inclinometer_kind,
-            s,
-            q_sea,
-            q_inc,
-            e.d_ab_from_torque,
-            dt,
-        );
+        let predicted = Predictions {
+            cable: x_tr_inc.map(|x| cable_offsets(p, &x)),
+            inclinometer: match (q_sea, x_tr_sea, cfg.inclinometer_kind) {
+                (Some(_), Some(x), InclinometerKind::RollPitch) => inclinometer_from_x_tr(p, &x),
+                (Some(q), _, InclinometerKind::AlphaBeta) => q,
+                _ => Vector2::repeat(f64::NAN),
+            },
+            d_from_torque: e.d_ab_from_torque,
+        };
+        let stuck = self
+            .monitor
+            .step_predicted(&cfg.stuck, p, s, &predicted, dt);
         flags.set(Flags::SENSOR_STUCK, stuck);
         e.flags = flags.0;
         e

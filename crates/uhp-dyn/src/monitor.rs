@@ -15,7 +15,7 @@
 //! The flag clears as soon as the reading changes. Fixed size, no allocation.
 use crate::estimator::InclinometerKind;
 use crate::types::Sample;
-use nalgebra::Vector2;
+use nalgebra::{Vector2, Vector3};
 use uhp_kin::{cable_lengths, inclinometer_from_q, x_tr_from_q, Params};
 
 /// Thresholds of the stuck-sensor test (`EstimatorConfig::stuck`).
@@ -154,6 +154,43 @@ impl Freeze {
     }
 }
 
+/// The other sensors' predictions of the monitored readings.
+pub(crate) struct Predictions {
+    /// l_j(x_Tr) - l1 (j = A, B) at the inclinometer pose: spring j's
+    /// elongation is this plus r_mj q_mj.
+    pub cable: Option<[f64; 2]>,
+    /// The inclinometer's reading at the SEA pose (NaN without one).
+    pub inclinometer: Vector2<f64>,
+    /// The motor-torque prediction of (dA, dB), NaN without torques.
+    pub d_from_torque: [f64; 2],
+}
+
+/// l_j(x_Tr) - l1 for j = A, B.
+pub(crate) fn cable_offsets(p: &Params, x_tr: &Vector3<f64>) -> [f64; 2] {
+    let l = cable_lengths(p, x_tr);
+    [l[0] - p.l1, l[1] - p.l1]
+}
+
+/// x_Tr = P_E - l3 u_a for the bar's up axis u_a ([`x_tr_from_q`]'s form).
+pub(crate) fn x_tr_from_axis(p: &Params, u_a: &Vector3<f64>) -> Vector3<f64> {
+    Vector3::new(0.0 - u_a.x * p.l3, 0.0 - u_a.y * p.l3, p.l3 - u_a.z * p.l3)
+}
+
+/// [`inclinometer_from_q`] at q = [`uhp_kin::q_from_x_tr`] of a point on the
+/// sphere, to rounding, with no trigonometry of q: with sin b = -x / l3,
+/// (sin a, cos a) = (y, l3 - z) / r, r = |(y, l3 - z)|, roll = atan2(sin a,
+/// cos a cos b) = atan2(y, (l3 - z) cos b) and pitch = asin(cos a sin b).
+pub(crate) fn inclinometer_from_x_tr(p: &Params, x_tr: &Vector3<f64>) -> Vector2<f64> {
+    let sb = ((-x_tr.x) / p.l3).clamp(-1.0, 1.0);
+    let cb = libm::sqrt(1.0 - sb * sb);
+    let (y, h) = (x_tr.y, p.l3 - x_tr.z);
+    let r = libm::sqrt(y * y + h * h);
+    Vector2::new(
+        libm::atan2(y, h * cb),
+        libm::asin((h / r * sb).clamp(-1.0, 1.0)),
+    )
+}
+
 /// The stuck-sensor test of every monitored channel: drum angles 1, 2,
 /// potentiometers A, B, inclinometer (roll, pitch or alpha, beta).
 #[derive(Clone, Copy, Debug)]
@@ -205,17 +242,34 @@ impl Monitor {
         d_from_torque: [f64; 2],
         dt: f64,
     ) -> bool {
+        let predicted = Predictions {
+            cable: q_inc.map(|q| cable_offsets(p, &x_tr_from_q(p, &q))),
+            inclinometer: match (q_sea, kind) {
+                (Some(q), InclinometerKind::RollPitch) => inclinometer_from_q(&q),
+                (Some(q), InclinometerKind::AlphaBeta) => q,
+                (None, _) => Vector2::repeat(f64::NAN),
+            },
+            d_from_torque,
+        };
+        self.step_predicted(cfg, p, s, &predicted, dt)
+    }
+
+    /// [`Monitor::step`] with the predictions made by the caller (the
+    /// estimator has them without trigonometry of q).
+    pub(crate) fn step_predicted(
+        &mut self,
+        cfg: &StuckConfig,
+        p: &Params,
+        s: &Sample,
+        predicted: &Predictions,
+        dt: f64,
+    ) -> bool {
         self.stuck = 0;
         if cfg.samples == 0 {
             return false;
         }
         let w = (dt / SMOOTHING_S).clamp(0.0, 1.0);
-        // l_j(x_Tr) - l1 from the inclinometer pose: spring j's elongation
-        // is this plus r_mj q_mj.
-        let cable = q_inc.map(|q| {
-            let l = cable_lengths(p, &x_tr_from_q(p, &q));
-            [l[0] - p.l1, l[1] - p.l1]
-        });
+        let (cable, d_from_torque) = (predicted.cable, predicted.d_from_torque);
         for j in 0..2 {
             let (q_pred, d_pred, d_src) = match cable {
                 Some(c) => (
@@ -235,11 +289,7 @@ impl Monitor {
             }
         }
         let reading = s.inclinometer.unwrap_or([f64::NAN; 2]);
-        let predicted = match (q_sea, kind) {
-            (Some(q), InclinometerKind::RollPitch) => inclinometer_from_q(&q),
-            (Some(q), InclinometerKind::AlphaBeta) => q,
-            (None, _) => Vector2::repeat(f64::NAN),
-        };
+        let predicted = predicted.inclinometer;
         // Both angles frozen together is the failure (one message); a single
         // angle can legitimately sit still while the other moves.
         let c = (cfg.samples, cfg.inclinometer_travel);
@@ -257,6 +307,31 @@ impl Monitor {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The estimator's trigonometry-free predictions are the public step's
+    /// to rounding, over and beyond the workspace.
+    #[test]
+    fn predictions_without_trigonometry_of_q() {
+        let p = Params::default();
+        let deg = core::f64::consts::PI / 180.0;
+        for i in -12..=12 {
+            for j in -12..=12 {
+                let q = Vector2::new(i as f64 * 2.0 * deg, j as f64 * 2.0 * deg);
+                let x = x_tr_from_q(&p, &q);
+                let (a, b) = (inclinometer_from_x_tr(&p, &x), inclinometer_from_q(&q));
+                assert!((a - b).amax() < 1e-14, "{q:?}: {a:?} vs {b:?}");
+                let rp = inclinometer_from_q(&q);
+                let (qi, u) = uhp_kin::q_and_axis_from_inclinometer(&rp).unwrap();
+                let (c, d) = (
+                    cable_offsets(&p, &x_tr_from_axis(&p, &u)),
+                    cable_offsets(&p, &x_tr_from_q(&p, &qi)),
+                );
+                for k in 0..2 {
+                    assert!((c[k] - d[k]).abs() < 1e-15, "{q:?}: {c:?} vs {d:?}");
+                }
+            }
+        }
+    }
 
     #[test]
     fn a_repeat_is_stuck_only_once_the_prediction_moved() {

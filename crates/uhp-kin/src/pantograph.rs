@@ -300,13 +300,24 @@ pub fn inclinometer_from_q(q: &Vector2<f64>) -> Vector2<f64> {
 /// The exact inverse of [`inclinometer_from_q`]: a = asin(cos p sin r),
 /// b = atan2(sin p, cos p cos r).
 pub fn q_from_inclinometer(roll_pitch: &Vector2<f64>) -> Result<Vector2<f64>, KinError> {
+    q_and_axis_from_inclinometer(roll_pitch).map(|(q, _)| q)
+}
+
+/// [`q_from_inclinometer`] and the bar's up axis u_a at that q
+/// ([`gimbal_axis`] to rounding) from the same sines and cosines, with no
+/// trigonometry of q: sin a = cos p sin r, (sin b, cos b) = (sin p, cos p
+/// cos r) / h with h = |(sin p, cos p cos r)| = cos a.
+#[inline]
+pub fn q_and_axis_from_inclinometer(
+    roll_pitch: &Vector2<f64>,
+) -> Result<(Vector2<f64>, Vector3<f64>), KinError> {
     if !roll_pitch.iter().all(|v| v.is_finite()) {
         return Err(KinError::NotFinite);
     }
     let (sr, cr) = libm::sincos(roll_pitch[0]);
     let (sp, cp) = libm::sincos(roll_pitch[1]);
-    Ok(Vector2::new(
-        libm::asin((cp * sr).clamp(-1.0, 1.0)),
-        libm::atan2(sp, cp * cr),
-    ))
+    let sa = (cp * sr).clamp(-1.0, 1.0);
+    let (ca_cb, h) = (cp * cr, libm::sqrt(sp * sp + (cp * cr) * (cp * cr)));
+    let q = Vector2::new(libm::asin(sa), libm::atan2(sp, ca_cb));
+    Ok((q, Vector3::new(sp / h, -(sa * (ca_cb / h)), ca_cb)))
 }

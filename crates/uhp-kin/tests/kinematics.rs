@@ -275,6 +275,26 @@ fn inclinometer_round_trip_and_offset() {
 }
 
 #[test]
+fn inclinometer_axis_is_the_gimbal_axis_of_its_q() {
+    // Beyond the workspace too: every roll and pitch short of 90 deg.
+    for i in -17..=17 {
+        for j in -17..=17 {
+            let rp = Vector2::new(i as f64 * 5.0 * DEG, j as f64 * 5.0 * DEG);
+            let (q, u) = q_and_axis_from_inclinometer(&rp).unwrap();
+            assert_eq!(q, q_from_inclinometer(&rp).unwrap(), "the same q, bit for bit");
+            let (sa, ca) = q[0].sin_cos();
+            let (sb, cb) = q[1].sin_cos();
+            let want = Vector3::new(sb, -sa * cb, ca * cb);
+            assert!((u - want).amax() < 1e-14, "{rp:?}: {u:?} vs {want:?}");
+        }
+    }
+    assert_eq!(
+        q_and_axis_from_inclinometer(&Vector2::new(0.0, f64::INFINITY)).unwrap_err(),
+        KinError::NotFinite
+    );
+}
+
+#[test]
 fn params_validation() {
     let ok = Params::default();
     assert_eq!(ok.validate(), Ok(()));
