@@ -11,7 +11,7 @@
 //!    momentum observer, each mapped to the minimum-norm F_Cn;
 //! 5. the checks: workspace, near-singular, slack, missing or out-of-range
 //!    channels, and the potentiometers against the motor-torque prediction.
-use crate::filter::KalmanCa;
+use crate::filter::{KalmanCa, KalmanCaPair};
 use crate::monitor::{
     cable_offsets, inclinometer_from_x_tr, x_tr_from_axis, Monitor, Predictions, StuckConfig,
 };
@@ -248,8 +248,8 @@ pub struct Estimator {
     max_tilt: f64,
     config: EstimatorConfig,
     q_filter: [KalmanCa; 2],
-    q_m_filter: [KalmanCa; 2],
-    tau_m_filter: [KalmanCa; 2],
+    q_m_filter: KalmanCaPair,
+    tau_m_filter: KalmanCaPair,
     /// Per drum: the last encoder reading, when it last changed, and which way.
     encoder_tick: [(f64, f64, f64); 2],
     /// Per drum, at its last count: the spring torque predicted from the motor
@@ -296,8 +296,8 @@ impl Estimator {
             max_tilt: params.max_tilt(),
             config,
             q_filter: [KalmanCa::new(config.q_jerk_psd); 2],
-            q_m_filter: [KalmanCa::new(config.q_m_jerk_psd); 2],
-            tau_m_filter: [KalmanCa::new(config.tau_m_jerk_psd); 2],
+            q_m_filter: KalmanCaPair::new(config.q_m_jerk_psd),
+            tau_m_filter: KalmanCaPair::new(config.tau_m_jerk_psd),
             encoder_tick: [(f64::NAN, f64::NAN, 0.0); 2],
             drum_hold: [(f64::NAN, f64::NAN); 2],
             observer: MomentumObserver::new(config.observer_gain),
@@ -322,14 +322,9 @@ impl Estimator {
 
     /// Restart the filters and the observer; the next sample initialises them.
     pub fn reset(&mut self) {
-        for f in self
-            .q_filter
-            .iter_mut()
-            .chain(self.q_m_filter.iter_mut())
-            .chain(self.tau_m_filter.iter_mut())
-        {
-            f.reset();
-        }
+        self.q_filter.iter_mut().for_each(KalmanCa::reset);
+        self.q_m_filter.reset();
+        self.tau_m_filter.reset();
         self.observer.reset();
         self.encoder_tick = [(f64::NAN, f64::NAN, 0.0); 2];
         self.drum_hold = [(f64::NAN, f64::NAN); 2];
@@ -481,29 +476,22 @@ impl Estimator {
                 }
                 measured = true;
             }
-            let g = &mut self.q_m_filter[i];
+        }
+        // The drums, and the motor torques for the test-2 virtual sensor:
+        // each pair is measured together, so it shares one covariance.
+        for (g, z, sigma) in [
+            (&mut self.q_m_filter, &q_m, cfg.q_m_sigma),
+            (&mut self.tau_m_filter, &tau_m, cfg.tau_m_sigma),
+        ] {
             if g.is_initialized() {
-                g.predict(dt, 0.0, 0.0);
+                g.predict(dt);
             }
-            if let Channel::Ok(qm) = q_m {
-                let r = cfg.q_m_sigma * cfg.q_m_sigma;
+            if let Channel::Ok(z) = z {
+                let r = sigma * sigma;
                 if g.is_initialized() {
-                    g.update(qm[i], r);
+                    g.update(*z, r);
                 } else {
-                    g.init(qm[i], r, 1.0, 100.0);
-                }
-            }
-            // The motor torque, filtered for the test-2 virtual sensor.
-            let h = &mut self.tau_m_filter[i];
-            if h.is_initialized() {
-                h.predict(dt, 0.0, 0.0);
-            }
-            if let Channel::Ok(tm) = tau_m {
-                let r = cfg.tau_m_sigma * cfg.tau_m_sigma;
-                if h.is_initialized() {
-                    h.update(tm[i], r);
-                } else {
-                    h.init(tm[i], r, 1.0, 100.0);
+                    g.init(*z, r, 1.0, 100.0);
                 }
             }
         }
@@ -558,7 +546,7 @@ impl Estimator {
         e.tilt = terms.tilt;
 
         // Cables: the drum angles as measured (or as the filter predicts them).
-        let [ma, mb] = [self.q_m_filter[0].state(), self.q_m_filter[1].state()];
+        let [ma, mb] = [self.q_m_filter.state(0), self.q_m_filter.state(1)];
         let q_m_now = match q_m {
             Channel::Ok(v) => Vector2::from(v),
             _ => Vector2::new(ma[0], mb[0]),
@@ -675,10 +663,7 @@ impl Estimator {
         // The paper's test 2: elongations from motor torque (Eq. 11 backward,
         // corrected Eq. 12), and the check against the potentiometers.
         if let Channel::Ok(_) = tau_m {
-            let tm = [
-                self.tau_m_filter[0].state()[0],
-                self.tau_m_filter[1].state()[0],
-            ];
+            let tm = [self.tau_m_filter.state(0)[0], self.tau_m_filter.state(1)[0]];
             // The drum can only turn the way the encoder last counted, and no
             // faster than one count since then.
             let qd_m = Vector2::from_fn(|j, _| {

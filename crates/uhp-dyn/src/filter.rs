@@ -94,12 +94,12 @@ impl KalmanCa {
     /// operations of the dense product ([`tests`] checks it against that).
     /// Q depends on dt only and is kept for the last dt.
     pub fn predict(&mut self, dt: f64, u: f64, stiffness: f64) {
+        self.x = propagate_mean(&self.x, dt, u);
+        self.predict_covariance(dt, stiffness);
+    }
+
+    fn predict_covariance(&mut self, dt: f64, stiffness: f64) {
         let h2 = 0.5 * dt * dt;
-        self.x = Vector3::new(
-            self.x[0] + dt * self.x[1] + h2 * self.x[2] + h2 * u,
-            self.x[1] + dt * self.x[2] + dt * u,
-            self.x[2],
-        );
         // The mean's input already carries the stiffness; the covariance needs
         // it in the transition: Fc = [1 - w dt/2, dt, dt^2/2; -w, 1, dt; 0, 0, 1].
         let w = stiffness * dt;
@@ -138,13 +138,21 @@ impl KalmanCa {
 
     /// Apply a position measurement z of variance r.
     pub fn update(&mut self, z: f64, r: f64) {
+        let k = self.gain(r);
+        self.x = corrected(&self.x, &k, z);
+        self.reduce_covariance(&k);
+    }
+
+    /// The Kalman gain of a position measurement of variance r.
+    fn gain(&self, r: f64) -> Vector3<f64> {
+        let s = self.p[(0, 0)] + r;
+        Vector3::new(self.p[(0, 0)] / s, self.p[(0, 1)] / s, self.p[(0, 2)] / s)
+    }
+
+    fn reduce_covariance(&mut self, k: &Vector3<f64>) {
         let p = &self.p;
         let (p00, p01, p02) = (p[(0, 0)], p[(0, 1)], p[(0, 2)]);
         let (p11, p12, p22) = (p[(1, 1)], p[(1, 2)], p[(2, 2)]);
-        let s = p00 + r;
-        let k = [p00 / s, p01 / s, p02 / s];
-        let y = z - self.x[0];
-        self.x += Vector3::from(k) * y;
         // Joseph-free form is fine for a scalar update: P - k P[0,:], whose
         // upper triangle is mirrored, so P stays symmetric.
         let n00 = p00 - k[0] * p00;
@@ -154,6 +162,87 @@ impl KalmanCa {
         let n12 = p12 - k[1] * p02;
         let n22 = p22 - k[2] * p02;
         self.p = Matrix3::new(n00, n01, n02, n01, n11, n12, n02, n12, n22);
+    }
+}
+
+/// The mean's transition under the known input u.
+#[inline]
+fn propagate_mean(x: &Vector3<f64>, dt: f64, u: f64) -> Vector3<f64> {
+    let h2 = 0.5 * dt * dt;
+    Vector3::new(
+        x[0] + dt * x[1] + h2 * x[2] + h2 * u,
+        x[1] + dt * x[2] + dt * u,
+        x[2],
+    )
+}
+
+/// The mean after a position measurement z with gain k.
+#[inline]
+fn corrected(x: &Vector3<f64>, k: &Vector3<f64>, z: f64) -> Vector3<f64> {
+    x + k * (z - x[0])
+}
+
+/// Two [`KalmanCa`] with the same jerk density and no input, started,
+/// measured and restarted together with the same variances (the two drums'
+/// angles, the two motor torques): their covariances stay equal, so the
+/// pair keeps one and does the covariance work once. Each channel is bit
+/// for bit what its own `KalmanCa` gives.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct KalmanCaPair {
+    /// Channel 0 with the shared covariance.
+    first: KalmanCa,
+    /// Channel 1's state.
+    second: Vector3<f64>,
+}
+
+impl KalmanCaPair {
+    pub fn new(jerk_psd: f64) -> Self {
+        Self {
+            first: KalmanCa::new(jerk_psd),
+            second: Vector3::zeros(),
+        }
+    }
+
+    pub fn is_initialized(&self) -> bool {
+        self.first.is_initialized()
+    }
+
+    pub fn reset(&mut self) {
+        *self = Self::new(self.first.jerk_psd);
+    }
+
+    /// Channel i's (x, x', a).
+    pub fn state(&self, i: usize) -> Vector3<f64> {
+        if i == 0 {
+            self.first.state()
+        } else {
+            self.second
+        }
+    }
+
+    /// The covariance of either channel's (x, x', a).
+    pub fn covariance(&self) -> Matrix3<f64> {
+        self.first.covariance()
+    }
+
+    /// [`KalmanCa::init`] of both channels.
+    pub fn init(&mut self, z: [f64; 2], r: f64, vel_var: f64, acc_var: f64) {
+        self.first.init(z[0], r, vel_var, acc_var);
+        self.second = Vector3::new(z[1], 0.0, 0.0);
+    }
+
+    /// [`KalmanCa::predict`] of both channels with no input.
+    pub fn predict(&mut self, dt: f64) {
+        self.first.predict(dt, 0.0, 0.0);
+        self.second = propagate_mean(&self.second, dt, 0.0);
+    }
+
+    /// [`KalmanCa::update`] of both channels, each with its measurement.
+    pub fn update(&mut self, z: [f64; 2], r: f64) {
+        let k = self.first.gain(r);
+        self.first.x = corrected(&self.first.x, &k, z[0]);
+        self.second = corrected(&self.second, &k, z[1]);
+        self.first.reduce_covariance(&k);
     }
 }
 
@@ -227,6 +316,41 @@ mod tests {
         }
         assert!(worst > 0.0 || a.p == b.p);
         assert!(worst < 1e-10, "structured vs dense update: {worst:e}");
+    }
+
+    /// The pair is two filters, bit for bit.
+    #[test]
+    fn a_pair_is_two_filters() {
+        let mut pair = KalmanCaPair::new(7.0);
+        let mut one = [KalmanCa::new(7.0); 2];
+        for k in 0..500 {
+            let z = [(k as f64 * 0.01).sin(), 2.0 - (k as f64 * 0.02).cos()];
+            // A gap of dt once in a while, and a restart.
+            let dt = if k % 11 == 0 { 1.7e-3 } else { 1e-3 };
+            if k == 300 {
+                pair.reset();
+                one.iter_mut().for_each(KalmanCa::reset);
+            }
+            if pair.is_initialized() {
+                pair.predict(dt);
+                one.iter_mut().for_each(|f| f.predict(dt, 0.0, 0.0));
+                if k % 5 != 0 {
+                    pair.update(z, 1e-6);
+                    for i in 0..2 {
+                        one[i].update(z[i], 1e-6);
+                    }
+                }
+            } else {
+                pair.init(z, 1e-6, 1.0, 100.0);
+                for i in 0..2 {
+                    one[i].init(z[i], 1e-6, 1.0, 100.0);
+                }
+            }
+            for i in 0..2 {
+                assert_eq!(pair.state(i), one[i].state(), "step {k}, channel {i}");
+                assert_eq!(pair.covariance(), one[i].covariance(), "step {k}");
+            }
+        }
     }
 
     #[test]

@@ -281,7 +281,11 @@ fn inclinometer_axis_is_the_gimbal_axis_of_its_q() {
         for j in -17..=17 {
             let rp = Vector2::new(i as f64 * 5.0 * DEG, j as f64 * 5.0 * DEG);
             let (q, u) = q_and_axis_from_inclinometer(&rp).unwrap();
-            assert_eq!(q, q_from_inclinometer(&rp).unwrap(), "the same q, bit for bit");
+            assert_eq!(
+                q,
+                q_from_inclinometer(&rp).unwrap(),
+                "the same q, bit for bit"
+            );
             let (sa, ca) = q[0].sin_cos();
             let (sb, cb) = q[1].sin_cos();
             let want = Vector3::new(sb, -sa * cb, ca * cb);
