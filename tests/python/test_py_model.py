@@ -166,6 +166,41 @@ def test_integer_and_strided_inputs_are_converted():
     np.testing.assert_array_equal(uhp.tilt(np.float32([0.25, 0.0])), uhp.tilt([float(np.float32(0.25)), 0.0]))
 
 
+def test_strided_batches_equal_contiguous(uhp_rust_reference):
+    """Columns of a wider array, reversed rows, Fortran order and a strided
+    (N, 3, 2) batch are read as their values (uhp-py reads the strides
+    itself for one and two dimensions), bit for bit the contiguous call."""
+    ref = uhp_rust_reference
+    args = _inputs(ref, ["q_m", "d_ab", "qd", "qdd"])
+    want, ok = uhp.contact_force_estimate(P, *args)
+    wide = np.concatenate(args, axis=1)
+    cols = [wide[:, 0:2], wide[:, 2:4], wide[:, 4:6], wide[:, 6:8]]
+    assert not any(c.flags.c_contiguous for c in cols)
+    got, ok_c = uhp.contact_force_estimate(P, *cols)
+    np.testing.assert_array_equal(ok_c, ok)
+    for k in CONTACT_FIELDS:
+        np.testing.assert_array_equal(got[k], want[k])
+    rev, ok_r = uhp.contact_force_estimate(P, *[a[::-1] for a in args])
+    np.testing.assert_array_equal(ok_r, ok[::-1])
+    np.testing.assert_array_equal(rev["f_cn"], want["f_cn"][::-1])
+    fort, _ = uhp.contact_force_estimate(P, *[np.asfortranarray(a) for a in args])
+    np.testing.assert_array_equal(fort["tau_c"], want["tau_c"])
+    # Three dimensions, strided: through numpy's copy.
+    j = want["j_cn"][ok]
+    tau = want["tau_c"][ok]
+    f_want, n_want, _ = uhp.contact_force_min_norm(j, tau)
+    j_wide = np.zeros((j.shape[0], 3, 4))
+    j_wide[:, :, ::2] = j
+    f_got, n_got, _ = uhp.contact_force_min_norm(j_wide[:, :, ::2], tau)
+    np.testing.assert_array_equal(f_got, f_want)
+    np.testing.assert_array_equal(n_got, n_want)
+    # A NaN in a strided column names its sample.
+    bad = wide.copy()
+    bad[7, 3] = np.nan
+    with pytest.raises(ValueError, match="`d_ab`: sample 7 contains NaN"):
+        uhp.contact_force_estimate(P, bad[:, 0:2], bad[:, 2:4], bad[:, 4:6], bad[:, 6:8])
+
+
 def test_closed_forms():
     # Equilibrium: cable lengths are the anchor distances, x_Cn = (0, 0, 0.574).
     np.testing.assert_array_equal(uhp.cable_lengths(P, [0.0, 0.0, 0.0]), [P.l1, P.l1, P.l2, P.l2])

@@ -179,9 +179,14 @@ impl ContactForceModel {
         }
     }
 
-    /// The core on `L` samples side by side, and the lanes that failed a check.
+    /// The core on `L` samples side by side, and the lanes that failed a
+    /// check: a lane not in the mask is [`Self::estimate`] of its input bit
+    /// for bit; the numbers of a failed lane mean nothing (its error is
+    /// `estimate` of that input). For callers that read the lanes straight
+    /// into their own layout; [`Self::estimate_lanes`] gives per-sample
+    /// results.
     #[inline(always)]
-    fn estimate_in_lanes<const L: usize>(
+    pub fn estimate_in_lanes<const L: usize>(
         &self,
         inputs: &[ContactForceInput; L],
     ) -> (Result<ContactForceEstimate<F64s<L>>, KinError>, LaneMask<L>) {

@@ -15,6 +15,9 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 pub struct Arg {
     data: Vec<f64>,
     width: usize,
+    /// Elements from one sample to the next: `width`, or 0 for a single
+    /// sample (it then serves every i, without a branch per access).
+    stride: usize,
     /// Number of samples; None for a single sample.
     n: Option<usize>,
 }
@@ -23,20 +26,23 @@ impl Arg {
     /// Row i, or the single sample for every i.
     #[inline]
     pub fn row(&self, i: usize) -> &[f64] {
-        match self.n {
-            Some(_) => &self.data[i * self.width..(i + 1) * self.width],
-            None => &self.data,
-        }
+        &self.data[i * self.stride..i * self.stride + self.width]
+    }
+    /// Row i of an argument `K` wide (checked when the argument was made).
+    #[inline]
+    fn fixed<const K: usize>(&self, i: usize) -> [f64; K] {
+        let r: &[f64; K] = self.data[i * self.stride..]
+            .first_chunk()
+            .expect("row inside the data");
+        *r
     }
     #[inline]
     pub fn v2(&self, i: usize) -> nalgebra::Vector2<f64> {
-        let r = self.row(i);
-        nalgebra::Vector2::new(r[0], r[1])
+        nalgebra::Vector2::from(self.fixed::<2>(i))
     }
     #[inline]
     pub fn v3(&self, i: usize) -> nalgebra::Vector3<f64> {
-        let r = self.row(i);
-        nalgebra::Vector3::new(r[0], r[1], r[2])
+        nalgebra::Vector3::from(self.fixed::<3>(i))
     }
     #[inline]
     pub fn a<const K: usize>(&self, i: usize) -> [f64; K] {
@@ -90,6 +96,49 @@ pub fn as_f64_array<'py>(
     Ok(f.cast_into::<PyArrayDyn<f64>>()?)
 }
 
+/// The array's elements in C order, copied out. A strided one- or two-
+/// dimensional view (columns of an (N, 8) array, Fortran order) is read row
+/// by row here: numpy's `ascontiguousarray` copied it with a memcpy per
+/// row, 30 ns per sample for the four inputs of the core. Other strided
+/// layouts go through numpy.
+fn gather(py: Python<'_>, a: &Bound<'_, PyArrayDyn<f64>>) -> PyResult<Vec<f64>> {
+    if a.is_c_contiguous() {
+        return Ok(a.readonly().as_slice()?.to_vec());
+    }
+    let ro = a.readonly();
+    let view = ro.as_array();
+    // By hand over the strides: the dynamic-dimension view's iterator cost
+    // about 70 instructions per element, ndarray's Ix2 iterator and assign
+    // 25-40 (an (N, 2) view has only 2 elements per inner loop).
+    let data;
+    match view.ndim() {
+        1 | 2 => {
+            let shape = view.shape();
+            let (rows, cols) = (shape[0], shape.get(1).copied().unwrap_or(1));
+            let st = view.strides();
+            let (s0, s1) = (st[0], st.get(1).copied().unwrap_or(0));
+            let base = view.as_ptr();
+            let mut d = vec![0.0; rows * cols];
+            for (i, row) in d.chunks_exact_mut(cols.max(1)).enumerate() {
+                for (j, x) in row.iter_mut().enumerate() {
+                    // SAFETY: (i, j) is inside the view's shape, so its
+                    // offset from the first element is inside the array.
+                    *x = unsafe { *base.offset(i as isize * s0 + j as isize * s1) };
+                }
+            }
+            data = d;
+        }
+        _ => {
+            let c = py
+                .import("numpy")?
+                .call_method1("ascontiguousarray", (a,))?
+                .cast_into::<PyArrayDyn<f64>>()?;
+            data = c.readonly().as_slice()?.to_vec();
+        }
+    }
+    Ok(data)
+}
+
 /// Check one argument's shape and values (finite) and copy it out.
 pub fn arg(py: Python<'_>, obj: &Bound<'_, PyAny>, name: &str, tail: &[usize]) -> PyResult<Arg> {
     arg_opts(py, obj, name, tail, false)
@@ -120,21 +169,11 @@ pub fn arg_opts(
             shape_str(&shape)
         )));
     };
-    // A strided view (e.g. columns of an (N, 8) array) or Fortran order is
-    // made C-contiguous by numpy: iterating an IxDyn view element by element
-    // cost about 100 ns per element.
-    let a = if a.is_c_contiguous() {
-        a
-    } else {
-        py.import("numpy")?
-            .call_method1("ascontiguousarray", (a,))?
-            .cast_into::<PyArrayDyn<f64>>()?
-    };
-    let data: Vec<f64> = a.readonly().as_slice()?.to_vec();
-    if let Some(k) = data
-        .iter()
-        .position(|v| !(v.is_finite() || allow_nan && v.is_nan()))
-    {
+    let data = gather(py, &a)?;
+    // One pass without an early exit (it vectorises), then the position.
+    let bad = |v: &f64| !(v.is_finite() || allow_nan && v.is_nan());
+    let any_bad = data.iter().fold(false, |b, v| b | bad(v));
+    if let Some(k) = any_bad.then(|| data.iter().position(bad)).flatten() {
         let width: usize = tail.iter().product::<usize>().max(1);
         let what = if data[k].is_nan() {
             "NaN"
@@ -146,9 +185,11 @@ pub fn arg_opts(
             None => format!("`{name}`: contains {what}"),
         }));
     }
+    let width = tail.iter().product::<usize>().max(1);
     Ok(Arg {
         data,
-        width: tail.iter().product::<usize>().max(1),
+        width,
+        stride: if n.is_some() { width } else { 0 },
         n,
     })
 }
@@ -191,7 +232,7 @@ fn width(tail: &[usize]) -> usize {
 
 impl<const NO: usize> Outs<NO> {
     /// Buffers for `count` samples, allocated but not yet initialised: the
-    /// threads of [`run_ranges`] zero their own parts (zeroing 3 MB on the
+    /// threads of [`run_ranges`] write their own parts (zeroing 3 MB on the
     /// calling thread first was a serial 5 % of a batch).
     fn uninit(tails: [&'static [usize]; NO], count: usize) -> Self {
         let mut at = 0;
@@ -327,19 +368,28 @@ where
     F: Fn(usize, &mut [&mut [f64]; NO]) -> bool + Send + Sync,
 {
     let widths: [usize; NO] = tails.map(width);
-    run_ranges(py, n, tails, |start, mine, ok_mine| {
+    let kernel = |start: usize, mine: &mut [&mut [MaybeUninit<f64>]; NO], ok_mine: &mut [bool]| {
+        let mut mine = mine.each_mut().map(|m| {
+            m.fill(MaybeUninit::new(0.0));
+            // SAFETY: every element was just initialised, and
+            // MaybeUninit<f64> has the layout of f64.
+            unsafe { &mut *(&mut **m as *mut [MaybeUninit<f64>] as *mut [f64]) }
+        });
         for (k, ok_i) in ok_mine.iter_mut().enumerate() {
-            *ok_i = f(start + k, &mut rows_at(mine, &widths, k));
+            *ok_i = f(start + k, &mut rows_at(&mut mine, &widths, k));
         }
-    })
+    };
+    // SAFETY: the kernel initialises every element of its range (zeros,
+    // then f's rows).
+    unsafe { run_ranges(py, n, tails, kernel) }
 }
 
 /// Row `k` of every output of a range (`widths` from the outputs' tails).
-fn rows_at<'a, const NO: usize>(
-    outputs: &'a mut [&mut [f64]; NO],
+fn rows_at<'a, T, const NO: usize>(
+    outputs: &'a mut [&mut [T]; NO],
     widths: &[usize; NO],
     k: usize,
-) -> [&'a mut [f64]; NO] {
+) -> [&'a mut [T]; NO] {
     let mut it = outputs.iter_mut().zip(widths.iter());
     core::array::from_fn(|_| {
         let (o, w) = it.next().expect("one row per output");
@@ -347,20 +397,48 @@ fn rows_at<'a, const NO: usize>(
     })
 }
 
+/// The threads of the batch loops, kept between calls: starting a thread
+/// per call cost 30-50 us, a fifth of a batch of 8,192 core samples. The
+/// pool has `num_threads() - 1` threads; the calling thread takes the first
+/// range itself. Rebuilt when the number of threads changes.
+fn pool(threads: usize) -> Option<std::sync::Arc<rayon::ThreadPool>> {
+    static POOL: std::sync::Mutex<Option<(usize, std::sync::Arc<rayon::ThreadPool>)>> =
+        std::sync::Mutex::new(None);
+    let mut guard = POOL.lock().unwrap_or_else(|e| e.into_inner());
+    match &*guard {
+        Some((k, p)) if *k == threads => Some(p.clone()),
+        _ => {
+            let p = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads - 1)
+                .thread_name(|i| format!("uhp-batch-{i}"))
+                .build()
+                .ok()?;
+            let p = std::sync::Arc::new(p);
+            *guard = Some((threads, p.clone()));
+            Some(p)
+        }
+    }
+}
+
 /// Run `f(start, outputs, ok)` over contiguous ranges of the samples with the
 /// GIL released, one range per thread of [`num_threads`]: `outputs[j]` holds
-/// output `j`'s rows of samples `start..start + ok.len()`; `f` fills them and
-/// `ok`, and the rows of every sample it marks invalid become NaN. For
+/// output `j`'s rows of samples `start..start + ok.len()`, not yet
+/// initialised; `f` fills `ok` and the rows of the samples it marks valid,
+/// and the rows of every sample it marks invalid become NaN here. For
 /// kernels that take several samples at once; [`run_batch`] is the
 /// per-sample form.
-pub fn run_ranges<const NO: usize, F>(
+///
+/// # Safety
+/// `f` must initialise, for every sample it marks valid, its row in every
+/// output (the outputs are read as f64 afterwards).
+pub unsafe fn run_ranges<const NO: usize, F>(
     py: Python<'_>,
     n: Option<usize>,
     tails: [&'static [usize]; NO],
     f: F,
 ) -> (Outs<NO>, Vec<bool>)
 where
-    F: Fn(usize, &mut [&mut [f64]; NO], &mut [bool]) + Send + Sync,
+    F: Fn(usize, &mut [&mut [MaybeUninit<f64>]; NO], &mut [bool]) + Send + Sync,
 {
     let count = n.unwrap_or(1);
     let threads = num_threads().min(count / MIN_PER_THREAD).max(1);
@@ -395,33 +473,37 @@ where
             start += len;
         }
         let f = &f;
-        let run =
-            move |(start, mine, ok_mine): (usize, [&mut [MaybeUninit<f64>]; NO], &mut [bool])| {
-                let mut mine = mine.map(|m| {
-                    m.fill(MaybeUninit::new(0.0));
-                    // SAFETY: every element was just initialised, and
-                    // MaybeUninit<f64> has the layout of f64.
-                    unsafe { &mut *(m as *mut [MaybeUninit<f64>] as *mut [f64]) }
-                });
-                f(start, &mut mine, ok_mine);
-                for (k, _) in ok_mine.iter().enumerate().filter(|(_, ok)| !**ok) {
-                    for r in rows_at(&mut mine, &widths, k) {
-                        r.fill(f64::NAN);
-                    }
+        let run = move |(start, mut mine, ok_mine): (
+            usize,
+            [&mut [MaybeUninit<f64>]; NO],
+            &mut [bool],
+        )| {
+            f(start, &mut mine, ok_mine);
+            for (k, _) in ok_mine.iter().enumerate().filter(|(_, ok)| !**ok) {
+                for r in rows_at(&mut mine, &widths, k) {
+                    r.fill(MaybeUninit::new(f64::NAN));
                 }
-            };
+            }
+        };
         let mut ranges = ranges.into_iter();
         let first = ranges.next();
-        std::thread::scope(|s| {
-            for r in ranges {
-                s.spawn(move || run(r));
+        match (ranges.len(), pool(threads)) {
+            (0, _) | (_, None) => {
+                // One range, or no pool (the OS refused a thread): in turn here.
+                first.into_iter().chain(ranges).for_each(run);
             }
-            if let Some(r) = first {
-                run(r);
-            }
-        });
+            (_, Some(pool)) => pool.in_place_scope(|s| {
+                for r in ranges {
+                    s.spawn(move |_| run(r));
+                }
+                if let Some(r) = first {
+                    run(r);
+                }
+            }),
+        }
         // SAFETY: the ranges cover all `total` elements (count samples of
-        // every output) and each range's thread initialised its part.
+        // every output); in each, `f` initialised the rows of the valid
+        // samples (the caller's contract) and `run` those of the others.
         unsafe { outs.data.set_len(total) };
         (outs, ok)
     })

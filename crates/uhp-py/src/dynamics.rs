@@ -5,8 +5,9 @@ use crate::kin::{fields_dict, put_m2, put_m32};
 use crate::params::PyParams;
 use nalgebra::{Vector2, Vector3};
 use pyo3::prelude::*;
+use std::mem::MaybeUninit;
 use uhp_dyn::{ContactForceInput, LANES};
-use uhp_kin::Params;
+use uhp_kin::{F64s, LaneMask, Params};
 
 /// Cable tensions with pretension, T_i = k_i (n0_i + d_i) (spec departure 2).
 /// A cable that would push is slack: tension 0 and its flag set.
@@ -648,44 +649,78 @@ const CONTACT_FIELDS: [(&str, &[usize]); 16] = [
     ("near_singular", &[]),
 ];
 
-/// Row `k` of every output of `contact_force_estimate` (CONTACT_FIELDS
-/// order), each written with its width known at compile time (a row array
-/// or a copy of run-time length per output cost a memmove call each).
-fn put_contact_estimate(o: &mut [&mut [f64]; 16], k: usize, e: &uhp_dyn::ContactForceEstimate) {
-    fn put<const W: usize>(o: &mut [f64], k: usize, v: [f64; W]) {
-        o[k * W..(k + 1) * W].copy_from_slice(&v);
+/// Output rows of `contact_force_estimate` (CONTACT_FIELDS order), not yet
+/// initialised: each row is written once, with its width known at compile
+/// time (a copy of run-time length per output cost a memmove call each).
+type Rows<'a> = [&'a mut [MaybeUninit<f64>]; 16];
+
+/// Write `v` as row `k` of the output `o` of width `W`.
+#[inline(always)]
+fn put<const W: usize>(o: &mut [MaybeUninit<f64>], k: usize, v: [f64; W]) {
+    for (d, x) in o[k * W..(k + 1) * W].iter_mut().zip(v) {
+        d.write(x);
     }
-    let t = |m: &nalgebra::Matrix3x2<f64>| {
-        [
-            m[(0, 0)],
-            m[(0, 1)],
-            m[(1, 0)],
-            m[(1, 1)],
-            m[(2, 0)],
-            m[(2, 1)],
-        ]
+}
+
+/// Row `k` of every output from one sample's estimate.
+fn put_contact_estimate(o: &mut Rows, k: usize, e: &uhp_dyn::ContactForceEstimate) {
+    put_contact_lane(o, k, e, |x: &f64| *x, |b: &bool| *b);
+}
+
+/// Row `k` of every output from lane `l` of the core's lanes: read in
+/// place, not through a per-sample estimate (one copy of each number).
+fn put_contact_lanes(
+    o: &mut Rows,
+    k: usize,
+    e: &uhp_dyn::ContactForceEstimate<F64s<LANES>>,
+    l: usize,
+) {
+    put_contact_lane(
+        o,
+        k,
+        e,
+        |x: &F64s<LANES>| x.0[l],
+        |b: &LaneMask<LANES>| b.0[l],
+    );
+}
+
+#[inline(always)]
+fn put_contact_lane<V: uhp_kin::Lanes>(
+    o: &mut Rows,
+    k: usize,
+    e: &uhp_dyn::ContactForceEstimate<V>,
+    v: impl Fn(&V) -> f64,
+    m: impl Fn(&V::Mask) -> bool,
+) {
+    // Written out element by element: array `map`s here were not inlined
+    // (3 % of the call in `try_map`).
+    let v2 = |x: &nalgebra::Vector2<V>| [v(&x[0]), v(&x[1])];
+    let v3 = |x: &nalgebra::Vector3<V>| [v(&x[0]), v(&x[1]), v(&x[2])];
+    let v4 = |x: &[V; 4]| [v(&x[0]), v(&x[1]), v(&x[2]), v(&x[3])];
+    // Matrices row-major, as numpy's (3, 2) and (2, 2).
+    let t = |x: &nalgebra::Matrix3x2<V>| {
+        let e = |i, j| v(&x[(i, j)]);
+        [e(0, 0), e(0, 1), e(1, 0), e(1, 1), e(2, 0), e(2, 1)]
     };
-    let b = |x: bool| if x { 1.0 } else { 0.0 };
-    put(o[0], k, e.x_tr.into());
-    put(o[1], k, e.q.into());
-    put(o[2], k, e.x_cn.into());
+    let f = |x: &V::Mask| if m(x) { 1.0 } else { 0.0 };
+    put(o[0], k, v3(&e.x_tr));
+    put(o[1], k, v2(&e.q));
+    put(o[2], k, v3(&e.x_cn));
     put(o[3], k, t(&e.j_tr));
     put(o[4], k, t(&e.j_cn));
-    put(o[5], k, e.elongation);
-    put(o[6], k, e.tension);
-    put(o[7], k, e.slack.map(b));
-    put(o[8], k, e.f_tr.into());
-    put(
-        o[9],
-        k,
-        [e.m[(0, 0)], e.m[(0, 1)], e.m[(1, 0)], e.m[(1, 1)]],
-    );
-    put(o[10], k, e.c.into());
-    put(o[11], k, e.g.into());
-    put(o[12], k, e.tau_c.into());
-    put(o[13], k, e.f_cn.into());
-    put(o[14], k, e.normal.into());
-    put(o[15], k, [b(e.near_singular)]);
+    put(o[5], k, v4(&e.elongation));
+    put(o[6], k, v4(&e.tension));
+    let s = &e.slack;
+    put(o[7], k, [f(&s[0]), f(&s[1]), f(&s[2]), f(&s[3])]);
+    put(o[8], k, v3(&e.f_tr));
+    let mm = |i, j| v(&e.m[(i, j)]);
+    put(o[9], k, [mm(0, 0), mm(0, 1), mm(1, 0), mm(1, 1)]);
+    put(o[10], k, v2(&e.c));
+    put(o[11], k, v2(&e.g));
+    put(o[12], k, v2(&e.tau_c));
+    put(o[13], k, v3(&e.f_cn));
+    put(o[14], k, v3(&e.normal));
+    put(o[15], k, [f(&e.near_singular)]);
 }
 
 /// The stateless core of one estimate in one call (uhp_dyn::ContactForceModel):
@@ -718,33 +753,45 @@ pub fn contact_force_estimate<'py>(
     let n = common_n(&[("q_m", &a), ("d_ab", &b), ("qd", &c), ("qdd", &d)])?;
     let tails = CONTACT_FIELDS.map(|f| f.1);
     // LANES samples per call of the core (SIMD lanes; bit for bit the scalar
-    // core); the last group of a range is padded with its last sample.
-    let (outs, ok) = run_ranges(py, n, tails, |start, mine, ok_mine| {
+    // core), read straight into the rows; the last group of a range is
+    // padded with its last sample. A lane that failed a check is computed
+    // alone (`estimate`), as `estimate_lanes` does.
+    let kernel = |start: usize, mine: &mut Rows, ok_mine: &mut [bool]| {
         let len = ok_mine.len();
-        let mut results = [Err(uhp_kin::KinError::NotFinite); LANES];
-        let mut inputs = [ContactForceInput::default(); LANES];
         let mut k = 0;
         while k < len {
             let g = (len - k).min(LANES);
-            for (l, x) in inputs.iter_mut().enumerate() {
+            let inputs: [ContactForceInput; LANES] = core::array::from_fn(|l| {
                 let i = start + k + l.min(g - 1);
-                *x = ContactForceInput {
+                ContactForceInput {
                     q_m: a.v2(i),
                     d_ab: b.v2(i),
                     qd: c.v2(i),
                     qdd: d.v2(i),
-                };
-            }
-            model.estimate_lanes(&inputs, &mut results);
-            for (l, r) in results[..g].iter().enumerate() {
-                if let Ok(e) = r {
-                    put_contact_estimate(mine, k + l, e);
                 }
-                ok_mine[k + l] = r.is_ok();
+            });
+            let (all, failed) = model.estimate_in_lanes(&inputs);
+            for (l, x) in inputs[..g].iter().enumerate() {
+                ok_mine[k + l] = match &all {
+                    Ok(e) if !failed.0[l] => {
+                        put_contact_lanes(mine, k + l, e, l);
+                        true
+                    }
+                    _ => match model.estimate(&x.q_m, &x.d_ab, &x.qd, &x.qdd) {
+                        Ok(e) => {
+                            put_contact_estimate(mine, k + l, &e);
+                            true
+                        }
+                        Err(_) => false,
+                    },
+                };
             }
             k += g;
         }
-    });
+    };
+    // SAFETY: the kernel writes every output's row of each sample it marks
+    // ok (put_contact_lane writes all 16).
+    let (outs, ok) = unsafe { run_ranges(py, n, tails, kernel) };
     let dict = fields_dict(
         py,
         n,
