@@ -31,6 +31,7 @@ impl Arg {
     /// Row i of an argument `K` wide (checked when the argument was made).
     #[inline]
     fn fixed<const K: usize>(&self, i: usize) -> [f64; K] {
+        debug_assert_eq!(self.width, K, "row width");
         let r: &[f64; K] = self.data[i * self.stride..]
             .first_chunk()
             .expect("row inside the data");
@@ -46,9 +47,7 @@ impl Arg {
     }
     #[inline]
     pub fn a<const K: usize>(&self, i: usize) -> [f64; K] {
-        let mut out = [0.0; K];
-        out.copy_from_slice(self.row(i));
-        out
+        self.fixed::<K>(i)
     }
     /// A 3x2 matrix from its row-major (3, 2) numpy layout.
     #[inline]
