@@ -353,6 +353,9 @@ pub fn get_num_threads() -> usize {
 /// alone (starting a thread costs about as much as 100 samples).
 const MIN_PER_THREAD: usize = 2048;
 
+/// Ranges per thread of a batch split over threads.
+const RANGES_PER_THREAD: usize = 4;
+
 /// Run `f(i, outputs)` for every sample with the GIL released, the samples
 /// split into contiguous ranges over [`num_threads`] threads. `f` writes each
 /// output's row and returns whether the sample is valid; the rows of an
@@ -420,7 +423,7 @@ fn pool(threads: usize) -> Option<std::sync::Arc<rayon::ThreadPool>> {
 }
 
 /// Run `f(start, outputs, ok)` over contiguous ranges of the samples with the
-/// GIL released, one range per thread of [`num_threads`]: `outputs[j]` holds
+/// GIL released, on [`num_threads`] threads: `outputs[j]` holds
 /// output `j`'s rows of samples `start..start + ok.len()`, not yet
 /// initialised; `f` fills `ok` and the rows of the samples it marks valid,
 /// and the rows of every sample it marks invalid become NaN here. For
@@ -446,7 +449,16 @@ where
         let widths: [usize; NO] = tails.map(width);
         let total: usize = widths.iter().map(|w| w * count).sum();
         let mut ok = vec![false; count];
-        let per = count.div_ceil(threads);
+        // A few ranges per thread, taken in turn from a queue: a thread
+        // that the host slows down does less of the batch instead of
+        // holding up the call (halves per thread scaled 1.1-1.5x here).
+        let per = if threads == 1 {
+            count
+        } else {
+            count
+                .div_ceil(threads * RANGES_PER_THREAD)
+                .next_multiple_of(8)
+        };
         // Each output's buffer, split off the one allocation.
         let mut rest: [&mut [MaybeUninit<f64>]; NO] = {
             let mut tail = &mut outs.data.spare_capacity_mut()[..total];
@@ -484,21 +496,26 @@ where
                 }
             }
         };
-        let mut ranges = ranges.into_iter();
-        let first = ranges.next();
-        match (ranges.len(), pool(threads)) {
-            (0, _) | (_, None) => {
-                // One range, or no pool (the OS refused a thread): in turn here.
-                first.into_iter().chain(ranges).for_each(run);
-            }
-            (_, Some(pool)) => pool.in_place_scope(|s| {
-                for r in ranges {
-                    s.spawn(move |_| run(r));
-                }
-                if let Some(r) = first {
+        if threads == 1 {
+            ranges.into_iter().for_each(run);
+        } else {
+            let queue = std::sync::Mutex::new(ranges.into_iter());
+            let take = || queue.lock().unwrap_or_else(|e| e.into_inner()).next();
+            let drain = || {
+                while let Some(r) = take() {
                     run(r);
                 }
-            }),
+            };
+            match pool(threads) {
+                Some(pool) => pool.in_place_scope(|s| {
+                    for _ in 1..threads {
+                        s.spawn(|_| drain());
+                    }
+                    drain();
+                }),
+                // No pool (the OS refused a thread): every range here.
+                None => drain(),
+            }
         }
         // SAFETY: the ranges cover all `total` elements (count samples of
         // every output); in each, `f` initialised the rows of the valid
