@@ -6,7 +6,8 @@
 //! `dynamics_terms`, `spring_elongation`, `tensions`, `transmission_force`,
 //! `DynTerms::contact_torque` and `contact_force_min_norm` (bit for bit,
 //! tested), without the work the chain repeats: the cables' lengths and
-//! directions once, no gimbal angles, `max_tilt` (an asin) once per model.
+//! directions once, no gimbal angles, `max_tilt` (an asin) once per model,
+//! the near-singular flag without the tilt's atan2.
 //!
 //! [`ContactForceModel::estimate_lanes`] runs the same generic code on `L`
 //! samples at once (SIMD lanes, `uhp_kin::F64s`): each result is
@@ -17,7 +18,7 @@ use uhp_kin::{
     sea_forward_kinematics_checked, F64s, KinError, LaneMask, Lanes, ParamError, Params,
 };
 
-use crate::pantograph::{contact_force_min_norm_g, dynamics_terms_impl};
+use crate::pantograph::{contact_force_min_norm_g, dynamics_terms_impl, Tilt, TiltLimit};
 use crate::sea::{tensions_g, transmission_force_g};
 
 /// The lane width [`ContactForceModel::estimate_lanes`] runs fastest at:
@@ -41,7 +42,7 @@ pub struct ContactForceInput {
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct ContactForceModel {
     params: Params,
-    max_tilt: f64,
+    tilt: TiltLimit,
 }
 
 /// Everything the core computes for one sample (SI units); with `V` lanes
@@ -131,7 +132,7 @@ impl ContactForceModel {
     pub fn new(params: Params) -> Result<Self, ParamError> {
         params.validate()?;
         Ok(ContactForceModel {
-            max_tilt: params.max_tilt(),
+            tilt: TiltLimit::new(&params, params.max_tilt()),
             params,
         })
     }
@@ -220,7 +221,7 @@ impl ContactForceModel {
         V::check(failed, finite, KinError::NotFinite)?;
         let x_tr = sea_forward_kinematics_checked(p, q_m, d_ab, failed)?;
         let q = q_from_x_tr_checked(p, x_tr, failed)?;
-        let t = dynamics_terms_impl(p, q, qd, self.max_tilt, false, failed)?;
+        let t = dynamics_terms_impl(p, q, qd, Tilt::Flag(&self.tilt), false, failed)?;
         let (lengths, u) = cable_geometry_g(p, x_tr);
         let elongation = elongations_from_lengths_g(p, lengths, q_m);
         let (tension, slack) = tensions_g(p, &elongation);
@@ -411,6 +412,59 @@ mod tests {
         assert!(seen.near_singular > 0 && seen.mixed > 0);
         lanes_against_scalar::<2>(&model, &inputs, &mut Seen::default());
         lanes_against_scalar::<8>(&model, &inputs, &mut Seen::default());
+    }
+
+    /// The near-singular flag (a cross product's sign, the atan2 only
+    /// within 1e-9 rad of the threshold) against `dynamics_terms`' atan2
+    /// comparison, over tilts at 1e-13 .. 1e-6 rad from the threshold in
+    /// several directions, one sample and in lanes: both flags, and the
+    /// pose just inside and outside.
+    #[test]
+    fn near_singular_flag_equals_the_angle_test_at_the_threshold() {
+        let p = Params::default();
+        let model = ContactForceModel::new(p).unwrap();
+        let thr = p.max_tilt() - p.near_singular_margin;
+        let (mut set, mut unset) = (0, 0);
+        let mut inputs = Vec::new();
+        for k in -60i32..=60 {
+            let off = k.signum() as f64 * 1e-13 * 10f64.powf(k.unsigned_abs() as f64 / 10.0);
+            for phi in [0.0, 0.7, 2.0, -2.6] {
+                // q of the axis tilted by t towards phi.
+                let t = thr + if k == 0 { 0.0 } else { off };
+                let (st, ct) = (libm::sin(t), libm::cos(t));
+                let u = uhp_kin::V3::new(st * libm::cos(phi), st * libm::sin(phi), ct);
+                let (a, b) = uhp_kin::pantograph::gimbal_angles(u);
+                let q = Vector2::new(a, b);
+                let x = uhp_kin::x_tr_from_q(&p, &q);
+                let q_m = Vector2::new(0.01, -0.02);
+                let d_ab = uhp_kin::sea_inverse_kinematics(&p, &x, &q_m);
+                let z = Vector2::zeros();
+                let e = model.estimate(&q_m, &d_ab, &z, &z).unwrap();
+                let want = dynamics_terms(&p, &e.q, &z).unwrap();
+                assert_eq!(e.near_singular, want.near_singular, "tilt offset {off:e}");
+                if e.near_singular {
+                    set += 1
+                } else {
+                    unset += 1
+                }
+                inputs.push(ContactForceInput {
+                    q_m,
+                    d_ab,
+                    qd: z,
+                    qdd: z,
+                });
+            }
+        }
+        assert!(set > 100 && unset > 100, "{set} set, {unset} unset");
+        for g in inputs.chunks_exact(4) {
+            let g: &[ContactForceInput; 4] = g.try_into().unwrap();
+            let mut got = [Err(KinError::NotFinite); 4];
+            model.estimate_lanes(g, &mut got);
+            for (x, r) in g.iter().zip(got) {
+                let want = model.estimate(&x.q_m, &x.d_ab, &x.qd, &x.qdd).unwrap();
+                assert_eq!(r.unwrap().near_singular, want.near_singular);
+            }
+        }
     }
 
     /// Random samples over and beyond the workspace, with slack cables,

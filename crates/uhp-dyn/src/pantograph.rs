@@ -258,7 +258,7 @@ pub fn dynamics_terms(
     q: &Vector2<f64>,
     qd: &Vector2<f64>,
 ) -> Result<DynTerms, KinError> {
-    dynamics_terms_impl(p, arr(q), arr(qd), p.max_tilt(), true, &mut ())
+    dynamics_terms_impl(p, arr(q), arr(qd), Tilt::Angle(p.max_tilt()), true, &mut ())
 }
 
 /// [`dynamics_terms`] for the estimator's step: `max_tilt` given (the
@@ -271,7 +271,56 @@ pub(crate) fn dynamics_terms_lean(
     qd: &Vector2<f64>,
     max_tilt: f64,
 ) -> Result<DynTerms, KinError> {
-    dynamics_terms_impl(p, arr(q), arr(qd), max_tilt, false, &mut ())
+    dynamics_terms_impl(p, arr(q), arr(qd), Tilt::Angle(max_tilt), false, &mut ())
+}
+
+/// How [`dynamics_terms_impl`] gets the bar's tilt and the near-singular flag.
+#[derive(Clone, Copy, Debug)]
+pub(crate) enum Tilt<'a> {
+    /// The angle (an atan2), and the flag from it against `max_tilt` (rad).
+    Angle(f64),
+    /// The flag alone, without the atan2 (`DynTerms::tilt` is NaN).
+    Flag(&'a TiltLimit),
+}
+
+/// The near-singular threshold `max_tilt - near_singular_margin` with its
+/// cosine and sine: the flag "tilt > threshold" as the sign of a cross
+/// product, bit for bit the comparison of the atan2 (which costs 5 % of the
+/// stateless core).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(crate) struct TiltLimit {
+    threshold: f64,
+    cos: f64,
+    sin: f64,
+}
+
+impl TiltLimit {
+    pub(crate) fn new(p: &Params, max_tilt: f64) -> Self {
+        let threshold = max_tilt - p.near_singular_margin;
+        TiltLimit {
+            threshold,
+            cos: libm::cos(threshold),
+            sin: libm::sin(threshold),
+        }
+    }
+
+    /// atan2(|u_xy|, u_z) > threshold, lane-wise. With r = |u_xy| >= 0 and
+    /// the threshold in (0, pi/2) (validated), that is d = r cos - z sin > 0:
+    /// d = |u| sin(tilt - threshold) up to a few ulp of |u|, and the atan2
+    /// is within an ulp, so outside |d| <= 1e-9 (r + |z|) (the tilt within
+    /// about 1e-9 rad of the threshold) the sign decides; inside, the atan2
+    /// does, for every lane. A NaN lane is false both ways.
+    #[inline(always)]
+    fn exceeded<V: Lanes>(&self, u: V3<V>) -> V::Mask {
+        let r = (u.x * u.x + u.y * u.y).sqrt();
+        let d = r * self.cos - u.z * self.sin;
+        let band = d.abs().le((r + u.z.abs()) * 1e-9);
+        if V::any(band) {
+            axis_tilt(u).gt(V::cst(self.threshold))
+        } else {
+            d.gt(V::cst(0.0))
+        }
+    }
 }
 
 /// One implementation for both (a run-time switch), generic in the value
@@ -283,7 +332,7 @@ pub(crate) fn dynamics_terms_impl<V: Lanes>(
     p: &Params,
     q: [V; 2],
     qd: [V; 2],
-    max_tilt: f64,
+    tilt: Tilt<'_>,
     gimbal_angles: bool,
     failed: &mut V::Failed,
 ) -> Result<DynTerms<V>, KinError> {
@@ -349,7 +398,14 @@ pub(crate) fn dynamics_terms_impl<V: Lanes>(
     let col = |f: V3<Jet<V>>, i: usize| Vector3::new(f.x.eps[i].re, f.y.eps[i].re, f.z.eps[i].re);
     let j_tr = Matrix3x2::from_columns(&[col(l.x_tr, 0), col(l.x_tr, 1)]);
     let j_cn = Matrix3x2::from_columns(&[col(l.x_cn, 0), col(l.x_cn, 1)]);
-    let tl = axis_tilt(l.u_a.map(val));
+    let u_a = l.u_a.map(val);
+    let (tl, near_singular) = match tilt {
+        Tilt::Angle(max_tilt) => {
+            let tl = axis_tilt(u_a);
+            (tl, tl.gt(V::cst(max_tilt - p.near_singular_margin)))
+        }
+        Tilt::Flag(limit) => (V::cst(f64::NAN), limit.exceeded(u_a)),
+    };
     let m_dot_qd = mat2_vec(&m_dot, qd);
     Ok(DynTerms {
         q: Vector2::new(q[0], q[1]),
@@ -374,7 +430,7 @@ pub(crate) fn dynamics_terms_impl<V: Lanes>(
         kinetic: t.re,
         potential: u.re,
         tilt: tl,
-        near_singular: tl.gt(V::cst(max_tilt - p.near_singular_margin)),
+        near_singular,
     })
 }
 

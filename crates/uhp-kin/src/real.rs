@@ -99,6 +99,9 @@ pub trait Lanes: Real<Value = Self> + PartialEq + 'static {
     /// lanes, the failing lanes join `failed` and the lanes go on (no
     /// branch: the caller reads `failed` at the end).
     fn check(failed: &mut Self::Failed, ok: Self::Mask, err: KinError) -> Result<(), KinError>;
+    /// Whether any lane of `m` is set (for a rare exact path taken for
+    /// every lane at once).
+    fn any(m: Self::Mask) -> bool;
 }
 
 /// The lanes-failed accumulator of a [`Real`] type's value.
@@ -210,6 +213,10 @@ impl Lanes for f64 {
         } else {
             Err(err)
         }
+    }
+    #[inline(always)]
+    fn any(m: bool) -> bool {
+        m
     }
 }
 
@@ -417,5 +424,9 @@ impl<const L: usize> Lanes for F64s<L> {
     fn check(failed: &mut LaneMask<L>, ok: LaneMask<L>, _: KinError) -> Result<(), KinError> {
         *failed = *failed | !ok;
         Ok(())
+    }
+    #[inline(always)]
+    fn any(m: LaneMask<L>) -> bool {
+        m.0.iter().any(|b| *b)
     }
 }
