@@ -390,6 +390,34 @@ def test_stubs_cover_the_extension():
             assert obj.__doc__ and len(obj.__doc__) > 20, f"{name} has no docstring"
 
 
+def _batch_in_child(q):
+    uhp.set_num_threads(2)
+    x, ok = uhp.x_cn_from_q(P, np.tile([0.1, 0.05], (20_000, 1)))
+    q.put(bool(ok.all()) and x.shape == (20_000, 3))
+
+
+def test_batch_threads_work_in_a_forked_child():
+    """After a threaded batch in the parent, a forked child (multiprocessing's
+    default on Linux before 3.14) runs threaded batches too: the pool's
+    threads do not survive fork, so the child builds its own."""
+    import multiprocessing as mp
+    old = uhp.set_num_threads(2)
+    try:
+        uhp.x_cn_from_q(P, np.tile([0.1, 0.05], (20_000, 1)))  # the parent's pool
+        ctx = mp.get_context("fork")
+        q = ctx.Queue()
+        child = ctx.Process(target=_batch_in_child, args=(q,))
+        child.start()
+        child.join(60)
+        if child.is_alive():
+            child.kill()
+            pytest.fail("the batch in the forked child hung")
+        assert child.exitcode == 0
+        assert q.get(timeout=5)
+    finally:
+        uhp.set_num_threads(old)
+
+
 def test_threads_give_the_same_numbers(uhp_rust_reference):
     """A batch split over threads equals the single-threaded batch, bit for bit
     (every batch function shares the loop; two of them checked)."""

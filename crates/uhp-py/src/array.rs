@@ -401,25 +401,33 @@ fn rows_at<'a, T, const NO: usize>(
 
 /// The threads of the batch loops, kept between calls: starting a thread
 /// per call cost 30-50 us, a fifth of a batch of 8,192 core samples. The
-/// pool has `num_threads() - 1` threads; the calling thread takes the first
-/// range itself. Rebuilt when the number of threads changes.
+/// pool has `num_threads() - 1` threads; the calling thread takes ranges
+/// too. Rebuilt when the number of threads changes, and in a child process
+/// after `fork` (os.fork, multiprocessing): the child has the pool's memory
+/// but none of its threads, so a job sent there would never run.
 fn pool(threads: usize) -> Option<std::sync::Arc<rayon::ThreadPool>> {
-    static POOL: std::sync::Mutex<Option<(usize, std::sync::Arc<rayon::ThreadPool>)>> =
-        std::sync::Mutex::new(None);
+    type Pool = (u32, usize, std::sync::Arc<rayon::ThreadPool>);
+    static POOL: std::sync::Mutex<Option<Pool>> = std::sync::Mutex::new(None);
+    let pid = std::process::id();
     let mut guard = POOL.lock().unwrap_or_else(|e| e.into_inner());
-    match &*guard {
-        Some((k, p)) if *k == threads => Some(p.clone()),
-        _ => {
-            let p = rayon::ThreadPoolBuilder::new()
-                .num_threads(threads - 1)
-                .thread_name(|i| format!("uhp-batch-{i}"))
-                .build()
-                .ok()?;
-            let p = std::sync::Arc::new(p);
-            *guard = Some((threads, p.clone()));
-            Some(p)
+    match guard.take() {
+        Some((owner, k, p)) if owner == pid && k == threads => {
+            *guard = Some((owner, k, p.clone()));
+            return Some(p);
         }
+        // Dropping the parent's pool in the child would signal threads
+        // that do not exist here: leave it.
+        Some((owner, _, p)) if owner != pid => core::mem::forget(p),
+        _ => {}
     }
+    let p = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads - 1)
+        .thread_name(|i| format!("uhp-batch-{i}"))
+        .build()
+        .ok()?;
+    let p = std::sync::Arc::new(p);
+    *guard = Some((pid, threads, p.clone()));
+    Some(p)
 }
 
 /// Run `f(start, outputs, ok)` over contiguous ranges of the samples with the
