@@ -194,6 +194,13 @@ def test_strided_batches_equal_contiguous(uhp_rust_reference):
     f_got, n_got, _ = uhp.contact_force_min_norm(j_wide[:, :, ::2], tau)
     np.testing.assert_array_equal(f_got, f_want)
     np.testing.assert_array_equal(n_got, n_want)
+    # Unaligned and odd byte strides (a packed record of a byte and f8 pairs).
+    rec = np.zeros(len(args[0]), dtype=np.dtype([("flag", "u1"), ("v", "f8", (2,))], align=False))
+    assert rec.dtype.itemsize == 17
+    rec["v"] = args[0]
+    un, ok_u = uhp.contact_force_estimate(P, rec["v"], *args[1:])
+    np.testing.assert_array_equal(ok_u, ok)
+    np.testing.assert_array_equal(un["f_cn"], want["f_cn"])
     # A NaN in a strided column names its sample.
     bad = wide.copy()
     bad[7, 3] = np.nan

@@ -95,47 +95,44 @@ pub fn as_f64_array<'py>(
     Ok(f.cast_into::<PyArrayDyn<f64>>()?)
 }
 
-/// The array's elements in C order, copied out. A strided one- or two-
-/// dimensional view (columns of an (N, 8) array, Fortran order) is read row
-/// by row here: numpy's `ascontiguousarray` copied it with a memcpy per
-/// row, 30 ns per sample for the four inputs of the core. Other strided
-/// layouts go through numpy.
+/// The array's elements in C order, copied out. One- and two-dimensional
+/// arrays of any strides are read here, by their byte strides (columns of
+/// an (N, 8) array, reversed or Fortran order, fields of a structured
+/// array, even unaligned): numpy's `ascontiguousarray` copied a strided
+/// one with a memcpy per row, 30 ns per sample for the core's four inputs,
+/// and an ndarray view would misread strides that are not a multiple of 8.
+/// Other strided layouts go through numpy's copy.
 fn gather(py: Python<'_>, a: &Bound<'_, PyArrayDyn<f64>>) -> PyResult<Vec<f64>> {
-    if a.is_c_contiguous() {
-        return Ok(a.readonly().as_slice()?.to_vec());
-    }
     let ro = a.readonly();
-    let view = ro.as_array();
-    // By hand over the strides: the dynamic-dimension view's iterator cost
-    // about 70 instructions per element, ndarray's Ix2 iterator and assign
-    // 25-40 (an (N, 2) view has only 2 elements per inner loop).
-    let data;
-    match view.ndim() {
-        1 | 2 => {
-            let shape = view.shape();
-            let (rows, cols) = (shape[0], shape.get(1).copied().unwrap_or(1));
-            let st = view.strides();
-            let (s0, s1) = (st[0], st.get(1).copied().unwrap_or(0));
-            let base = view.as_ptr();
-            let mut d = vec![0.0; rows * cols];
-            for (i, row) in d.chunks_exact_mut(cols.max(1)).enumerate() {
-                for (j, x) in row.iter_mut().enumerate() {
-                    // SAFETY: (i, j) is inside the view's shape, so its
-                    // offset from the first element is inside the array.
-                    *x = unsafe { *base.offset(i as isize * s0 + j as isize * s1) };
-                }
-            }
-            data = d;
-        }
-        _ => {
-            let c = py
-                .import("numpy")?
-                .call_method1("ascontiguousarray", (a,))?
-                .cast_into::<PyArrayDyn<f64>>()?;
-            data = c.readonly().as_slice()?.to_vec();
-        }
+    let aligned = (a.data() as usize).is_multiple_of(align_of::<f64>());
+    if a.is_c_contiguous() && aligned {
+        return Ok(ro.as_slice()?.to_vec());
     }
-    Ok(data)
+    let (shape, st) = (a.shape(), a.strides());
+    if matches!(shape.len(), 1 | 2) {
+        let (rows, cols) = (shape[0], shape.get(1).copied().unwrap_or(1));
+        let (s0, s1) = (st[0], st.get(1).copied().unwrap_or(0));
+        let base = a.data() as *const u8;
+        let mut d = vec![0.0; rows * cols];
+        for (i, row) in d.chunks_exact_mut(cols.max(1)).enumerate() {
+            for (j, x) in row.iter_mut().enumerate() {
+                // SAFETY: (i, j) is inside the shape, so this byte offset is
+                // an element of the array, which `ro` keeps borrowed.
+                *x = unsafe {
+                    base.offset(i as isize * s0 + j as isize * s1)
+                        .cast::<f64>()
+                        .read_unaligned()
+                };
+            }
+        }
+        return Ok(d);
+    }
+    let c = py
+        .import("numpy")?
+        .call_method1("ascontiguousarray", (a,))?
+        .cast_into::<PyArrayDyn<f64>>()?;
+    let v = c.readonly().as_slice()?.to_vec();
+    Ok(v)
 }
 
 /// Check one argument's shape and values (finite) and copy it out.
