@@ -18,7 +18,8 @@ use crate::monitor::{
 use crate::observer::MomentumObserver;
 use crate::pantograph::{dynamics_terms_lean, f_tr_tangent_from_required, Factor2, JacobianGram};
 use crate::sea::{
-    elongation_from_spring_torque, spring_torques, tensions, transmission_force_from_directions,
+    elongation_from_spring_torque_lengths, spring_torques, tensions,
+    transmission_force_from_directions,
 };
 use crate::types::{Estimate, Flags, Sample};
 use nalgebra::{Vector2, Vector3};
@@ -696,7 +697,7 @@ impl Estimator {
                     tau_s[j] = net - (net - held).clamp(-p.f_c[j], p.f_c[j]);
                 }
             }
-            if let Ok(d) = elongation_from_spring_torque(p, &terms.x_tr, &tau_s) {
+            if let Ok(d) = elongation_from_spring_torque_lengths(p, &lengths, &tau_s) {
                 e.d_ab_from_torque = d.into();
                 if let Channel::Ok(meas) = d_ab {
                     if (d - Vector2::from(meas)).amax() > cfg.elongation_disagreement

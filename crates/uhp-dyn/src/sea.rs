@@ -119,10 +119,22 @@ pub fn elongation_from_spring_torque(
     x_tr: &Vector3<f64>,
     tau_s: &Vector2<f64>,
 ) -> Result<Vector2<f64>, KinError> {
-    if !(x_tr.iter().chain(tau_s.iter()).all(|v| v.is_finite())) {
+    if !(x_tr.iter().all(|v| v.is_finite())) {
         return Err(KinError::NotFinite);
     }
-    let l = cable_lengths(p, x_tr);
+    elongation_from_spring_torque_lengths(p, &cable_lengths(p, x_tr), tau_s)
+}
+
+/// [`elongation_from_spring_torque`] from the cable lengths at x_Tr (e.g. of
+/// `uhp_kin::cable_geometry`, bit for bit `cable_lengths`).
+pub(crate) fn elongation_from_spring_torque_lengths(
+    p: &Params,
+    l: &[f64; 4],
+    tau_s: &Vector2<f64>,
+) -> Result<Vector2<f64>, KinError> {
+    if !(tau_s.iter().all(|v| v.is_finite())) {
+        return Err(KinError::NotFinite);
+    }
     let pair = |up: usize, low: usize, j: usize| {
         let dt = tau_s[j] / p.r_m[j]; // T_up - T_low
         let sum = l[up] + l[low] - p.l1 - p.l2; // d_up + d_low
