@@ -96,7 +96,8 @@ def main():
         ("Python per-sample estimator loop", fmt(est_loop), "", ""),
         ("uhp-py stateless core in batch, one call (`contact_force_estimate`), 1 thread / 2 threads",
          f"{fmt(uf1)} / {fmt(uf2)}", ">= 8x numpy",
-         f"numpy / uhp-py = {ratio(npb, uf1)} (1 thread), {ratio(npb, uf2)} (2 threads)"),
+         f"numpy / uhp-py = {ratio(npb, uf1)} (1 thread), {ratio(npb, uf2)} (2 threads); process CPU time "
+         f"{fmt(get('uhp_py_fused_1t', 'process_cpu_ns'))} / {fmt(get('uhp_py_fused_2t', 'process_cpu_ns'))}"),
         ("uhp-py stateless core chained from 8 model functions, 1 / 2 Python threads", f"{fmt(up1)} / {fmt(up2)}",
          "", f"numpy / uhp-py = {ratio(npb, up1)} (1 thread), {ratio(npb, up2)} (2 threads)"),
         ("Daemon RSS (VmHWM, 10 s sim run)", f"{rss.get('vmhwm_kib', 0) / 1024:.1f} MiB" if rss else "n/a",

@@ -56,19 +56,22 @@ def fused_block(p, x):
 
 
 def time_fused(p, big, block, threads, reps):
-    """ns per sample of the fused call in blocks (threads inside Rust)."""
+    """ns per sample of the fused call in blocks (threads inside Rust): wall
+    time median and min, and the median CPU time of the whole process (every
+    thread), which a busy host inflates less than the wall time."""
     old = uhp.set_num_threads(threads)
     try:
         def run():
             for s in range(0, big.shape[0], block):
                 fused_call(p, big[s:s + block])
         run()
-        times = []
+        times, cpu = [], []
         for _ in range(reps):
-            t0 = time.perf_counter_ns()
+            t0, c0 = time.perf_counter_ns(), time.process_time_ns()
             run()
             times.append((time.perf_counter_ns() - t0) / big.shape[0])
-        return statistics.median(times), min(times)
+            cpu.append((time.process_time_ns() - c0) / big.shape[0])
+        return statistics.median(times), min(times), statistics.median(cpu)
     finally:
         uhp.set_num_threads(old)
 
@@ -112,8 +115,9 @@ def main():
                           "max_rel_err_vs_rust": rel_err(out[:x.shape[0]], rust)}))
     # The same core as one call per block (what a user would call for it).
     for threads in (1, 2):
-        med, lo = time_fused(p, big, block, threads, reps)
-        print(json.dumps({"peer": f"uhp_py_fused_{threads}t", "ns_per_sample": med, "min": lo, "block": block,
+        med, lo, cpu = time_fused(p, big, block, threads, reps)
+        print(json.dumps({"peer": f"uhp_py_fused_{threads}t", "ns_per_sample": med, "min": lo,
+                          "process_cpu_ns": cpu, "block": block,
                           "threads": threads, "samples": big.shape[0],
                           "max_rel_err_vs_rust": rel_err(fused_block(p, x), rust)}))
     # The streaming estimator: batches of samples through Estimator.run.
