@@ -4,10 +4,11 @@
 //! for J_Cn) or N samples (shape `(N, *tail)`). Inputs are copied into owned
 //! buffers so that the loop over N runs with the GIL released; a single
 //! sample broadcasts against a batch.
+use numpy::ndarray::{ArrayViewD, IxDyn};
 use numpy::{PyArray1, PyArrayDyn, PyArrayMethods, PyUntypedArrayMethods};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
-use pyo3::types::{PySlice, PyTuple};
+use pyo3::types::PyTuple;
 use std::mem::MaybeUninit;
 use std::sync::atomic::{AtomicUsize, Ordering};
 
@@ -274,21 +275,27 @@ impl<const NO: usize> Outs<NO> {
                 }
             }
         }
-        let (tails, starts, count) = (self.tails, self.starts, self.count);
+        let (tails, starts) = (self.tails, self.starts);
         let base = PyArray1::from_vec(py, self.data);
+        let data = base.data() as *const f64;
         let mut out = Vec::with_capacity(NO);
         for (j, item) in items.into_iter().enumerate() {
             out.push(match item {
                 Some(v) => v,
                 None => {
-                    let s = starts[j];
-                    let view = base.get_item(PySlice::new(
-                        py,
-                        s as isize,
-                        (s + count * width(tails[j])) as isize,
-                        1,
-                    ))?;
-                    view.call_method1("reshape", (PyTuple::new(py, shape(tails[j]))?,))?
+                    // A view made by numpy's C API, not by slicing and
+                    // reshaping from Python (two calls per output, 50 us
+                    // per call of `contact_force_estimate`).
+                    // SAFETY: output j's rows are elements starts[j] ..
+                    // starts[j] + count * width of `base`'s buffer, in C
+                    // order for this shape, and the view holds `base`.
+                    unsafe {
+                        let v = ArrayViewD::from_shape_ptr(
+                            IxDyn(&shape(tails[j])),
+                            data.add(starts[j]),
+                        );
+                        PyArrayDyn::borrow_from_array(&v, base.clone().into_any()).into_any()
+                    }
                 }
             });
         }
