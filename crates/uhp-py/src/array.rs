@@ -5,7 +5,7 @@
 //! buffers so that the loop over N runs with the GIL released; a single
 //! sample broadcasts against a batch.
 use numpy::ndarray::{ArrayViewD, IxDyn};
-use numpy::{PyArray1, PyArrayDyn, PyArrayMethods, PyUntypedArrayMethods};
+use numpy::{PyArray1, PyArrayDyn, PyArrayMethods, PyReadonlyArrayDyn, PyUntypedArrayMethods};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::PyTuple;
@@ -191,12 +191,146 @@ pub fn arg_opts(
     })
 }
 
+/// A batch argument read in place by the batch threads, without a copy:
+/// rows of `W` numbers at byte strides. For arguments that are large next to
+/// the work per sample: copying the core's four strided inputs first was a
+/// serial 95 us of a batch of 8,192 samples. As in numpy's own functions
+/// that release the GIL, the arrays must not be changed from another thread
+/// during the call.
+pub struct InPlace<'py, const W: usize> {
+    /// The readonly borrow (and, if the array had to be converted or was
+    /// unaligned, the copy) that `base` points into.
+    _keep: (PyReadonlyArrayDyn<'py, f64>, Option<Vec<f64>>),
+    pub rows: InRows<W>,
+}
+
+/// The pointer, strides and length of an [`InPlace`] argument; the part
+/// the batch threads get.
+#[derive(Clone, Copy)]
+pub struct InRows<const W: usize> {
+    base: *const f64,
+    /// Byte strides between samples (0 for a single sample) and elements.
+    s0: isize,
+    s1: isize,
+    n: Option<usize>,
+}
+
+// SAFETY: `base` is only read, within the array (or copy) that the
+// `InPlace` keeps alive for the whole call, and the caller must not change
+// the array meanwhile (see InPlace).
+unsafe impl<const W: usize> Send for InRows<W> {}
+unsafe impl<const W: usize> Sync for InRows<W> {}
+
+impl<const W: usize> InRows<W> {
+    /// Sample i (every i for a single sample); i < n.
+    #[inline(always)]
+    pub fn at(&self, i: usize) -> [f64; W] {
+        let b = self.base.cast::<u8>();
+        // SAFETY: i is a sample of the array and j < W an element of its
+        // row, so the offset is an aligned f64 of the array (checked when
+        // made).
+        core::array::from_fn(|j| unsafe {
+            b.offset(i as isize * self.s0 + j as isize * self.s1)
+                .cast::<f64>()
+                .read()
+        })
+    }
+    pub fn n(&self) -> Option<usize> {
+        self.n
+    }
+}
+
+impl<'py, const W: usize> InPlace<'py, W> {
+    /// The argument `name` of shape (W,) or (N, W), any float or integer
+    /// dtype and layout. Its values are not checked here: the kernel checks
+    /// the samples it reads (see [`first_bad`]).
+    pub fn new(py: Python<'py>, obj: &Bound<'py, PyAny>, name: &str) -> PyResult<Self> {
+        let a = as_f64_array(py, obj, name)?;
+        let tail = [W];
+        let shape = a.shape().to_vec();
+        let n = match shape.as_slice() {
+            [w] if *w == W => None,
+            [k, w] if *w == W => Some(*k),
+            _ => {
+                return Err(PyValueError::new_err(format!(
+                    "`{name}`: expected shape {} or (N, {W}), got {}",
+                    shape_str(&tail),
+                    shape_str(&shape)
+                )))
+            }
+        };
+        let st = a.strides().to_vec();
+        let aligned = (a.data() as usize).is_multiple_of(align_of::<f64>())
+            && st.iter().all(|s| s % size_of::<f64>() as isize == 0);
+        let ro = a.readonly();
+        if aligned {
+            let (s0, s1) = match n {
+                None => (0, st[0]),
+                Some(_) => (st[0], st[1]),
+            };
+            let rows = InRows {
+                base: a.data() as *const f64,
+                s0,
+                s1,
+                n,
+            };
+            return Ok(InPlace {
+                _keep: (ro, None),
+                rows,
+            });
+        }
+        // Unaligned: a copy (rare: a field of a packed record).
+        let v = gather(py, &a)?;
+        let rows = InRows {
+            base: v.as_ptr(),
+            s0: if n.is_some() {
+                (W * size_of::<f64>()) as isize
+            } else {
+                0
+            },
+            s1: size_of::<f64>() as isize,
+            n,
+        };
+        Ok(InPlace {
+            _keep: (ro, Some(v)),
+            rows,
+        })
+    }
+}
+
+/// The first non-finite number of the arguments (NaN or infinity), in
+/// argument order, as the ValueError that [`arg`] would raise; `first[k]` is
+/// the first sample of argument k that a kernel found bad (usize::MAX: none).
+pub fn first_bad<const W: usize>(args: &[(&str, &InRows<W>)], first: &[usize]) -> PyResult<()> {
+    for ((name, rows), &i) in args.iter().zip(first) {
+        if i == usize::MAX {
+            continue;
+        }
+        let what = if rows.at(i).iter().any(|v| v.is_nan()) {
+            "NaN"
+        } else {
+            "an infinite value"
+        };
+        return Err(PyValueError::new_err(match rows.n() {
+            Some(_) => format!("`{name}`: sample {i} contains {what}"),
+            None => format!("`{name}`: contains {what}"),
+        }));
+    }
+    Ok(())
+}
+
 /// The common batch size of the arguments: None if every one is a single
 /// sample, a ValueError if two batches differ in length.
 pub fn common_n(args: &[(&str, &Arg)]) -> PyResult<Option<usize>> {
+    let ns: Vec<(&str, Option<usize>)> = args.iter().map(|(k, a)| (*k, a.n())).collect();
+    common_len(&ns)
+}
+
+/// [`common_n`] from each argument's batch size.
+pub fn common_len(args: &[(&str, Option<usize>)]) -> PyResult<Option<usize>> {
     let mut n: Option<(usize, &str)> = None;
-    for (name, a) in args {
-        if let Some(m) = a.n() {
+    for (name, m) in args {
+        if let Some(m) = *m {
             match n {
                 Some((k, other)) if k != m => {
                     return Err(PyValueError::new_err(format!(

@@ -1,11 +1,15 @@
 //! uhp_dyn in Python: SEA and pantograph dynamics (spec Sec. 2 and 4).
 //! Same conventions as `kin`: one sample or N, `ok` mask for `Result`s.
-use crate::array::{arg, common_n, mask_to_py, outs_to_py, pair, run_batch, run_ranges, Arg};
+use crate::array::{
+    arg, common_len, common_n, first_bad, mask_to_py, outs_to_py, pair, run_batch, run_ranges, Arg,
+    InPlace,
+};
 use crate::kin::{fields_dict, put_m2, put_m32};
 use crate::params::PyParams;
 use nalgebra::{Vector2, Vector3};
 use pyo3::prelude::*;
 use std::mem::MaybeUninit;
+use std::sync::atomic::{AtomicUsize, Ordering};
 use uhp_dyn::{ContactForceInput, LANES};
 use uhp_kin::{F64s, LaneMask, Params};
 
@@ -746,11 +750,22 @@ pub fn contact_force_estimate<'py>(
 ) -> PyResult<Bound<'py, PyAny>> {
     let model = uhp_dyn::ContactForceModel::new(params.inner)
         .map_err(|e| pyo3::exceptions::PyValueError::new_err(format!("params: {e}")))?;
-    let a = arg(py, q_m, "q_m", &[2])?;
-    let b = arg(py, d_ab, "d_ab", &[2])?;
-    let c = arg(py, qd, "qd", &[2])?;
-    let d = arg(py, qdd, "qdd", &[2])?;
-    let n = common_n(&[("q_m", &a), ("d_ab", &b), ("qd", &c), ("qdd", &d)])?;
+    // Read in place by the batch threads (copying them first was serial).
+    let names = ["q_m", "d_ab", "qd", "qdd"];
+    let args = [
+        InPlace::<2>::new(py, q_m, names[0])?,
+        InPlace::<2>::new(py, d_ab, names[1])?,
+        InPlace::<2>::new(py, qd, names[2])?,
+        InPlace::<2>::new(py, qdd, names[3])?,
+    ];
+    let [a, b, c, d] = [0, 1, 2, 3].map(|k| args[k].rows);
+    let n = common_len(&[0, 1, 2, 3].map(|k| (names[k], args[k].rows.n())))?;
+    // The first sample of each input with a NaN or infinity.
+    let first_bad_at: [AtomicUsize; 4] = Default::default();
+    let first_bad_at = first_bad_at.map(|x| {
+        x.store(usize::MAX, Ordering::Relaxed);
+        x
+    });
     let tails = CONTACT_FIELDS.map(|f| f.1);
     // LANES samples per call of the core (SIMD lanes; bit for bit the scalar
     // core), read straight into the rows; the last group of a range is
@@ -764,10 +779,10 @@ pub fn contact_force_estimate<'py>(
             let inputs: [ContactForceInput; LANES] = core::array::from_fn(|l| {
                 let i = start + k + l.min(g - 1);
                 ContactForceInput {
-                    q_m: a.v2(i),
-                    d_ab: b.v2(i),
-                    qd: c.v2(i),
-                    qdd: d.v2(i),
+                    q_m: a.at(i).into(),
+                    d_ab: b.at(i).into(),
+                    qd: c.at(i).into(),
+                    qdd: d.at(i).into(),
                 }
             });
             let (all, failed) = model.estimate_in_lanes(&inputs);
@@ -782,7 +797,16 @@ pub fn contact_force_estimate<'py>(
                             put_contact_estimate(mine, k + l, &e);
                             true
                         }
-                        Err(_) => false,
+                        Err(_) => {
+                            // A bad input always fails a check: looked for here.
+                            let v = [x.q_m, x.d_ab, x.qd, x.qdd];
+                            for (at, v) in first_bad_at.iter().zip(v) {
+                                if !v.iter().all(|x| x.is_finite()) {
+                                    at.fetch_min(start + k + l, Ordering::Relaxed);
+                                }
+                            }
+                            false
+                        }
                     },
                 };
             }
@@ -792,6 +816,8 @@ pub fn contact_force_estimate<'py>(
     // SAFETY: the kernel writes every output's row of each sample it marks
     // ok (put_contact_lane writes all 16).
     let (outs, ok) = unsafe { run_ranges(py, n, tails, kernel) };
+    let bad = first_bad_at.map(|x| x.load(Ordering::Relaxed));
+    first_bad(&[0, 1, 2, 3].map(|k| (names[k], &args[k].rows)), &bad)?;
     let dict = fields_dict(
         py,
         n,
