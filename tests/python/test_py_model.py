@@ -206,6 +206,15 @@ def test_strided_batches_equal_contiguous(uhp_rust_reference):
     bad[7, 3] = np.nan
     with pytest.raises(ValueError, match="`d_ab`: sample 7 contains NaN"):
         uhp.contact_force_estimate(P, bad[:, 0:2], bad[:, 2:4], bad[:, 4:6], bad[:, 6:8])
+    # In argument order, not sample order; a single sample has no index.
+    bad[5, 7] = np.inf
+    bad[9, 0] = np.nan
+    with pytest.raises(ValueError, match="`q_m`: sample 9 contains NaN"):
+        uhp.contact_force_estimate(P, bad[:, 0:2], bad[:, 2:4], bad[:, 4:6], bad[:, 6:8])
+    with pytest.raises(ValueError, match="`qdd`: sample 5 contains an infinite value"):
+        uhp.contact_force_estimate(P, *cols[:3], bad[:, 6:8])
+    with pytest.raises(ValueError, match="`qd`: contains an infinite value"):
+        uhp.contact_force_estimate(P, *cols[:2], [0.0, np.inf], cols[3])
 
 
 def test_closed_forms():
