@@ -291,6 +291,20 @@ mod tests {
         k.p = (p + p.transpose()) * 0.5;
     }
 
+    /// How far `a` is from `b`: the mean in units of its standard deviation,
+    /// P relative to sqrt(P_ii P_jj) (rounding-level differences are ~1e-15).
+    fn gap(a: &KalmanCa, b: &KalmanCa) -> f64 {
+        let mut worst = 0.0f64;
+        for i in 0..3 {
+            worst = worst.max((a.x[i] - b.x[i]).abs() / b.p[(i, i)].sqrt());
+            for j in 0..3 {
+                let d = (a.p[(i, j)] - b.p[(i, j)]).abs() / (b.p[(i, i)] * b.p[(j, j)]).sqrt();
+                worst = worst.max(d);
+            }
+        }
+        worst
+    }
+
     #[test]
     fn structured_update_matches_the_dense_form() {
         let mut a = KalmanCa::new(3.0);
@@ -305,13 +319,7 @@ mod tests {
                 a.update(z, r);
                 update_dense(&mut b, z, r);
             }
-            for i in 0..3 {
-                worst = worst.max((a.x[i] - b.x[i]).abs() / b.p[(i, i)].sqrt());
-                for j in 0..3 {
-                    let d = (a.p[(i, j)] - b.p[(i, j)]).abs() / (b.p[(i, i)] * b.p[(j, j)]).sqrt();
-                    worst = worst.max(d);
-                }
-            }
+            worst = worst.max(gap(&a, &b));
             assert_eq!(a.p, a.p.transpose(), "P stays symmetric");
         }
         assert!(worst > 0.0 || a.p == b.p);
@@ -371,15 +379,7 @@ mod tests {
             let z = 0.3 + (k as f64 * 0.003).cos() * 0.1;
             a.update(z, 1e-6);
             b.update(z, 1e-6);
-            // The mean in units of its standard deviation, P relative to
-            // sqrt(P_ii P_jj): rounding-level differences only.
-            for i in 0..3 {
-                worst = worst.max((a.x[i] - b.x[i]).abs() / b.p[(i, i)].sqrt());
-                for j in 0..3 {
-                    let d = (a.p[(i, j)] - b.p[(i, j)]).abs() / (b.p[(i, i)] * b.p[(j, j)]).sqrt();
-                    worst = worst.max(d);
-                }
-            }
+            worst = worst.max(gap(&a, &b));
             assert_eq!(a.p, a.p.transpose(), "P stays symmetric");
         }
         // Rounding differs (P's lower triangle is mirrored, not recomputed);

@@ -2,8 +2,9 @@
 //!
 //! An argument is one sample (shape `tail`, e.g. `(3,)` for x_Tr or `(3, 2)`
 //! for J_Cn) or N samples (shape `(N, *tail)`). Inputs are copied into owned
-//! buffers so that the loop over N runs with the GIL released; a single
-//! sample broadcasts against a batch.
+//! buffers ([`Arg`]) so that the loop over N runs with the GIL released, or
+//! read in place by it ([`InPlace`]); a single sample broadcasts against a
+//! batch.
 use numpy::ndarray::{ArrayViewD, IxDyn};
 use numpy::{PyArray1, PyArrayDyn, PyArrayMethods, PyReadonlyArrayDyn, PyUntypedArrayMethods};
 use pyo3::exceptions::PyValueError;
@@ -31,7 +32,7 @@ impl Arg {
     }
     /// Row i of an argument `K` wide (checked when the argument was made).
     #[inline]
-    fn fixed<const K: usize>(&self, i: usize) -> [f64; K] {
+    pub fn a<const K: usize>(&self, i: usize) -> [f64; K] {
         debug_assert_eq!(self.width, K, "row width");
         let r: &[f64; K] = self.data[i * self.stride..]
             .first_chunk()
@@ -40,15 +41,11 @@ impl Arg {
     }
     #[inline]
     pub fn v2(&self, i: usize) -> nalgebra::Vector2<f64> {
-        nalgebra::Vector2::from(self.fixed::<2>(i))
+        nalgebra::Vector2::from(self.a::<2>(i))
     }
     #[inline]
     pub fn v3(&self, i: usize) -> nalgebra::Vector3<f64> {
-        nalgebra::Vector3::from(self.fixed::<3>(i))
-    }
-    #[inline]
-    pub fn a<const K: usize>(&self, i: usize) -> [f64; K] {
-        self.fixed::<K>(i)
+        nalgebra::Vector3::from(self.a::<3>(i))
     }
     /// A 3x2 matrix from its row-major (3, 2) numpy layout.
     #[inline]
@@ -67,6 +64,39 @@ fn shape_str(s: &[usize]) -> String {
     } else {
         format!("({})", inner.join(", "))
     }
+}
+
+/// The batch size of an array of shape `shape` for per-sample shape `tail`:
+/// None for one sample, N for `(N, *tail)`, else a ValueError.
+fn batch_len(shape: &[usize], tail: &[usize], name: &str) -> PyResult<Option<usize>> {
+    if shape == tail {
+        Ok(None)
+    } else if shape.len() == tail.len() + 1 && shape[1..] == *tail {
+        Ok(Some(shape[0]))
+    } else {
+        let mut batch = vec![0];
+        batch.extend_from_slice(tail);
+        let b = shape_str(&batch).replacen('0', "N", 1);
+        Err(PyValueError::new_err(format!(
+            "`{name}`: expected shape {} or {b}, got {}",
+            shape_str(tail),
+            shape_str(shape)
+        )))
+    }
+}
+
+/// The ValueError for the non-finite `value` of argument `name` in `sample`
+/// (no sample index for a single sample).
+fn not_finite(name: &str, n: Option<usize>, sample: usize, value: f64) -> PyErr {
+    let what = if value.is_nan() {
+        "NaN"
+    } else {
+        "an infinite value"
+    };
+    PyValueError::new_err(match n {
+        Some(_) => format!("`{name}`: sample {sample} contains {what}"),
+        None => format!("`{name}`: contains {what}"),
+    })
 }
 
 /// Convert `obj` to float64 without loss: float and integer arrays, Python
@@ -151,38 +181,15 @@ pub fn arg_opts(
     allow_nan: bool,
 ) -> PyResult<Arg> {
     let a = as_f64_array(py, obj, name)?;
-    let shape = a.shape().to_vec();
-    let n = if shape == tail {
-        None
-    } else if shape.len() == tail.len() + 1 && shape[1..] == *tail {
-        Some(shape[0])
-    } else {
-        let mut batch = vec![0];
-        batch.extend_from_slice(tail);
-        let b = shape_str(&batch).replacen('0', "N", 1);
-        return Err(PyValueError::new_err(format!(
-            "`{name}`: expected shape {} or {b}, got {}",
-            shape_str(tail),
-            shape_str(&shape)
-        )));
-    };
+    let n = batch_len(a.shape(), tail, name)?;
     let data = gather(py, &a)?;
+    let width = width(tail);
     // One pass without an early exit (it vectorises), then the position.
     let bad = |v: &f64| !(v.is_finite() || allow_nan && v.is_nan());
     let any_bad = data.iter().fold(false, |b, v| b | bad(v));
     if let Some(k) = any_bad.then(|| data.iter().position(bad)).flatten() {
-        let width: usize = tail.iter().product::<usize>().max(1);
-        let what = if data[k].is_nan() {
-            "NaN"
-        } else {
-            "an infinite value"
-        };
-        return Err(PyValueError::new_err(match n {
-            Some(_) => format!("`{name}`: sample {} contains {what}", k / width),
-            None => format!("`{name}`: contains {what}"),
-        }));
+        return Err(not_finite(name, n, k / width, data[k]));
     }
-    let width = tail.iter().product::<usize>().max(1);
     Ok(Arg {
         data,
         width,
@@ -246,19 +253,7 @@ impl<'py, const W: usize> InPlace<'py, W> {
     /// the samples it reads (see [`first_bad`]).
     pub fn new(py: Python<'py>, obj: &Bound<'py, PyAny>, name: &str) -> PyResult<Self> {
         let a = as_f64_array(py, obj, name)?;
-        let tail = [W];
-        let shape = a.shape().to_vec();
-        let n = match shape.as_slice() {
-            [w] if *w == W => None,
-            [k, w] if *w == W => Some(*k),
-            _ => {
-                return Err(PyValueError::new_err(format!(
-                    "`{name}`: expected shape {} or (N, {W}), got {}",
-                    shape_str(&tail),
-                    shape_str(&shape)
-                )))
-            }
-        };
+        let n = batch_len(a.shape(), &[W], name)?;
         let st = a.strides().to_vec();
         let aligned = (a.data() as usize).is_multiple_of(align_of::<f64>())
             && st.iter().all(|s| s % size_of::<f64>() as isize == 0);
@@ -306,15 +301,10 @@ pub fn first_bad<const W: usize>(args: &[(&str, &InRows<W>)], first: &[usize]) -
         if i == usize::MAX {
             continue;
         }
-        let what = if rows.at(i).iter().any(|v| v.is_nan()) {
-            "NaN"
-        } else {
-            "an infinite value"
-        };
-        return Err(PyValueError::new_err(match rows.n() {
-            Some(_) => format!("`{name}`: sample {i} contains {what}"),
-            None => format!("`{name}`: contains {what}"),
-        }));
+        // The kernel saw a NaN or an infinity in this row; a NaN is named first.
+        let nan = rows.at(i).iter().any(|v| v.is_nan());
+        let v = if nan { f64::NAN } else { f64::INFINITY };
+        return Err(not_finite(name, rows.n(), i, v));
     }
     Ok(())
 }
@@ -488,7 +478,7 @@ pub fn get_num_threads() -> usize {
 }
 
 /// Below this many samples per thread a batch runs on the calling thread
-/// alone (starting a thread costs about as much as 100 samples).
+/// alone (handing ranges to the pool and waiting for them costs tens of us).
 const MIN_PER_THREAD: usize = 2048;
 
 /// Ranges per thread of a batch split over threads.
@@ -548,15 +538,17 @@ fn pool(threads: usize) -> Option<std::sync::Arc<rayon::ThreadPool>> {
     static POOL: std::sync::Mutex<Option<Pool>> = std::sync::Mutex::new(None);
     let pid = std::process::id();
     let mut guard = POOL.lock().unwrap_or_else(|e| e.into_inner());
-    match guard.take() {
-        Some((owner, k, p)) if owner == pid && k == threads => {
-            *guard = Some((owner, k, p.clone()));
-            return Some(p);
+    if let Some((owner, k, p)) = &*guard {
+        if *owner == pid && *k == threads {
+            return Some(p.clone());
         }
-        // Dropping the parent's pool in the child would signal threads
-        // that do not exist here: leave it.
-        Some((owner, _, p)) if owner != pid => core::mem::forget(p),
-        _ => {}
+    }
+    if let Some((owner, _, p)) = guard.take() {
+        if owner != pid {
+            // Dropping the parent's pool in the child would signal threads
+            // that do not exist here: leave it.
+            core::mem::forget(p);
+        }
     }
     let p = rayon::ThreadPoolBuilder::new()
         .num_threads(threads - 1)

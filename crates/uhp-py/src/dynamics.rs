@@ -761,11 +761,7 @@ pub fn contact_force_estimate<'py>(
     let [a, b, c, d] = [0, 1, 2, 3].map(|k| args[k].rows);
     let n = common_len(&[0, 1, 2, 3].map(|k| (names[k], args[k].rows.n())))?;
     // The first sample of each input with a NaN or infinity.
-    let first_bad_at: [AtomicUsize; 4] = Default::default();
-    let first_bad_at = first_bad_at.map(|x| {
-        x.store(usize::MAX, Ordering::Relaxed);
-        x
-    });
+    let first_bad_at: [AtomicUsize; 4] = core::array::from_fn(|_| AtomicUsize::new(usize::MAX));
     let tails = CONTACT_FIELDS.map(|f| f.1);
     // LANES samples per call of the core (SIMD lanes; bit for bit the scalar
     // core), read straight into the rows; the last group of a range is
