@@ -6,7 +6,8 @@
 //!   candump, MCAP-replay and simulated-robot implementations;
 //! - [`dbc`], [`mapping`]: decoding by the DBC, signals to estimator inputs;
 //! - [`assembly`]: frames to cycles to `uhp_dyn::Sample`s;
-//! - [`payload`], [`publish`]: the `#[repr(C)]` message and iceoryx2;
+//! - [`payload`], [`publish`], [`pooled_ipc`]: the `#[repr(C)]` message and
+//!   iceoryx2 (the `ipc` service without a heap allocation per publish);
 //! - [`cdr`], [`mcap_log`]: MCAP logging on a writer thread;
 //! - [`daemon`]: the estimation loop that ties them together;
 //! - [`system`]: real-time scheduling, locked memory, CPU affinity;
@@ -27,6 +28,8 @@ pub mod mapping;
 pub mod mcap_log;
 pub mod notify;
 pub mod payload;
+#[cfg(feature = "publish")]
+pub mod pooled_ipc;
 #[cfg(feature = "publish")]
 pub mod publish;
 pub mod source;

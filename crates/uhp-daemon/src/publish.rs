@@ -3,6 +3,7 @@
 //! `outputs.notify = false`), so that subscribers can wait instead of polling.
 
 use crate::payload::EstimateMessage;
+use crate::pooled_ipc::PooledIpc;
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
@@ -28,15 +29,12 @@ pub struct Qos {
     pub max_subscribers: usize,
 }
 
-type Pubsub = iceoryx2::service::port_factory::publish_subscribe::PortFactory<
-    ipc::Service,
-    EstimateMessage,
-    (),
->;
-type Event = iceoryx2::service::port_factory::event::PortFactory<ipc::Service>;
+type Pubsub =
+    iceoryx2::service::port_factory::publish_subscribe::PortFactory<PooledIpc, EstimateMessage, ()>;
+type Event = iceoryx2::service::port_factory::event::PortFactory<PooledIpc>;
 
 struct Services {
-    node: Node<ipc::Service>,
+    node: Node<PooledIpc>,
     pubsub: Pubsub,
     event: Event,
 }
@@ -52,7 +50,7 @@ fn open(service: &str, qos: Qos) -> Result<Services, PublishError> {
     let node = NodeBuilder::new()
         // The daemon handles SIGTERM/SIGINT itself.
         .signal_handling_mode(SignalHandlingMode::Disabled)
-        .create::<ipc::Service>()
+        .create::<PooledIpc>()
         .map_err(|e| err("cannot create node", &e))?;
     // A daemon killed by SIGKILL (or the watchdog) leaves its ports behind:
     // remove those of dead processes so that the restarted daemon can publish.
@@ -84,8 +82,8 @@ fn open(service: &str, qos: Qos) -> Result<Services, PublishError> {
 
 pub struct EstimatePublisher {
     service: String,
-    publisher: Publisher<ipc::Service, EstimateMessage, ()>,
-    notifier: Notifier<ipc::Service>,
+    publisher: Publisher<PooledIpc, EstimateMessage, ()>,
+    notifier: Notifier<PooledIpc>,
     event_id: EventId,
     notify: bool,
     _services: Services,
@@ -152,8 +150,8 @@ impl EstimatePublisher {
 /// A subscriber that waits on the event (used by `echo`/`stats` and tests).
 pub struct EstimateSubscriber {
     service: String,
-    subscriber: Subscriber<ipc::Service, EstimateMessage, ()>,
-    listener: Listener<ipc::Service>,
+    subscriber: Subscriber<PooledIpc, EstimateMessage, ()>,
+    listener: Listener<PooledIpc>,
     _services: Services,
 }
 
@@ -233,7 +231,7 @@ impl EstimateSubscriber {
         Ok(n)
     }
 
-    pub fn node(&self) -> &Node<ipc::Service> {
+    pub fn node(&self) -> &Node<PooledIpc> {
         &self._services.node
     }
 }

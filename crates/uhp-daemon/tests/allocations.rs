@@ -1,10 +1,8 @@
-//! The estimation loop makes no heap allocation of its own per cycle in
-//! steady state: a 6 s run allocates (on the loop's thread) what a 1 s run
-//! does plus what iceoryx2 itself allocates per publish (measured here: one
-//! per loan in iceoryx2 0.10: `ChunkMutSharedState::new` puts the sample's
-//! shared state in an `Rc`, the ipc service's single-threaded
-//! `ArcSyncPolicy`; `send_copy` loans the same way and no publisher setting
-//! avoids it), give or take a constant.
+//! The estimation loop makes no heap allocation per cycle in steady state:
+//! a 6 s run allocates (on the loop's thread) what a 1 s run does, give or
+//! take a constant, and 1,000 iceoryx2 publishes with their notifications
+//! allocate nothing (`pooled_ipc`: iceoryx2 0.10's `ipc::Service` puts each
+//! loan's shared state in a fresh `Rc`, one allocation per publish).
 //! Writer-thread allocations (compression) are not counted: that thread is
 //! not the 1 kHz loop.
 
@@ -56,8 +54,8 @@ fn allocations_of_a_run(seconds: u64) -> (u64, u64) {
     (n, s.counters.cycles)
 }
 
-/// Allocations of one iceoryx2 publish + notify, in steady state.
-fn iceoryx2_allocations_per_publish() -> f64 {
+/// Allocations of `n` iceoryx2 publishes + notifies, in steady state.
+fn publish_allocations(n: usize) -> u64 {
     use uhp_daemon::publish::{EstimatePublisher, Qos};
     let p = EstimatePublisher::new(
         &service("alloc-probe"),
@@ -75,21 +73,26 @@ fn iceoryx2_allocations_per_publish() -> f64 {
         p.publish(&m).unwrap();
     }
     COUNT.with(|c| c.set(Some(0)));
-    for _ in 0..1000 {
+    for _ in 0..n {
         p.publish(&m).unwrap();
     }
-    COUNT.with(|c| c.replace(None)).unwrap() as f64 / 1000.0
+    COUNT.with(|c| c.replace(None)).unwrap()
 }
 
 #[test]
-fn no_allocation_of_our_own_per_cycle_in_steady_state() {
+fn no_allocation_per_cycle_in_steady_state() {
+    let iox = publish_allocations(1000);
+    assert_eq!(
+        iox, 0,
+        "1000 iceoryx2 publishes (with notify) allocated {iox} times"
+    );
     let (short, c1) = allocations_of_a_run(1);
     let (long, c6) = allocations_of_a_run(6);
     assert_eq!((c1, c6), (1000, 6000));
-    let per_cycle = (long as f64 - short as f64) / (c6 - c1) as f64;
-    let iox = iceoryx2_allocations_per_publish();
+    // 5,000 more cycles; a few allocations of a longer run (a status line,
+    // a grown counter) are not per cycle.
     assert!(
-        per_cycle <= iox + 0.005,
-        "{short} allocations in 1000 cycles, {long} in 6000: {per_cycle:.3} per cycle, iceoryx2 alone {iox:.3}"
+        long <= short + 5,
+        "{short} allocations in 1000 cycles, {long} in 6000"
     );
 }
