@@ -80,7 +80,6 @@ fn benches(c: &mut Criterion) {
         "daemon/cycle_path: {} published, {} log records dropped (live mode: a full queue drops)",
         sink.published, sink.dropped
     );
-    drop(sink);
     let _ = logger.finish();
     let _ = std::fs::remove_dir_all(&dir);
 }

@@ -223,7 +223,6 @@ fn cycles(n: usize, mode: CycleMode) {
         dist(&mut lat),
         sink.published
     );
-    drop(sink);
     let _ = logger.finish();
     let _ = std::fs::remove_dir_all(&dir);
 }

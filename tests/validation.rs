@@ -4,6 +4,8 @@
 //! (The 20 s scenario 5 misses its target by about 1 %: docs/validation.md.)
 //! Not a timing test. The full 20 s run is `cargo run --release --bin
 //! uhp-validate` (docs/validation.md).
+// The negated comparisons (`!(x > y)`) reject NaN on purpose.
+#![allow(clippy::neg_cmp_op_on_partial_ord)]
 #[allow(dead_code)]
 #[path = "../src/validation/mod.rs"]
 mod validation;

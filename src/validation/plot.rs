@@ -88,6 +88,8 @@ pub fn decimate(points: &[(f64, f64)], max: usize) -> Vec<(f64, f64)> {
     out
 }
 
+// The negated comparisons (`!(x > y)`) reject NaN on purpose.
+#[allow(clippy::neg_cmp_op_on_partial_ord)]
 fn range(panel: &Panel) -> (f64, f64, f64, f64) {
     let pts = panel.series.iter().flat_map(|s| s.points.iter());
     let (mut x0, mut x1, mut y0, mut y1) = (

@@ -15,6 +15,9 @@
 //!
 //! [`publish`] and [`daemon`] need the `publish` feature (iceoryx2, default).
 
+// The negated comparisons (`!(x > y)`) reject NaN on purpose.
+#![allow(clippy::neg_cmp_op_on_partial_ord)]
+
 pub mod assembly;
 pub mod cdr;
 pub mod config;

@@ -2,7 +2,7 @@
 //! Thin: parsing arguments and printing; the work is in the library.
 
 use clap::{Parser, Subcommand};
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::sync::atomic::Ordering;
 use std::time::{Duration, Instant};
@@ -115,7 +115,7 @@ fn main() -> ExitCode {
     }
 }
 
-fn load(path: &PathBuf) -> Result<(Config, String), DaemonError> {
+fn load(path: &Path) -> Result<(Config, String), DaemonError> {
     let text = std::fs::read_to_string(path).unwrap_or_default();
     Ok((Config::load(path)?, text))
 }
@@ -228,10 +228,10 @@ fn start(c: Common, replay: Option<PathBuf>) -> Result<(), DaemonError> {
 }
 
 fn identify(
-    log: &PathBuf,
-    config: &PathBuf,
-    out: &PathBuf,
-    plot: &PathBuf,
+    log: &Path,
+    config: &Path,
+    out: &Path,
+    plot: &Path,
     hold: Vec<String>,
     threshold: f64,
 ) -> Result<(), DaemonError> {
@@ -273,7 +273,7 @@ fn identify(
 }
 
 fn subscribe(
-    config: &PathBuf,
+    config: &Path,
     count: Option<u64>,
     timeout: Option<f64>,
     seconds: Option<f64>,

@@ -545,8 +545,10 @@ mod tests {
         // Springs stretched far beyond the workspace.
         let far = Vector2::new(0.5, -0.5);
         assert!(model.estimate(&z, &far, &z, &z).is_err());
-        let mut p = Params::default();
-        p.l3 = -1.0;
+        let p = Params {
+            l3: -1.0,
+            ..Default::default()
+        };
         assert!(ContactForceModel::new(p).is_err());
     }
 }

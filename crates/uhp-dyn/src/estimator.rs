@@ -497,6 +497,7 @@ impl Estimator {
             }
         }
         if let Channel::Ok(qm) = q_m {
+            #[allow(clippy::needless_range_loop)] // j indexes encoder_tick and qm alike
             for j in 0..2 {
                 let (last, _, _) = self.encoder_tick[j];
                 if !(qm[j] == last) {

@@ -354,9 +354,9 @@ mod tests {
                     one[i].init(z[i], 1e-6, 1.0, 100.0);
                 }
             }
-            for i in 0..2 {
-                assert_eq!(pair.state(i), one[i].state(), "step {k}, channel {i}");
-                assert_eq!(pair.covariance(), one[i].covariance(), "step {k}");
+            for (i, one) in one.iter().enumerate() {
+                assert_eq!(pair.state(i), one.state(), "step {k}, channel {i}");
+                assert_eq!(pair.covariance(), one.covariance(), "step {k}");
             }
         }
     }

@@ -14,6 +14,8 @@
 //! - [`sim`]: a deterministic simulator of the whole robot.
 #![no_std]
 #![forbid(unsafe_code)]
+// The negated comparisons (`!(x > y)`) reject NaN on purpose.
+#![allow(clippy::neg_cmp_op_on_partial_ord)]
 
 pub mod contact;
 pub mod estimator;

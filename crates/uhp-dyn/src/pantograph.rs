@@ -392,6 +392,7 @@ pub(crate) fn dynamics_terms_impl<V: Lanes>(
     // Potential energy (Eq. 20, every body including ET) and its gradient.
     let ms = masses(p);
     let mut u = QDual::<V>::cst(0.0);
+    #[allow(clippy::needless_range_loop)] // k indexes centres and ms alike
     for k in 0..4 {
         u += q_dual(l.centres[k].z) * (ms[k] * p.gravity);
     }
@@ -792,9 +793,9 @@ mod tests {
                     let rate = |f: QDual| f.eps[0] * qd[0] + f.eps[1] * qd[1];
                     let v = |c: V3<QDual>| c.map(rate);
                     let mut sum = 0.0;
-                    for k in 0..4 {
-                        let vk = v(l.centres[k]);
-                        sum += m[k] * vk.dot(vk);
+                    for (c, m_k) in l.centres.iter().zip(m) {
+                        let vk = v(*c);
+                        sum += m_k * vk.dot(vk);
                     }
                     let (ka, m2, kb) = bar_coefficients(&p, l.s.re);
                     let (ua, ut) = (v(l.u_a), v(l.u_t));

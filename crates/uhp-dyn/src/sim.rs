@@ -626,7 +626,7 @@ impl Simulator {
         for k in 0..n {
             end_stop |= self.substep(h);
             // Recompute time from the sample count to keep it exact.
-            self.t = self.t + h;
+            self.t += h;
             if k + 1 == n {
                 self.t = libm::round(self.t / cfg.sample_period) * cfg.sample_period;
             }

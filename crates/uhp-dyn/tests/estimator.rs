@@ -147,7 +147,7 @@ fn the_potentiometer_is_checked_against_the_motor_model() {
             s.sample.d_ab[0] += 0.01; // a potentiometer that slipped by 10 mm
         }
         let e = est.step(&s.sample);
-        if k >= 1000 && k < 2000 {
+        if (1000..2000).contains(&k) {
             assert!(
                 !e.flags().contains(Flags::SENSOR_DISAGREEMENT),
                 "false alarm at {k}"

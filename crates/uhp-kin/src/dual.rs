@@ -32,7 +32,7 @@ impl<T: Real, const N: usize> Dual<T, N> {
     fn chain(self, f: T, df: T) -> Self {
         let mut eps = self.eps;
         for e in eps.iter_mut() {
-            *e = *e * df;
+            *e *= df;
         }
         Self { re: f, eps }
     }
@@ -44,7 +44,7 @@ impl<T: Real, const N: usize> Add for Dual<T, N> {
     fn add(self, o: Self) -> Self {
         let mut eps = self.eps;
         for (e, b) in eps.iter_mut().zip(o.eps) {
-            *e = *e + b;
+            *e += b;
         }
         Self {
             re: self.re + o.re,
@@ -58,7 +58,7 @@ impl<T: Real, const N: usize> Sub for Dual<T, N> {
     fn sub(self, o: Self) -> Self {
         let mut eps = self.eps;
         for (e, b) in eps.iter_mut().zip(o.eps) {
-            *e = *e - b;
+            *e -= b;
         }
         Self {
             re: self.re - o.re,

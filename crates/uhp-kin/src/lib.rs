@@ -9,6 +9,8 @@
 //! from evaluating it on [`Dual`] numbers.
 #![no_std]
 #![forbid(unsafe_code)]
+// The negated comparisons (`!(x > y)`) reject NaN on purpose.
+#![allow(clippy::neg_cmp_op_on_partial_ord)]
 
 pub mod dual;
 pub mod error;

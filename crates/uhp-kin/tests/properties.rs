@@ -39,8 +39,8 @@ proptest! {
     fn x_tr_functions_are_total(x in -1.0f64..1.0, y in -1.0f64..1.0, z in -1.0f64..1.0) {
         let p = Params::default();
         let v = Vector3::new(x, y, z);
-        for r in [x_cn_from_x_tr(&p, &v).map(|v| v.as_slice().to_vec()), jacobian_x(&p, &v).map(|m| m.as_slice().to_vec()), slider_d1(&p, &v).map(|d| vec![d])] {
-            if let Ok(vals) = r { prop_assert!(all_finite(&vals)); }
+        for vals in [x_cn_from_x_tr(&p, &v).map(|v| v.as_slice().to_vec()), jacobian_x(&p, &v).map(|m| m.as_slice().to_vec()), slider_d1(&p, &v).map(|d| vec![d])].into_iter().flatten() {
+            prop_assert!(all_finite(&vals));
         }
         let l = cable_lengths(&p, &v);
         prop_assert!(all_finite(&l));

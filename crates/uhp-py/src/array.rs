@@ -393,9 +393,9 @@ impl<const NO: usize> Outs<NO> {
             items[j] = Some(bools_to_py(py, n, self.tails[j], b)?);
         }
         if n.is_none() {
-            for j in 0..NO {
-                if items[j].is_none() && self.tails[j].is_empty() {
-                    items[j] = Some(self.get(j)[0].into_pyobject(py)?.into_any());
+            for (j, item) in items.iter_mut().enumerate() {
+                if item.is_none() && self.tails[j].is_empty() {
+                    *item = Some(self.get(j)[0].into_pyobject(py)?.into_any());
                 }
             }
         }

@@ -95,8 +95,11 @@ pub fn config(data: &[u8]) {
     }
 }
 
+/// A fuzz target: checks one input, panics only on a bug.
+pub type Check = fn(&[u8]);
+
 /// Every target by name (the directory names under corpus/ and regressions/).
-pub const TARGETS: [(&str, fn(&[u8])); 4] = [
+pub const TARGETS: [(&str, Check); 4] = [
     ("frame_dbc", frame_dbc),
     ("candump", candump),
     ("mcap_replay", mcap_replay),

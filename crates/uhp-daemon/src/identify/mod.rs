@@ -105,13 +105,19 @@ pub fn identify(
     prior
         .validate()
         .map_err(|e| IdentError::Options(format!("prior parameters: {e}")))?;
-    if !(o.cutoff_hz.is_finite() && o.cutoff_hz > 0.0)
-        || !(o.threshold.is_finite() && o.threshold > 0.0)
-        || !(o.edge_s.is_finite() && o.edge_s >= 0.0)
-        || !(o.min_seconds.is_finite() && o.min_seconds > 0.0)
-        || !(o.min_drum_speed.is_finite() && o.min_drum_speed >= 0.0)
-        || !(o.min_tension_fraction.is_finite() && (0.0..1.0).contains(&o.min_tension_fraction))
-    {
+    let valid = o.cutoff_hz.is_finite()
+        && o.cutoff_hz > 0.0
+        && o.threshold.is_finite()
+        && o.threshold > 0.0
+        && o.edge_s.is_finite()
+        && o.edge_s >= 0.0
+        && o.min_seconds.is_finite()
+        && o.min_seconds > 0.0
+        && o.min_drum_speed.is_finite()
+        && o.min_drum_speed >= 0.0
+        && o.min_tension_fraction.is_finite()
+        && (0.0..1.0).contains(&o.min_tension_fraction);
+    if !valid {
         return Err(IdentError::Options(
             "cutoff, threshold and min_seconds must be positive, edge and speed >= 0, tension fraction in [0, 1)".into(),
         ));

@@ -57,6 +57,9 @@ pub struct ParamsFile {
     pub identification: Option<IdentificationRecord>,
 }
 
+/// One plot panel: its title, three (t, value) series and their labels.
+type Panel = (String, [Vec<(f64, f64)>; 3], [&'static str; 3]);
+
 impl Identification {
     pub fn record(&self, log: &str) -> IdentificationRecord {
         IdentificationRecord {
@@ -150,8 +153,8 @@ impl Identification {
             .min(self.rows.pantograph.first().map(|r| r.t).unwrap_or(0.0));
         let in_window = |t: f64| t - t0 <= seconds;
         let beta0 = self.prior.beta;
-        let mut panels: Vec<(String, [Vec<(f64, f64)>; 3], [&str; 3])> = Vec::new();
-        for j in 0..2 {
+        let mut panels: Vec<Panel> = Vec::new();
+        for (j, beta0_j) in beta0.into_iter().enumerate() {
             let rows: Vec<_> = self
                 .rows
                 .motor
@@ -165,8 +168,8 @@ impl Identification {
                 format!("motor {} torque tau_m{} (N m)", j + 1, j + 1),
                 [
                     pts(&|r| r.tau),
-                    pts(&|r| motor_prediction(&self.prior, r, beta0[j])),
-                    pts(&|r| motor_prediction(&self.params, r, beta0[j])),
+                    pts(&|r| motor_prediction(&self.prior, r, beta0_j)),
+                    pts(&|r| motor_prediction(&self.params, r, beta0_j)),
                 ],
                 ["measured", "Eq. 11 with the prior", "Eq. 11 with the fit"],
             ));

@@ -177,8 +177,8 @@ fn segments(
             cur.q[j].push(q[j]);
             cur.tau[j].push(tau[j]);
         }
-        for i in 0..3 {
-            cur.f_cn[i].push(f[i]);
+        for (f_cn, f) in cur.f_cn.iter_mut().zip(f) {
+            f_cn.push(f);
         }
         last_t = s.t;
     }
@@ -273,13 +273,13 @@ pub fn build(samples: &[Sample], prior: &Params, o: &IdentOptions) -> Result<Row
             let tilt = uhp_kin::tilt(&Vector2::new(q[0][k], q[1][k])).to_degrees();
             stats.max_tilt_deg = stats.max_tilt_deg.max(tilt);
         }
-        for j in 0..2 {
-            let (lo, hi) = q_m[j][edge..n - edge]
+        for (q_m, stroke) in q_m.iter().zip(stats.max_drum_stroke.iter_mut()) {
+            let (lo, hi) = q_m[edge..n - edge]
                 .iter()
                 .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
                     (a.min(*v), b.max(*v))
                 });
-            stats.max_drum_stroke[j] = stats.max_drum_stroke[j].max(hi - lo);
+            *stroke = stroke.max(hi - lo);
         }
         // Motor rows: the Coulomb column filtered like the measured torque.
         for j in 0..2 {

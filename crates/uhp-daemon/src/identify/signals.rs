@@ -103,10 +103,10 @@ mod tests {
             })
             .collect();
         let y = zero_phase(&x, 15.0, fs);
-        for k in 500..3500 {
+        for (k, yk) in (500..3500).zip(&y[500..3500]) {
             let t = k as f64 / fs;
             let slow = (2.0 * PI * 2.0 * t).sin();
-            assert!((y[k] - slow).abs() < 2e-3, "k {k}: {} vs {slow}", y[k]);
+            assert!((yk - slow).abs() < 2e-3, "k {k}: {yk} vs {slow}");
         }
         let (d1, d2) = derivatives(&y, 1.0 / fs);
         let t = 1.0;
