@@ -50,8 +50,11 @@ fi
 # A dynamically linked daemon (the suite passes its release build, which
 # saves a second cold build) brings its loader and libraries along, at the
 # paths ldd gives; the guest copies them into its root before running it.
-if ldd "$bin" 2>&1 | grep -q '=>'; then
-    for lib in $(ldd "$bin" | grep -o '/[^ ]*'); do
+# ldd's output is read whole first: `ldd | grep -q` under pipefail fails
+# whenever grep exits before ldd has written everything (SIGPIPE).
+deps=$(ldd "$bin" 2>&1 || true)
+if grep -q '=>' <<<"$deps"; then
+    for lib in $(grep -o '/[^ ]*' <<<"$deps"); do
         mkdir -p "$share/sysroot$(dirname "$lib")"
         cp -L "$lib" "$share/sysroot$lib" || fail "cannot copy $lib for the guest"
     done
