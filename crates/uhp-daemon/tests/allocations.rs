@@ -1,18 +1,23 @@
 //! The estimation loop makes no heap allocation per cycle in steady state:
-//! a 6 s run allocates (on the loop's thread) what a 1 s run does, give or
-//! take a constant, and 1,000 iceoryx2 publishes with their notifications
-//! allocate nothing (`pooled_ipc`: iceoryx2 0.10's `ipc::Service` puts each
-//! loan's shared state in a fresh `Rc`, one allocation per publish).
-//! Writer-thread allocations (compression) are not counted: that thread is
-//! not the 1 kHz loop.
+//! on the loop's thread, at most a few one-time allocations happen between
+//! the 1,000th and the 5,900th cycle of a simulated run (counted from inside the loop, by a
+//! source that wraps the simulator), and 1,000 iceoryx2 publishes with their
+//! notifications allocate nothing (`pooled_ipc`: iceoryx2 0.10's
+//! `ipc::Service` puts each loan's shared state in a fresh `Rc`, one
+//! allocation per publish). Start-up and shutdown allocate, and how much
+//! varies with the service name's length (iceoryx2 formats paths), so whole
+//! runs are not compared. Writer-thread allocations (compression) are not
+//! counted: that thread is not the 1 kHz loop.
 
 mod common;
 use common::*;
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
+use std::rc::Rc;
 use std::time::Duration;
 use uhp_daemon::config::Config;
 use uhp_daemon::daemon::{run, Pipeline, RunOptions};
+use uhp_daemon::source::{CanSource, SourceError, SourceEvent};
 
 struct Counting;
 thread_local! {
@@ -34,8 +39,41 @@ unsafe impl GlobalAlloc for Counting {
 #[global_allocator]
 static A: Counting = Counting;
 
-fn allocations_of_a_run(seconds: u64) -> (u64, u64) {
-    let dir = scratch(&format!("alloc-{seconds}"));
+/// The simulator, reading the loop thread's allocation count as the loop
+/// asks for the frame after `window.0` and after `window.1` frames.
+struct Probe {
+    inner: Box<dyn CanSource>,
+    frames: u64,
+    window: (u64, u64),
+    counts: Rc<Cell<[Option<u64>; 2]>>,
+}
+impl CanSource for Probe {
+    fn next(&mut self, max_wait: Duration) -> Result<SourceEvent, SourceError> {
+        for (i, at) in [self.window.0, self.window.1].into_iter().enumerate() {
+            if self.frames == at {
+                let mut c = self.counts.get();
+                c[i] = COUNT.with(|n| n.get());
+                self.counts.set(c);
+            }
+        }
+        let e = self.inner.next(max_wait)?;
+        if matches!(e, SourceEvent::Frame(_)) {
+            self.frames += 1;
+        }
+        Ok(e)
+    }
+    fn now_ns(&self) -> Option<u64> {
+        self.inner.now_ns()
+    }
+    fn describe(&self) -> String {
+        self.inner.describe()
+    }
+}
+
+/// Allocations on the loop's thread between cycles 1,000 and 5,900 of a
+/// 6 s simulated run (7 frames a cycle), and the run's cycle count.
+fn allocations_in_steady_state() -> (u64, u64) {
+    let dir = scratch("alloc");
     let config = write_config(
         &dir,
         &service("alloc"),
@@ -44,14 +82,23 @@ fn allocations_of_a_run(seconds: u64) -> (u64, u64) {
         "",
     );
     let p = Pipeline::new(Config::load(&config).unwrap()).unwrap();
-    let source = p.open_source().unwrap();
+    let counts = Rc::new(Cell::new([None; 2]));
+    let source = Box::new(Probe {
+        inner: p.open_source().unwrap(),
+        frames: 0,
+        window: (7 * 1000, 7 * 5900),
+        counts: counts.clone(),
+    });
     let mut opts = RunOptions::new();
     opts.status = false;
-    opts.duration = Some(Duration::from_secs(seconds));
+    opts.duration = Some(Duration::from_secs(6));
     COUNT.with(|c| c.set(Some(0)));
     let s = run(&p, source, opts).unwrap();
-    let n = COUNT.with(|c| c.replace(None)).unwrap();
-    (n, s.counters.cycles)
+    COUNT.with(|c| c.set(None));
+    match counts.get() {
+        [Some(a), Some(b)] => (b - a, s.counters.cycles),
+        c => panic!("the loop did not reach both probe points: {c:?}"),
+    }
 }
 
 /// Allocations of `n` iceoryx2 publishes + notifies, in steady state.
@@ -86,13 +133,14 @@ fn no_allocation_per_cycle_in_steady_state() {
         iox, 0,
         "1000 iceoryx2 publishes (with notify) allocated {iox} times"
     );
-    let (short, c1) = allocations_of_a_run(1);
-    let (long, c6) = allocations_of_a_run(6);
-    assert_eq!((c1, c6), (1000, 6000));
-    // 5,000 more cycles; a few allocations of a longer run (a status line,
-    // a grown counter) are not per cycle.
+    let (n, cycles) = allocations_in_steady_state();
+    assert_eq!(cycles, 6000);
+    // Lazy one-time set-up may fall in the window: the first time the
+    // MCAP queue is full (a loaded machine) a blocking send allocates its
+    // thread's crossbeam context and grows the waker list (2 allocations;
+    // live sources never block). One allocation per cycle would be 4,900.
     assert!(
-        long <= short + 5,
-        "{short} allocations in 1000 cycles, {long} in 6000"
+        n <= 8,
+        "{n} allocations on the loop's thread in 4,900 steady-state cycles"
     );
 }
