@@ -2,7 +2,9 @@
 
 mod common;
 use common::*;
+use std::os::unix::net::UnixDatagram;
 use std::process::Command;
+use std::time::Duration;
 
 #[test]
 fn echo_and_stats_print_live_estimates() {
@@ -88,16 +90,31 @@ fn a_second_daemon_on_the_same_service_is_refused() {
         "",
     );
     let cfg = config.to_str().unwrap();
-    let mut first = spawn(&["run", "--config", cfg, "--duration", "3", "-q"]);
-    std::thread::sleep(std::time::Duration::from_millis(700));
+    // The second starts once the first is READY (its publisher exists), not
+    // after a guessed delay: a loaded machine may start the first slowly.
+    let sock_path = dir.join("notify.sock");
+    let sock = UnixDatagram::bind(&sock_path).unwrap();
+    sock.set_read_timeout(Some(Duration::from_secs(120)))
+        .unwrap();
+    let mut first = Command::new(bin())
+        .args(["run", "--config", cfg, "--duration", "60", "-q"])
+        .env("NOTIFY_SOCKET", &sock_path)
+        .spawn()
+        .unwrap();
+    let mut buf = [0u8; 256];
+    let n = sock.recv(&mut buf).expect("READY from the first daemon");
+    assert_eq!(&buf[..n], b"READY=1\n");
     let second = Command::new(bin())
         .args(["run", "--config", cfg, "--duration", "1", "-q"])
         .output()
         .unwrap();
+    // SAFETY: signalling our own child.
+    unsafe { libc::kill(first.id() as i32, libc::SIGTERM) };
+    let first_status = first.wait().unwrap();
     let err = String::from_utf8_lossy(&second.stderr);
     assert!(!second.status.success(), "two publishers on one service");
     assert!(err.contains("cannot create publisher"), "{err}");
-    assert!(first.wait().unwrap().success());
+    assert!(first_status.success(), "the first daemon: {first_status}");
 }
 
 #[test]

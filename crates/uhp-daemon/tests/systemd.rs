@@ -12,7 +12,7 @@ fn notify_ready_watchdog_stopping() {
     let dir = scratch("systemd");
     let sock_path = dir.join("notify.sock");
     let sock = UnixDatagram::bind(&sock_path).unwrap();
-    sock.set_read_timeout(Some(Duration::from_secs(10)))
+    sock.set_read_timeout(Some(Duration::from_secs(60)))
         .unwrap();
     let config = write_config(
         &dir,
@@ -40,13 +40,13 @@ fn notify_ready_watchdog_stopping() {
         .count()
         < 6
     {
-        let n = sock.recv(&mut buf).expect("a notification within 10 s");
+        let n = sock.recv(&mut buf).expect("a notification within 60 s");
         msgs.push(String::from_utf8_lossy(&buf[..n]).to_string());
     }
     // SAFETY: signalling our own child.
     unsafe { libc::kill(child.id() as i32, libc::SIGTERM) };
     loop {
-        let n = sock.recv(&mut buf).expect("STOPPING within 10 s");
+        let n = sock.recv(&mut buf).expect("STOPPING within 60 s");
         let m = String::from_utf8_lossy(&buf[..n]).to_string();
         let stop = m.starts_with("STOPPING=1");
         msgs.push(m);
