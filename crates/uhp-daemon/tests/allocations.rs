@@ -1,13 +1,13 @@
-//! The estimation loop makes no heap allocation per cycle in steady state:
-//! on the loop's thread, at most a few one-time allocations happen between
-//! the 1,000th and the 5,900th cycle of a simulated run (counted from inside the loop, by a
-//! source that wraps the simulator), and 1,000 iceoryx2 publishes with their
-//! notifications allocate nothing (`pooled_ipc`: iceoryx2 0.10's
-//! `ipc::Service` puts each loan's shared state in a fresh `Rc`, one
-//! allocation per publish). Start-up and shutdown allocate, and how much
-//! varies with the service name's length (iceoryx2 formats paths), so whole
-//! runs are not compared. Writer-thread allocations (compression) are not
-//! counted: that thread is not the 1 kHz loop.
+//! The estimation loop makes no heap allocation per cycle in steady state: on
+//! the loop's thread, at most a few one-time allocations happen between the
+//! 1,000th and the 5,900th cycle of a simulated run (counted from inside the
+//! loop, by a source that wraps the simulator), and 1,000 iceoryx2 publishes
+//! with their notifications allocate nothing (`pooled_ipc`: iceoryx2 0.10's
+//! `ipc::Service` puts each loan's shared state in a fresh `Rc`, one allocation
+//! per publish). Start-up and shutdown allocate, and how much varies with the
+//! service name's length (iceoryx2 formats paths), so whole runs are not
+//! compared. Writer-thread allocations (compression) are not counted: that
+//! thread is not the 1 kHz loop.
 
 mod common;
 use common::*;
