@@ -40,16 +40,16 @@ unsafe impl GlobalAlloc for Counting {
 static A: Counting = Counting;
 
 /// The simulator, reading the loop thread's allocation count as the loop
-/// asks for the frame after `window.0` and after `window.1` frames.
+/// asks for the frame after `window[0]` and after `window[1]` frames.
 struct Probe {
     inner: Box<dyn CanSource>,
     frames: u64,
-    window: (u64, u64),
+    window: [u64; 2],
     counts: Rc<Cell<[Option<u64>; 2]>>,
 }
 impl CanSource for Probe {
     fn next(&mut self, max_wait: Duration) -> Result<SourceEvent, SourceError> {
-        for (i, at) in [self.window.0, self.window.1].into_iter().enumerate() {
+        for (i, at) in self.window.into_iter().enumerate() {
             if self.frames == at {
                 let mut c = self.counts.get();
                 c[i] = COUNT.with(|n| n.get());
@@ -86,7 +86,7 @@ fn allocations_in_steady_state() -> (u64, u64) {
     let source = Box::new(Probe {
         inner: p.open_source().unwrap(),
         frames: 0,
-        window: (7 * 1000, 7 * 5900),
+        window: [7 * 1000, 7 * 5900],
         counts: counts.clone(),
     });
     let mut opts = RunOptions::new();
