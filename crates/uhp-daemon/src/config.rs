@@ -438,7 +438,9 @@ impl Config {
         }
         if let Err(e) = self.estimator.validate() {
             let key = match e {
-                uhp_dyn::estimator::EstimatorError::Config(n) => format!("estimator.{n}"),
+                uhp_dyn::estimator::EstimatorError::Config { setting, .. } => {
+                    format!("estimator.{setting}")
+                }
                 uhp_dyn::estimator::EstimatorError::Params(p) => {
                     format!("params.{}", param_key(&p))
                 }

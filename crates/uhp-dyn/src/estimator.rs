@@ -1,28 +1,39 @@
 //! The streaming estimator: one [`Sample`] in, one [`Estimate`] out, fixed
-//! size, no allocation.
+//! size, no allocation (docs/model.md Sec. 8).
 //!
-//! Pipeline per sample:
-//! 1. q from the SEA (closed-form forward kinematics of q_m, dA, dB, then
-//!    q from x_Tr) and/or from the inclinometer (exact roll/pitch inverse);
-//! 2. a constant-acceleration Kalman filter per coordinate gives q, q', q''
-//!    (and one per drum gives q_m', q_m'' for the motor model);
-//! 3. the cables: elongations, tensions (slack detected), F_Tr, tau_S;
-//! 4. the pantograph dynamics at (q, q'): tau_c by inverse dynamics and by the
+//! [`Estimator::step`] runs these stages, each a function with a small result:
+//! 1. [`Estimator::advance_time`]: dt, or a restart after a time jump;
+//! 2. [`Channels::check`]: each channel present, finite and in range;
+//! 3. [`PoseMeasurements::new`]: q from the SEA (closed-form forward
+//!    kinematics of q_m, dA, dB, then q from x_Tr) and from the inclinometer;
+//! 4. [`Estimator::filter_motion`]: the contact-force Kalman filter per
+//!    coordinate ([`crate::disturbance`]) gives q, q' and the acceleration the
+//!    model does not explain; the drum and motor-torque filters give q_m',
+//!    q_m'' and a smoothed tau_m;
+//! 5. [`Cables::new`]: elongations, tensions (slack detected), F_Tr, tau_S;
+//! 6. [`ModelAcceleration::new`]: M^-1 (J_Tr^T F_Tr - c - g) and its
+//!    stiffness, the filter's input for the next sample;
+//! 7. [`Estimator::contact_force`]: tau_c from the filter and from the
 //!    momentum observer, each mapped to the minimum-norm F_Cn;
-//! 5. the checks: workspace, near-singular, slack, missing or out-of-range
-//!    channels, and the potentiometers against the motor-torque prediction.
+//! 8. [`Estimator::torque_sensor`]: the paper's test-2 virtual sensor
+//!    (elongations from motor torque) and its check against the
+//!    potentiometers; test 3 and the stuck-sensor test.
+use crate::disturbance::DisturbanceObserver;
 use crate::filter::{KalmanCa, KalmanCaPair};
 use crate::monitor::{
     cable_offsets, inclinometer_from_x_tr, x_tr_from_axis, Monitor, Predictions, StuckConfig,
 };
 use crate::observer::MomentumObserver;
-use crate::pantograph::{dynamics_terms_lean, f_tr_tangent_from_required, Factor2, JacobianGram};
+use crate::pantograph::{
+    dynamics_terms_lean, f_tr_tangent_from_required, DynTerms, Factor2, JacobianGram,
+};
 use crate::sea::{
     elongation_from_spring_torque_lengths, spring_torques, tensions,
     transmission_force_from_directions,
 };
+pub use crate::types::InclinometerKind;
 use crate::types::{Estimate, Flags, Sample};
-use nalgebra::{Vector2, Vector3};
+use nalgebra::{Matrix3x2, Vector2, Vector3};
 use uhp_kin::{
     cable_geometry, q_and_axis_from_inclinometer, q_from_x_tr, sea_forward_kinematics,
     spring_elongation_from_lengths, x_tr_from_q, KinError, ParamError, Params,
@@ -41,7 +52,7 @@ pub enum PoseSource {
     Fused,
 }
 
-/// The filter that gives q' and q''.
+/// What drives the q filter besides its measurements.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 #[cfg_attr(feature = "serde", serde(rename_all = "snake_case"))]
@@ -52,17 +63,10 @@ pub enum MotionFilter {
     /// M^-1 (J_Tr^T F_Tr - c - g); its third state is the unmodelled
     /// acceleration, so M times it is tau_c (default).
     ModelAided,
-}
-
-/// How the inclinometer reports the bar's orientation.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
-#[cfg_attr(feature = "serde", serde(rename_all = "snake_case"))]
-pub enum InclinometerKind {
-    /// A gravity inclinometer: roll, pitch (spec Sec. 4), converted exactly.
-    RollPitch,
-    /// A sensor that reports (alpha, beta) directly.
-    AlphaBeta,
+    /// The contact-force observer of [`crate::disturbance`]: the same model
+    /// input, its error poles placed at `force_bandwidth_hz`, so that the
+    /// force estimate has one designed, flat bandwidth and delay.
+    ForceObserver,
 }
 
 /// Every tuning knob of the estimator, with defaults for the spec's sensors.
@@ -76,6 +80,10 @@ pub struct EstimatorConfig {
     /// Spectral density of the q filter's third state rate ((rad/s^3)^2 s):
     /// the jerk (constant-acceleration) or the unmodelled acceleration's rate.
     pub q_jerk_psd: f64,
+    /// The contact-force observer's bandwidth (Hz), `MotionFilter::ForceObserver`
+    /// only: the radius of its poles (docs/model.md Sec. 8.1), which trades the
+    /// force estimate's noise against its delay (docs/validation.md).
+    pub force_bandwidth_hz: f64,
     /// Standard deviation of q from the SEA kinematics (rad).
     pub q_sea_sigma: f64,
     /// Standard deviation of q from the inclinometer (rad).
@@ -136,6 +144,7 @@ impl Default for EstimatorConfig {
             motion_filter: MotionFilter::ModelAided,
             inclinometer_kind: InclinometerKind::RollPitch,
             q_jerk_psd: 0.7,
+            force_bandwidth_hz: 12.0,
             q_sea_sigma: 3.0e-4,
             q_inclinometer_sigma: 9.0e-4,
             q_m_jerk_psd: 1.0e2,
@@ -166,8 +175,21 @@ impl Default for EstimatorConfig {
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum EstimatorError {
     Params(ParamError),
-    /// A tuning value is not finite or not positive.
-    Config(&'static str),
+    /// A tuning value is out of its range: the setting and what it must be.
+    Config {
+        setting: &'static str,
+        requirement: &'static str,
+    },
+}
+
+impl EstimatorError {
+    /// The setting a `Config` error names.
+    pub fn setting(&self) -> Option<&'static str> {
+        match self {
+            EstimatorError::Config { setting, .. } => Some(setting),
+            EstimatorError::Params(_) => None,
+        }
+    }
 }
 
 impl From<ParamError> for EstimatorError {
@@ -180,22 +202,30 @@ impl core::fmt::Display for EstimatorError {
     fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
         match self {
             EstimatorError::Params(e) => write!(f, "{e}"),
-            EstimatorError::Config(n) => {
-                write!(f, "estimator setting `{n}` must be finite and positive")
-            }
+            EstimatorError::Config {
+                setting,
+                requirement,
+            } => write!(f, "estimator setting `{setting}` must be {requirement}"),
         }
     }
 }
 
-#[cfg(feature = "std")]
-extern crate std;
-#[cfg(feature = "std")]
-impl std::error::Error for EstimatorError {}
+impl core::error::Error for EstimatorError {}
+
+const FINITE_POSITIVE: &str = "finite and positive";
+
+fn config_error(setting: &'static str, requirement: &'static str) -> EstimatorError {
+    EstimatorError::Config {
+        setting,
+        requirement,
+    }
+}
 
 impl EstimatorConfig {
     pub fn validate(&self) -> Result<(), EstimatorError> {
         let positive = [
             ("q_jerk_psd", self.q_jerk_psd),
+            ("force_bandwidth_hz", self.force_bandwidth_hz),
             ("q_sea_sigma", self.q_sea_sigma),
             ("q_inclinometer_sigma", self.q_inclinometer_sigma),
             ("q_m_jerk_psd", self.q_m_jerk_psd),
@@ -217,27 +247,42 @@ impl EstimatorConfig {
         ];
         for (name, v) in positive {
             if !(v.is_finite() && v > 0.0) {
-                return Err(EstimatorError::Config(name));
+                return Err(config_error(name, FINITE_POSITIVE));
             }
+        }
+        // Poles beyond a fifth of the sample rate are not a filter any more.
+        if !(self.force_bandwidth_hz * self.nominal_dt <= 0.2) {
+            return Err(config_error(
+                "force_bandwidth_hz",
+                "at most a fifth of the sample rate (1 / nominal_dt)",
+            ));
         }
         let [lo, hi] = self.elongation_range;
         if !(lo.is_finite() && hi.is_finite() && lo < hi) {
-            return Err(EstimatorError::Config("elongation_range"));
+            return Err(config_error("elongation_range", "finite and increasing"));
         }
         let [clo, chi] = self.contact_band;
         if !(clo.is_finite() && chi.is_finite() && clo >= 0.0 && clo < chi) {
-            return Err(EstimatorError::Config("contact_band"));
+            return Err(config_error(
+                "contact_band",
+                "finite, the lower value >= 0 and below the upper",
+            ));
         }
         if !(self.quasi_static_hz.is_finite() && self.quasi_static_hz >= 0.0) {
-            return Err(EstimatorError::Config("quasi_static_hz"));
+            return Err(config_error("quasi_static_hz", "finite and >= 0"));
         }
         if let Some(name) = self.stuck.invalid() {
-            return Err(EstimatorError::Config(name));
+            return Err(config_error(name, FINITE_POSITIVE));
         }
         if self.max_gap <= self.nominal_dt {
-            return Err(EstimatorError::Config("max_gap"));
+            return Err(config_error("max_gap", "longer than nominal_dt"));
         }
         Ok(())
+    }
+
+    /// The observer's pole radius (rad/s).
+    pub fn force_omega(&self) -> f64 {
+        2.0 * core::f64::consts::PI * self.force_bandwidth_hz
     }
 }
 
@@ -249,6 +294,7 @@ pub struct Estimator {
     max_tilt: f64,
     config: EstimatorConfig,
     q_filter: [KalmanCa; 2],
+    force_observer: [DisturbanceObserver; 2],
     q_m_filter: KalmanCaPair,
     tau_m_filter: KalmanCaPair,
     /// Per drum: the last encoder reading, when it last changed, and which way.
@@ -258,18 +304,11 @@ pub struct Estimator {
     drum_hold: [(f64, f64); 2],
     observer: MomentumObserver,
     /// The model's acceleration at the last estimate: the filter's input.
-    model_accel: Vector2<f64>,
-    /// -d(model_accel)/dq, diagonal: the cables' stiffness seen by each coordinate.
-    model_stiffness: Vector2<f64>,
+    model: ModelAcceleration,
     last_t: f64,
     since_start: u32,
-    /// The quasi-static part of the model acceleration (first-order low-pass
-    /// at `quasi_static_hz`); NaN until the first model evaluation.
-    model_accel_slow: Vector2<f64>,
-    /// Running mean square of the estimated F_Cn (N^2), for contact detection.
-    contact_ms: f64,
-    /// The contact weight applied at the last sample.
-    contact_w: f64,
+    /// The quasi-static split of the model-aided filter.
+    split: QuasiStaticSplit,
     monitor: Monitor,
 }
 
@@ -282,72 +321,22 @@ fn within<const N: usize>(v: &[f64; N], limit: f64) -> bool {
 }
 
 /// A channel after the range checks: usable, absent, or rejected.
-enum Channel<T> {
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Channel<T> {
     Ok(T),
     Missing,
     OutOfRange,
 }
 
-impl Estimator {
-    pub fn new(params: Params, config: EstimatorConfig) -> Result<Self, EstimatorError> {
-        params.validate()?;
-        config.validate()?;
-        Ok(Self {
-            params,
-            max_tilt: params.max_tilt(),
-            config,
-            q_filter: [KalmanCa::new(config.q_jerk_psd); 2],
-            q_m_filter: KalmanCaPair::new(config.q_m_jerk_psd),
-            tau_m_filter: KalmanCaPair::new(config.tau_m_jerk_psd),
-            encoder_tick: [(f64::NAN, f64::NAN, 0.0); 2],
-            drum_hold: [(f64::NAN, f64::NAN); 2],
-            observer: MomentumObserver::new(config.observer_gain),
-            model_accel: Vector2::zeros(),
-            model_stiffness: Vector2::zeros(),
-            last_t: f64::NAN,
-            since_start: 0,
-            model_accel_slow: Vector2::repeat(f64::NAN),
-            contact_ms: 0.0,
-            contact_w: 0.0,
-            monitor: Monitor::new(),
-        })
+impl<T: Copy> Channel<T> {
+    pub fn ok(&self) -> Option<T> {
+        match self {
+            Channel::Ok(v) => Some(*v),
+            _ => None,
+        }
     }
 
-    pub fn params(&self) -> &Params {
-        &self.params
-    }
-
-    pub fn config(&self) -> &EstimatorConfig {
-        &self.config
-    }
-
-    /// Restart the filters and the observer; the next sample initialises them.
-    pub fn reset(&mut self) {
-        self.q_filter.iter_mut().for_each(KalmanCa::reset);
-        self.q_m_filter.reset();
-        self.tau_m_filter.reset();
-        self.observer.reset();
-        self.encoder_tick = [(f64::NAN, f64::NAN, 0.0); 2];
-        self.drum_hold = [(f64::NAN, f64::NAN); 2];
-        self.model_accel = Vector2::zeros();
-        self.model_stiffness = Vector2::zeros();
-        self.last_t = f64::NAN;
-        self.since_start = 0;
-        self.model_accel_slow = Vector2::repeat(f64::NAN);
-        self.contact_ms = 0.0;
-        self.contact_w = 0.0;
-        self.monitor.reset();
-    }
-
-    /// The channels the last step found stuck ([`Monitor`] bits).
-    pub fn stuck_channels(&self) -> u8 {
-        self.monitor.stuck()
-    }
-
-    fn check<const N: usize>(
-        v: Option<[f64; N]>,
-        ok: impl Fn(&[f64; N]) -> bool,
-    ) -> Channel<[f64; N]> {
+    fn check(v: Option<T>, finite: impl Fn(&T) -> bool, ok: impl Fn(&T) -> bool) -> Self {
         match v {
             None => Channel::Missing,
             Some(x) if !finite(&x) => Channel::Missing,
@@ -356,66 +345,81 @@ impl Estimator {
         }
     }
 
-    /// How much of the quasi-static split applies: 0 with a free handle, 1
-    /// while a contact force is detected (a C1 ramp across `contact_band`).
-    fn contact_weight(&self) -> f64 {
-        let [lo, hi] = self.config.contact_band;
-        let x = ((libm::sqrt(self.contact_ms) - lo) / (hi - lo)).clamp(0.0, 1.0);
-        x * x * (3.0 - 2.0 * x)
-    }
-
-    /// Estimate from one sample.
-    pub fn step(&mut self, s: &Sample) -> Estimate {
-        let mut flags = Flags::empty();
-        if !s.t.is_finite() {
-            return Estimate::invalid(
-                s.t,
-                Flags::TIME_JUMP | Flags::MISSING_INPUT | Flags::DYNAMICS_INVALID,
-            );
-        }
-
-        // Time: a non-increasing or too long step restarts the filters.
-        let mut dt = s.t - self.last_t;
-        if self.last_t.is_finite() && !(dt > 0.0 && dt <= self.config.max_gap) {
-            flags.insert(Flags::TIME_JUMP);
-            self.reset();
-        }
-        if !self.last_t.is_finite() {
-            dt = self.config.nominal_dt;
-        }
-        // Borrowed, not copied: the two structs are ~650 bytes.
-        let (cfg, p) = (&self.config, &self.params);
-
-        // Channels, each checked for presence and range.
-        let note = |c: &Channel<_>, flags: &mut Flags| match c {
+    /// MISSING_INPUT or OUT_OF_RANGE for a channel the estimate needs.
+    fn note_required(&self, flags: &mut Flags) {
+        match self {
             Channel::Ok(_) => {}
             Channel::Missing => flags.insert(Flags::MISSING_INPUT),
             Channel::OutOfRange => flags.insert(Flags::OUT_OF_RANGE),
-        };
-        let q_m = Self::check(Some(s.q_m), |v| within(v, cfg.q_m_limit));
-        let [lo, hi] = cfg.elongation_range;
-        let d_ab = Self::check(Some(s.d_ab), |v| v.iter().all(|x| *x >= lo && *x <= hi));
-        let incl = Self::check(s.inclinometer, |v| within(v, cfg.inclinometer_limit));
-        let tau_m = Self::check(s.tau_m, |v| within(v, cfg.tau_m_limit));
-        let f_cn_meas = Self::check(s.f_cn, |v| within(v, cfg.f_cn_limit));
-        note(&q_m, &mut flags);
-        note(&d_ab, &mut flags);
-        if cfg.pose_source != PoseSource::Sea {
-            note(&incl, &mut flags);
         }
-        if let Channel::OutOfRange = tau_m {
-            flags.insert(Flags::OUT_OF_RANGE);
-        }
-        if let Channel::OutOfRange = f_cn_meas {
-            flags.insert(Flags::OUT_OF_RANGE);
-        }
+    }
 
-        // Pose measurements, with x_Tr from the SEA and the bar's axis from
-        // the inclinometer for the stuck-sensor test.
+    /// OUT_OF_RANGE only: an optional channel may be absent.
+    fn note_optional(&self, flags: &mut Flags) {
+        if let Channel::OutOfRange = self {
+            flags.insert(Flags::OUT_OF_RANGE);
+        }
+    }
+}
+
+/// Stage 2: every channel of a sample, checked for presence and range.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Channels {
+    pub q_m: Channel<[f64; 2]>,
+    pub d_ab: Channel<[f64; 2]>,
+    pub inclinometer: Channel<[f64; 2]>,
+    pub tau_m: Channel<[f64; 2]>,
+    pub f_cn: Channel<[f64; 3]>,
+    /// MISSING_INPUT and OUT_OF_RANGE as the checks found them.
+    pub flags: Flags,
+}
+
+impl Channels {
+    pub fn check(cfg: &EstimatorConfig, s: &Sample) -> Self {
+        let [lo, hi] = cfg.elongation_range;
+        let c = Self {
+            q_m: Channel::check(Some(s.q_m), finite, |v| within(v, cfg.q_m_limit)),
+            d_ab: Channel::check(Some(s.d_ab), finite, |v| {
+                v.iter().all(|x| *x >= lo && *x <= hi)
+            }),
+            inclinometer: Channel::check(s.inclinometer, finite, |v| {
+                within(v, cfg.inclinometer_limit)
+            }),
+            tau_m: Channel::check(s.tau_m, finite, |v| within(v, cfg.tau_m_limit)),
+            f_cn: Channel::check(s.f_cn, finite, |v| within(v, cfg.f_cn_limit)),
+            flags: Flags::empty(),
+        };
+        let mut flags = Flags::empty();
+        c.q_m.note_required(&mut flags);
+        c.d_ab.note_required(&mut flags);
+        if cfg.pose_source != PoseSource::Sea {
+            c.inclinometer.note_required(&mut flags);
+        }
+        c.tau_m.note_optional(&mut flags);
+        c.f_cn.note_optional(&mut flags);
+        Self { flags, ..c }
+    }
+}
+
+/// Stage 3: the pose measurements of q, with x_Tr from the SEA and from the
+/// inclinometer's axis for the stuck-sensor test.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PoseMeasurements {
+    pub q_sea: Option<Vector2<f64>>,
+    pub x_tr_sea: Option<Vector3<f64>>,
+    pub q_inclinometer: Option<Vector2<f64>>,
+    pub x_tr_inclinometer: Option<Vector3<f64>>,
+    /// MISSING_INPUT, OUT_OF_WORKSPACE, SENSOR_DISAGREEMENT.
+    pub flags: Flags,
+}
+
+impl PoseMeasurements {
+    pub fn new(p: &Params, cfg: &EstimatorConfig, ch: &Channels) -> Self {
+        let mut flags = Flags::empty();
         let mut x_tr_sea = None;
-        let q_sea = match (&q_m, &d_ab) {
-            (Channel::Ok(qm), Channel::Ok(d)) => {
-                match sea_forward_kinematics(p, &Vector2::from(*qm), &Vector2::from(*d)).and_then(
+        let q_sea = match (ch.q_m.ok(), ch.d_ab.ok()) {
+            (Some(qm), Some(d)) => {
+                match sea_forward_kinematics(p, &Vector2::from(qm), &Vector2::from(d)).and_then(
                     |x| {
                         x_tr_sea = Some(x);
                         q_from_x_tr(p, &x)
@@ -434,8 +438,8 @@ impl Estimator {
             }
             _ => None,
         };
-        let (q_inc, x_tr_inc) = match incl {
-            Channel::Ok(v) => match cfg.inclinometer_kind {
+        let (q_inclinometer, x_tr_inclinometer) = match ch.inclinometer.ok() {
+            Some(v) => match cfg.inclinometer_kind {
                 InclinometerKind::RollPitch => match q_and_axis_from_inclinometer(&v.into()) {
                     Ok((q, u)) => (Some(q), Some(x_tr_from_axis(p, &u))),
                     Err(_) => (None, None),
@@ -445,44 +449,327 @@ impl Estimator {
                     (Some(q), Some(x_tr_from_q(p, &q)))
                 }
             },
-            _ => (None, None),
+            None => (None, None),
         };
-        if let (Some(a), Some(b)) = (q_sea, q_inc) {
+        if let (Some(a), Some(b)) = (q_sea, q_inclinometer) {
             if (a - b).amax() > cfg.pose_disagreement {
                 flags.insert(Flags::SENSOR_DISAGREEMENT);
             }
         }
-        let measurements: [Option<(Vector2<f64>, f64)>; 2] = match cfg.pose_source {
-            PoseSource::Sea => [q_sea.map(|q| (q, cfg.q_sea_sigma)), None],
-            PoseSource::Inclinometer => [q_inc.map(|q| (q, cfg.q_inclinometer_sigma)), None],
-            PoseSource::Fused => [
-                q_sea.map(|q| (q, cfg.q_sea_sigma)),
-                q_inc.map(|q| (q, cfg.q_inclinometer_sigma)),
-            ],
-        };
+        Self {
+            q_sea,
+            x_tr_sea,
+            q_inclinometer,
+            x_tr_inclinometer,
+            flags,
+        }
+    }
 
-        // Filters: predict, then apply what was measured.
-        let mut measured = false;
-        for i in 0..2 {
-            let f = &mut self.q_filter[i];
-            if f.is_initialized() {
-                f.predict(dt, self.model_accel[i], self.model_stiffness[i]);
+    /// The measurements the pose source uses, with their standard deviations
+    /// (applied one after the other by the Kalman filters).
+    pub fn used(&self, cfg: &EstimatorConfig) -> [Option<(Vector2<f64>, f64)>; 2] {
+        let sea = self.q_sea.map(|q| (q, cfg.q_sea_sigma));
+        let inc = self.q_inclinometer.map(|q| (q, cfg.q_inclinometer_sigma));
+        match cfg.pose_source {
+            PoseSource::Sea => [sea, None],
+            PoseSource::Inclinometer => [inc, None],
+            PoseSource::Fused => [sea, inc],
+        }
+    }
+
+    /// The pose the source uses as one measurement: one of the two, or with both the mean
+    /// weighted by their inverse variances.
+    pub fn fused(&self, cfg: &EstimatorConfig) -> Option<Vector2<f64>> {
+        match (cfg.pose_source, self.q_sea, self.q_inclinometer) {
+            (PoseSource::Sea, q, _) | (PoseSource::Inclinometer, _, q) => q,
+            (PoseSource::Fused, Some(a), Some(b)) => {
+                let wa = 1.0 / (cfg.q_sea_sigma * cfg.q_sea_sigma);
+                let wb = 1.0 / (cfg.q_inclinometer_sigma * cfg.q_inclinometer_sigma);
+                Some((a * wa + b * wb) / (wa + wb))
             }
-            for (q, sigma) in measurements.iter().flatten() {
-                let r = sigma * sigma;
-                if f.is_initialized() {
-                    f.update(q[i], r);
-                } else {
-                    f.init(q[i], r, 1.0, 100.0);
-                }
-                measured = true;
+            (PoseSource::Fused, a, b) => a.or(b),
+        }
+    }
+}
+
+/// Stage 5: the cables at a pose x_Tr and drum angles q_m.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Cables {
+    pub lengths: [f64; 4],
+    /// Unit directions from P_Tr toward each anchor.
+    pub directions: [Vector3<f64>; 4],
+    pub elongation: [f64; 4],
+    pub tension: [f64; 4],
+    pub slack: [bool; 4],
+    /// F_Tr (Eq. 10).
+    pub f_tr: Vector3<f64>,
+    /// tau_S (corrected Eq. 12).
+    pub tau_s: Vector2<f64>,
+}
+
+impl Cables {
+    pub fn new(p: &Params, x_tr: &Vector3<f64>, q_m: &Vector2<f64>) -> Self {
+        let (lengths, directions) = cable_geometry(p, x_tr);
+        let elongation = spring_elongation_from_lengths(p, &lengths, q_m);
+        let (tension, slack) = tensions(p, &elongation);
+        Self {
+            lengths,
+            directions,
+            elongation,
+            tension,
+            slack,
+            f_tr: transmission_force_from_directions(&directions, &tension),
+            tau_s: spring_torques(p, &tension),
+        }
+    }
+
+    /// SLACK and the per-spring bits.
+    pub fn flags(&self) -> Flags {
+        let mut flags = Flags::empty();
+        for (i, sl) in self.slack.iter().enumerate() {
+            if *sl {
+                flags.insert(Flags::SLACK | Flags::slack(i));
             }
         }
+        flags
+    }
+}
+
+/// Stage 6: the model's acceleration a = M^-1 (J_Tr^T F_Tr - c - g) and its
+/// stiffness kappa = diag(M^-1 J_Tr^T K_c J_Tr), K_c = sum over the taut
+/// cables of k_i u_i u_i^T (axial stiffness: it shapes the filter's
+/// covariance, not its mean).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ModelAcceleration {
+    pub accel: Vector2<f64>,
+    pub stiffness: Vector2<f64>,
+}
+
+impl ModelAcceleration {
+    pub const NONE: Self = Self {
+        accel: Vector2::new(0.0, 0.0),
+        stiffness: Vector2::new(0.0, 0.0),
+    };
+
+    /// None where M is singular (no model this sample).
+    pub fn new(
+        p: &Params,
+        terms: &DynTerms,
+        tau_tr: &Vector2<f64>,
+        cables: &Cables,
+    ) -> Option<Self> {
+        let m = Factor2::new(&terms.m);
+        let accel = m.solve2(&(tau_tr - terms.c - terms.g))?;
+        Some(Self {
+            accel,
+            stiffness: cable_stiffness(p, &terms.j_tr, &terms.m, m.det(), cables),
+        })
+    }
+}
+
+/// diag(M^-1 J_Tr^T K_c J_Tr) as sum k_i v_i v_i^T, v_i = J_Tr^T u_i.
+fn cable_stiffness(
+    p: &Params,
+    j_tr: &Matrix3x2<f64>,
+    m: &nalgebra::Matrix2<f64>,
+    det: f64,
+    cables: &Cables,
+) -> Vector2<f64> {
+    if det == 0.0 {
+        return Vector2::zeros();
+    }
+    let mut kq = [0.0; 3];
+    for i in 0..4 {
+        if !cables.slack[i] {
+            let v = j_tr.transpose() * cables.directions[i];
+            let k = p.k_s[i];
+            kq[0] += k * v[0] * v[0];
+            kq[1] += k * v[0] * v[1];
+            kq[2] += k * v[1] * v[1];
+        }
+    }
+    Vector2::new(
+        (m[(1, 1)] * kq[0] - m[(0, 1)] * kq[1]) / det,
+        (m[(0, 0)] * kq[2] - m[(1, 0)] * kq[1]) / det,
+    )
+}
+
+/// Stage 4's result: the filtered motion.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Motion {
+    pub q: Vector2<f64>,
+    pub qd: Vector2<f64>,
+    /// The disturbance state: the acceleration the model misses (model-aided)
+    /// or q'' itself (model-free).
+    pub disturbance: Vector2<f64>,
+    /// A pose measurement was applied.
+    pub measured: bool,
+    /// The filter has a state (a pose has been measured since the start).
+    pub initialized: bool,
+}
+
+/// Stage 7's result.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ContactForce {
+    pub qdd: Vector2<f64>,
+    /// M q'' + c + g.
+    pub required: Vector2<f64>,
+    pub tau_c: Vector2<f64>,
+    pub tau_c_observer: Vector2<f64>,
+    /// (F_Cn, F_Cn from the observer, the unobservable normal), if J_Cn has full rank.
+    pub f_cn: Option<(Vector3<f64>, Vector3<f64>, Vector3<f64>)>,
+}
+
+/// The model-aided filter's quasi-static split: the slow part of the model
+/// acceleration and the contact detection that weights it.
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct QuasiStaticSplit {
+    /// First-order low-pass of the model acceleration at `quasi_static_hz`;
+    /// NaN until the first model evaluation.
+    slow: Vector2<f64>,
+    /// Running mean square of the estimated F_Cn (N^2).
+    mean_square: f64,
+    /// The contact weight applied at the last sample.
+    weight: f64,
+}
+
+impl QuasiStaticSplit {
+    const NEW: Self = Self {
+        slow: Vector2::new(f64::NAN, f64::NAN),
+        mean_square: 0.0,
+        weight: 0.0,
+    };
+
+    /// 0 with a free handle, 1 while a contact force is detected (a C1 ramp
+    /// across `band`).
+    fn contact_weight(&self, band: [f64; 2]) -> f64 {
+        let [lo, hi] = band;
+        let x = ((libm::sqrt(self.mean_square) - lo) / (hi - lo)).clamp(0.0, 1.0);
+        x * x * (3.0 - 2.0 * x)
+    }
+}
+
+impl Estimator {
+    pub fn new(params: Params, config: EstimatorConfig) -> Result<Self, EstimatorError> {
+        params.validate()?;
+        config.validate()?;
+        Ok(Self {
+            params,
+            max_tilt: params.max_tilt(),
+            config,
+            q_filter: [KalmanCa::new(config.q_jerk_psd); 2],
+            force_observer: [DisturbanceObserver::new(config.force_omega()); 2],
+            q_m_filter: KalmanCaPair::new(config.q_m_jerk_psd),
+            tau_m_filter: KalmanCaPair::new(config.tau_m_jerk_psd),
+            encoder_tick: [(f64::NAN, f64::NAN, 0.0); 2],
+            drum_hold: [(f64::NAN, f64::NAN); 2],
+            observer: MomentumObserver::new(config.observer_gain),
+            model: ModelAcceleration::NONE,
+            last_t: f64::NAN,
+            since_start: 0,
+            split: QuasiStaticSplit::NEW,
+            monitor: Monitor::new(),
+        })
+    }
+
+    pub fn params(&self) -> &Params {
+        &self.params
+    }
+
+    pub fn config(&self) -> &EstimatorConfig {
+        &self.config
+    }
+
+    /// Restart the filters and the observer; the next sample initialises them.
+    pub fn reset(&mut self) {
+        self.q_filter.iter_mut().for_each(KalmanCa::reset);
+        self.force_observer
+            .iter_mut()
+            .for_each(DisturbanceObserver::reset);
+        self.split = QuasiStaticSplit::NEW;
+        self.q_m_filter.reset();
+        self.tau_m_filter.reset();
+        self.observer.reset();
+        self.encoder_tick = [(f64::NAN, f64::NAN, 0.0); 2];
+        self.drum_hold = [(f64::NAN, f64::NAN); 2];
+        self.model = ModelAcceleration::NONE;
+        self.last_t = f64::NAN;
+        self.since_start = 0;
+        self.monitor.reset();
+    }
+
+    /// The channels the last step found stuck ([`Monitor`] bits).
+    pub fn stuck_channels(&self) -> u8 {
+        self.monitor.stuck()
+    }
+
+    /// Stage 1: the step since the last sample. A non-increasing or too long
+    /// step restarts the filters (TIME_JUMP); the first sample after a
+    /// (re)start uses `nominal_dt`.
+    pub fn advance_time(&mut self, t: f64) -> (f64, Flags) {
+        let mut flags = Flags::empty();
+        let dt = t - self.last_t;
+        if self.last_t.is_finite() && !(dt > 0.0 && dt <= self.config.max_gap) {
+            flags.insert(Flags::TIME_JUMP);
+            self.reset();
+        }
+        let dt = if self.last_t.is_finite() {
+            dt
+        } else {
+            self.config.nominal_dt
+        };
+        (dt, flags)
+    }
+
+    /// Stage 4: predict every filter by dt, then apply what was measured.
+    pub fn filter_motion(
+        &mut self,
+        dt: f64,
+        t: f64,
+        pose: &PoseMeasurements,
+        ch: &Channels,
+    ) -> Motion {
+        let cfg = self.config;
+        let measured = match cfg.motion_filter {
+            MotionFilter::ForceObserver => {
+                let z = pose.fused(&cfg);
+                for (i, f) in self.force_observer.iter_mut().enumerate() {
+                    if f.is_initialized() {
+                        f.predict(dt, self.model.accel[i], self.model.stiffness[i]);
+                    }
+                    match z {
+                        Some(q) if f.is_initialized() => f.update(q[i], dt),
+                        Some(q) => f.init(q[i]),
+                        None => {}
+                    }
+                }
+                z.is_some()
+            }
+            _ => {
+                let measurements = pose.used(&cfg);
+                let mut measured = false;
+                for (i, f) in self.q_filter.iter_mut().enumerate() {
+                    if f.is_initialized() {
+                        f.predict(dt, self.model.accel[i], self.model.stiffness[i]);
+                    }
+                    for (q, sigma) in measurements.iter().flatten() {
+                        let r = sigma * sigma;
+                        if f.is_initialized() {
+                            f.update(q[i], r);
+                        } else {
+                            f.init(q[i], r, 1.0, 100.0);
+                        }
+                        measured = true;
+                    }
+                }
+                measured
+            }
+        };
         // The drums, and the motor torques for the test-2 virtual sensor:
         // each pair is measured together, so it shares one covariance.
         for (g, z, sigma) in [
-            (&mut self.q_m_filter, &q_m, cfg.q_m_sigma),
-            (&mut self.tau_m_filter, &tau_m, cfg.tau_m_sigma),
+            (&mut self.q_m_filter, &ch.q_m, cfg.q_m_sigma),
+            (&mut self.tau_m_filter, &ch.tau_m, cfg.tau_m_sigma),
         ] {
             if g.is_initialized() {
                 g.predict(dt);
@@ -496,47 +783,208 @@ impl Estimator {
                 }
             }
         }
-        if let Channel::Ok(qm) = q_m {
-            #[allow(clippy::needless_range_loop)] // j indexes encoder_tick and qm alike
-            for j in 0..2 {
-                let (last, _, _) = self.encoder_tick[j];
-                if !(qm[j] == last) {
+        if let Some(qm) = ch.q_m.ok() {
+            for (tick, v) in self.encoder_tick.iter_mut().zip(qm) {
+                let last = tick.0;
+                if !(v == last) {
                     let dir = if last.is_finite() {
-                        (qm[j] - last).signum()
+                        (v - last).signum()
                     } else {
                         0.0
                     };
-                    self.encoder_tick[j] = (qm[j], s.t, dir);
+                    *tick = (v, t, dir);
                 }
             }
         }
-        if !measured {
+        let (initialized, [sa, sb]) = match cfg.motion_filter {
+            MotionFilter::ForceObserver => {
+                let [a, b] = &self.force_observer;
+                (a.is_initialized(), [a.state().xyz(), b.state().xyz()])
+            }
+            _ => {
+                let [a, b] = &self.q_filter;
+                (a.is_initialized(), [a.state(), b.state()])
+            }
+        };
+        Motion {
+            q: Vector2::new(sa[0], sb[0]),
+            qd: Vector2::new(sa[1], sb[1]),
+            disturbance: Vector2::new(sa[2], sb[2]),
+            measured,
+            initialized,
+        }
+    }
+
+    /// Stage 7: q'' and tau_c from the filter, and the momentum observer's
+    /// tau_c, each mapped to the minimum-norm F_Cn. Sets the model's
+    /// acceleration for the next prediction.
+    fn contact_force(
+        &mut self,
+        dt: f64,
+        motion: &Motion,
+        terms: &DynTerms,
+        tau_tr: &Vector2<f64>,
+        cables: &Cables,
+    ) -> ContactForce {
+        let qdd = match self.config.motion_filter {
+            MotionFilter::ConstantAcceleration => motion.disturbance,
+            MotionFilter::ModelAided | MotionFilter::ForceObserver => {
+                // q'' = model + disturbance, so that M q'' + c + g - J_Tr^T
+                // F_Tr = M (disturbance) exactly. Singular M: no model this
+                // sample, q'' is the disturbance state.
+                match ModelAcceleration::new(&self.params, terms, tau_tr, cables) {
+                    Some(model) if self.config.motion_filter == MotionFilter::ModelAided => {
+                        self.split_quasi_static(dt, model)
+                    }
+                    Some(model) => {
+                        self.model = model;
+                        motion.disturbance + model.accel
+                    }
+                    None => {
+                        self.model = ModelAcceleration::NONE;
+                        motion.disturbance
+                    }
+                }
+            }
+        };
+        let required = terms.required_force(&qdd);
+        let tau_c = required - tau_tr;
+        let tau_c_observer =
+            self.observer
+                .step(dt, &(terms.m * motion.qd), tau_tr, &terms.observer_beta());
+        // The minimum-norm F_Cn of both, with one J_Cn^T J_Cn.
+        let j_cn = JacobianGram::new(&terms.j_cn);
+        let f_cn = match (j_cn.lift(&tau_c), j_cn.lift(&tau_c_observer), j_cn.normal()) {
+            (Ok(f), Ok(fo), Some(n)) => {
+                let w = (dt / self.config.contact_window).min(1.0);
+                self.split.mean_square += (f.norm_squared() - self.split.mean_square) * w;
+                Some((f, fo, n))
+            }
+            _ => None,
+        };
+        ContactForce {
+            qdd,
+            required,
+            tau_c,
+            tau_c_observer,
+            f_cn,
+        }
+    }
+
+    /// The model-aided filter's input and q'': the model's acceleration less
+    /// its quasi-static part while a contact force is detected (a patient
+    /// holding the handle balances the cables quasi-statically), so that
+    /// tau_c = M (third state - slow part).
+    fn split_quasi_static(&mut self, dt: f64, model: ModelAcceleration) -> Vector2<f64> {
+        let cfg = &self.config;
+        let a = model.accel;
+        let slow = if cfg.quasi_static_hz > 0.0 {
+            let wdt = 2.0 * core::f64::consts::PI * cfg.quasi_static_hz * dt;
+            let prev = self.split.slow;
+            let lp = if prev[0].is_finite() {
+                prev + (a - prev) * (wdt / (1.0 + wdt))
+            } else {
+                a
+            };
+            self.split.slow = lp;
+            // A change of weight moves the input; the third state takes it up
+            // so that q'' and tau_c stay continuous.
+            let w = self.split.contact_weight(cfg.contact_band);
+            for (f, v) in self.q_filter.iter_mut().zip(lp.iter()) {
+                f.shift_third((w - self.split.weight) * v);
+            }
+            self.split.weight = w;
+            lp * w
+        } else {
+            Vector2::zeros()
+        };
+        let third = Vector2::new(self.q_filter[0].state()[2], self.q_filter[1].state()[2]);
+        self.model = ModelAcceleration {
+            accel: a - slow,
+            stiffness: model.stiffness,
+        };
+        third + a - slow
+    }
+
+    /// Stage 8: the paper's test-2 virtual sensor, (dA, dB) from motor torque
+    /// through Eq. 11 backward and the corrected Eq. 12, never from the
+    /// potentiometers. `tau_s_kinematic`: tau_S from the cable kinematics.
+    fn torque_sensor(
+        &mut self,
+        t: f64,
+        dt: f64,
+        lengths: &[f64; 4],
+        tau_s_kinematic: &Vector2<f64>,
+    ) -> Option<Vector2<f64>> {
+        let (p, cfg) = (&self.params, &self.config);
+        let tm = [self.tau_m_filter.state(0)[0], self.tau_m_filter.state(1)[0]];
+        let [ma, mb] = [self.q_m_filter.state(0), self.q_m_filter.state(1)];
+        let mut tau_s = Vector2::zeros();
+        for j in 0..2 {
+            let (_, t_tick, dir) = self.encoder_tick[j];
+            // The drum can only turn the way the encoder last counted, and no
+            // faster than one count since then.
+            let v = [ma[1], mb[1]][j];
+            let bound = cfg.q_m_quantum / (t - t_tick).max(dt);
+            let qd_m = if v * dir > 0.0 {
+                v.clamp(-bound, bound)
+            } else {
+                0.0
+            };
+            let qdd_m = [ma[2], mb[2]][j];
+            let net = tm[j] - p.i_m[j] * qdd_m - p.b_m[j] * qd_m;
+            // The Coulomb term of Eq. 11 with the drum's stiction. A drum that
+            // counts now slides: F_c tanh(beta q') = F_c sign(q') (beta q' is
+            // in the hundreds at one count per sample). One that has not
+            // counted since may stick: its friction is then whatever balances,
+            // within [-F_c, F_c], and its springs change only as the
+            // pantograph moves the cables (tau_S from the kinematics).
+            let (held, kin) = self.drum_hold[j];
+            if t_tick == t || !held.is_finite() {
+                tau_s[j] = net - p.f_c[j] * dir;
+                self.drum_hold[j] = (tau_s[j], tau_s_kinematic[j]);
+            } else {
+                let held = held + (tau_s_kinematic[j] - kin);
+                tau_s[j] = net - (net - held).clamp(-p.f_c[j], p.f_c[j]);
+            }
+        }
+        elongation_from_spring_torque_lengths(p, lengths, &tau_s).ok()
+    }
+
+    /// Estimate from one sample.
+    pub fn step(&mut self, s: &Sample) -> Estimate {
+        if !s.t.is_finite() {
+            return Estimate::invalid(
+                s.t,
+                Flags::TIME_JUMP | Flags::MISSING_INPUT | Flags::DYNAMICS_INVALID,
+            );
+        }
+        let (dt, mut flags) = self.advance_time(s.t);
+        let ch = Channels::check(&self.config, s);
+        let pose = PoseMeasurements::new(&self.params, &self.config, &ch);
+        flags.insert(ch.flags | pose.flags);
+        let motion = self.filter_motion(dt, s.t, &pose, &ch);
+        if !motion.measured {
             flags.insert(Flags::PREDICTED_ONLY);
         }
         self.last_t = s.t;
-        if !self.q_filter[0].is_initialized() {
+        if !motion.initialized {
             return Estimate::invalid(s.t, flags | Flags::DYNAMICS_INVALID);
         }
-        if self.since_start < cfg.warmup_samples {
+        if self.since_start < self.config.warmup_samples {
             flags.insert(Flags::WARMING_UP);
             self.since_start += 1;
         }
-        let [sa, sb] = [self.q_filter[0].state(), self.q_filter[1].state()];
-        let q = Vector2::new(sa[0], sb[0]);
-        let qd = Vector2::new(sa[1], sb[1]);
-        // The filter's third state: q'' itself, or the part the model misses.
-        let a_third = Vector2::new(sa[2], sb[2]);
-        let mut qdd = a_third + self.model_accel;
         let mut e = Estimate::invalid(s.t, flags);
-        e.q = q.into();
-        e.qd = qd.into();
-        e.qdd = qdd.into();
+        e.q = motion.q.into();
+        e.qd = motion.qd.into();
+        e.qdd = (motion.disturbance + self.model.accel).into();
 
-        let terms = match dynamics_terms_lean(p, &q, &qd, self.max_tilt) {
+        let p = self.params;
+        let terms = match dynamics_terms_lean(&p, &motion.q, &motion.qd, self.max_tilt) {
             Ok(t) => t,
             Err(_) => {
-                self.model_accel = Vector2::zeros();
-                self.model_stiffness = Vector2::zeros();
+                self.model = ModelAcceleration::NONE;
                 e.flags = (flags | Flags::OUT_OF_WORKSPACE | Flags::DYNAMICS_INVALID).0;
                 return e;
             }
@@ -548,160 +996,41 @@ impl Estimator {
         e.tilt = terms.tilt;
 
         // Cables: the drum angles as measured (or as the filter predicts them).
-        let [ma, mb] = [self.q_m_filter.state(0), self.q_m_filter.state(1)];
-        let q_m_now = match q_m {
-            Channel::Ok(v) => Vector2::from(v),
-            _ => Vector2::new(ma[0], mb[0]),
-        };
-        // Lengths and directions once, for the elongations, F_Tr and the
-        // stiffness.
-        let (lengths, u) = cable_geometry(p, &terms.x_tr);
-        let elong = spring_elongation_from_lengths(p, &lengths, &q_m_now);
-        let (tension, slack) = tensions(p, &elong);
-        for (i, sl) in slack.iter().enumerate() {
-            if *sl {
-                flags.insert(Flags::SLACK | Flags::slack(i));
-            }
-        }
-        let f_tr = transmission_force_from_directions(&u, &tension);
-        e.elongation = elong;
-        e.tension = tension;
-        e.f_tr = f_tr.into();
-        e.tau_s = spring_torques(p, &tension).into();
+        let q_m_now = ch.q_m.ok().map(Vector2::from).unwrap_or_else(|| {
+            Vector2::new(self.q_m_filter.state(0)[0], self.q_m_filter.state(1)[0])
+        });
+        let cables = Cables::new(&p, &terms.x_tr, &q_m_now);
+        flags.insert(cables.flags());
+        e.elongation = cables.elongation;
+        e.tension = cables.tension;
+        e.f_tr = cables.f_tr.into();
+        e.tau_s = cables.tau_s.into();
         // J_Tr^T F_Tr and J_Tr's gram serve F_Tr's tangential part, tau_c
         // and test 3.
-        let tau_tr = terms.j_tr.transpose() * f_tr;
+        let tau_tr = terms.j_tr.transpose() * cables.f_tr;
         let j_tr = JacobianGram::new(&terms.j_tr);
         if let Ok(t) = j_tr.lift(&tau_tr) {
             e.f_tr_tangent = t.into();
         }
 
-        // Contact force: inverse dynamics and the momentum observer.
-        if cfg.motion_filter == MotionFilter::ModelAided {
-            // The model's acceleration at this estimate drives the next
-            // prediction; q'' is re-expressed with it so that M q'' + c + g -
-            // J_Tr^T F_Tr = M a (the disturbance state) exactly.
-            let m = Factor2::new(&terms.m);
-            match m.solve2(&(tau_tr - terms.c - terms.g)) {
-                Some(a) => {
-                    self.model_accel = a;
-                    // diag(M^-1 J_Tr^T K_c J_Tr) with K_c = sum k_i u_i u_i^T
-                    // over the taut cables, as sum k_i v_i v_i^T, v_i = J_Tr^T u_i.
-                    let mut kq = [0.0; 3];
-                    for i in 0..4 {
-                        if !slack[i] {
-                            let v = terms.j_tr.transpose() * u[i];
-                            let k = p.k_s[i];
-                            kq[0] += k * v[0] * v[0];
-                            kq[1] += k * v[0] * v[1];
-                            kq[2] += k * v[1] * v[1];
-                        }
-                    }
-                    let det = m.det();
-                    if det != 0.0 {
-                        let mm = &terms.m;
-                        self.model_stiffness = Vector2::new(
-                            (mm[(1, 1)] * kq[0] - mm[(0, 1)] * kq[1]) / det,
-                            (mm[(0, 0)] * kq[2] - mm[(1, 0)] * kq[1]) / det,
-                        );
-                    }
-                    // Split off the quasi-static part: the filter is driven by
-                    // the rest, and tau_c = M (third state - slow part).
-                    let slow = if cfg.quasi_static_hz > 0.0 {
-                        let wdt = 2.0 * core::f64::consts::PI * cfg.quasi_static_hz * dt;
-                        let prev = self.model_accel_slow;
-                        let lp = if prev[0].is_finite() {
-                            prev + (a - prev) * (wdt / (1.0 + wdt))
-                        } else {
-                            a
-                        };
-                        self.model_accel_slow = lp;
-                        // A change of weight moves the input; the third state
-                        // takes it up so that q'' and tau_c stay continuous.
-                        let w = self.contact_weight();
-                        for (f, v) in self.q_filter.iter_mut().zip(lp.iter()) {
-                            f.shift_third((w - self.contact_w) * v);
-                        }
-                        self.contact_w = w;
-                        lp * w
-                    } else {
-                        Vector2::zeros()
-                    };
-                    let third =
-                        Vector2::new(self.q_filter[0].state()[2], self.q_filter[1].state()[2]);
-                    self.model_accel = a - slow;
-                    qdd = third + a - slow;
-                    e.qdd = qdd.into();
-                }
-                None => {
-                    // Singular M: no model this sample, q'' is the third state.
-                    self.model_accel = Vector2::zeros();
-                    self.model_stiffness = Vector2::zeros();
-                    qdd = a_third;
-                    e.qdd = qdd.into();
-                }
-            }
-        }
-        let required = terms.required_force(&qdd);
-        let tau_c = required - tau_tr;
-        let r = self
-            .observer
-            .step(dt, &(terms.m * qd), &tau_tr, &terms.observer_beta());
-        e.tau_c = tau_c.into();
-        e.tau_c_observer = r.into();
-        // The minimum-norm F_Cn of both, with one J_Cn^T J_Cn.
-        let j_cn = JacobianGram::new(&terms.j_cn);
-        match (j_cn.lift(&tau_c), j_cn.lift(&r), j_cn.normal()) {
-            (Ok(f), Ok(fo), Some(n)) => {
-                let w = (dt / cfg.contact_window).min(1.0);
-                self.contact_ms += (f.norm_squared() - self.contact_ms) * w;
+        let force = self.contact_force(dt, &motion, &terms, &tau_tr, &cables);
+        e.qdd = force.qdd.into();
+        e.tau_c = force.tau_c.into();
+        e.tau_c_observer = force.tau_c_observer.into();
+        match force.f_cn {
+            Some((f, fo, n)) => {
                 e.f_cn = f.into();
                 e.f_cn_observer = fo.into();
                 e.f_cn_unobservable = n.into();
             }
-            _ => flags.insert(Flags::DYNAMICS_INVALID),
+            None => flags.insert(Flags::DYNAMICS_INVALID),
         }
 
-        // The paper's test 2: elongations from motor torque (Eq. 11 backward,
-        // corrected Eq. 12), and the check against the potentiometers.
-        if let Channel::Ok(_) = tau_m {
-            let tm = [self.tau_m_filter.state(0)[0], self.tau_m_filter.state(1)[0]];
-            // The drum can only turn the way the encoder last counted, and no
-            // faster than one count since then.
-            let qd_m = Vector2::from_fn(|j, _| {
-                let v = [ma[1], mb[1]][j];
-                let (_, t_tick, dir) = self.encoder_tick[j];
-                let bound = cfg.q_m_quantum / (s.t - t_tick).max(dt);
-                if v * dir > 0.0 {
-                    v.clamp(-bound, bound)
-                } else {
-                    0.0
-                }
-            });
-            let qdd_m = Vector2::new(ma[2], mb[2]);
-            // The Coulomb term of Eq. 11 with the drum's stiction. A drum that
-            // counts now slides: F_c tanh(beta q') = F_c sign(q') (beta q' is
-            // in the hundreds at one count per sample). One that has not
-            // counted since may stick: its friction is then whatever balances,
-            // within [-F_c, F_c], and its springs change only as the
-            // pantograph moves the cables (tau_S from the kinematics).
-            let mut tau_s = Vector2::zeros();
-            for j in 0..2 {
-                let net = tm[j] - p.i_m[j] * qdd_m[j] - p.b_m[j] * qd_m[j];
-                let (_, t_tick, dir) = self.encoder_tick[j];
-                let (held, kin) = self.drum_hold[j];
-                if t_tick == s.t || !held.is_finite() {
-                    tau_s[j] = net - p.f_c[j] * dir;
-                    self.drum_hold[j] = (tau_s[j], e.tau_s[j]);
-                } else {
-                    let held = held + (e.tau_s[j] - kin);
-                    tau_s[j] = net - (net - held).clamp(-p.f_c[j], p.f_c[j]);
-                }
-            }
-            if let Ok(d) = elongation_from_spring_torque_lengths(p, &lengths, &tau_s) {
+        if ch.tau_m.ok().is_some() {
+            if let Some(d) = self.torque_sensor(s.t, dt, &cables.lengths, &cables.tau_s) {
                 e.d_ab_from_torque = d.into();
-                if let Channel::Ok(meas) = d_ab {
-                    if (d - Vector2::from(meas)).amax() > cfg.elongation_disagreement
+                if let Some(meas) = ch.d_ab.ok() {
+                    if (d - Vector2::from(meas)).amax() > self.config.elongation_disagreement
                         && !flags.contains(Flags::SLACK)
                     {
                         flags.insert(Flags::SENSOR_DISAGREEMENT);
@@ -710,17 +1039,17 @@ impl Estimator {
             }
         }
         // The paper's test 3: F_Tr from the pantograph model and a measured F_Cn.
-        if let Channel::Ok(f) = f_cn_meas {
+        if let Some(f) = ch.f_cn.ok() {
             if let Ok(t) =
-                f_tr_tangent_from_required(&j_tr, &terms.j_cn, &required, &Vector3::from(f))
+                f_tr_tangent_from_required(&j_tr, &terms.j_cn, &force.required, &Vector3::from(f))
             {
                 e.f_tr_tangent_from_f_cn = t.into();
             }
         }
         let predicted = Predictions {
-            cable: x_tr_inc.map(|x| cable_offsets(p, &x)),
-            inclinometer: match (q_sea, x_tr_sea, cfg.inclinometer_kind) {
-                (Some(_), Some(x), InclinometerKind::RollPitch) => inclinometer_from_x_tr(p, &x),
+            cable: pose.x_tr_inclinometer.map(|x| cable_offsets(&p, &x)),
+            inclinometer: match (pose.q_sea, pose.x_tr_sea, self.config.inclinometer_kind) {
+                (Some(_), Some(x), InclinometerKind::RollPitch) => inclinometer_from_x_tr(&p, &x),
                 (Some(q), _, InclinometerKind::AlphaBeta) => q,
                 _ => Vector2::repeat(f64::NAN),
             },
@@ -728,9 +1057,144 @@ impl Estimator {
         };
         let stuck = self
             .monitor
-            .step_predicted(&cfg.stuck, p, s, &predicted, dt);
+            .step_predicted(&self.config.stuck, &p, s, &predicted, dt);
         flags.set(Flags::SENSOR_STUCK, stuck);
         e.flags = flags.0;
         e
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn channels_flag_what_is_missing_or_out_of_range() {
+        let cfg = EstimatorConfig::default();
+        let mut s = Sample::new(0.0, [0.0, f64::NAN], [0.0, 0.0]);
+        s.tau_m = Some([1e3, 0.0]);
+        let ch = Channels::check(&cfg, &s);
+        assert_eq!(ch.q_m, Channel::Missing);
+        assert_eq!(ch.d_ab, Channel::Ok([0.0, 0.0]));
+        assert_eq!(ch.tau_m, Channel::OutOfRange);
+        assert_eq!(ch.f_cn, Channel::Missing);
+        // The fused pose needs the inclinometer; an absent force sensor is fine.
+        assert_eq!(
+            ch.flags,
+            Flags::MISSING_INPUT | Flags::OUT_OF_RANGE,
+            "{:?}",
+            ch.flags
+        );
+        let sea_only = EstimatorConfig {
+            pose_source: PoseSource::Sea,
+            ..cfg
+        };
+        let ok = Channels::check(&sea_only, &Sample::new(0.0, [0.1, 0.2], [0.0, 0.0]));
+        assert_eq!(ok.flags, Flags::empty());
+    }
+
+    #[test]
+    fn pose_from_the_sea_and_the_inclinometer_agree_at_rest() {
+        let p = Params::default();
+        let cfg = EstimatorConfig::default();
+        let mut s = Sample::new(0.0, [0.0, 0.0], [0.0, 0.0]);
+        s.inclinometer = Some([0.0, 0.0]);
+        let pose = PoseMeasurements::new(&p, &cfg, &Channels::check(&cfg, &s));
+        assert!(pose.q_sea.unwrap().amax() < 1e-12);
+        assert!(pose.q_inclinometer.unwrap().amax() < 1e-12);
+        assert_eq!(pose.flags, Flags::empty());
+        assert!(pose.fused(&cfg).unwrap().amax() < 1e-12);
+        // One degree apart is SENSOR_DISAGREEMENT.
+        s.inclinometer = Some([2.0_f64.to_radians(), 0.0]);
+        let pose = PoseMeasurements::new(&p, &cfg, &Channels::check(&cfg, &s));
+        assert!(pose.flags.contains(Flags::SENSOR_DISAGREEMENT));
+        // A pose beyond the edge is OUT_OF_WORKSPACE, not a NaN.
+        let far = Sample::new(0.0, [0.0, 0.0], [0.05, 0.05]);
+        let pose = PoseMeasurements::new(&p, &cfg, &Channels::check(&cfg, &far));
+        assert!(pose.q_sea.is_none() && pose.flags.contains(Flags::OUT_OF_WORKSPACE));
+    }
+
+    #[test]
+    fn cables_at_equilibrium_carry_the_pretension_and_no_force() {
+        let p = Params::default();
+        let c = Cables::new(&p, &Vector3::zeros(), &Vector2::zeros());
+        for t in c.tension {
+            assert!((t - 120.0).abs() < 1e-9);
+        }
+        assert!(c.f_tr.norm() < 1e-9 && c.tau_s.norm() < 1e-9);
+        assert_eq!(c.flags(), Flags::empty());
+        // Paying out 40 mm of cable A slackens it.
+        let c = Cables::new(&p, &Vector3::zeros(), &Vector2::new(-0.04 / p.r_m[0], 0.0));
+        assert!(c.slack[0] && c.flags().contains(Flags::slack(0)));
+    }
+
+    #[test]
+    fn model_acceleration_is_the_forward_dynamics_without_contact() {
+        let p = Params::default();
+        let q = Vector2::new(0.05, -0.03);
+        let qd = Vector2::new(0.2, 0.1);
+        let terms = crate::pantograph::dynamics_terms(&p, &q, &qd).unwrap();
+        let q_m = Vector2::new(0.1, -0.2);
+        let cables = Cables::new(&p, &terms.x_tr, &q_m);
+        let tau_tr = terms.j_tr.transpose() * cables.f_tr;
+        let m = ModelAcceleration::new(&p, &terms, &tau_tr, &cables).unwrap();
+        let fd = crate::pantograph::forward_dynamics(&p, &q, &qd, &cables.f_tr, &Vector3::zeros())
+            .unwrap();
+        assert!((m.accel - fd).amax() < 1e-9);
+        // The cables stiffen both coordinates: kappa > 0.
+        assert!(m.stiffness.iter().all(|k| *k > 100.0), "{:?}", m.stiffness);
+    }
+
+    #[test]
+    fn time_jumps_restart_and_the_first_step_is_nominal() {
+        let mut est = Estimator::new(Params::default(), EstimatorConfig::default()).unwrap();
+        assert_eq!(est.advance_time(0.0), (1e-3, Flags::empty()));
+        est.last_t = 0.0;
+        let (dt, f) = est.advance_time(0.002);
+        assert!((dt - 0.002).abs() < 1e-15 && f == Flags::empty());
+        assert_eq!(est.advance_time(-1.0).1, Flags::TIME_JUMP);
+        assert!(est.last_t.is_nan());
+    }
+
+    #[test]
+    fn config_errors_name_the_setting_and_the_requirement() {
+        let bad = EstimatorConfig {
+            force_bandwidth_hz: 400.0,
+            ..Default::default()
+        };
+        let e = bad.validate().unwrap_err();
+        assert_eq!(e.setting(), Some("force_bandwidth_hz"));
+        assert!(displays(&e, "at most a fifth of the sample rate"));
+        let bad = EstimatorConfig {
+            max_gap: 1e-4,
+            ..Default::default()
+        };
+        let e = bad.validate().unwrap_err();
+        assert_eq!(
+            e,
+            EstimatorError::Config {
+                setting: "max_gap",
+                requirement: "longer than nominal_dt"
+            }
+        );
+    }
+
+    /// Whether the error's message contains `needle` (formatted into a
+    /// fixed buffer: the crate has no alloc).
+    fn displays(e: &EstimatorError, needle: &str) -> bool {
+        use core::fmt::Write;
+        struct Buf([u8; 256], usize);
+        impl Write for Buf {
+            fn write_str(&mut self, s: &str) -> core::fmt::Result {
+                let b = s.as_bytes();
+                let end = (self.1 + b.len()).min(self.0.len());
+                self.0[self.1..end].copy_from_slice(&b[..end - self.1]);
+                self.1 = end;
+                Ok(())
+            }
+        }
+        let mut b = Buf([0; 256], 0);
+        write!(b, "{e}").unwrap();
+        core::str::from_utf8(&b.0[..b.1]).unwrap().contains(needle)
     }
 }

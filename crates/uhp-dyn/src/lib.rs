@@ -11,37 +11,39 @@
 //! - [`observer`]: the generalized-momentum observer;
 //! - [`estimator`]: the streaming, fixed-size estimator;
 //! - [`monitor`]: the stuck-sensor test it runs on every sample;
-//! - [`sim`]: a deterministic simulator of the whole robot.
+//! - [`sim`]: a deterministic simulator of the whole robot, with the
+//!   patient-force models of [`patient`].
 #![no_std]
 #![forbid(unsafe_code)]
 // The negated comparisons (`!(x > y)`) reject NaN on purpose.
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
 
 pub mod contact;
+pub mod disturbance;
 pub mod estimator;
 pub mod filter;
 pub mod monitor;
 pub mod observer;
 pub mod pantograph;
+pub mod patient;
 pub mod rng;
 pub mod sea;
 pub mod sim;
 pub mod types;
 
 pub use contact::{ContactForceEstimate, ContactForceInput, ContactForceModel, LANES};
-pub use estimator::{
-    Estimator, EstimatorConfig, EstimatorError, InclinometerKind, MotionFilter, PoseSource,
-};
+pub use estimator::{Estimator, EstimatorConfig, EstimatorError, MotionFilter, PoseSource};
 pub use observer::MomentumObserver;
 pub use pantograph::{
     contact_force_min_norm, coriolis, coriolis_matrix, dynamics_terms, f_cn_observable,
     f_tr_tangent, f_tr_tangent_from_contact, forward_dynamics, gravity, inverse_dynamics,
     kinetic_energy, mass_matrix, mass_matrix_derivative, potential_energy, DynTerms,
 };
+pub use patient::{ForceKind, PatientForce};
 pub use sea::{
     elongation_from_motor_torque, motor_torque, spring_torque_from_motor, spring_torques, tensions,
     transmission_force, transmission_force_from_directions,
 };
 pub use sim::{SimConfig, SimError, SimStep, Simulator, Truth};
-pub use types::{Estimate, Flags, Sample};
+pub use types::{Estimate, Flags, InclinometerKind, Sample};
 pub use uhp_kin;

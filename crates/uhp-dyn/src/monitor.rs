@@ -13,8 +13,7 @@
 //! - inclinometer: the pose from the SEA kinematics (encoders + pots).
 //!
 //! The flag clears as soon as the reading changes. Fixed size, no allocation.
-use crate::estimator::InclinometerKind;
-use crate::types::Sample;
+use crate::types::{InclinometerKind, Sample};
 use nalgebra::{Vector2, Vector3};
 use uhp_kin::{cable_lengths, inclinometer_from_q, x_tr_from_q, Params};
 

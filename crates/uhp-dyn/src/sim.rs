@@ -9,6 +9,7 @@
 //! slope near 1e6 /s is far outside an explicit step's stability region, spec
 //! Sec. 6), the pantograph a classical RK4 step with the drums held.
 use crate::pantograph::{dynamics_terms, f_cn_observable, DynTerms};
+use crate::patient::{PatientForce, PatientForceSignal};
 use crate::rng::Rng;
 use crate::sea::{spring_torques, tensions, transmission_force};
 use crate::types::Sample;
@@ -189,6 +190,9 @@ pub struct SimConfig {
     pub motors: MotorProfile,
     pub controller: ControllerConfig,
     pub human: HumanConfig,
+    /// A force the patient adds at the handle (multisine, chirp, steps,
+    /// band-limited random), on top of the pull if that is enabled.
+    pub patient_force: PatientForce,
     pub sensors: SensorConfig,
     /// Hold the pantograph at `initial_q` (the paper's test 2).
     pub lock_pantograph: bool,
@@ -212,6 +216,7 @@ impl Default for SimConfig {
             motors: MotorProfile::default(),
             controller: ControllerConfig::default(),
             human: HumanConfig::default(),
+            patient_force: PatientForce::default(),
             sensors: SensorConfig::default(),
             lock_pantograph: false,
             initial_q: [0.0; 2],
@@ -361,6 +366,7 @@ pub struct Simulator {
     qd: Vector2<f64>,
     /// Random modes of the patient's target: (frequency Hz, phase, weight) per axis.
     human_modes: [[(f64, f64, f64); HUMAN_MODES]; 3],
+    patient_force: PatientForceSignal,
     /// The dynamics at the last sample, reported again should a pose ever fail.
     last_terms: DynTerms,
 }
@@ -399,6 +405,7 @@ impl Simulator {
         if !(c.human.period.is_finite() && c.human.period > 0.0) {
             return Err(SimError::Config("human.period"));
         }
+        c.patient_force.validate().map_err(SimError::Config)?;
         let sn = &c.sensors;
         let quanta = [sn.encoder_counts, sn.pot_quantum, sn.inclinometer_quantum];
         if !quanta.iter().all(|v| v.is_finite() && *v > 0.0) {
@@ -476,6 +483,7 @@ impl Simulator {
                 Vector2::from(c.initial_qd)
             },
             human_modes,
+            patient_force: PatientForceSignal::new(c.patient_force),
             last_terms,
         })
     }
@@ -517,14 +525,15 @@ impl Simulator {
         })
     }
 
-    /// The patient's force on the handle for the contact point state.
+    /// The patient's force on the handle for the contact point state: the
+    /// pull toward the target (if enabled) plus the added force model.
     fn human_force(&self, t: f64, terms: &DynTerms) -> Vector3<f64> {
         let h = &self.config.human;
-        if !h.enabled {
-            return Vector3::zeros();
+        let mut f = self.patient_force.force(t);
+        if h.enabled {
+            f += (self.human_target(t) - terms.x_cn) * h.stiffness - terms.x_cn_dot * h.damping;
         }
-        let pull = (self.human_target(t) - terms.x_cn) * h.stiffness - terms.x_cn_dot * h.damping;
-        pull * envelope(t, self.config.start_ramp).0
+        f * envelope(t, self.config.start_ramp).0
     }
 
     /// Cable state for x_Tr and the drum angles.

@@ -38,6 +38,17 @@ impl Sample {
     }
 }
 
+/// How the inclinometer reports the bar's orientation.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(rename_all = "snake_case"))]
+pub enum InclinometerKind {
+    /// A gravity inclinometer: roll, pitch (docs/model.md Sec. 4), converted exactly.
+    RollPitch,
+    /// A sensor that reports (alpha, beta) directly.
+    AlphaBeta,
+}
+
 /// Status flags of an [`Estimate`], a bit set.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
 #[repr(transparent)]

@@ -194,13 +194,26 @@ fn bad_configs_are_errors() {
     };
     assert_eq!(
         Estimator::new(p, bad).unwrap_err(),
-        EstimatorError::Config("q_jerk_psd")
+        EstimatorError::Config {
+            setting: "q_jerk_psd",
+            requirement: "finite and positive"
+        }
     );
     let bad = EstimatorConfig {
         elongation_range: [0.1, -0.1],
         ..Default::default()
     };
-    assert!(Estimator::new(p, bad).is_err());
+    assert_eq!(
+        Estimator::new(p, bad).unwrap_err().setting(),
+        Some("elongation_range")
+    );
+    let bad = EstimatorConfig {
+        contact_band: [4.0, 1.5],
+        ..Default::default()
+    };
+    let e = Estimator::new(p, bad).unwrap_err();
+    assert_eq!(e.setting(), Some("contact_band"));
+    assert!(!e.to_string().contains("positive"), "{e}");
     let mut bp = p;
     bp.m_e1 = 0.0;
     assert!(matches!(

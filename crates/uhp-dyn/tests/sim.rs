@@ -197,3 +197,49 @@ fn the_end_stop_keeps_the_robot_inside_the_workspace() {
     }
     assert!(engaged);
 }
+
+/// A patient-force model reaches the handle: with the pull off, the true
+/// F_Cn is the model's force, through TOML-style settings and the seed.
+#[test]
+fn patient_force_models_act_at_the_handle() {
+    use uhp_dyn::{ForceKind, PatientForce};
+    let p = Params::default();
+    let force = PatientForce {
+        kind: ForceKind::Steps,
+        amplitude: [10.0, -4.0, 0.0],
+        step_on: 0.2,
+        step_off: 0.2,
+        step_rise: 0.01,
+        step_delay: 0.1,
+        ..Default::default()
+    };
+    let c = SimConfig {
+        patient_force: force,
+        ..Default::default()
+    };
+    let mut sim = Simulator::new(p, c).unwrap();
+    let truth: Vec<_> = (0..400).map(|_| sim.step().truth).collect();
+    // Before the first edge, then on, then off again.
+    assert_eq!(truth[50].f_cn, [0.0; 3]);
+    assert_eq!(truth[199].f_cn, [10.0, -4.0, 0.0]);
+    assert_eq!(truth[349].f_cn, [0.0; 3]);
+    // The force moves the handle: the robot is not locked.
+    assert!(
+        truth[299].q.iter().any(|v| v.abs() > 1e-3),
+        "{:?}",
+        truth[299].q
+    );
+    // A bad setting is refused with its name.
+    let bad = SimConfig {
+        patient_force: PatientForce {
+            kind: ForceKind::Random,
+            band: [2.0, 2.0],
+            ..Default::default()
+        },
+        ..Default::default()
+    };
+    assert_eq!(
+        Simulator::new(p, bad).unwrap_err(),
+        SimError::Config("patient_force.band")
+    );
+}
