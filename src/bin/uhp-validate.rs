@@ -86,6 +86,12 @@ fn real_main() -> Result<(), String> {
         a.short,
         step_ns,
     );
+    eprint!("\rcharacterizing the virtual force sensor ...");
+    let sensor = validation::sensor::characterize(if a.short { 4.0 } else { 12.0 });
+    let sensor_fig = validation::sensor::figure(&sensor, &fig_dir)?;
+    md.push('\n');
+    md.push_str(&validation::sensor::markdown(&sensor, &sensor_fig));
+    eprintln!(" done");
     let path = a.out.join("validation.md");
     // Sections written by hand into the report survive its regeneration.
     if let Ok(old) = std::fs::read_to_string(&path) {

@@ -11,4 +11,5 @@ pub mod plot;
 pub mod report;
 pub mod run;
 pub mod scenario;
+pub mod sensor;
 pub mod targets;

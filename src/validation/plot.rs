@@ -115,8 +115,20 @@ fn range(panel: &Panel) -> (f64, f64, f64, f64) {
     (x0, x1, y0 - pad, y1 + pad)
 }
 
-/// Draw `panels` stacked vertically under a title into a PNG file.
+/// Draw `panels` of signals over time stacked vertically under a title into
+/// a PNG file.
 pub fn figure(path: &Path, title: &str, panels: &[Panel], width: u32) -> Result<(), String> {
+    figure_with_x(path, title, panels, width, "t (s)")
+}
+
+/// [`figure`] with another quantity on the x axis.
+pub fn figure_with_x(
+    path: &Path,
+    title: &str,
+    panels: &[Panel],
+    width: u32,
+    x_label: &str,
+) -> Result<(), String> {
     ensure_font()?;
     let panel_h = 260;
     let height = 50 + panel_h * panels.len() as u32;
@@ -139,7 +151,7 @@ pub fn figure(path: &Path, title: &str, panels: &[Panel], width: u32) -> Result<
             .map_err(|e| err(&e))?;
         chart
             .configure_mesh()
-            .x_desc("t (s)")
+            .x_desc(x_label)
             .y_desc(panel.y_label.as_str())
             .label_style(("sans-serif", 13))
             .axis_desc_style(("sans-serif", 14))

@@ -202,6 +202,24 @@ def test_simulator_config_and_errors():
         uhp.Simulator(P.replace(l6=0.7))
 
 
+def test_simulator_patient_force_models():
+    """The simulator's patient-force models by keyword: the truth's F_Cn is the model's."""
+    steps = {"kind": "steps", "amplitude": [10.0, -4.0, 0.0], "step_on": 0.2, "step_off": 0.2,
+             "step_rise": 0.01, "step_delay": 0.1}
+    _, truth = uhp.Simulator(patient_force=steps).run(400)
+    assert np.all(truth["f_cn"][50] == 0.0)
+    assert list(truth["f_cn"][199]) == [10.0, -4.0, 0.0]
+    rand = {"kind": "random", "amplitude": [5.0, 5.0, 0.0], "band": [0.5, 3.0], "seed": 9}
+    _, a = uhp.Simulator(patient_force=rand).run(3000)
+    _, b = uhp.Simulator(patient_force={**rand, "seed": 10}).run(3000)
+    assert 3.0 < np.sqrt(np.mean(a["f_cn"][1000:, 0] ** 2)) < 7.0
+    assert not np.array_equal(a["f_cn"], b["f_cn"])
+    with pytest.raises(ValueError, match="patient_force.band"):
+        uhp.Simulator(patient_force={"kind": "random", "band": [3.0, 1.0]})
+    with pytest.raises(ValueError, match="unknown variant `sawtooth`"):
+        uhp.Simulator(patient_force={"kind": "sawtooth"})
+
+
 def test_dataframe_and_flags(sim_run):
     samples, truth = sim_run
     est = uhp.Estimator().run(samples[:100])

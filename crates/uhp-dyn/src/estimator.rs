@@ -729,10 +729,10 @@ impl Estimator {
         pose: &PoseMeasurements,
         ch: &Channels,
     ) -> Motion {
-        let cfg = self.config;
+        let cfg = &self.config;
         let measured = match cfg.motion_filter {
             MotionFilter::ForceObserver => {
-                let z = pose.fused(&cfg);
+                let z = pose.fused(cfg);
                 for (i, f) in self.force_observer.iter_mut().enumerate() {
                     if f.is_initialized() {
                         f.predict(dt, self.model.accel[i], self.model.stiffness[i]);
@@ -746,7 +746,7 @@ impl Estimator {
                 z.is_some()
             }
             _ => {
-                let measurements = pose.used(&cfg);
+                let measurements = pose.used(cfg);
                 let mut measured = false;
                 for (i, f) in self.q_filter.iter_mut().enumerate() {
                     if f.is_initialized() {
@@ -980,8 +980,7 @@ impl Estimator {
         e.qd = motion.qd.into();
         e.qdd = (motion.disturbance + self.model.accel).into();
 
-        let p = self.params;
-        let terms = match dynamics_terms_lean(&p, &motion.q, &motion.qd, self.max_tilt) {
+        let terms = match dynamics_terms_lean(&self.params, &motion.q, &motion.qd, self.max_tilt) {
             Ok(t) => t,
             Err(_) => {
                 self.model = ModelAcceleration::NONE;
@@ -999,7 +998,7 @@ impl Estimator {
         let q_m_now = ch.q_m.ok().map(Vector2::from).unwrap_or_else(|| {
             Vector2::new(self.q_m_filter.state(0)[0], self.q_m_filter.state(1)[0])
         });
-        let cables = Cables::new(&p, &terms.x_tr, &q_m_now);
+        let cables = Cables::new(&self.params, &terms.x_tr, &q_m_now);
         flags.insert(cables.flags());
         e.elongation = cables.elongation;
         e.tension = cables.tension;
@@ -1046,10 +1045,11 @@ impl Estimator {
                 e.f_tr_tangent_from_f_cn = t.into();
             }
         }
+        let p = &self.params;
         let predicted = Predictions {
-            cable: pose.x_tr_inclinometer.map(|x| cable_offsets(&p, &x)),
+            cable: pose.x_tr_inclinometer.map(|x| cable_offsets(p, &x)),
             inclinometer: match (pose.q_sea, pose.x_tr_sea, self.config.inclinometer_kind) {
-                (Some(_), Some(x), InclinometerKind::RollPitch) => inclinometer_from_x_tr(&p, &x),
+                (Some(_), Some(x), InclinometerKind::RollPitch) => inclinometer_from_x_tr(p, &x),
                 (Some(q), _, InclinometerKind::AlphaBeta) => q,
                 _ => Vector2::repeat(f64::NAN),
             },
@@ -1057,7 +1057,7 @@ impl Estimator {
         };
         let stuck = self
             .monitor
-            .step_predicted(&self.config.stuck, &p, s, &predicted, dt);
+            .step_predicted(&self.config.stuck, p, s, &predicted, dt);
         flags.set(Flags::SENSOR_STUCK, stuck);
         e.flags = flags.0;
         e

@@ -357,3 +357,72 @@ fn the_motor_model_holds_through_drum_reversals() {
     assert!(worst < 1.0e-3, "max {worst}");
     assert!(sum / (n as f64) < 0.1e-3, "mean {}", sum / n as f64);
 }
+
+/// The force observer's knob sets a bandwidth: at 12 Hz a 2 Hz force is
+/// followed with gain near 1 and a short delay, and a lower bandwidth has a
+/// lower noise floor (no contact force) but a longer delay.
+#[test]
+fn force_observer_bandwidth_trades_noise_for_delay() {
+    use uhp_dyn::{ForceKind, PatientForce};
+    let p = Params::default();
+    let run = |bw: f64, amplitude: f64| {
+        let mut force = PatientForce {
+            kind: ForceKind::Multisine,
+            amplitude: [amplitude, 0.0, 0.0],
+            ..Default::default()
+        };
+        force.components[0] = [2.0, 1.0, 0.0];
+        let c = SimConfig {
+            seed: 8,
+            start_ramp: 1.0,
+            patient_force: force,
+            ..Default::default()
+        };
+        let mut sim = Simulator::new(p, c).unwrap();
+        let cfg = EstimatorConfig {
+            motion_filter: MotionFilter::ForceObserver,
+            force_bandwidth_hz: bw,
+            ..Default::default()
+        };
+        let mut est = Estimator::new(p, cfg).unwrap();
+        let (mut x, mut y) = (Vec::new(), Vec::new());
+        for k in 0..6000 {
+            let mut st = sim.step();
+            st.sample.f_cn = None;
+            let e = est.step(&st.sample);
+            if k >= 2000 {
+                x.push(st.truth.f_cn_observable[0]);
+                y.push(e.f_cn[0]);
+            }
+        }
+        (x, y)
+    };
+    let dft = |v: &[f64]| {
+        v.iter().enumerate().fold((0.0, 0.0), |(re, im), (i, x)| {
+            let (s, c) = (2.0 * std::f64::consts::PI * 2.0 * i as f64 * 1e-3).sin_cos();
+            (re + x * c, im - x * s)
+        })
+    };
+    let response = |bw: f64| {
+        let (x, y) = run(bw, 5.0);
+        let ((a, b), (c, d)) = (dft(&x), dft(&y));
+        let den = a * a + b * b;
+        let (re, im) = ((c * a + d * b) / den, (d * a - c * b) / den);
+        (
+            re.hypot(im),
+            -im.atan2(re) / (2.0 * std::f64::consts::PI * 2.0),
+        )
+    };
+    let noise = |bw: f64| {
+        let (x, y) = run(bw, 0.0);
+        let s: f64 = x.iter().zip(&y).map(|(a, b)| (a - b).powi(2)).sum();
+        (s / x.len() as f64).sqrt()
+    };
+    let (gain, delay) = response(12.0);
+    assert!((0.9..=1.1).contains(&gain), "gain {gain}");
+    assert!(delay > 0.0 && delay < 0.035, "delay {delay}");
+    let (_, slow_delay) = response(4.0);
+    assert!(slow_delay > 1.5 * delay, "{slow_delay} vs {delay}");
+    let (n4, n12) = (noise(4.0), noise(12.0));
+    assert!(n4 < 0.5 * n12, "noise at 4 Hz {n4}, at 12 Hz {n12}");
+}
