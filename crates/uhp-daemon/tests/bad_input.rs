@@ -223,3 +223,46 @@ fn a_missing_optional_channel_still_gives_estimates() {
     let p = Pipeline::new(Config::load(&config).unwrap()).unwrap();
     assert_eq!(p.mapping.expected.count_ones(), 5);
 }
+
+#[test]
+fn a_line_that_is_not_utf8_or_endless_costs_that_line_only() {
+    // Before: a non-UTF-8 line also swallowed the next line (here a SYNC
+    // or a TPDO: frames missing from /uhp/can too), and a line had no length
+    // limit (a 1 GB line was held whole).
+    let dir = scratch("bad-bytes");
+    let config = write_config(
+        &dir,
+        &service("bad-bytes"),
+        "kind = \"candump\"\npath = \"bad.log\"\npacing = \"fast\"",
+        "",
+        "",
+    );
+    let p = Pipeline::new(Config::load(&config).unwrap()).unwrap();
+    let cycles = clean_cycles(&p);
+    let mut log: Vec<u8> = Vec::new();
+    let mut frames = 0;
+    for (k, c) in cycles.iter().enumerate() {
+        match k {
+            400 => log.extend_from_slice(b"(1.0) can0 \xff\xfe\xfd#00\n"),
+            800 => log.extend(std::iter::repeat_n(b'7', 1 << 20).chain([b'\n'])),
+            1200 => log.extend(std::iter::repeat_n(0u8, 2 << 20).chain([b'\n'])),
+            _ => {}
+        }
+        for f in c {
+            log.extend_from_slice(format_line(f, "can0").as_bytes());
+            log.push(b'\n');
+            frames += 1;
+        }
+    }
+    std::fs::write(dir.join("bad.log"), &log).unwrap();
+    let feed = CandumpFeed::open(&dir.join("bad.log")).unwrap();
+    let mut opts = RunOptions::new();
+    opts.status = false;
+    let s = run(&p, Box::new(Paced::new(feed, Pacing::Fast)), opts).unwrap();
+    let c = s.counters;
+    assert_eq!(c.malformed_input, 3, "the three bad lines");
+    assert_eq!(c.lost_sync, 0, "no SYNC swallowed");
+    assert_eq!(c.cycles, N as u64);
+    assert_eq!(c.cycles_incomplete, 0, "no frame swallowed");
+    assert_eq!(read_log(&only_log(&dir)).frames.len(), frames);
+}

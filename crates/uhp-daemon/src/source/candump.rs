@@ -1,7 +1,9 @@
 //! `candump -L` log files: `(1436509052.249713) can0 123#DEADBEEF`.
 //! Remote frames are `123#R` (optionally `R<dlc>`), extended ids have 8 hex
 //! digits, error frames carry CAN_ERR_FLAG in an 8-digit id. CAN FD (`##`)
-//! and anything else that does not parse is malformed input, not a panic.
+//! and anything else that does not parse is malformed input, not a panic;
+//! so is a line that is not UTF-8 or longer than [`MAX_LINE`] (the next line
+//! is read as usual).
 
 use super::{FrameFeed, SourceError};
 use crate::frame::{CanFrame, CAN_EFF_FLAG, CAN_ERR_FLAG, CAN_RTR_FLAG};
@@ -124,9 +126,21 @@ pub fn format_line(f: &CanFrame, iface: &str) -> String {
     )
 }
 
+/// The longest line read as a line (a `candump -L` line of a classic frame
+/// is under 60 bytes): a longer one is malformed input, the reader goes on
+/// after its newline and never holds more than this.
+pub const MAX_LINE: usize = 1024;
+
+/// An over-long line is reported once per this many bytes skipped, so that
+/// a reader of an endless line (`/dev/zero`) still returns to the loop.
+pub const SKIP_REPORT_BYTES: u64 = 16 << 20;
+
 pub struct CandumpFeed<R> {
     reader: BufReader<R>,
-    line: String,
+    line: Vec<u8>,
+    /// Inside an over-long line: bytes skipped since the last report.
+    skipping: Option<u64>,
+    failed: bool,
     read: u64,
     total: u64,
     name: String,
@@ -147,37 +161,103 @@ impl CandumpFeed<std::fs::File> {
     }
 }
 
+/// What one bounded read of a line gave.
+enum Line {
+    /// A line of at most MAX_LINE bytes is in `line` (newline removed).
+    Complete,
+    /// The line is longer than MAX_LINE (or another SKIP_REPORT_BYTES of it).
+    TooLong,
+    End,
+    Failed,
+}
+
 impl<R: Read> CandumpFeed<R> {
     pub fn new(r: R, total: u64, name: String) -> Self {
         CandumpFeed {
             reader: BufReader::new(r),
-            line: String::new(),
+            line: Vec::with_capacity(MAX_LINE),
+            skipping: None,
+            failed: false,
             read: 0,
             total,
             name,
+        }
+    }
+
+    /// Bytes of the line buffer (bounded by MAX_LINE whatever the input).
+    pub fn line_capacity(&self) -> usize {
+        self.line.capacity()
+    }
+
+    fn next_line(&mut self) -> Line {
+        self.line.clear();
+        loop {
+            let buf = match self.reader.fill_buf() {
+                Ok(b) => b,
+                Err(e) if e.kind() == std::io::ErrorKind::Interrupted => continue,
+                Err(_) => return Line::Failed,
+            };
+            if buf.is_empty() {
+                // The last line may lack its newline.
+                return match self.skipping.take() {
+                    Some(_) => Line::End,
+                    None if self.line.is_empty() => Line::End,
+                    None => Line::Complete,
+                };
+            }
+            let newline = buf.iter().position(|&b| b == b'\n');
+            let take = newline.map_or(buf.len(), |i| i + 1);
+            if let Some(skipped) = self.skipping.as_mut() {
+                *skipped += take as u64;
+                let report = *skipped >= SKIP_REPORT_BYTES;
+                self.reader.consume(take);
+                self.read += take as u64;
+                if newline.is_some() {
+                    self.skipping = None;
+                } else if report {
+                    self.skipping = Some(0);
+                    return Line::TooLong;
+                }
+                continue;
+            }
+            let data = newline.map_or(buf, |i| &buf[..i]);
+            if self.line.len() + data.len() > MAX_LINE {
+                self.reader.consume(take);
+                self.read += take as u64;
+                if newline.is_none() {
+                    self.skipping = Some(0);
+                }
+                return Line::TooLong;
+            }
+            self.line.extend_from_slice(data);
+            self.reader.consume(take);
+            self.read += take as u64;
+            if newline.is_some() {
+                return Line::Complete;
+            }
         }
     }
 }
 
 impl<R: Read> FrameFeed for CandumpFeed<R> {
     fn next_frame(&mut self) -> Option<Result<CanFrame, &'static str>> {
+        if self.failed {
+            return None;
+        }
         loop {
-            self.line.clear();
-            match self.reader.read_line(&mut self.line) {
-                Ok(0) => return None,
-                Ok(n) => self.read += n as u64,
-                Err(_) => {
-                    // Not UTF-8 or unreadable: skip the line as garbage.
-                    let mut skip = Vec::new();
-                    let n = self.reader.read_until(b'\n', &mut skip).unwrap_or(0);
-                    if n == 0 {
-                        return None;
-                    }
-                    self.read += n as u64;
-                    return Some(Err("candump: unreadable line"));
+            match self.next_line() {
+                Line::End => return None,
+                Line::Failed => {
+                    self.failed = true;
+                    return Some(Err("candump: read error (end of the log)"));
                 }
+                Line::TooLong => return Some(Err("candump: line longer than 1024 bytes")),
+                Line::Complete => {}
             }
-            let l = self.line.trim();
+            let Ok(l) = std::str::from_utf8(&self.line) else {
+                return Some(Err("candump: line is not UTF-8"));
+            };
+            let l = l.trim();
             if l.is_empty() || l.starts_with('#') {
                 continue;
             }
@@ -232,6 +312,47 @@ mod tests {
         ] {
             assert!(parse_line(l).is_err(), "{l}");
         }
+    }
+
+    #[test]
+    fn bad_bytes_and_endless_lines_cost_one_line_and_bounded_memory() {
+        let good = "(1.000001) can0 080#01\n";
+        let mut log = Vec::new();
+        log.extend_from_slice(good.as_bytes());
+        log.extend_from_slice(b"\xff\xfe garbage\n");
+        log.extend_from_slice(good.as_bytes());
+        log.extend(std::iter::repeat_n(b'0', 3 * MAX_LINE));
+        log.extend_from_slice(b"\n");
+        log.extend_from_slice(good.as_bytes());
+        log.extend(std::iter::repeat_n(
+            0u8,
+            (SKIP_REPORT_BYTES * 2) as usize + 16 * MAX_LINE,
+        ));
+        let n = log.len() as u64;
+        let mut feed = CandumpFeed::new(&log[..], n, "test".into());
+        let mut items = Vec::new();
+        while let Some(i) = feed.next_frame() {
+            items.push(i.map(|f| f.id));
+        }
+        assert_eq!(
+            items,
+            [
+                Ok(0x080),
+                Err("candump: line is not UTF-8"),
+                Ok(0x080),
+                Err("candump: line longer than 1024 bytes"),
+                Ok(0x080),
+                Err("candump: line longer than 1024 bytes"),
+                Err("candump: line longer than 1024 bytes"),
+                Err("candump: line longer than 1024 bytes"),
+            ]
+        );
+        assert!(
+            feed.line_capacity() <= 2 * MAX_LINE,
+            "{}",
+            feed.line_capacity()
+        );
+        assert_eq!(feed.progress(), Some(1.0));
     }
 
     #[test]
