@@ -305,9 +305,8 @@ impl Assembler {
 
     fn on_sync(&mut self, f: &CanFrame, mi: usize, emit: &mut dyn FnMut(&Cycle)) {
         self.counters.sync_frames += 1;
-        if self.open.is_some() {
-            self.close(0, emit);
-        }
+        // Flags of the SYNC frame itself belong to the cycle it opens.
+        let held = core::mem::take(&mut self.pending_flags);
         let counter = match f.dlc {
             0 => None,
             d if d == self.dbc.messages[mi].dlc => {
@@ -326,9 +325,25 @@ impl Assembler {
                 None
             }
         };
+        let sync_flags = core::mem::replace(&mut self.pending_flags, held);
+        // The same SYNC again within half a period (a repeating gateway, a
+        // frame received twice): a duplicate, not a new cycle and not a wrap
+        // of the counter. The open cycle goes on; the time base is untouched.
+        let dt = self.last_sync_ns.map(|p| f.t_ns.saturating_sub(p));
+        if dt.is_some_and(|d| d < self.period_ns / 2) && counter == self.last_counter {
+            self.counters.duplicates += 1;
+            self.pending_flags |= sync_flags | cf::DUPLICATE;
+            return;
+        }
+        if self.open.is_some() {
+            self.close(0, emit);
+        }
+        self.pending_flags |= sync_flags;
         let mut lost = 0u64;
         match (counter, self.last_counter) {
-            (Some(c), Some(p)) => {
+            // A repeated counter half a period or more later is not a wrap
+            // either: the lost SYNCs, if any, are counted from the time.
+            (Some(c), Some(p)) if c != p => {
                 let expected = if p as u32 >= self.counter_max {
                     1
                 } else {

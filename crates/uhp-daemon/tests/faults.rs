@@ -70,6 +70,17 @@ fn run_faulty<F: FrameFeed + 'static>(
     feed: F,
     faults: Vec<Fault>,
 ) -> Outcome {
+    run_faulty_echoed(dir, p, feed, faults, 0)
+}
+
+/// `run_faulty` where `echoed_syncs` of the SYNCs delivered are copies (no cycle of their own).
+fn run_faulty_echoed<F: FrameFeed + 'static>(
+    dir: &Path,
+    p: &Pipeline,
+    feed: F,
+    faults: Vec<Fault>,
+    echoed_syncs: u64,
+) -> Outcome {
     let feed = FaultyFeed::new(feed, p.dbc.clone(), SYNC, faults).unwrap();
     let fault = feed.log();
     let mut opts = RunOptions::new();
@@ -97,13 +108,13 @@ fn run_faulty<F: FrameFeed + 'static>(
         fault,
         cycle_of,
     };
-    no_loss(&o);
+    no_loss(&o, echoed_syncs);
     o
 }
 
 /// Every cycle that arrived is estimated, published and logged; every frame
 /// delivered is logged (the last frame, past the duration, is not read).
-fn no_loss(o: &Outcome) {
+fn no_loss(o: &Outcome, echoed_syncs: u64) {
     let c = &o.counters;
     let delivered = o.fault.frames() as usize;
     assert!(
@@ -113,7 +124,7 @@ fn no_loss(o: &Outcome) {
     );
     // One cycle per SYNC that reached the daemon (the SYNC past the duration
     // is delivered but not read).
-    let syncs = o.fault.syncs();
+    let syncs = o.fault.syncs() - echoed_syncs;
     assert!(
         c.cycles == syncs || c.cycles + 1 == syncs,
         "{} cycles for {syncs} SYNCs",
@@ -261,6 +272,41 @@ fn duplicated_frames_are_counted_and_the_first_is_kept() {
     // A copy carries the same data: the estimate itself is trustworthy.
     for k in FAULT {
         assert!(!untrusted(o.at(k).unwrap()));
+    }
+    recovers(&o, FAULT.end);
+}
+
+#[test]
+fn a_repeated_sync_is_a_duplicate_not_a_wrap_of_the_counter() {
+    // Every SYNC of the window again 5 us later, same counter: before, each
+    // copy counted as 239 lost SYNCs, opened a cycle of its own and moved
+    // the time base by 5 us.
+    let (dir, p) = pipeline("faults-sync-echo", "kind = \"sim\"\npacing = \"fast\"");
+    let feed = p.sim_feed().unwrap();
+    let n = FAULT.end - FAULT.start;
+    let echo = K::Echo {
+        id: SYNC,
+        after_ns: 5_000,
+    };
+    let o = run_faulty_echoed(&dir, &p, feed, vec![Fault::new(FAULT, echo)], n);
+    let c = &o.counters;
+    assert_eq!(c.lost_sync, 0);
+    assert_eq!(c.duplicates, n);
+    flagged(&o, &window(), cf::DUPLICATE, None);
+    for k in FAULT {
+        assert!(
+            !untrusted(o.at(k).unwrap()),
+            "cycle {k}: the copy is harmless"
+        );
+    }
+    // t stays on its 1 ms grid, during the window and after it.
+    for w in o.estimates.windows(2) {
+        let dt = w[1].estimate.t - w[0].estimate.t;
+        assert!(
+            (dt - 1e-3).abs() < 1e-7,
+            "t step {dt} at seq {}",
+            w[1].header.sequence
+        );
     }
     recovers(&o, FAULT.end);
 }

@@ -25,6 +25,9 @@ pub enum FaultKind {
     DropRandom { p: f64, seed: u64 },
     /// Every frame of this id arrives twice.
     Duplicate { id: u32 },
+    /// Every frame of this id arrives again `after_ns` later (a gateway that
+    /// repeats it), before any later frame.
+    Echo { id: u32, after_ns: u64 },
     /// The frame of this id arrives after `frames` later frames, stamped at
     /// its arrival (1 = swapped with the next frame: reordering).
     Delay { id: u32, frames: usize },
@@ -209,6 +212,11 @@ impl<F: FrameFeed> FaultyFeed<F> {
                     copies = 0;
                 }
                 FaultKind::Duplicate { id } if !f.error && f.id == id => copies = 2,
+                FaultKind::Echo { id, after_ns } if !f.error && f.id == id => {
+                    let mut echo = f;
+                    echo.t_ns += after_ns;
+                    extra.push(echo);
+                }
                 FaultKind::Delay { id, frames } if !f.error && f.id == id => delay = Some(frames),
                 FaultKind::Burst { id, n } if is_sync => {
                     for j in 0..n {
