@@ -33,7 +33,7 @@ t0=$(date +%s)
 cargo +nightly fuzz build $flags
 echo "fuzz: build ($BUILD) $(( $(date +%s) - t0 )) s"
 status=0
-for t in frame_dbc candump mcap_replay config; do
+for t in frame_dbc candump mcap_replay config replay; do
   mkdir -p "$scratch/$t"
   echo "fuzz: $t for ${SECS} s"
   # shellcheck disable=SC2086

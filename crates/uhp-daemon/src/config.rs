@@ -485,6 +485,29 @@ impl Config {
                 "needs 3 signals (x, y, z) or none".into(),
             ));
         }
+        // One signal, one meaning: the same signal for both motors (or for a
+        // motor and a potentiometer) would make two channels one.
+        let mut seen: Vec<(String, &str)> = Vec::new();
+        let lists: [(&str, &[String]); 7] = [
+            ("position", &m.position),
+            ("current", &m.current),
+            ("torque_actual", &m.torque_actual),
+            ("statusword", &m.statusword),
+            ("potentiometer", &m.potentiometer),
+            ("inclinometer", &m.inclinometer),
+            ("force", &m.force),
+        ];
+        for (key, list) in lists {
+            for (i, sig) in list.iter().enumerate() {
+                if let Some((first, _)) = seen.iter().find(|(_, s)| *s == sig.as_str()) {
+                    return Err((
+                        format!("mapping.{key}"),
+                        format!("`{sig}` is mapped twice: as {first} and as {key}[{i}]"),
+                    ));
+                }
+                seen.push((format!("{key}[{i}]"), sig));
+            }
+        }
         let b = &self.bus;
         if b.period_us == 0 {
             return Err(("bus.period_us".into(), "must be positive".into()));
@@ -495,14 +518,48 @@ impl Config {
         if !(2..=255).contains(&b.sync_counter_max) {
             return Err(("bus.sync_counter_max".into(), "must be in 2..=255".into()));
         }
-        let o = &self.outputs;
-        if o.service.is_empty() {
-            return Err(("outputs.service".into(), "must not be empty".into()));
+        if b.silent_after_ms as u64 * 1000 <= b.period_us as u64 {
+            return Err((
+                "bus.silent_after_ms".into(),
+                format!(
+                    "must be longer than one cycle (bus.period_us = {} us): otherwise every cycle comes after silence",
+                    b.period_us
+                ),
+            ));
         }
-        if o.subscriber_buffer == 0 || o.max_subscribers == 0 || o.log_queue == 0 {
+        let o = &self.outputs;
+        service_name_problem(&o.service).map_err(|m| ("outputs.service".to_string(), m))?;
+        file_prefix_problem(&o.mcap_prefix).map_err(|m| ("outputs.mcap_prefix".to_string(), m))?;
+        for (key, v, max) in [
+            (
+                "outputs.subscriber_buffer",
+                o.subscriber_buffer,
+                MAX_SUBSCRIBER_BUFFER,
+            ),
+            (
+                "outputs.max_subscribers",
+                o.max_subscribers,
+                MAX_SUBSCRIBERS,
+            ),
+            ("outputs.log_queue", o.log_queue, MAX_LOG_QUEUE),
+        ] {
+            if !(1..=max).contains(&v) {
+                return Err((key.into(), format!("must be in 1..={max}, got {v}")));
+            }
+        }
+        if o.subscriber_buffer * o.max_subscribers > MAX_SUBSCRIBER_SAMPLES {
             return Err((
                 "outputs.subscriber_buffer".into(),
-                "buffers and counts must be positive".into(),
+                format!(
+                    "subscriber_buffer x max_subscribers = {} samples of shared memory; at most {MAX_SUBSCRIBER_SAMPLES}",
+                    o.subscriber_buffer * o.max_subscribers
+                ),
+            ));
+        }
+        if !(1024..=MAX_CHUNK_BYTES).contains(&o.chunk_bytes) {
+            return Err((
+                "outputs.chunk_bytes".into(),
+                format!("must be in 1024..={MAX_CHUNK_BYTES}, got {}", o.chunk_bytes),
             ));
         }
         if o.flush_ms == 0 {
@@ -548,6 +605,59 @@ impl Config {
 
 /// glibc's cpu_set_t holds CPUs 0..1024.
 const CPU_SETSIZE: usize = 1024;
+
+/// Records the MCAP queue may hold (about 8 s at 1 kHz; each slot is a
+/// `LogRecord` of about 600 bytes once cycled: at most ~40 MiB of RSS).
+pub const MAX_LOG_QUEUE: usize = 65_536;
+/// Samples a subscriber may queue.
+pub const MAX_SUBSCRIBER_BUFFER: usize = 65_536;
+pub const MAX_SUBSCRIBERS: usize = 64;
+/// subscriber_buffer x max_subscribers: iceoryx2 sizes its shared memory by
+/// it (about 600 bytes a sample: at most ~150 MiB).
+pub const MAX_SUBSCRIBER_SAMPLES: usize = 1 << 18;
+/// An uncompressed MCAP chunk (well below what the log reader accepts back).
+pub const MAX_CHUNK_BYTES: u64 = 64 << 20;
+/// iceoryx2's limit on a service name.
+pub const MAX_SERVICE_NAME: usize = 255;
+
+/// Why `name` cannot be an iceoryx2 service name (that of the event service too).
+pub fn service_name_problem(name: &str) -> Result<(), String> {
+    if name.is_empty() {
+        return Err("must not be empty".into());
+    }
+    if name.len() > MAX_SERVICE_NAME {
+        return Err(format!(
+            "{} bytes long; iceoryx2 allows at most {MAX_SERVICE_NAME}",
+            name.len()
+        ));
+    }
+    if let Some(c) = name.chars().find(|c| !(c.is_ascii_graphic() || *c == ' ')) {
+        return Err(format!(
+            "contains {c:?}: only printable ASCII characters are allowed"
+        ));
+    }
+    if name.starts_with("iox2://") {
+        return Err("the prefix iox2:// is iceoryx2's own".into());
+    }
+    Ok(())
+}
+
+/// Why `prefix` cannot start a log file name in `mcap_dir`.
+pub fn file_prefix_problem(prefix: &str) -> Result<(), String> {
+    if prefix.is_empty() || prefix.len() > 64 {
+        return Err("must be 1 to 64 characters".into());
+    }
+    if prefix.starts_with('.')
+        || !prefix
+            .bytes()
+            .all(|b| b.is_ascii_alphanumeric() || b"._-".contains(&b))
+    {
+        return Err(format!(
+            "`{prefix}`: a file name prefix of letters, digits, `.`, `_` and `-`, not starting with `.` (directories go in mcap_dir)"
+        ));
+    }
+    Ok(())
+}
 
 fn param_key(e: &uhp_kin::ParamError) -> String {
     e.key().to_string()

@@ -71,11 +71,36 @@ impl Pipeline {
         // Fail on a bad SYNC signal now rather than at run time.
         Assembler::new(dbc.clone(), mapping.clone(), &config.bus)
             .map_err(|e| config.error_at("bus.sync_counter", e.to_string()))?;
-        Ok(Pipeline {
+        // What `run` would refuse, refused here (so `check-config` does too).
+        crate::system::check(&config.system)
+            .map_err(|e| config.error_at("system.cpus", e.to_string()))?;
+        let p = Pipeline {
             config,
             dbc,
             mapping,
-        })
+        };
+        if p.config.source.kind == SourceKind::Sim {
+            p.check_sim()?;
+        }
+        Ok(p)
+    }
+
+    /// The simulated robot's settings, located in the file.
+    fn check_sim(&self) -> Result<(), DaemonError> {
+        let c = &self.config;
+        if let Err(e) = uhp_dyn::sim::Simulator::new(c.params, c.sim) {
+            let key = match &e {
+                uhp_dyn::sim::SimError::Config(k) => {
+                    format!("sim.{}", k.split(':').next().unwrap_or(k).trim())
+                }
+                uhp_dyn::sim::SimError::Params(_) => "params".into(),
+                uhp_dyn::sim::SimError::Kinematics(_) => "sim.initial_q".into(),
+            };
+            return Err(c.error_at(&key, e.to_string()).into());
+        }
+        self.sim_feed()
+            .map_err(|e| c.error_at("sim.sample_period", e.to_string()))?;
+        Ok(())
     }
 
     pub fn assembler(&self) -> Assembler {
@@ -125,6 +150,8 @@ pub struct RunOptions {
     pub duration: Option<Duration>,
     /// Set by SIGTERM/SIGINT (or a test) to stop cleanly.
     pub stop: Arc<AtomicBool>,
+    /// Set by SIGHUP: finish the MCAP file and go on in a new one.
+    pub reopen: Arc<AtomicBool>,
     /// Print the status line.
     pub status: bool,
     /// The configuration file's text, stored in each MCAP file.
@@ -136,6 +163,7 @@ impl RunOptions {
         RunOptions {
             duration: None,
             stop: Arc::new(AtomicBool::new(false)),
+            reopen: Arc::new(AtomicBool::new(false)),
             status: true,
             config_text: String::new(),
         }
@@ -160,6 +188,8 @@ struct Outputs<'a> {
     estimator: Estimator,
     publisher: &'a EstimatePublisher,
     logger: Option<&'a McapLogger>,
+    /// MCAP asked for: without a logger (it could not start) every record is a drop.
+    logging: bool,
     block: bool,
     published: u64,
     publish_errors: u64,
@@ -175,11 +205,13 @@ struct Outputs<'a> {
 
 impl Outputs<'_> {
     fn log(&mut self, rec: LogRecord) {
-        if let Some(l) = self.logger {
-            if !l.log(rec, self.block) {
-                self.log_dropped += 1;
-                self.pending_flags |= cf::LOG_DROPPED;
-            }
+        let logged = match self.logger {
+            Some(l) => l.log(rec, self.block),
+            None => !self.logging,
+        };
+        if !logged {
+            self.log_dropped += 1;
+            self.pending_flags |= cf::LOG_DROPPED;
         }
     }
 
@@ -197,7 +229,7 @@ impl Outputs<'_> {
             Err(e) => {
                 self.publish_errors += 1;
                 if self.last_publish_error.is_none() {
-                    eprintln!("uhp-daemon: {e} (further publish errors are only counted)");
+                    crate::say!("uhp-daemon: {e} (further publish errors are only counted)");
                     self.last_publish_error = Some(e.to_string());
                 }
             }
@@ -219,6 +251,7 @@ impl Outputs<'_> {
         c.log_dropped = self.log_dropped;
         c.untrusted_estimates = self.untrusted;
         c.stuck_sensor = self.stuck;
+        c.stderr_lost_lines = crate::diag::lost_lines();
         c
     }
 }
@@ -239,6 +272,7 @@ pub fn run(
     let mut publisher = EstimatePublisher::new(&cfg.outputs.service, qos)?;
     publisher.set_notify(cfg.outputs.notify);
     let description = source.describe();
+    let mut log_failed = None;
     let logger = if cfg.outputs.mcap {
         let mut metadata = BTreeMap::new();
         metadata.insert("version".into(), env!("CARGO_PKG_VERSION").into());
@@ -249,7 +283,7 @@ pub fn run(
             std::fs::read_to_string(cfg.dbc_path()).unwrap_or_default(),
         );
         let o = &cfg.outputs;
-        Some(McapLogger::start(LogOptions {
+        let started = McapLogger::start(LogOptions {
             dir: o.mcap_dir.clone(),
             prefix: o.mcap_prefix.clone(),
             compression: o.compression == crate::config::Compression::Zstd,
@@ -260,17 +294,38 @@ pub fn run(
             fsync: o.fsync,
             queue: o.log_queue,
             metadata,
-        })?)
+        });
+        // One policy for the log, at start and while running: estimation and
+        // publishing matter more. A log that cannot be written (a full disk)
+        // is said at once, every record is counted as dropped, and the run
+        // ends with the error (exit code 1); no empty file is left.
+        match started {
+            Ok(l) => Some(l),
+            Err(e) => {
+                crate::say!(
+                    "uhp-daemon: MCAP logging could not start: {e}; estimates are still published, \
+                     every record is dropped (counted as log drops, cycles flagged log_dropped)"
+                );
+                log_failed = Some(e);
+                None
+            }
+        }
     } else {
         None
     };
     // After the writer thread exists, so only this thread runs SCHED_FIFO.
-    crate::system::apply(&cfg.system)?;
+    if let Err(e) = crate::system::apply(&cfg.system) {
+        if let Some(l) = logger {
+            l.discard();
+        }
+        return Err(e.into());
+    }
     let fast = source.is_fast();
     let mut out = Outputs {
         estimator,
         publisher: &publisher,
         logger: logger.as_ref(),
+        logging: cfg.outputs.mcap,
         block: fast,
         published: 0,
         publish_errors: 0,
@@ -287,11 +342,12 @@ pub fn run(
     let notifier = Notifier::from_env();
     notifier.ready();
     if opts.status {
-        let file = logger
-            .as_ref()
-            .map(|l| l.first_file().display().to_string())
-            .unwrap_or("off".into());
-        eprintln!(
+        let file = match (&logger, &log_failed) {
+            (Some(l), _) => l.first_file().display().to_string(),
+            (None, Some(_)) => "not written (see above)".into(),
+            (None, None) => "off".into(),
+        };
+        crate::say!(
             "uhp-daemon: source {description}; publishing on iceoryx2 service `{}`; MCAP {file}",
             cfg.outputs.service
         );
@@ -328,6 +384,12 @@ pub fn run(
         if opts.stop.load(Ordering::Relaxed) {
             break;
         }
+        if opts.reopen.load(Ordering::Relaxed) {
+            opts.reopen.store(false, Ordering::Relaxed);
+            if let Some(l) = &logger {
+                l.reopen();
+            }
+        }
         let now_src = source.now_ns();
         let wait = match (asm.deadline_ns(), now_src) {
             (Some(d), Some(now)) => Duration::from_nanos(d.saturating_sub(now)).min(max_idle),
@@ -363,10 +425,10 @@ pub fn run(
                 asm.counters.malformed_input += 1;
                 asm.flag_next(cf::MALFORMED_INPUT);
                 if malformed_reported < 10 {
-                    eprintln!("uhp-daemon: malformed input: {why}");
+                    crate::say!("uhp-daemon: malformed input: {why}");
                     malformed_reported += 1;
                     if malformed_reported == 10 {
-                        eprintln!("uhp-daemon: further malformed input is only counted");
+                        crate::say!("uhp-daemon: further malformed input is only counted");
                     }
                 }
             }
@@ -400,7 +462,7 @@ pub fn run(
                 out.subscribers,
                 source.progress(),
             );
-            eprintln!("{line}");
+            crate::say!("{line}");
             notifier.status(&line);
             next_status = now + status_every;
         }
@@ -414,7 +476,10 @@ pub fn run(
     let counters = d.counters;
     drop(out);
     // The final status comes even when logging failed (then the error).
-    let log = logger.map(|l| l.finish()).transpose();
+    let log = match log_failed {
+        Some(e) => Err(e),
+        None => logger.map(|l| l.finish()).transpose(),
+    };
     if opts.status {
         let files = log.as_ref().ok().and_then(|l| l.as_ref()).map(|l| {
             l.files
@@ -423,7 +488,7 @@ pub fn run(
                 .collect::<Vec<_>>()
                 .join(", ")
         });
-        eprintln!(
+        crate::say!(
             "{}\nuhp-daemon: stopped; MCAP: {}",
             status_line(&counters, wall_start.elapsed(), f64::NAN, false, 0, None),
             files.unwrap_or_else(|| "off".into())
@@ -463,6 +528,9 @@ pub fn status_line(
         c.error_frames,
         c.log_dropped
     );
+    if c.stderr_lost_lines > 0 {
+        s += &format!(" | stderr lost {}", c.stderr_lost_lines);
+    }
     if silent {
         s += " | BUS SILENT";
     }

@@ -87,7 +87,7 @@ impl Dbc {
     pub fn parse(text: &str) -> Result<Dbc, DbcError> {
         let dbc = can_dbc::Dbc::try_from(text).map_err(|e| DbcError::Parse {
             path: "<text>".into(),
-            message: format!("{e:?}"),
+            message: parse_error(&e),
         })?;
         let mut messages = Vec::new();
         let mut slots = 0;
@@ -144,11 +144,28 @@ impl Dbc {
                         s.name, s.factor, s.offset
                     )));
                 }
+                if let Some((lo, hi)) = spec.range {
+                    if !(lo.is_finite() && hi.is_finite() && lo <= hi) {
+                        return Err(invalid(format!(
+                            "signal {} has range [{lo}|{hi}]: min must not exceed max",
+                            s.name
+                        )));
+                    }
+                }
                 let (lo, hi) = bit_span(&spec);
                 if lo < 0 || hi >= 8 * m.size as i64 {
                     return Err(invalid(format!(
                         "signal {} does not fit in the {}-byte message",
                         s.name, m.size
+                    )));
+                }
+                let bits = bits_of(&spec);
+                if let Some(other) = signals.iter().find(|o: &&SignalSpec| {
+                    u64::from_le_bytes(bits_of(o)) & u64::from_le_bytes(bits) != 0
+                }) {
+                    return Err(invalid(format!(
+                        "signals {} and {} share bits",
+                        other.name, s.name
                     )));
                 }
                 slots += 1;
@@ -299,6 +316,26 @@ impl SignalSpec {
     }
 }
 
+/// A parser error as one line: `line:column: what was expected` (the
+/// parser's own text is a multi-line excerpt, or a debug dump of its rules).
+fn parse_error(e: &dyn std::fmt::Display) -> String {
+    let t = e.to_string();
+    let at = t
+        .lines()
+        .find_map(|l| l.trim().strip_prefix("--> "))
+        .map(str::trim);
+    let what = t
+        .lines()
+        .find_map(|l| l.trim().strip_prefix("= "))
+        .or_else(|| t.lines().next())
+        .unwrap_or("")
+        .trim();
+    match at {
+        Some(at) => format!("at line:column {at}: {what}"),
+        None => what.to_string(),
+    }
+}
+
 fn num(v: &can_dbc::NumericValue) -> f64 {
     match *v {
         can_dbc::NumericValue::Uint(u) => u as f64,
@@ -317,6 +354,13 @@ fn bit_span(s: &SignalSpec) -> (i64, i64) {
         let lsb_be = msb_be as i64 + s.size as i64 - 1;
         (msb_be as i64, lsb_be)
     }
+}
+
+/// The bits of the payload a signal occupies.
+fn bits_of(s: &SignalSpec) -> [u8; 8] {
+    let mut d = [0u8; 8];
+    insert(s, &mut d, u64::MAX);
+    d
 }
 
 fn extract(s: &SignalSpec, data: &[u8; 8]) -> u64 {
@@ -432,6 +476,36 @@ mod tests {
         let mut w = vec![0.0; 1];
         d.decode(&f, &mut w);
         assert_eq!(w[0], -2.0);
+    }
+
+    #[test]
+    fn nonsense_is_refused_with_a_message() {
+        let head = "VERSION \"\"\n\nNS_ :\n\nBS_:\n\nBU_: A\n\n";
+        for (body, want) in [
+            (
+                "BO_ 256 M: 8 A\n SG_ s : 0|16@1- (1,0) [10|-10] \"\" A\n",
+                "min must not exceed max",
+            ),
+            (
+                "BO_ 256 M: 8 A\n SG_ a : 0|64@1- (1,0) [0|0] \"\" A\n SG_ b : 8|8@1+ (1,0) [0|0] \"\" A\n",
+                "signals a and b share bits",
+            ),
+            (
+                "BO_ 256 M: 8 A\n SG_ a : 7|16@0- (1,0) [0|0] \"\" A\n SG_ b : 0|8@1+ (1,0) [0|0] \"\" A\n",
+                "signals a and b share bits",
+            ),
+        ] {
+            let e = Dbc::parse(&format!("{head}{body}")).unwrap_err().to_string();
+            assert!(e.contains(want), "{body}: {e}");
+        }
+        // Motorola and Intel signals side by side that do not overlap.
+        let ok = "BO_ 256 M: 8 A\n SG_ a : 7|16@0- (1,0) [0|0] \"\" A\n SG_ b : 16|8@1+ (1,0) [0|0] \"\" A\n";
+        Dbc::parse(&format!("{head}{ok}")).unwrap();
+        // A syntax error is one line with its position, not a debug dump.
+        let e = Dbc::parse(&format!("{head}BO_ 256 M: 8 A\n SG_ s 0|16@1- (1,0)\n"))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("at line:column 10:") && !e.contains('\n'), "{e}");
     }
 
     #[test]

@@ -1,6 +1,36 @@
 //! Counters of everything that went wrong (or right), and the daemon's own
 //! cycle flags. Plain integers: updated in the 1 kHz loop without allocation,
 //! logged once a second on the diagnostics channel.
+//!
+//! Status and diagnostic lines go to stderr through [`say`]: a write that
+//! fails (stderr on a full disk, a closed pipe or journal) is counted, never a
+//! panic, so that output can never stop the estimation loop.
+
+use std::sync::atomic::{AtomicU64, Ordering};
+
+static LOST_LINES: AtomicU64 = AtomicU64::new(0);
+
+/// Write one line to stderr. No allocation (stderr is unbuffered and
+/// `format_args!` formats in place); a failed write is counted in
+/// [`lost_lines`].
+pub fn say(args: std::fmt::Arguments) {
+    use std::io::Write;
+    let mut e = std::io::stderr().lock();
+    if e.write_fmt(args).and_then(|_| e.write_all(b"\n")).is_err() {
+        LOST_LINES.fetch_add(1, Ordering::Relaxed);
+    }
+}
+
+/// Lines [`say`] could not write since start.
+pub fn lost_lines() -> u64 {
+    LOST_LINES.load(Ordering::Relaxed)
+}
+
+/// `eprintln!` that never panics: see [`say`].
+#[macro_export]
+macro_rules! say {
+    ($($t:tt)*) => { $crate::diag::say(format_args!($($t)*)) };
+}
 
 /// Daemon cycle flags (payload header `cycle_flags`), a bit set.
 pub mod cycle_flags {
@@ -103,6 +133,8 @@ pub struct Counters {
     pub stuck_sensor: u64,
     /// Values the simulated robot had to clamp to fit the DBC.
     pub encode_clamped: u64,
+    /// Status and diagnostic lines that could not be written to stderr.
+    pub stderr_lost_lines: u64,
 }
 
 /// One diagnostics record: the counters plus what was seen in the last period.

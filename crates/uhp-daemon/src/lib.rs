@@ -8,7 +8,8 @@
 //! - [`assembly`]: frames to cycles to `uhp_dyn::Sample`s;
 //! - [`payload`], [`publish`], [`pooled_ipc`]: the `#[repr(C)]` message and
 //!   iceoryx2 (the `ipc` service without a heap allocation per publish);
-//! - [`cdr`], [`mcap_log`]: MCAP logging on a writer thread;
+//! - [`cdr`], [`mcap_log`]: MCAP logging on a writer thread; [`mcap_read`]:
+//!   reading logs back (chunk CRCs checked, damage skipped);
 //! - [`daemon`]: the estimation loop that ties them together;
 //! - [`system`]: real-time scheduling, locked memory, CPU affinity;
 //! - [`identify`]: grey-box parameter identification from a log.
@@ -29,6 +30,7 @@ pub mod frame;
 pub mod identify;
 pub mod mapping;
 pub mod mcap_log;
+pub mod mcap_read;
 pub mod notify;
 pub mod payload;
 #[cfg(feature = "publish")]

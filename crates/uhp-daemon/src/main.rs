@@ -9,6 +9,7 @@ use std::time::{Duration, Instant};
 use uhp_daemon::config::{Config, Pacing, SourceKind};
 use uhp_daemon::daemon::{run, DaemonError, Pipeline, RunOptions};
 use uhp_daemon::publish::{EstimateSubscriber, Qos};
+use uhp_daemon::say;
 
 #[derive(Parser)]
 #[command(
@@ -109,10 +110,25 @@ fn main() -> ExitCode {
     match real_main() {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("uhp-daemon: error: {e}");
+            say!("uhp-daemon: error: {e}");
             ExitCode::FAILURE
         }
     }
+}
+
+/// A line on stdout; false when stdout is gone (a closed pipe, e.g. `| head`):
+/// the caller stops printing instead of panicking.
+fn print_line(args: std::fmt::Arguments) -> bool {
+    use std::io::Write;
+    let mut o = std::io::stdout().lock();
+    o.write_fmt(args)
+        .and_then(|_| o.write_all(b"\n"))
+        .and_then(|_| o.flush())
+        .is_ok()
+}
+
+macro_rules! out {
+    ($($t:tt)*) => { print_line(format_args!($($t)*)) };
 }
 
 fn load(path: &Path) -> Result<(Config, String), DaemonError> {
@@ -127,7 +143,7 @@ fn real_main() -> Result<(), DaemonError> {
         Cmd::CheckConfig { config } => {
             let (cfg, _) = load(&config)?;
             let p = Pipeline::new(cfg)?;
-            println!(
+            out!(
                 "{}: OK ({} source, {} DBC messages, {} expected per cycle)",
                 config.display(),
                 format!("{:?}", p.config.source.kind).to_lowercase(),
@@ -144,10 +160,13 @@ fn real_main() -> Result<(), DaemonError> {
         Cmd::Stats { config, seconds } => subscribe(&config, None, None, seconds, false),
         Cmd::Recover { input, output } => {
             let n = uhp_daemon::mcap_log::recover(&input, &output)?;
-            println!(
-                "{}: {n} messages recovered into {}",
+            out!(
+                "{}: {} messages and {} metadata records recovered into {}; {} damaged pieces skipped",
                 input.display(),
-                output.display()
+                n.messages,
+                n.metadata,
+                output.display(),
+                n.skipped
             );
             Ok(())
         }
@@ -160,7 +179,7 @@ fn real_main() -> Result<(), DaemonError> {
             threshold,
         } => identify(&log, &config, &out, &plot, hold, threshold),
         Cmd::Layout => {
-            println!(
+            out!(
                 "type_name {}  size {}  align {}  layout_version {}",
                 uhp_daemon::payload::TYPE_NAME,
                 std::mem::size_of::<uhp_daemon::payload::EstimateMessage>(),
@@ -168,7 +187,9 @@ fn real_main() -> Result<(), DaemonError> {
                 uhp_daemon::payload::LAYOUT_VERSION
             );
             for f in uhp_daemon::payload::layout() {
-                println!("{:>4} {:<8} {:>2} {}", f.offset, f.ctype, f.count, f.name);
+                if !out!("{:>4} {:<8} {:>2} {}", f.offset, f.ctype, f.count, f.name) {
+                    break;
+                }
             }
             Ok(())
         }
@@ -199,14 +220,7 @@ fn start(c: Common, replay: Option<PathBuf>) -> Result<(), DaemonError> {
     if let Some(s) = c.service {
         cfg.outputs.service = s;
     }
-    let duration = match c.duration {
-        Some(d) if !(d.is_finite() && d > 0.0) => {
-            return Err(DaemonError::System(format!(
-                "--duration {d}: must be a positive number of seconds"
-            )))
-        }
-        d => d.map(Duration::from_secs_f64),
-    };
+    let duration = c.duration.map(|d| seconds("--duration", d)).transpose()?;
     let p = Pipeline::new(cfg)?;
     let source = p.open_source()?;
     let mut opts = RunOptions::new();
@@ -214,17 +228,31 @@ fn start(c: Common, replay: Option<PathBuf>) -> Result<(), DaemonError> {
         signal_hook::flag::register(sig, opts.stop.clone())
             .map_err(|e| DaemonError::System(e.to_string()))?;
     }
+    // SIGHUP (a closed terminal, logrotate): the log goes on in a new file.
+    signal_hook::flag::register(signal_hook::consts::SIGHUP, opts.reopen.clone())
+        .map_err(|e| DaemonError::System(e.to_string()))?;
     opts.duration = duration;
     opts.status = !c.quiet;
     opts.config_text = text;
     let summary = run(&p, source, opts)?;
     if summary.counters.publish_errors > 0 {
-        eprintln!(
+        say!(
             "uhp-daemon: {} publish errors",
             summary.counters.publish_errors
         );
     }
     Ok(())
+}
+
+/// A command-line time: finite, positive and representable (no panic, no
+/// endless wait on NaN or infinity).
+fn seconds(option: &str, s: f64) -> Result<Duration, DaemonError> {
+    match Duration::try_from_secs_f64(s) {
+        Ok(d) if s > 0.0 => Ok(d),
+        _ => Err(DaemonError::System(format!(
+            "{option} {s}: must be a positive, finite number of seconds"
+        ))),
+    }
 }
 
 fn identify(
@@ -248,7 +276,7 @@ fn identify(
     o.hold.extend(hold);
     let r = identify(&samples, &prior, &o).map_err(sys)?;
     r.write_toml(out, &log.display().to_string()).map_err(sys)?;
-    println!(
+    out!(
         "{}: {} samples, {:.1} s used, bar tilt up to {:.1} deg",
         log.display(),
         r.stats.samples,
@@ -256,18 +284,24 @@ fn identify(
         r.stats.max_tilt_deg
     );
     for f in &r.fitted {
-        println!(
+        out!(
             "  {:<8} {:>13.6e} +- {:<10.3e} prior {:>13.6e}  {}",
-            f.name, f.value, f.sigma, f.prior, f.note
+            f.name,
+            f.value,
+            f.sigma,
+            f.prior,
+            f.note
         );
     }
     for (g, n, a, b) in &r.residuals {
-        println!("  residual {g}: {n} rows, RMS {a:.4} with the prior, {b:.4} with the fit");
+        out!("  residual {g}: {n} rows, RMS {a:.4} with the prior, {b:.4} with the fit");
     }
-    println!("wrote {}", out.display());
+    out!("wrote {}", out.display());
     match r.plot(plot, 20.0) {
-        Ok(()) => println!("wrote {}", plot.display()),
-        Err(e) => eprintln!("uhp-daemon: no plot: {e}"),
+        Ok(()) => {
+            out!("wrote {}", plot.display());
+        }
+        Err(e) => say!("uhp-daemon: no plot: {e}"),
     }
     Ok(())
 }
@@ -276,9 +310,11 @@ fn subscribe(
     config: &Path,
     count: Option<u64>,
     timeout: Option<f64>,
-    seconds: Option<f64>,
+    seconds_opt: Option<f64>,
     echo: bool,
 ) -> Result<(), DaemonError> {
+    let timeout = timeout.map(|t| seconds("--timeout", t)).transpose()?;
+    let stop_after = seconds_opt.map(|t| seconds("--seconds", t)).transpose()?;
     let (cfg, _) = load(config)?;
     let qos = Qos {
         subscriber_buffer: cfg.outputs.subscriber_buffer,
@@ -309,12 +345,12 @@ fn subscribe(
             flags |= e.flags;
             window += 1;
             n += 1;
-            if echo {
-                println!(
+            if echo && !out!(
                     "seq {} t {:.3} x_cn [{:+.5} {:+.5} {:+.5}] m  f_cn [{:+.2} {:+.2} {:+.2}] N  flags {:#x} cycle {:#x}",
                     m.header.sequence, e.t, e.x_cn[0], e.x_cn[1], e.x_cn[2], e.f_cn[0], e.f_cn[1], e.f_cn[2], e.flags,
                     m.header.cycle_flags
-                );
+                ) {
+                done = true; // stdout closed
             }
             if count.is_some_and(|c| n >= c) {
                 done = true;
@@ -325,22 +361,23 @@ fn subscribe(
         }
         if got > 0 {
             last_rx = Instant::now();
-        } else if timeout.is_some_and(|t| last_rx.elapsed().as_secs_f64() > t) {
+        } else if let Some(t) = timeout.filter(|&t| last_rx.elapsed() > t) {
             return Err(DaemonError::System(format!(
                 "no estimate on `{}` for {:.1} s",
                 cfg.outputs.service,
-                timeout.unwrap_or(0.0)
+                t.as_secs_f64()
             )));
         }
         if !echo && Instant::now() >= next_print {
-            println!(
-                "{window} estimates/s  total {n}  sequence gaps {gaps}  flags seen {flags:#x}"
-            );
+            if !out!("{window} estimates/s  total {n}  sequence gaps {gaps}  flags seen {flags:#x}")
+            {
+                break; // stdout closed
+            }
             window = 0;
             flags = 0;
             next_print += Duration::from_secs(1);
         }
-        if seconds.is_some_and(|s| start.elapsed().as_secs_f64() >= s) {
+        if stop_after.is_some_and(|s| start.elapsed() >= s) {
             break;
         }
     }

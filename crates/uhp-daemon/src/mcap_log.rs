@@ -12,7 +12,7 @@ use crossbeam_channel::{bounded, Receiver, Sender, TryRecvError, TrySendError};
 use mcap::records::MessageHeader;
 use std::collections::BTreeMap;
 use std::fs::{File, OpenOptions};
-use std::io::{BufReader, BufWriter, Seek, SeekFrom, Write};
+use std::io::{BufWriter, Seek, SeekFrom, Write};
 use std::path::{Path, PathBuf};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
@@ -56,7 +56,7 @@ uint32 missing_messages\nuint32 stale_messages\nuint64 t_first_frame_ns\nuint64 
 }
 
 /// The counters in a fixed order: one table for schema and encoding.
-pub fn counter_fields(c: &Counters) -> [(&'static str, u64); 29] {
+pub fn counter_fields(c: &Counters) -> [(&'static str, u64); 30] {
     [
         ("frames", c.frames),
         ("frames_decoded", c.frames_decoded),
@@ -87,6 +87,7 @@ pub fn counter_fields(c: &Counters) -> [(&'static str, u64); 29] {
         ("encode_clamped", c.encode_clamped),
         ("bus_off", c.error_classes[6]),
         ("bus_error", c.error_classes[7]),
+        ("stderr_lost_lines", c.stderr_lost_lines),
     ]
 }
 
@@ -289,6 +290,8 @@ pub struct LogSummary {
 /// Handle of the writer thread.
 pub struct McapLogger {
     tx: Option<Sender<LogRecord>>,
+    /// Asks the writer for a new file at its next flush (SIGHUP).
+    reopen: std::sync::Arc<std::sync::atomic::AtomicBool>,
     handle: Option<JoinHandle<Result<LogSummary, LogError>>>,
     first_file: PathBuf,
 }
@@ -303,13 +306,15 @@ impl McapLogger {
         let file = LogFile::create(&opts)?;
         let first_file = file.path.clone();
         let (tx, rx) = bounded(opts.queue);
+        let reopen = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+        let reopen_w = reopen.clone();
         let handle = std::thread::Builder::new()
             .name("uhp-mcap".into())
             .spawn(move || {
                 // Said when it happens, not only at exit: the loop goes on
                 // publishing and counts every record it can no longer log.
-                writer_thread(opts, file, rx).inspect_err(|e| {
-                    eprintln!(
+                writer_thread(opts, file, rx, &reopen_w).inspect_err(|e| {
+                    crate::say!(
                         "uhp-daemon: MCAP logging stopped: {e}; estimates are still published, \
                          further records are dropped (counted as log drops, cycles flagged log_dropped)"
                     )
@@ -321,6 +326,7 @@ impl McapLogger {
             })?;
         Ok(McapLogger {
             tx: Some(tx),
+            reopen,
             handle: Some(handle),
             first_file,
         })
@@ -340,6 +346,26 @@ impl McapLogger {
                 Ok(()) => true,
                 Err(TrySendError::Full(_)) | Err(TrySendError::Disconnected(_)) => false,
             }
+        }
+    }
+
+    /// Finish the current file and go on in a new one, at the writer's next
+    /// flush (within `flush_every`): what SIGHUP does.
+    pub fn reopen(&self) {
+        self.reopen
+            .store(true, std::sync::atomic::Ordering::Relaxed);
+    }
+
+    /// Stop without keeping anything: for a start that failed after the
+    /// logger started (no file of a run that never ran is left behind).
+    pub fn discard(self) {
+        let first = self.first_file.clone();
+        let files = match self.finish() {
+            Ok(s) => s.files,
+            Err(_) => vec![first],
+        };
+        for f in files {
+            let _ = std::fs::remove_file(f);
         }
     }
 
@@ -396,8 +422,16 @@ struct LogFile {
 }
 
 impl LogFile {
+    /// A new file with its header, schemas, channels and metadata on disk;
+    /// a file that cannot get them (a full disk) is removed, not left empty.
     fn create(o: &LogOptions) -> Result<LogFile, LogError> {
         let (path, file) = new_file(&o.dir, &o.prefix)?;
+        LogFile::start(o, path.clone(), file).inspect_err(|_| {
+            let _ = std::fs::remove_file(&path);
+        })
+    }
+
+    fn start(o: &LogOptions, path: PathBuf, file: File) -> Result<LogFile, LogError> {
         let mcap_err = |source| LogError::Mcap {
             path: path.clone(),
             source,
@@ -542,6 +576,7 @@ fn writer_thread(
     o: LogOptions,
     first: LogFile,
     rx: Receiver<LogRecord>,
+    reopen: &std::sync::atomic::AtomicBool,
 ) -> Result<LogSummary, LogError> {
     let mut sum = LogSummary::default();
     let mut file = first;
@@ -576,7 +611,8 @@ fn writer_thread(
             file.flush()?;
             next_flush = Instant::now() + o.flush_every;
             let size = std::fs::metadata(&file.path).map(|m| m.len()).unwrap_or(0);
-            if size >= o.rotate_bytes || file.opened.elapsed() >= o.rotate_after {
+            let asked = reopen.swap(false, std::sync::atomic::Ordering::Relaxed);
+            if asked || size >= o.rotate_bytes || file.opened.elapsed() >= o.rotate_after {
                 let next = LogFile::create(&o)?;
                 let done = std::mem::replace(&mut file, next);
                 sum.files.push(done.finish()?);
@@ -644,99 +680,31 @@ pub fn log_files(path: &Path) -> std::io::Result<Vec<PathBuf>> {
     }
 }
 
-/// One message read back from a log.
-#[allow(clippy::large_enum_variant)]
-pub enum Logged {
-    Frame(CanFrame),
-    Estimate(EstimateMessage),
-    /// A diagnostics record (not decoded here; Python and Foxglove read them).
-    Diagnostics,
+pub use crate::mcap_read::{LogReader, Logged, MAX_RECORD_LEN};
+
+/// What `recover` kept and skipped.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Recovered {
+    pub messages: u64,
+    /// Metadata records (the daemon's version, configuration and DBC).
+    pub metadata: u64,
+    /// Damaged chunks or records left out (a cut tail is one).
+    pub skipped: u64,
 }
 
-/// Reads a daemon log linearly, tolerating a cut tail (after SIGKILL or
-/// power loss everything up to the last flushed chunk is returned). Yields
-/// `Err` once for the undecodable rest and then ends.
-pub struct LogReader {
-    inner: mcap::io::MessageReader<BufReader<Counted>>,
-    read: std::rc::Rc<std::cell::Cell<u64>>,
-    done: bool,
-}
-
-/// A file that counts the bytes read from it (for replay progress).
-pub struct Counted {
-    file: File,
-    read: std::rc::Rc<std::cell::Cell<u64>>,
-}
-impl std::io::Read for Counted {
-    fn read(&mut self, buf: &mut [u8]) -> std::io::Result<usize> {
-        let n = self.file.read(buf)?;
-        self.read.set(self.read.get() + n as u64);
-        Ok(n)
-    }
-}
-
-/// The largest record or decompressed chunk a log reader accepts (bytes).
-pub const MAX_RECORD_LEN: usize = 256 << 20;
-
-impl LogReader {
-    pub fn open(path: &Path) -> std::io::Result<LogReader> {
-        let read = std::rc::Rc::new(std::cell::Cell::new(0));
-        let f = Counted {
-            file: File::open(path)?,
-            read: read.clone(),
-        };
-        // A corrupt length must be an error, not a huge allocation (found by
-        // the mcap_replay fuzz target): no record or chunk of ours comes near this.
-        let opts = mcap::sans_io::LinearReaderOptions::default()
-            .with_skip_end_magic(true)
-            .with_record_length_limit(MAX_RECORD_LEN);
-        Ok(LogReader {
-            inner: mcap::io::MessageReader::new_with_options(BufReader::new(f), opts),
-            read,
-            done: false,
-        })
-    }
-
-    /// Bytes of the file consumed so far.
-    pub fn bytes_read(&self) -> u64 {
-        self.read.get()
-    }
-}
-
-impl Iterator for LogReader {
-    type Item = Result<Logged, String>;
-    fn next(&mut self) -> Option<Self::Item> {
-        if self.done {
-            return None;
-        }
-        loop {
-            match self.inner.next()? {
-                Ok(m) => {
-                    let r = match m.channel.topic.as_str() {
-                        TOPIC_CAN => decode_frame(&m.data).map(Logged::Frame),
-                        TOPIC_ESTIMATE => decode_estimate(&m.data).map(Logged::Estimate),
-                        TOPIC_DIAGNOSTICS => Ok(Logged::Diagnostics),
-                        _ => continue,
-                    };
-                    return Some(r.map_err(|e| format!("{} message: {e}", m.channel.topic)));
-                }
-                Err(e) => {
-                    self.done = true;
-                    return Some(Err(e.to_string()));
-                }
-            }
-        }
-    }
-}
-
-/// Rewrite a cut log into a complete one (what `mcap recover` does); returns
-/// the number of messages kept.
-pub fn recover(input: &Path, output: &Path) -> Result<u64, LogError> {
+/// Rewrite a cut or damaged log into a complete one (what `mcap recover`
+/// does): every message of an intact chunk, every metadata record, with the
+/// original schema and channel ids.
+pub fn recover(input: &Path, output: &Path) -> Result<Recovered, LogError> {
     let io = |source, p: &Path| LogError::Io {
         path: p.to_path_buf(),
         source,
     };
-    let f = File::open(input).map_err(|e| io(e, input))?;
+    let mcap_err = |source| LogError::Mcap {
+        path: output.into(),
+        source,
+    };
+    let mut records = crate::mcap_read::Records::open(input).map_err(|e| io(e, input))?;
     let out = OpenOptions::new()
         .write(true)
         .create_new(true)
@@ -744,26 +712,51 @@ pub fn recover(input: &Path, output: &Path) -> Result<u64, LogError> {
         .map_err(|e| io(e, output))?;
     let mut w = mcap::WriteOptions::new()
         .profile("ros2")
+        .library(concat!("uhp-daemon ", env!("CARGO_PKG_VERSION")))
         .compression(Some(mcap::Compression::Zstd))
         .create(BufWriter::new(out))
-        .map_err(|source| LogError::Mcap {
-            path: output.into(),
-            source,
-        })?;
-    let opts = mcap::sans_io::LinearReaderOptions::default().with_skip_end_magic(true);
-    let mut n = 0;
-    for m in mcap::io::MessageReader::new_with_options(BufReader::new(f), opts) {
-        let Ok(m) = m else { break };
-        w.write(&m).map_err(|source| LogError::Mcap {
-            path: output.into(),
-            source,
-        })?;
-        n += 1;
+        .map_err(mcap_err)?;
+    let mut added = std::collections::HashSet::new();
+    let mut n = Recovered::default();
+    while let Some(item) = records.next() {
+        match item {
+            crate::mcap_read::Item::Message { header, data } => {
+                let id = header.channel_id;
+                if added.insert(id) {
+                    let Some(c) = records.channels.get(&id).cloned() else {
+                        n.skipped += 1;
+                        added.remove(&id);
+                        continue;
+                    };
+                    if let Some(s) = records.schemas.get(&c.schema_id) {
+                        w.add_schema_with_id(
+                            s.header.id,
+                            &s.header.name,
+                            &s.header.encoding,
+                            &s.data,
+                        )
+                        .map_err(mcap_err)?;
+                    }
+                    w.add_channel_with_id(
+                        c.id,
+                        c.schema_id,
+                        &c.topic,
+                        &c.message_encoding,
+                        &c.metadata,
+                    )
+                    .map_err(mcap_err)?;
+                }
+                w.write_to_known_channel(&header, &data).map_err(mcap_err)?;
+                n.messages += 1;
+            }
+            crate::mcap_read::Item::Metadata(m) => {
+                w.write_metadata(&m).map_err(mcap_err)?;
+                n.metadata += 1;
+            }
+            crate::mcap_read::Item::Corrupt(_) => n.skipped += 1,
+        }
     }
-    w.finish().map_err(|source| LogError::Mcap {
-        path: output.into(),
-        source,
-    })?;
+    w.finish().map_err(mcap_err)?;
     Ok(n)
 }
 

@@ -97,11 +97,17 @@ impl EstimatePublisher {
             what,
             detail: format!("{e:?}"),
         };
-        let publisher = s
-            .pubsub
-            .publisher_builder()
-            .create()
-            .map_err(|e| err("cannot create publisher", &e))?;
+        let publisher = s.pubsub.publisher_builder().create().map_err(|e| {
+            use iceoryx2::port::publisher::PublisherCreateError as E;
+            match e {
+                E::ExceedsMaxSupportedPublishers => err(
+                    "cannot create publisher: another daemon publishes on this service \
+                     (stop it, or give this one another outputs.service)",
+                    &e,
+                ),
+                _ => err("cannot create publisher", &e),
+            }
+        })?;
         let notifier = s
             .event
             .notifier_builder()

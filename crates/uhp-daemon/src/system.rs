@@ -23,6 +23,38 @@ pub enum SystemError {
     },
 }
 
+/// Refuse what `apply` would certainly refuse, before anything is started:
+/// a CPU this process may not run on (not on the machine, or outside its
+/// cgroup / affinity).
+pub fn check(s: &SystemConfig) -> Result<(), SystemError> {
+    if s.cpus.is_empty() {
+        return Ok(());
+    }
+    // SAFETY: cpu_set_t out-parameter of the right size; pid 0 = this thread.
+    let allowed = unsafe {
+        let mut set: libc::cpu_set_t = std::mem::zeroed();
+        if libc::sched_getaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &mut set) != 0 {
+            return Ok(()); // unknown: apply() decides
+        }
+        set
+    };
+    // SAFETY: indices below CPU_SETSIZE (checked by the configuration).
+    let missing: Vec<usize> = s
+        .cpus
+        .iter()
+        .copied()
+        .filter(|&c| c >= libc::CPU_SETSIZE as usize || !unsafe { libc::CPU_ISSET(c, &allowed) })
+        .collect();
+    if missing.is_empty() {
+        return Ok(());
+    }
+    Err(SystemError::Affinity {
+        cpus: missing,
+        online: std::thread::available_parallelism().map_or(0, |n| n.get()),
+        err: std::io::Error::from_raw_os_error(libc::EINVAL),
+    })
+}
+
 /// Apply `s` to the calling thread (scheduling, affinity) and the process
 /// (memory). Call it on the estimation thread after the helper threads (the
 /// MCAP writer) exist, so that they keep normal scheduling and any CPU.

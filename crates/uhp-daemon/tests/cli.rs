@@ -113,7 +113,10 @@ fn a_second_daemon_on_the_same_service_is_refused() {
     let first_status = first.wait().unwrap();
     let err = String::from_utf8_lossy(&second.stderr);
     assert!(!second.status.success(), "two publishers on one service");
-    assert!(err.contains("cannot create publisher"), "{err}");
+    assert!(
+        err.contains("another daemon publishes on this service"),
+        "{err}"
+    );
     assert!(first_status.success(), "the first daemon: {first_status}");
 }
 
@@ -153,5 +156,55 @@ fn without_sync_cycles_close_on_the_period() {
     for m in &log.estimates[..1999] {
         assert_eq!(m.header.cycle_flags, uhp_daemon::diag::cycle_flags::NO_SYNC);
         assert_eq!((m.header.sync_counter, m.header.frames), (-1, 6));
+    }
+}
+
+/// Runs `args`; fails if it takes more than 20 s (a wait that never ends).
+fn bounded(args: &[&str]) -> std::process::Output {
+    let mut child = Command::new(bin())
+        .args(args)
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let start = std::time::Instant::now();
+    while child.try_wait().unwrap().is_none() {
+        if start.elapsed() > Duration::from_secs(20) {
+            let _ = child.kill();
+            panic!("uhp-daemon {args:?} hangs");
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    child.wait_with_output().unwrap()
+}
+
+#[test]
+fn times_on_the_command_line_are_positive_and_finite() {
+    let dir = scratch("cli-args");
+    let config = write_config(
+        &dir,
+        &service("cli-args"),
+        "kind = \"sim\"",
+        "mcap = false",
+        "",
+    );
+    let cfg = config.to_str().unwrap();
+    for args in [
+        vec!["run", "--config", cfg, "--duration", "1e300", "-q"],
+        vec!["run", "--config", cfg, "--duration", "nan", "-q"],
+        vec!["echo", "--config", cfg, "--timeout", "nan"],
+        vec!["echo", "--config", cfg, "--timeout", "inf"],
+        vec!["echo", "--config", cfg, "--timeout=-1"],
+        vec!["stats", "--config", cfg, "--seconds", "nan"],
+        vec!["stats", "--config", cfg, "--seconds=-1"],
+        vec!["stats", "--config", cfg, "--seconds", "1e300"],
+    ] {
+        let out = bounded(&args);
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(1), "{args:?}: {err}");
+        assert!(
+            err.contains("must be a positive, finite number of seconds"),
+            "{args:?}: {err}"
+        );
     }
 }

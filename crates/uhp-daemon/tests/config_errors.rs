@@ -118,3 +118,138 @@ fn run_refuses_a_broken_config() {
         "{err}"
     );
 }
+
+/// `check-config` and `run` on the same file: both refuse it, naming the
+/// file, the line and the key, and `run` leaves nothing behind.
+fn refused_by_both(text: &str, line: usize, key: &str) {
+    let dbc = dbc_path();
+    let text = format!("[bus]\ndbc = \"{}\"\n{text}", dbc.display());
+    let line = line + 2;
+    let (ok, err) = check(&text);
+    let want = format!("broken.toml:{line}:");
+    assert!(
+        !ok && err.contains(&want) && err.contains(key),
+        "check-config of {text:?}: {err}"
+    );
+    let dir = scratch(&format!(
+        "config-run-{:x}",
+        text.len() * 131 + text.bytes().map(|b| b as usize).sum::<usize>()
+    ));
+    let p = dir.join("broken.toml");
+    let logs = dir.join("logs");
+    std::fs::write(
+        &p,
+        text.replace(
+            "[outputs]\n",
+            &format!("[outputs]\nmcap_dir = \"{}\"\n", logs.display()),
+        ),
+    )
+    .unwrap();
+    let text2 = std::fs::read_to_string(&p).unwrap();
+    let text2 = if text2.contains("[outputs]") {
+        text2
+    } else {
+        format!("{text2}\n[outputs]\nmcap_dir = \"{}\"\n", logs.display())
+    };
+    std::fs::write(&p, &text2).unwrap();
+    let out = Command::new(bin())
+        .args([
+            "run",
+            "--config",
+            p.to_str().unwrap(),
+            "--duration",
+            "1",
+            "--service",
+        ])
+        .arg(service("config-run"))
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        !out.status.success() && err.contains(key),
+        "run of {text2:?}: {err}"
+    );
+    assert!(!logs.exists(), "run left {}", logs.display());
+}
+
+#[test]
+fn unbounded_sizes_are_refused() {
+    refused_by_both(
+        "[outputs]\nlog_queue = 1000000000000\n",
+        2,
+        "outputs.log_queue",
+    );
+    refused_by_both("[outputs]\nlog_queue = 2000000\n", 2, "outputs.log_queue");
+    refused_by_both(
+        "[outputs]\n\nsubscriber_buffer = 1000000000000\n",
+        3,
+        "outputs.subscriber_buffer",
+    );
+    refused_by_both(
+        "[outputs]\nmax_subscribers = 1000000000\n",
+        2,
+        "outputs.max_subscribers",
+    );
+    refused_by_both(
+        "[outputs]\nsubscriber_buffer = 60000\nmax_subscribers = 60\n",
+        2,
+        "outputs.subscriber_buffer",
+    );
+}
+
+#[test]
+fn what_run_refuses_check_config_refuses() {
+    refused_by_both("[sim]\nsample_period = -0.001\n", 2, "sim.sample_period");
+    refused_by_both("[sim]\nsample_period = nan\n", 2, "sim.sample_period");
+    refused_by_both("[sim]\nsample_period = 0.002\n", 2, "sim.sample_period");
+    refused_by_both("[sim]\nseed = 3\nsubsteps = 0\n", 3, "sim.substeps");
+    refused_by_both(
+        "[outputs]\nservice = \"uhp\\u0000x\"\n",
+        2,
+        "outputs.service",
+    );
+    let long = "x".repeat(2000);
+    refused_by_both(
+        &format!("[outputs]\nservice = \"{long}\"\n"),
+        2,
+        "outputs.service",
+    );
+    refused_by_both(
+        "[outputs]\nmcap_prefix = \"../../x/y\"\n",
+        2,
+        "outputs.mcap_prefix",
+    );
+    refused_by_both("[system]\ncpus = [1000]\n", 2, "system.cpus");
+}
+
+#[test]
+fn nonsense_settings_are_refused() {
+    refused_by_both("[outputs]\nchunk_bytes = 0\n", 2, "outputs.chunk_bytes");
+    // The [bus] section is the helper's: a second one would be a TOML error.
+    let (ok, err) = check("[bus]\nsilent_after_ms = 0\n");
+    assert!(
+        !ok && err.contains("broken.toml:2:") && err.contains("bus.silent_after_ms"),
+        "{err}"
+    );
+    refused_by_both(
+        "[mapping]\nposition = [\"DRIVE1_TPDO1.position_actual\", \"DRIVE1_TPDO1.position_actual\"]\n",
+        2,
+        "mapping.position",
+    );
+    // A DBC signal whose range has min > max, and one overlapping another.
+    let dir = scratch("config-dbc-nonsense");
+    let dbc = std::fs::read_to_string(dbc_path()).unwrap();
+    for (from, to, want) in [
+        ("[-90|90]", "[90|-90]", "min must not exceed max"),
+        (" roll : 0|16@1-", " roll : 0|32@1-", "share bits"),
+    ] {
+        assert!(dbc.contains(from), "{from}");
+        let bad = dir.join("bad.dbc");
+        std::fs::write(&bad, dbc.replacen(from, to, 1)).unwrap();
+        let (ok, err) = check(&format!("[bus]\ndbc = \"{}\"\n", bad.display()));
+        assert!(
+            !ok && err.contains("broken.toml:2:") && err.contains(want),
+            "{err}"
+        );
+    }
+}

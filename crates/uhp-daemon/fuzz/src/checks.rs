@@ -9,7 +9,7 @@ use uhp_daemon::config::{BusConfig, Config, MappingConfig};
 use uhp_daemon::dbc::Dbc;
 use uhp_daemon::frame::CanFrame;
 use uhp_daemon::mapping::Mapping;
-use uhp_daemon::source::candump::{format_line, parse_line};
+use uhp_daemon::source::candump::{format_line, parse_line, CandumpFeed};
 use uhp_daemon::source::mcap_replay::McapFeed;
 use uhp_daemon::source::FrameFeed;
 
@@ -84,6 +84,55 @@ pub fn mcap_replay(data: &[u8]) {
     let _ = std::fs::remove_file(&path);
 }
 
+/// A whole replay: the input is a candump log (first byte even) or an MCAP
+/// log (odd), read by the daemon's own feed, assembled into cycles and run
+/// through the estimator as `uhp-daemon replay` does (iceoryx2 aside). No
+/// panic, no hang, and no silent NaN: an estimate whose contact force is not
+/// finite carries a flag that says why.
+pub fn replay(data: &[u8]) {
+    let Some((&kind, body)) = data.split_first() else {
+        return;
+    };
+    let (dbc, map) = tables();
+    let mut asm = Assembler::new(dbc.clone(), map.clone(), &BusConfig::default()).unwrap();
+    let mut est = uhp_dyn::estimator::Estimator::new(
+        uhp_kin::Params::default(),
+        uhp_dyn::estimator::EstimatorConfig::default(),
+    )
+    .unwrap();
+    let mut on_cycle = |c: &uhp_daemon::assembly::Cycle| {
+        let mut e = est.step(&c.sample);
+        e.flags |= c.input_flags.0;
+        let nan = e.f_cn.iter().chain(e.x_cn.iter()).any(|v| !v.is_finite());
+        assert!(!nan || e.flags != 0, "unflagged NaN from {:?}", c.sample);
+    };
+    let mut feed: Box<dyn FrameFeed> = if kind % 2 == 0 {
+        Box::new(CandumpFeed::new(body, body.len() as u64, "fuzz".into()))
+    } else {
+        let path = std::env::temp_dir().join(format!(
+            "uhp-fuzz-replay-{}-{:?}.mcap",
+            std::process::id(),
+            std::thread::current().id()
+        ));
+        std::fs::write(&path, body).unwrap();
+        let f = McapFeed::open(&path);
+        let _ = std::fs::remove_file(&path);
+        match f {
+            Ok(f) => Box::new(f),
+            Err(_) => return,
+        }
+    };
+    // Each item consumes input; bound the loop anyway.
+    for _ in 0..(body.len() + 16) {
+        match feed.next_frame() {
+            None => break,
+            Some(Ok(f)) => asm.on_frame(&f, &mut on_cycle),
+            Some(Err(_)) => asm.flag_next(uhp_daemon::diag::cycle_flags::MALFORMED_INPUT),
+        }
+    }
+    asm.finish(&mut on_cycle);
+}
+
 /// The configuration parser: any text is a Config or a ConfigError naming a
 /// line; never a panic.
 pub fn config(data: &[u8]) {
@@ -99,9 +148,10 @@ pub fn config(data: &[u8]) {
 pub type Check = fn(&[u8]);
 
 /// Every target by name (the directory names under corpus/ and regressions/).
-pub const TARGETS: [(&str, Check); 4] = [
+pub const TARGETS: [(&str, Check); 5] = [
     ("frame_dbc", frame_dbc),
     ("candump", candump),
     ("mcap_replay", mcap_replay),
     ("config", config),
+    ("replay", replay),
 ];

@@ -210,8 +210,8 @@ pub fn samples_from_log(path: &Path, mut asm: Assembler) -> Result<Vec<Sample>, 
                     asm.on_frame(&fr, &mut |c: &Cycle| out.push(c.sample));
                 }
                 Ok(_) => {}
-                // A cut tail: keep what was read (like a replay).
-                Err(_) => break,
+                // A damaged chunk or a cut tail: skipped (like a replay).
+                Err(_) => {}
             }
         }
     }

@@ -1,5 +1,6 @@
 //! Replay of the daemon's own MCAP logs: the raw CAN channel, frame for
-//! frame. A file cut by SIGKILL replays up to its last flushed chunk.
+//! frame. A file cut by SIGKILL replays up to its last flushed chunk; a
+//! damaged chunk is skipped and the replay goes on with the next intact one.
 
 use super::{FrameFeed, SourceError};
 use crate::frame::CanFrame;
@@ -59,11 +60,9 @@ impl FrameFeed for McapFeed {
             match self.reader.as_mut().and_then(Iterator::next) {
                 Some(Ok(Logged::Frame(f))) => return Some(Ok(f)),
                 Some(Ok(_)) => continue,
-                Some(Err(_)) => {
-                    // Corrupt or cut tail: count it once, go on with the next file.
-                    self.finish_file();
-                    return Some(Err("mcap: truncated or corrupt record"));
-                }
+                // A chunk that fails its CRC, a damaged record, a cut tail:
+                // skipped (counted and flagged by the loop), reading goes on.
+                Some(Err(_)) => return Some(Err("mcap: damaged chunk or record skipped")),
                 None => self.finish_file(),
             }
         }

@@ -180,3 +180,43 @@ pub fn assert_same_estimates(what: &str, got: &[EstimateMessage], want: &[Estima
         }
     }
 }
+
+/// The counters of the last diagnostics record of a log, by name.
+pub fn last_diagnostics(path: &Path) -> std::collections::BTreeMap<&'static str, u64> {
+    use uhp_daemon::mcap_log::{counter_fields, TOPIC_DIAGNOSTICS};
+    let bytes = std::fs::read(path).unwrap();
+    let mut last = None;
+    for m in mcap::MessageStream::new(&bytes).unwrap() {
+        let m = m.unwrap();
+        if m.channel.topic == TOPIC_DIAGNOSTICS {
+            last = Some(m.data.into_owned());
+        }
+    }
+    let data = last.expect("a diagnostics record");
+    let mut r = uhp_daemon::cdr::Reader::new(&data).unwrap();
+    let _t_ns = r.u64().unwrap();
+    counter_fields(&Default::default())
+        .iter()
+        .map(|(name, _)| (*name, r.u64().unwrap()))
+        .collect()
+}
+
+/// Replace `key = ...` of the config's [outputs] (written by write_config).
+pub fn set_output(config: &Path, key: &str, value: &str) {
+    let text = std::fs::read_to_string(config).unwrap();
+    let mut out = String::new();
+    let mut done = false;
+    for l in text.lines() {
+        if l.starts_with(&format!("{key} =")) {
+            out += &format!("{key} = {value}\n");
+            done = true;
+        } else {
+            out += l;
+            out += "\n";
+        }
+    }
+    if !done {
+        out = out.replacen("[outputs]\n", &format!("[outputs]\n{key} = {value}\n"), 1);
+    }
+    std::fs::write(config, out).unwrap();
+}

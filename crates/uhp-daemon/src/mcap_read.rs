@@ -1,0 +1,393 @@
+//! Reading the daemon's MCAP logs back, chunk by chunk, trusting nothing:
+//! every chunk's CRC is checked before any of its messages is used, a
+//! corrupt chunk or record is skipped (one `Corrupt` item) and reading goes
+//! on at the next intact chunk, found by its record header if lengths are
+//! damaged too. A cut tail (SIGKILL, power loss) ends the file after its last
+//! complete chunk. Used by the replay, `identify`, `recover` and uhp-py.
+
+use crate::frame::CanFrame;
+use crate::mcap_log::{
+    decode_estimate, decode_frame, TOPIC_CAN, TOPIC_DIAGNOSTICS, TOPIC_ESTIMATE,
+};
+use crate::payload::EstimateMessage;
+use mcap::records::{op, Channel, MessageHeader, Metadata, Record, SchemaHeader};
+use std::collections::{HashMap, VecDeque};
+use std::fs::File;
+use std::io::{BufReader, Read, Seek, SeekFrom};
+use std::path::Path;
+
+/// The largest record or decompressed chunk a log reader accepts (bytes).
+pub const MAX_RECORD_LEN: usize = 256 << 20;
+
+/// One item of a log's data section.
+#[derive(Debug)]
+pub enum Item {
+    Message {
+        header: MessageHeader,
+        data: Vec<u8>,
+    },
+    Metadata(Metadata),
+    /// A damaged or cut piece of the file, skipped (what and where).
+    Corrupt(String),
+}
+
+/// A schema as recorded (id, name, encoding, text).
+#[derive(Clone, Debug)]
+pub struct Schema {
+    pub header: SchemaHeader,
+    pub data: Vec<u8>,
+}
+
+/// The records of one MCAP file in file order, with chunk CRCs checked.
+pub struct Records {
+    file: BufReader<File>,
+    len: u64,
+    /// Offset of the next top-level record.
+    pos: u64,
+    body: Vec<u8>,
+    queue: VecDeque<Item>,
+    done: bool,
+    /// Every schema and channel seen (data section and summary).
+    pub schemas: HashMap<u16, Schema>,
+    pub channels: HashMap<u16, Channel>,
+}
+
+/// Bytes of a record's opcode and length.
+const RECORD_HEAD: u64 = 9;
+
+impl Records {
+    pub fn open(path: &Path) -> std::io::Result<Records> {
+        let file = File::open(path)?;
+        let len = file.metadata()?.len();
+        let mut r = Records {
+            file: BufReader::with_capacity(1 << 16, file),
+            len,
+            pos: mcap::MAGIC.len() as u64,
+            body: Vec::new(),
+            queue: VecDeque::new(),
+            done: false,
+            schemas: HashMap::new(),
+            channels: HashMap::new(),
+        };
+        let mut magic = [0u8; 8];
+        let ok = r.file.read_exact(&mut magic).is_ok() && magic == mcap::MAGIC;
+        if !ok {
+            r.queue
+                .push_back(Item::Corrupt("no MCAP magic at the start".into()));
+            r.resync(0);
+        }
+        // A complete file names its channels in the summary too: messages of
+        // intact chunks stay readable when the chunk that defined them is not.
+        r.read_summary();
+        Ok(r)
+    }
+
+    /// Bytes of the file consumed so far.
+    pub fn position(&self) -> u64 {
+        self.pos.min(self.len)
+    }
+
+    fn read_at(&mut self, pos: u64, n: usize) -> std::io::Result<&[u8]> {
+        self.file.seek(SeekFrom::Start(pos))?;
+        self.body.resize(n, 0);
+        self.file.read_exact(&mut self.body)?;
+        Ok(&self.body)
+    }
+
+    /// (opcode, body length) of a plausible record at `pos`.
+    fn head_at(&mut self, pos: u64) -> Option<(u8, u64)> {
+        if pos + RECORD_HEAD > self.len {
+            return None;
+        }
+        let h = self.read_at(pos, RECORD_HEAD as usize).ok()?;
+        let len = u64::from_le_bytes(h[1..9].try_into().ok()?);
+        let op = h[0];
+        (len <= MAX_RECORD_LEN as u64 && pos + RECORD_HEAD + len <= self.len).then_some((op, len))
+    }
+
+    fn read_summary(&mut self) {
+        // Footer: opcode, length 20, summary_start, summary_offset_start, crc; then magic.
+        let Some(footer) = self.len.checked_sub(8 + RECORD_HEAD + 20) else {
+            return;
+        };
+        let Ok(tail) = self.read_at(footer, (RECORD_HEAD + 20 + 8) as usize) else {
+            return;
+        };
+        if tail[0] != op::FOOTER || tail[29..] != *mcap::MAGIC {
+            return;
+        }
+        let mut p = u64::from_le_bytes(tail[9..17].try_into().unwrap_or_default());
+        if p == 0 || p >= footer {
+            return;
+        }
+        while p < footer {
+            let Some((opcode, n)) = self.head_at(p) else {
+                break;
+            };
+            if matches!(opcode, op::SCHEMA | op::CHANNEL) {
+                let Ok(body) = self.read_at(p + RECORD_HEAD, n as usize) else {
+                    break;
+                };
+                let body = body.to_vec();
+                if let Ok(rec) = mcap::parse_record(opcode, &body) {
+                    self.remember(&rec);
+                }
+            }
+            p += RECORD_HEAD + n;
+        }
+    }
+
+    fn remember(&mut self, rec: &Record) {
+        match rec {
+            Record::Schema { header, data } => {
+                self.schemas.entry(header.id).or_insert_with(|| Schema {
+                    header: header.clone(),
+                    data: data.to_vec(),
+                });
+            }
+            Record::Channel(c) => {
+                self.channels.entry(c.id).or_insert_with(|| c.clone());
+            }
+            _ => {}
+        }
+    }
+
+    /// The next plausible chunk record at or after `from` (a damaged length
+    /// or header loses the record boundaries). Ends the file if none.
+    fn resync(&mut self, from: u64) {
+        const WINDOW: usize = 1 << 20;
+        let mut start = from;
+        let mut buf = vec![0u8; WINDOW];
+        while start + RECORD_HEAD < self.len {
+            let n = ((self.len - start) as usize).min(WINDOW);
+            if self.file.seek(SeekFrom::Start(start)).is_err()
+                || self.file.read_exact(&mut buf[..n]).is_err()
+            {
+                break;
+            }
+            for i in 0..n {
+                if buf[i] != op::CHUNK {
+                    continue;
+                }
+                // Most candidates fail on their length: no read needed.
+                if i + 9 <= n {
+                    let len = u64::from_le_bytes(buf[i + 1..i + 9].try_into().unwrap_or_default());
+                    if len > MAX_RECORD_LEN as u64
+                        || start + i as u64 + RECORD_HEAD + len > self.len
+                    {
+                        continue;
+                    }
+                }
+                if self.chunk_head_at(start + i as u64) {
+                    self.pos = start + i as u64;
+                    return;
+                }
+            }
+            start += n as u64;
+        }
+        self.done = true;
+    }
+
+    /// A chunk record at `pos` whose lengths agree with each other and the file.
+    fn chunk_head_at(&mut self, pos: u64) -> bool {
+        let Some((op::CHUNK, len)) = self.head_at(pos) else {
+            return false;
+        };
+        // start, end, uncompressed size, crc, compression (u32 length + text), records length.
+        if len < 8 + 8 + 8 + 4 + 4 + 8 {
+            return false;
+        }
+        let Ok(h) = self.read_at(pos + RECORD_HEAD, 32) else {
+            return false;
+        };
+        let uncompressed = u64::from_le_bytes(h[16..24].try_into().unwrap_or_default());
+        let c = u32::from_le_bytes(h[28..32].try_into().unwrap_or_default()) as u64;
+        if c > 8 || uncompressed > MAX_RECORD_LEN as u64 || len < 32 + c + 8 {
+            return false;
+        }
+        let Ok(tail) = self.read_at(pos + RECORD_HEAD + 32, (c + 8) as usize) else {
+            return false;
+        };
+        let name = &tail[..c as usize];
+        let compressed = u64::from_le_bytes(tail[c as usize..].try_into().unwrap_or_default());
+        matches!(name, b"" | b"zstd" | b"lz4") && 32 + c + 8 + compressed == len
+    }
+
+    /// A message index record (channel id, then a byte array of entries)
+    /// whose length agrees with its body.
+    fn message_index_at(&mut self, pos: u64, len: u64) -> bool {
+        let Ok(h) = self.read_at(pos + RECORD_HEAD, 6.min(len as usize)) else {
+            return false;
+        };
+        h.len() == 6 && 6 + u32::from_le_bytes(h[2..6].try_into().unwrap_or_default()) as u64 == len
+    }
+
+    /// Read the top-level record at `pos` into the queue.
+    fn step(&mut self) {
+        let at = self.pos;
+        let Some((opcode, n)) = self.head_at(at) else {
+            if at < self.len {
+                let cut = self.len - at;
+                self.queue.push_back(Item::Corrupt(format!(
+                    "damaged or cut record at byte {at} ({cut} bytes to the end)"
+                )));
+                self.resync(at + 1);
+            } else {
+                self.done = true;
+            }
+            return;
+        };
+        let plausible = match opcode {
+            op::CHUNK => self.chunk_head_at(at),
+            op::MESSAGE_INDEX => self.message_index_at(at, n),
+            op::HEADER | op::SCHEMA | op::CHANNEL | op::MESSAGE | op::METADATA => true,
+            op::ATTACHMENT | op::DATA_END | op::FOOTER => true,
+            _ => false,
+        };
+        if !plausible {
+            self.queue.push_back(Item::Corrupt(format!(
+                "damaged record header at byte {at} (opcode {opcode:#04x})"
+            )));
+            self.resync(at + 1);
+            return;
+        }
+        self.pos = at + RECORD_HEAD + n;
+        if matches!(opcode, op::DATA_END | op::FOOTER) {
+            // The summary follows: read at open.
+            self.done = true;
+            return;
+        }
+        if !matches!(
+            opcode,
+            op::CHUNK | op::SCHEMA | op::CHANNEL | op::MESSAGE | op::METADATA
+        ) {
+            return; // the header, indexes, attachments: not ours to replay
+        }
+        let body = match self.read_at(at + RECORD_HEAD, n as usize) {
+            Ok(b) => b.to_vec(),
+            Err(e) => {
+                self.queue
+                    .push_back(Item::Corrupt(format!("record at byte {at}: {e}")));
+                self.done = true;
+                return;
+            }
+        };
+        let rec = match mcap::parse_record(opcode, &body) {
+            Ok(r) => r,
+            Err(e) => {
+                self.queue
+                    .push_back(Item::Corrupt(format!("record at byte {at}: {e}")));
+                self.resync(at + 1);
+                return;
+            }
+        };
+        match rec {
+            Record::Chunk { header, data } => {
+                if header.uncompressed_size > MAX_RECORD_LEN as u64 {
+                    self.queue.push_back(Item::Corrupt(format!(
+                        "chunk at byte {at}: uncompressed size {} (skipped)",
+                        header.uncompressed_size
+                    )));
+                    return;
+                }
+                let mut items = Vec::new();
+                let result = mcap::read::ChunkReader::new(header, &data).and_then(|chunk| {
+                    for r in chunk {
+                        items.push(r?);
+                    }
+                    Ok(())
+                });
+                if let Err(e) = result {
+                    self.queue
+                        .push_back(Item::Corrupt(format!("chunk at byte {at}: {e} (skipped)")));
+                    return;
+                }
+                for r in items {
+                    self.take(r);
+                }
+            }
+            other => self.take(other),
+        }
+    }
+
+    fn take(&mut self, rec: Record) {
+        match rec {
+            Record::Message { header, data } => self.queue.push_back(Item::Message {
+                header,
+                data: data.into_owned(),
+            }),
+            Record::Metadata(m) => self.queue.push_back(Item::Metadata(m)),
+            other => self.remember(&other),
+        }
+    }
+}
+
+impl Iterator for Records {
+    type Item = Item;
+    fn next(&mut self) -> Option<Item> {
+        loop {
+            if let Some(i) = self.queue.pop_front() {
+                return Some(i);
+            }
+            if self.done {
+                return None;
+            }
+            self.step();
+        }
+    }
+}
+
+/// One message read back from a log.
+#[allow(clippy::large_enum_variant)]
+pub enum Logged {
+    Frame(CanFrame),
+    Estimate(EstimateMessage),
+    /// A diagnostics record (not decoded here; Python and Foxglove read them).
+    Diagnostics,
+}
+
+/// A daemon log's messages, decoded. `Err` is a damaged piece that was
+/// skipped (a chunk failing its CRC, a cut tail, an undecodable message);
+/// reading goes on after it.
+pub struct LogReader {
+    records: Records,
+}
+
+impl LogReader {
+    pub fn open(path: &Path) -> std::io::Result<LogReader> {
+        Ok(LogReader {
+            records: Records::open(path)?,
+        })
+    }
+
+    /// Bytes of the file consumed so far.
+    pub fn bytes_read(&self) -> u64 {
+        self.records.position()
+    }
+}
+
+impl Iterator for LogReader {
+    type Item = Result<Logged, String>;
+    fn next(&mut self) -> Option<Self::Item> {
+        loop {
+            let (header, data) = match self.records.next()? {
+                Item::Message { header, data } => (header, data),
+                Item::Metadata(_) => continue,
+                Item::Corrupt(why) => return Some(Err(why)),
+            };
+            let Some(topic) = self.records.channels.get(&header.channel_id) else {
+                return Some(Err(format!(
+                    "message on unknown channel {}",
+                    header.channel_id
+                )));
+            };
+            let r = match topic.topic.as_str() {
+                TOPIC_CAN => decode_frame(&data).map(Logged::Frame),
+                TOPIC_ESTIMATE => decode_estimate(&data).map(Logged::Estimate),
+                TOPIC_DIAGNOSTICS => Ok(Logged::Diagnostics),
+                _ => continue,
+            };
+            return Some(r.map_err(|e| format!("{} message: {e}", topic.topic)));
+        }
+    }
+}
