@@ -8,18 +8,6 @@ mod common;
 use common::*;
 use std::process::Command;
 use std::time::{Duration, Instant};
-use uhp_daemon::publish::{EstimateSubscriber, Qos};
-
-fn subscriber(svc: &str) -> EstimateSubscriber {
-    EstimateSubscriber::new(
-        svc,
-        Qos {
-            subscriber_buffer: 16384,
-            max_subscribers: 8,
-        },
-    )
-    .unwrap()
-}
 
 #[test]
 fn a_full_disk_stops_logging_with_a_clear_error_while_publishing_goes_on() {
@@ -65,37 +53,14 @@ fn a_full_disk_stops_logging_with_a_clear_error_while_publishing_goes_on() {
         "",
     );
     let sub = subscriber(&svc);
-    let child = spawn(&[
-        "run",
-        "--config",
-        config.to_str().unwrap(),
-        "--duration",
-        "8",
-    ]);
-    let mut got = Vec::new();
-    let start = Instant::now();
-    let mut child = child;
-    let mut exited = None;
-    loop {
-        let n = sub
-            .wait_and_drain(Duration::from_millis(50), &mut |m| {
-                got.push(m.header.sequence)
-            })
-            .unwrap();
-        if exited.is_none() {
-            exited = child.try_wait().unwrap();
-        } else if n == 0 {
-            break;
-        }
-        assert!(start.elapsed() < Duration::from_secs(120), "daemon hung");
-    }
-    let out = child.wait_with_output().unwrap();
+    let cfg = config.to_str().unwrap();
+    let (got, out) = run_receiving(&sub, &["run", "--config", cfg, "--duration", "8"]);
     let stderr = String::from_utf8_lossy(&out.stderr);
     // Publishing went on to the end: all 8000 cycles, no gap.
     assert_eq!(got.len(), 8000, "published through the full disk");
     assert!(got.iter().enumerate().all(|(i, &s)| s == i as u64));
     // Logging stopped with a clear error (exit code 1 at the end).
-    assert!(!exited.unwrap().success(), "{stderr}");
+    assert!(!out.status.success(), "{stderr}");
     // The error names the file and the cause, and is said when logging
     // stops (before the run's final status), not only at exit.
     let file = uhp_daemon::mcap_log::log_files(&logs).unwrap()[0].clone();

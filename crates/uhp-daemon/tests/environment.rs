@@ -8,20 +8,21 @@ use common::*;
 use std::os::fd::{FromRawFd, OwnedFd};
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output, Stdio};
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
-/// A simulated run (fast pacing) with a status line every 10 ms.
-fn chatty_config(tag: &str) -> (PathBuf, PathBuf) {
+/// A scratch directory and the configuration of a simulated run (fast
+/// pacing) with `key = value` in [outputs].
+fn sim_config(tag: &str, key: &str, value: &str) -> (PathBuf, PathBuf) {
     let dir = scratch(tag);
-    let config = write_config(
-        &dir,
-        &service(tag),
-        "kind = \"sim\"\npacing = \"fast\"",
-        "",
-        "",
-    );
-    set_output(&config, "status_ms", "10");
+    let sim = "kind = \"sim\"\npacing = \"fast\"";
+    let config = write_config(&dir, &service(tag), sim, "", "");
+    set_output(&config, key, value);
     (dir, config)
+}
+
+/// A simulated run with a status line every 10 ms.
+fn chatty_config(tag: &str) -> (PathBuf, PathBuf) {
+    sim_config(tag, "status_ms", "10")
 }
 
 fn run_with_stderr(config: &Path, stderr: Stdio) -> Output {
@@ -105,30 +106,19 @@ fn frames_in_chunk(bytes: &[u8], (off, len): (usize, usize), can_channel: u16) -
         .count()
 }
 
-/// A 3 s simulated log with a chunk every 200 ms, replayed after `damage`.
+/// A simulated run of `seconds` (fast pacing) logged in chunks of about
+/// 60 cycles: its directory and log file.
+fn record(tag: &str, seconds: &str) -> (PathBuf, PathBuf) {
+    let (dir, config) = sim_config(tag, "chunk_bytes", "65536");
+    let config = config.to_str().unwrap();
+    run_ok(&["run", "--config", config, "--duration", seconds, "-q"]);
+    let log = only_log(&dir);
+    (dir, log)
+}
+
+/// A 3 s simulated log, replayed after `damage`.
 fn replay_damaged(tag: &str, damage: impl Fn(&mut Vec<u8>)) -> (Log, Log, Counters) {
-    let (dir, config) = {
-        let dir = scratch(&format!("{tag}-rec"));
-        let c = write_config(
-            &dir,
-            &service(tag),
-            "kind = \"sim\"\npacing = \"fast\"",
-            "",
-            "",
-        );
-        // About 60 cycles per chunk.
-        set_output(&c, "chunk_bytes", "65536");
-        (dir, c)
-    };
-    run_ok(&[
-        "run",
-        "--config",
-        config.to_str().unwrap(),
-        "--duration",
-        "3",
-        "-q",
-    ]);
-    let original = only_log(&dir);
+    let (dir, original) = record(&format!("{tag}-rec"), "3");
     let mut bytes = std::fs::read(&original).unwrap();
     damage(&mut bytes);
     let damaged = dir.join("damaged.mcap");
@@ -159,6 +149,18 @@ fn can_channel(bytes: &[u8]) -> u16 {
         .0
 }
 
+/// Every frame of the replay is one of the recording: none was damaged.
+fn only_recorded_frames(orig: &Log, replay: &Log) {
+    let known: std::collections::HashSet<_> =
+        orig.frames.iter().map(|f| (f.t_ns, f.id, f.data)).collect();
+    let bad = replay
+        .frames
+        .iter()
+        .filter(|f| !known.contains(&(f.t_ns, f.id, f.data)))
+        .count();
+    assert_eq!(bad, 0, "damaged frames used");
+}
+
 #[test]
 fn a_corrupt_chunk_is_skipped_and_the_intact_rest_replayed() {
     let lost = std::cell::Cell::new(0);
@@ -179,15 +181,7 @@ fn a_corrupt_chunk_is_skipped_and_the_intact_rest_replayed() {
         orig.frames.len() - lost.get(),
         "every frame of the intact chunks replayed"
     );
-    let known: std::collections::HashSet<_> =
-        orig.frames.iter().map(|f| (f.t_ns, f.id, f.data)).collect();
-    assert!(
-        replay
-            .frames
-            .iter()
-            .all(|f| known.contains(&(f.t_ns, f.id, f.data))),
-        "no damaged frame used"
-    );
+    only_recorded_frames(&orig, &replay);
     // The cycles around the gap say so: the one open when the chunk was
     // skipped (or the next) is flagged malformed, the next SYNC a gap.
     let w = replay
@@ -215,15 +209,7 @@ fn random_byte_flips_never_reach_the_estimator() {
         }
     });
     assert!(c.malformed_input >= 1);
-    let known: std::collections::HashSet<_> =
-        orig.frames.iter().map(|f| (f.t_ns, f.id, f.data)).collect();
-    assert!(
-        replay
-            .frames
-            .iter()
-            .all(|f| known.contains(&(f.t_ns, f.id, f.data))),
-        "no damaged frame used"
-    );
+    only_recorded_frames(&orig, &replay);
     assert_eq!(c.published, c.cycles);
     eprintln!(
         "50 flips: {} of {} frames replayed, {} damaged pieces skipped",
@@ -281,41 +267,16 @@ fn a_disk_full_at_start_is_the_run_time_policy_and_leaves_no_file() {
     }
     let svc = service("env-full-at-start");
     let config = write_config(&dir, &svc, "kind = \"sim\"\npacing = \"fast\"", "", "");
-    let sub = uhp_daemon::publish::EstimateSubscriber::new(
-        &svc,
-        uhp_daemon::publish::Qos {
-            subscriber_buffer: 16384,
-            max_subscribers: 8,
-        },
-    )
-    .unwrap();
-    let mut child = spawn(&[
-        "run",
-        "--config",
-        config.to_str().unwrap(),
-        "--duration",
-        "1",
-    ]);
-    let (mut got, start) = (0u64, Instant::now());
-    let mut exited = None;
-    loop {
-        let n = sub
-            .wait_and_drain(Duration::from_millis(50), &mut |_| got += 1)
-            .unwrap();
-        if exited.is_none() {
-            exited = child.try_wait().unwrap();
-        } else if n == 0 {
-            break;
-        }
-        assert!(start.elapsed() < Duration::from_secs(60), "daemon hung");
-    }
-    let out = child.wait_with_output().unwrap();
+    let sub = subscriber(&svc);
+    let cfg = config.to_str().unwrap();
+    let (got, out) = run_receiving(&sub, &["run", "--config", cfg, "--duration", "1"]);
     let stderr = String::from_utf8_lossy(&out.stderr);
-    assert_eq!(got, 1000, "estimation and publishing went on: {stderr}");
-    assert!(
-        !exited.unwrap().success(),
-        "the log error is the exit status"
+    assert_eq!(
+        got.len(),
+        1000,
+        "estimation and publishing went on: {stderr}"
     );
+    assert!(!out.status.success(), "the log error is the exit status");
     assert!(
         stderr.contains("MCAP logging could not start")
             && stderr.contains("No space left on device"),
@@ -376,24 +337,7 @@ fn metadata_of(path: &Path) -> Vec<(String, Vec<String>)> {
 
 #[test]
 fn recover_keeps_the_metadata_and_the_intact_chunks_after_a_damaged_one() {
-    let dir = scratch("env-recover");
-    let config = write_config(
-        &dir,
-        &service("env-recover"),
-        "kind = \"sim\"\npacing = \"fast\"",
-        "",
-        "",
-    );
-    set_output(&config, "chunk_bytes", "65536");
-    run_ok(&[
-        "run",
-        "--config",
-        config.to_str().unwrap(),
-        "--duration",
-        "2",
-        "-q",
-    ]);
-    let log = only_log(&dir);
+    let (dir, log) = record("env-recover", "2");
     let full = read_log(&log);
     let mut bytes = std::fs::read(&log).unwrap();
     let ch = chunks(&bytes);

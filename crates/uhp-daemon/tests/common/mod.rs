@@ -220,3 +220,42 @@ pub fn set_output(config: &Path, key: &str, value: &str) {
     }
     std::fs::write(config, out).unwrap();
 }
+
+/// A subscriber with the QoS of `write_config`'s configurations.
+pub fn subscriber(svc: &str) -> uhp_daemon::publish::EstimateSubscriber {
+    uhp_daemon::publish::EstimateSubscriber::new(
+        svc,
+        uhp_daemon::publish::Qos {
+            subscriber_buffer: 16384,
+            max_subscribers: 8,
+        },
+    )
+    .unwrap()
+}
+
+/// Run the daemon with `args` while `sub` collects the sequence number of
+/// every estimate, until the daemon has exited and nothing more arrives.
+pub fn run_receiving(
+    sub: &uhp_daemon::publish::EstimateSubscriber,
+    args: &[&str],
+) -> (Vec<u64>, std::process::Output) {
+    use std::time::{Duration, Instant};
+    let mut child = spawn(args);
+    let mut got = Vec::new();
+    let start = Instant::now();
+    let mut exited = false;
+    loop {
+        let n = sub
+            .wait_and_drain(Duration::from_millis(50), &mut |m| {
+                got.push(m.header.sequence)
+            })
+            .unwrap();
+        if !exited {
+            exited = child.try_wait().unwrap().is_some();
+        } else if n == 0 {
+            break;
+        }
+        assert!(start.elapsed() < Duration::from_secs(120), "daemon hung");
+    }
+    (got, child.wait_with_output().unwrap())
+}
