@@ -290,19 +290,14 @@ impl Records {
                     )));
                     return;
                 }
-                let mut items = Vec::new();
-                let result = mcap::read::ChunkReader::new(header, &data).and_then(|chunk| {
-                    for r in chunk {
-                        items.push(r?);
-                    }
-                    Ok(())
-                });
-                if let Err(e) = result {
+                drop(data);
+                let result = chunk_records(opcode, &body);
+                if let Err(e) = &result {
                     self.queue
                         .push_back(Item::Corrupt(format!("chunk at byte {at}: {e} (skipped)")));
                     return;
                 }
-                for r in items {
+                for r in result.unwrap_or_default() {
                     self.take(r);
                 }
             }
@@ -320,6 +315,39 @@ impl Records {
             other => self.remember(&other),
         }
     }
+}
+
+/// The records of one chunk record (`opcode`, `body`), decompressed with
+/// every length bounded (an inner record's too) and the CRC checked before
+/// any record is returned.
+fn chunk_records(opcode: u8, body: &[u8]) -> mcap::McapResult<Vec<Record<'static>>> {
+    use mcap::sans_io::linear_reader::{LinearReadEvent, LinearReader, LinearReaderOptions};
+    let opts = LinearReaderOptions::default()
+        .with_skip_start_magic(true)
+        .with_skip_end_magic(true)
+        .with_prevalidate_chunk_crcs(true)
+        .with_record_length_limit(MAX_RECORD_LEN);
+    let mut reader = LinearReader::new_with_options(opts);
+    let head = [&[opcode][..], &(body.len() as u64).to_le_bytes()].concat();
+    let mut input = head.iter().chain(body.iter()).copied();
+    let mut out = Vec::new();
+    while let Some(event) = reader.next_event() {
+        match event? {
+            LinearReadEvent::ReadRequest(n) => {
+                let buf = reader.insert(n);
+                let mut k = 0;
+                for (dst, src) in buf.iter_mut().zip(&mut input) {
+                    *dst = src;
+                    k += 1;
+                }
+                reader.notify_read(k);
+            }
+            LinearReadEvent::Record { data, opcode } => {
+                out.push(mcap::parse_record(opcode, data)?.into_owned());
+            }
+        }
+    }
+    Ok(out)
 }
 
 impl Iterator for Records {
