@@ -361,7 +361,7 @@ impl Assembler {
             }
         }
         if lost > 0 {
-            self.counters.lost_sync += lost;
+            self.counters.lost_sync = self.counters.lost_sync.saturating_add(lost);
             self.pending_flags |= cf::SYNC_GAP;
         }
         if counter.is_some() {
@@ -369,19 +369,22 @@ impl Assembler {
         }
         self.last_sync_ns = Some(f.t_ns);
         let origin = *self.origin_ns.get_or_insert(f.t_ns);
-        let received = f.t_ns as i64 - origin as i64;
+        // Saturating: a timestamp centuries away (a damaged log) must not overflow.
+        let received =
+            (f.t_ns as i128 - origin as i128).clamp(i64::MIN as i128, i64::MAX as i128) as i64;
         let t_sample_ns = match (self.time_base, self.last_t_sample_ns) {
             (TimeBase::Nominal, Some(prev)) => {
                 // Whole periods since the last SYNC (lost ones included),
                 // disciplined to the receive clock with a 1024-cycle time
                 // constant (tracks clock drift, not arrival jitter); after a
                 // gap longer than half the counter's span, resynchronise.
-                let nominal = prev + (1 + lost as i64) * self.period_ns as i64;
-                let err = received - nominal;
+                let periods = (lost as i64).saturating_add(1);
+                let nominal = prev.saturating_add(periods.saturating_mul(self.period_ns as i64));
+                let err = received.saturating_sub(nominal);
                 if err.unsigned_abs() > self.counter_max as u64 * self.period_ns / 2 {
                     received
                 } else {
-                    nominal + err / 1024
+                    nominal.saturating_add(err / 1024)
                 }
             }
             _ => received,
