@@ -157,7 +157,7 @@ impl Records {
     fn resync(&mut self, from: u64) {
         const WINDOW: usize = 1 << 20;
         let mut start = from;
-        let mut buf = vec![0u8; WINDOW];
+        let mut buf = vec![0u8; (self.len.saturating_sub(from) as usize).min(WINDOW)];
         while start + RECORD_HEAD < self.len {
             let n = ((self.len - start) as usize).min(WINDOW);
             if self.file.seek(SeekFrom::Start(start)).is_err()
@@ -329,16 +329,16 @@ fn chunk_records(opcode: u8, body: &[u8]) -> mcap::McapResult<Vec<Record<'static
         .with_record_length_limit(MAX_RECORD_LEN);
     let mut reader = LinearReader::new_with_options(opts);
     let head = [&[opcode][..], &(body.len() as u64).to_le_bytes()].concat();
-    let mut input = head.iter().chain(body.iter()).copied();
+    let mut parts = [&head[..], body];
     let mut out = Vec::new();
     while let Some(event) = reader.next_event() {
         match event? {
             LinearReadEvent::ReadRequest(n) => {
-                let buf = reader.insert(n);
-                let mut k = 0;
-                for (dst, src) in buf.iter_mut().zip(&mut input) {
-                    *dst = src;
-                    k += 1;
+                let part = parts.iter_mut().find(|p| !p.is_empty());
+                let k = part.as_ref().map_or(0, |p| p.len().min(n));
+                if let Some(p) = part {
+                    reader.insert(k).copy_from_slice(&p[..k]);
+                    *p = &p[k..];
                 }
                 reader.notify_read(k);
             }
