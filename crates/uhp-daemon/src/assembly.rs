@@ -305,9 +305,8 @@ impl Assembler {
 
     fn on_sync(&mut self, f: &CanFrame, mi: usize, emit: &mut dyn FnMut(&Cycle)) {
         self.counters.sync_frames += 1;
-        if self.open.is_some() {
-            self.close(0, emit);
-        }
+        // Flags of the SYNC frame itself belong to the cycle it opens.
+        let held = core::mem::take(&mut self.pending_flags);
         let counter = match f.dlc {
             0 => None,
             d if d == self.dbc.messages[mi].dlc => {
@@ -326,9 +325,25 @@ impl Assembler {
                 None
             }
         };
+        let sync_flags = core::mem::replace(&mut self.pending_flags, held);
+        // The same SYNC again within half a period (a repeating gateway, a
+        // frame received twice): a duplicate, not a new cycle and not a wrap
+        // of the counter. The open cycle goes on; the time base is untouched.
+        let dt = self.last_sync_ns.map(|p| f.t_ns.saturating_sub(p));
+        if dt.is_some_and(|d| d < self.period_ns / 2) && counter == self.last_counter {
+            self.counters.duplicates += 1;
+            self.pending_flags |= sync_flags | cf::DUPLICATE;
+            return;
+        }
+        if self.open.is_some() {
+            self.close(0, emit);
+        }
+        self.pending_flags |= sync_flags;
         let mut lost = 0u64;
         match (counter, self.last_counter) {
-            (Some(c), Some(p)) => {
+            // A repeated counter half a period or more later is not a wrap
+            // either: the lost SYNCs, if any, are counted from the time.
+            (Some(c), Some(p)) if c != p => {
                 let expected = if p as u32 >= self.counter_max {
                     1
                 } else {
@@ -346,7 +361,7 @@ impl Assembler {
             }
         }
         if lost > 0 {
-            self.counters.lost_sync += lost;
+            self.counters.lost_sync = self.counters.lost_sync.saturating_add(lost);
             self.pending_flags |= cf::SYNC_GAP;
         }
         if counter.is_some() {
@@ -354,19 +369,22 @@ impl Assembler {
         }
         self.last_sync_ns = Some(f.t_ns);
         let origin = *self.origin_ns.get_or_insert(f.t_ns);
-        let received = f.t_ns as i64 - origin as i64;
+        // Saturating: a timestamp centuries away (a damaged log) must not overflow.
+        let received =
+            (f.t_ns as i128 - origin as i128).clamp(i64::MIN as i128, i64::MAX as i128) as i64;
         let t_sample_ns = match (self.time_base, self.last_t_sample_ns) {
             (TimeBase::Nominal, Some(prev)) => {
                 // Whole periods since the last SYNC (lost ones included),
                 // disciplined to the receive clock with a 1024-cycle time
                 // constant (tracks clock drift, not arrival jitter); after a
                 // gap longer than half the counter's span, resynchronise.
-                let nominal = prev + (1 + lost as i64) * self.period_ns as i64;
-                let err = received - nominal;
+                let periods = (lost as i64).saturating_add(1);
+                let nominal = prev.saturating_add(periods.saturating_mul(self.period_ns as i64));
+                let err = received.saturating_sub(nominal);
                 if err.unsigned_abs() > self.counter_max as u64 * self.period_ns / 2 {
                     received
                 } else {
-                    nominal + err / 1024
+                    nominal.saturating_add(err / 1024)
                 }
             }
             _ => received,

@@ -180,3 +180,82 @@ pub fn assert_same_estimates(what: &str, got: &[EstimateMessage], want: &[Estima
         }
     }
 }
+
+/// The counters of the last diagnostics record of a log, by name.
+pub fn last_diagnostics(path: &Path) -> std::collections::BTreeMap<&'static str, u64> {
+    use uhp_daemon::mcap_log::{counter_fields, TOPIC_DIAGNOSTICS};
+    let bytes = std::fs::read(path).unwrap();
+    let mut last = None;
+    for m in mcap::MessageStream::new(&bytes).unwrap() {
+        let m = m.unwrap();
+        if m.channel.topic == TOPIC_DIAGNOSTICS {
+            last = Some(m.data.into_owned());
+        }
+    }
+    let data = last.expect("a diagnostics record");
+    let mut r = uhp_daemon::cdr::Reader::new(&data).unwrap();
+    let _t_ns = r.u64().unwrap();
+    counter_fields(&Default::default())
+        .iter()
+        .map(|(name, _)| (*name, r.u64().unwrap()))
+        .collect()
+}
+
+/// Replace `key = ...` of the config's [outputs] (written by write_config).
+pub fn set_output(config: &Path, key: &str, value: &str) {
+    let text = std::fs::read_to_string(config).unwrap();
+    let mut out = String::new();
+    let mut done = false;
+    for l in text.lines() {
+        if l.starts_with(&format!("{key} =")) {
+            out += &format!("{key} = {value}\n");
+            done = true;
+        } else {
+            out += l;
+            out += "\n";
+        }
+    }
+    if !done {
+        out = out.replacen("[outputs]\n", &format!("[outputs]\n{key} = {value}\n"), 1);
+    }
+    std::fs::write(config, out).unwrap();
+}
+
+/// A subscriber with the QoS of `write_config`'s configurations.
+pub fn subscriber(svc: &str) -> uhp_daemon::publish::EstimateSubscriber {
+    uhp_daemon::publish::EstimateSubscriber::new(
+        svc,
+        uhp_daemon::publish::Qos {
+            subscriber_buffer: 16384,
+            max_subscribers: 8,
+        },
+    )
+    .unwrap()
+}
+
+/// Run the daemon with `args` while `sub` collects the sequence number of
+/// every estimate, until the daemon has exited and nothing more arrives.
+pub fn run_receiving(
+    sub: &uhp_daemon::publish::EstimateSubscriber,
+    args: &[&str],
+) -> (Vec<u64>, std::process::Output) {
+    use std::time::{Duration, Instant};
+    let mut child = spawn(args);
+    let mut got = Vec::new();
+    let start = Instant::now();
+    let mut exited = false;
+    loop {
+        let n = sub
+            .wait_and_drain(Duration::from_millis(50), &mut |m| {
+                got.push(m.header.sequence)
+            })
+            .unwrap();
+        if !exited {
+            exited = child.try_wait().unwrap().is_some();
+        } else if n == 0 {
+            break;
+        }
+        assert!(start.elapsed() < Duration::from_secs(120), "daemon hung");
+    }
+    (got, child.wait_with_output().unwrap())
+}
