@@ -82,6 +82,7 @@ pub fn logger(p: &Pipeline) -> McapLogger {
         flush_every: Duration::from_millis(o.flush_ms),
         fsync: o.fsync,
         queue: o.log_queue,
+        yield_to_loop: true,
         metadata: BTreeMap::new(),
     })
     .expect("logger")
@@ -109,7 +110,10 @@ impl Sink<'_> {
         if self.publisher.publish(&msg).is_ok() {
             self.published += 1;
         }
-        if self.log && !self.logger.log(LogRecord::Estimate(msg), self.block) {
+        if self.log && !self.logger.log(LogRecord::Estimate {
+                msg,
+                closed_ns: c.t_last_ns,
+            }, self.block) {
             self.dropped += 1;
         }
     }

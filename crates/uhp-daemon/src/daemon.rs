@@ -161,6 +161,9 @@ struct Outputs<'a> {
     publisher: &'a EstimatePublisher,
     logger: Option<&'a McapLogger>,
     block: bool,
+    /// The source clock now (the latest frame or idle time): when a cycle
+    /// closed on the frame clock, the log time of its estimate.
+    src_t: u64,
     published: u64,
     publish_errors: u64,
     log_dropped: u64,
@@ -210,7 +213,10 @@ impl Outputs<'_> {
         }
         self.cycle_flags_seen |= msg.header.cycle_flags;
         self.estimate_flags_seen |= est.flags;
-        self.log(LogRecord::Estimate(msg));
+        self.log(LogRecord::Estimate {
+            msg,
+            closed_ns: self.src_t,
+        });
     }
 
     fn merge(&self, mut c: Counters) -> Counters {
@@ -239,6 +245,7 @@ pub fn run(
     let mut publisher = EstimatePublisher::new(&cfg.outputs.service, qos)?;
     publisher.set_notify(cfg.outputs.notify);
     let description = source.describe();
+    let fast = source.is_fast();
     let logger = if cfg.outputs.mcap {
         let mut metadata = BTreeMap::new();
         metadata.insert("version".into(), env!("CARGO_PKG_VERSION").into());
@@ -259,6 +266,7 @@ pub fn run(
             flush_every: Duration::from_millis(o.flush_ms),
             fsync: o.fsync,
             queue: o.log_queue,
+            yield_to_loop: !fast,
             metadata,
         })?)
     } else {
@@ -266,12 +274,12 @@ pub fn run(
     };
     // After the writer thread exists, so only this thread runs SCHED_FIFO.
     crate::system::apply(&cfg.system)?;
-    let fast = source.is_fast();
     let mut out = Outputs {
         estimator,
         publisher: &publisher,
         logger: logger.as_ref(),
         block: fast,
+        src_t: 0,
         published: 0,
         publish_errors: 0,
         log_dropped: 0,
@@ -300,7 +308,6 @@ pub fn run(
     let duration_ns = opts.duration.map(|d| d.as_nanos() as u64);
     let second = 1_000_000_000u64;
     let mut first_t: Option<u64> = None;
-    let mut src_t = 0u64;
     let mut next_diag = u64::MAX;
     let wall_start = Instant::now();
     let status_every = Duration::from_millis(cfg.outputs.status_ms);
@@ -342,7 +349,7 @@ pub fn run(
                 if duration_ns.is_some_and(|d| f.t_ns.saturating_sub(t0) >= d) {
                     break;
                 }
-                src_t = src_t.max(f.t_ns);
+                out.src_t = out.src_t.max(f.t_ns);
                 // The frame that closes a cycle is logged after the
                 // estimate is published: the controller's latency first.
                 asm.on_frame(&f, &mut |c| out.on_cycle(c));
@@ -350,7 +357,7 @@ pub fn run(
             }
             SourceEvent::Idle => {
                 if let Some(now) = source.now_ns() {
-                    src_t = src_t.max(now);
+                    out.src_t = out.src_t.max(now);
                     asm.on_idle(now, &mut |c| out.on_cycle(c));
                     if let (Some(d), Some(t0)) = (duration_ns, first_t) {
                         if now.saturating_sub(t0) >= d {
@@ -373,13 +380,13 @@ pub fn run(
             SourceEvent::End => break,
         }
 
-        if src_t >= next_diag {
-            let mut d = diag(&asm, &out, src_t, source.progress());
+        if out.src_t >= next_diag {
+            let mut d = diag(&asm, &out, out.src_t, source.progress());
             d.counters.encode_clamped = source.encode_clamped();
             out.log(LogRecord::Diagnostics(d));
             out.cycle_flags_seen = 0;
             out.estimate_flags_seen = 0;
-            next_diag = next_diag.saturating_add(second).max(src_t + 1);
+            next_diag = next_diag.saturating_add(second).max(out.src_t + 1);
         }
         let now = Instant::now();
         if let Some(iv) = notifier.watchdog {
@@ -407,7 +414,7 @@ pub fn run(
     }
 
     asm.finish(&mut |c| out.on_cycle(c));
-    let mut d = diag(&asm, &out, src_t, source.progress());
+    let mut d = diag(&asm, &out, out.src_t, source.progress());
     d.counters.encode_clamped = source.encode_clamped();
     out.log(LogRecord::Diagnostics(d));
     notifier.stopping();

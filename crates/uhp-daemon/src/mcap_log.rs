@@ -225,7 +225,12 @@ pub fn encode_diagnostics(buf: &mut Vec<u8>, d: &Diagnostics) {
 #[derive(Clone, Copy, Debug)]
 pub enum LogRecord {
     Frame(CanFrame),
-    Estimate(EstimateMessage),
+    /// An estimate and the frame-clock time its cycle closed (its log time;
+    /// the SYNC time it was sampled at stays in the message).
+    Estimate {
+        msg: EstimateMessage,
+        closed_ns: u64,
+    },
     Diagnostics(Diagnostics),
 }
 
@@ -273,6 +278,10 @@ pub struct LogOptions {
     pub flush_every: Duration,
     pub fsync: bool,
     pub queue: usize,
+    /// Run the writer at nice +10, so the estimation loop of a live source
+    /// wins the CPU; off for a fast replay, where nothing is live and the
+    /// loop waits on the writer's queue.
+    pub yield_to_loop: bool,
     /// Written as a metadata record at the start of every file.
     pub metadata: BTreeMap<String, String>,
 }
@@ -393,6 +402,8 @@ struct LogFile {
     est: u16,
     diag: u16,
     seq: [u32; 3],
+    /// The latest log time written to this file.
+    last_log_time: u64,
 }
 
 impl LogFile {
@@ -455,6 +466,7 @@ impl LogFile {
             est,
             diag,
             seq: [0; 3],
+            last_log_time: 0,
         })
     }
 
@@ -470,15 +482,10 @@ impl LogFile {
                 sum.frames += 1;
                 (self.can, 0, f.t_ns, f.t_ns)
             }
-            LogRecord::Estimate(m) => {
-                encode_estimate(buf, m);
+            LogRecord::Estimate { msg, closed_ns } => {
+                encode_estimate(buf, msg);
                 sum.estimates += 1;
-                (
-                    self.est,
-                    1,
-                    m.header.t_first_frame_ns,
-                    m.header.t_publish_ns,
-                )
+                (self.est, 1, *closed_ns, msg.header.t_publish_ns)
             }
             LogRecord::Diagnostics(d) => {
                 encode_diagnostics(buf, d);
@@ -487,6 +494,13 @@ impl LogFile {
             }
         };
         self.seq[i] = self.seq[i].wrapping_add(1);
+        // Records in non-decreasing log time (MCAP readers, `mcap doctor
+        // --strict-message-order`, chunks that do not overlap): a frame
+        // stamped before the previous record (a clock that went backwards,
+        // counted TIME_BACKWARDS) is logged at that record's time; its
+        // message keeps the stamp it came with.
+        let log_time = log_time.max(self.last_log_time);
+        self.last_log_time = log_time;
         let header = MessageHeader {
             channel_id,
             sequence: self.seq[i],
@@ -528,7 +542,7 @@ impl LogFile {
 pub const WRITER_TICK: Duration = Duration::from_millis(5);
 const DRAIN_BATCH: usize = 1024;
 
-/// The writer yields to the estimation loop: nice +10 for this thread only
+/// The writer yields to a live estimation loop: nice +10 for this thread only
 /// (Linux `setpriority` on a thread id; raising niceness needs no privilege).
 fn lower_priority() {
     // SAFETY: plain syscalls; gettid has no arguments, setpriority takes ints.
@@ -546,7 +560,9 @@ fn writer_thread(
     let mut sum = LogSummary::default();
     let mut file = first;
     let mut buf = Vec::with_capacity(1024);
-    lower_priority();
+    if o.yield_to_loop {
+        lower_priority();
+    }
     let mut next_flush = Instant::now() + o.flush_every;
     loop {
         // Drain what is queued, then sleep a tick: the writer never parks on
