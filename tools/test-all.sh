@@ -64,9 +64,12 @@ if [ -x "$VENV/bin/python" ]; then
   record "pip install test requirements" $ok
   # The daemon first: uhp-py's release build then reuses its compiled
   # dependencies from the same target directory.
-  cargo build --release -p uhp-daemon 2>&1 | tail -2
-  record "cargo build --release -p uhp-daemon" "${PIPESTATUS[0]}"
+  # With the Foxglove viewer (tests/python/test_view_websocket.py), a binary
+  # of its own, in the same build: their common dependencies built once.
+  cargo build --release -p uhp-daemon -p uhp-view 2>&1 | tail -2
+  record "cargo build --release -p uhp-daemon -p uhp-view" "${PIPESTATUS[0]}"
   export UHP_DAEMON_BIN="$ROOT/target/release/uhp-daemon"
+  export UHP_VIEW_BIN="$ROOT/target/release/uhp-view"
   CARGO_TARGET_DIR="$ROOT/target" "$VENV/bin/python" -m pip install -q ./crates/uhp-py 2>&1 | tail -5
   record "pip install ./crates/uhp-py" "${PIPESTATUS[0]}"
   if ls tests/python/test_*.py >/dev/null 2>&1; then

@@ -110,10 +110,15 @@ impl Sink<'_> {
         if self.publisher.publish(&msg).is_ok() {
             self.published += 1;
         }
-        if self.log && !self.logger.log(LogRecord::Estimate {
-                msg,
-                closed_ns: c.t_last_ns,
-            }, self.block) {
+        if self.log
+            && !self.logger.log(
+                LogRecord::Estimate {
+                    msg,
+                    closed_ns: c.t_last_ns,
+                },
+                self.block,
+            )
+        {
             self.dropped += 1;
         }
     }

@@ -231,6 +231,14 @@ impl EstimateSubscriber {
         Ok(n)
     }
 
+    /// Publishers on the service now: 0 while no daemon runs on it.
+    pub fn publishers(&self) -> usize {
+        self._services
+            .pubsub
+            .dynamic_config()
+            .number_of_publishers()
+    }
+
     pub fn node(&self) -> &Node<PooledIpc> {
         &self._services.node
     }

@@ -1,0 +1,283 @@
+//! # uhp-view: the daemon's live estimates in Foxglove
+//!
+//! A process of its own beside `uhp-daemon`: it subscribes to the daemon's
+//! iceoryx2 estimate service and serves every n-th estimate on a Foxglove
+//! WebSocket server (subprotocol `foxglove.sdk.v1`). The channel carries the MCAP
+//! log's `ros2msg` schema and CDR bytes, made by the daemon's own encoder
+//! ([`uhp_daemon::mcap_log`]), so the layout of recorded files works live.
+//!
+//! Stages, each with its own small type: [`Decimation`] (which estimates to
+//! forward), [`SequenceWatch`] (losses and daemon restarts seen in the
+//! sequence numbers), [`Viewer`] (iceoryx2 in, WebSocket out).
+
+use std::net::SocketAddr;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+use uhp_daemon::mcap_log::{encode_estimate, estimate_msg, SCHEMA_ESTIMATE, TOPIC_ESTIMATE};
+use uhp_daemon::payload::EstimateMessage;
+use uhp_daemon::publish::{EstimateSubscriber, PublishError, Qos};
+
+/// The Foxglove convention.
+pub const DEFAULT_BIND: &str = "127.0.0.1:8765";
+/// Estimates per second sent to a client unless asked otherwise.
+pub const DEFAULT_RATE_HZ: f64 = 100.0;
+
+#[derive(Debug, thiserror::Error)]
+pub enum ViewError {
+    #[error("rate {rate} Hz: must be finite, positive and at most the cycle rate {cycle_hz} Hz")]
+    Rate { rate: f64, cycle_hz: f64 },
+    #[error("{0}")]
+    Subscribe(#[from] PublishError),
+    #[error("Foxglove WebSocket server on {bind}: {detail}")]
+    Server { bind: SocketAddr, detail: String },
+}
+
+/// Which estimates go to the clients: every `every`-th cycle by sequence
+/// number, so a client sees a fixed stride it can check for gaps.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Decimation {
+    pub every: u64,
+}
+
+impl Decimation {
+    /// `rate_hz` out of `cycle_hz` (both per second of the frame clock),
+    /// rounded to the nearest whole stride.
+    pub fn new(cycle_hz: f64, rate_hz: f64) -> Result<Decimation, ViewError> {
+        if !(rate_hz.is_finite() && rate_hz > 0.0 && rate_hz <= cycle_hz * (1.0 + 1e-9)) {
+            return Err(ViewError::Rate {
+                rate: rate_hz,
+                cycle_hz,
+            });
+        }
+        Ok(Decimation {
+            every: ((cycle_hz / rate_hz).round() as u64).max(1),
+        })
+    }
+
+    pub fn keep(&self, sequence: u64) -> bool {
+        sequence.is_multiple_of(self.every)
+    }
+}
+
+/// What the estimate sequence numbers tell: estimates the viewer did not get
+/// (its iceoryx2 buffer overflowed: the oldest were dropped) and daemon
+/// restarts (the sequence starts again from 0).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct SequenceWatch {
+    last: Option<u64>,
+    pub received: u64,
+    pub lost: u64,
+    pub restarts: u64,
+}
+
+impl SequenceWatch {
+    pub fn on(&mut self, sequence: u64) {
+        match self.last {
+            Some(l) if sequence > l => self.lost += sequence - l - 1,
+            Some(_) => self.restarts += 1,
+            None => {}
+        }
+        self.last = Some(sequence);
+        self.received += 1;
+    }
+}
+
+/// How the viewer runs.
+#[derive(Clone, Debug)]
+pub struct ViewOptions {
+    /// The daemon's iceoryx2 service and its QoS (from its configuration).
+    pub service: String,
+    pub qos: Qos,
+    /// Cycles per second of the daemon (`1e6 / bus.period_us`).
+    pub cycle_hz: f64,
+    pub rate_hz: f64,
+    pub bind: SocketAddr,
+    /// Messages queued per client before the oldest are dropped.
+    pub client_queue: usize,
+    /// Status line period (zero: none).
+    pub status_every: Duration,
+    /// Stop after this long (tests, measurements).
+    pub duration: Option<Duration>,
+}
+
+/// Totals of a run.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct ViewSummary {
+    pub sequence: SequenceWatch,
+    pub sent: u64,
+}
+
+/// The estimate channel with the MCAP log's schema and encoding.
+fn estimate_channel() -> Result<Arc<foxglove::RawChannel>, foxglove::FoxgloveError> {
+    foxglove::ChannelBuilder::new(TOPIC_ESTIMATE)
+        .message_encoding("cdr")
+        .schema(foxglove::Schema::new(
+            SCHEMA_ESTIMATE,
+            "ros2msg",
+            estimate_msg().into_bytes(),
+        ))
+        .build_raw()
+}
+
+/// The WebSocket side: the server and its channel.
+pub struct Viewer {
+    server: foxglove::WebSocketServerHandle,
+    estimates: Arc<foxglove::RawChannel>,
+    buf: Vec<u8>,
+    pub sent: u64,
+}
+
+impl Viewer {
+    pub fn start(bind: SocketAddr, client_queue: usize) -> Result<Viewer, ViewError> {
+        let err = |e: &dyn std::fmt::Display| ViewError::Server {
+            bind,
+            detail: e.to_string(),
+        };
+        let server = foxglove::WebSocketServer::new()
+            .name(concat!("uhp-view ", env!("CARGO_PKG_VERSION")))
+            .bind(bind.ip().to_string(), bind.port())
+            .message_backlog_size(client_queue)
+            .start_blocking()
+            .map_err(|e| err(&e))?;
+        let estimates = estimate_channel().map_err(|e| err(&e))?;
+        Ok(Viewer {
+            server,
+            estimates,
+            buf: Vec::with_capacity(1024),
+            sent: 0,
+        })
+    }
+
+    /// The port the server listens on (a free one when asked for port 0).
+    pub fn port(&self) -> u16 {
+        self.server.port()
+    }
+
+    pub fn clients(&self) -> usize {
+        self.server.client_count()
+    }
+
+    /// Encode (only when a client subscribed) and hand to every client's queue.
+    pub fn send(&mut self, m: &EstimateMessage) {
+        if !self.estimates.has_sinks() {
+            return;
+        }
+        encode_estimate(&mut self.buf, m);
+        self.estimates.log_with_meta(
+            &self.buf,
+            foxglove::PartialMetadata {
+                log_time: Some(m.header.t_close_ns),
+            },
+        );
+        self.sent += 1;
+    }
+
+    /// Close every connection and wait for the server's tasks.
+    pub fn stop(self) {
+        self.server.stop().wait_blocking();
+    }
+}
+
+/// Whether a daemon publishes on the service, said once per change.
+fn report_publisher(service: &str, publishing: bool) {
+    if publishing {
+        eprintln!("uhp-view: a daemon is publishing on `{service}`");
+    } else {
+        eprintln!("uhp-view: no daemon is publishing on `{service}` (waiting for one)");
+    }
+}
+
+/// Serve until `stop` is set or the duration is up.
+pub fn run(o: &ViewOptions, stop: &AtomicBool) -> Result<ViewSummary, ViewError> {
+    let decimation = Decimation::new(o.cycle_hz, o.rate_hz)?;
+    let mut viewer = Viewer::start(o.bind, o.client_queue)?;
+    eprintln!(
+        "uhp-view: Foxglove WebSocket server on ws://{}:{} (no authentication: anyone who reaches this address sees the data); \
+         {TOPIC_ESTIMATE} at {:.1} Hz (every {} of {:.0} cycles/s) from iceoryx2 service `{}`",
+        o.bind.ip(),
+        viewer.port(),
+        o.cycle_hz / decimation.every as f64,
+        decimation.every,
+        o.cycle_hz,
+        o.service
+    );
+    let sub = EstimateSubscriber::new(&o.service, o.qos)?;
+    let start = Instant::now();
+    let mut watch = SequenceWatch::default();
+    let mut publishing: Option<bool> = None;
+    let mut next_check = start;
+    let mut next_status = start + o.status_every;
+    let (mut window_rx, mut window_sent) = (0u64, viewer.sent);
+    // Wake at least once per output period (the daemon's event usually comes first).
+    let wait = Duration::from_secs_f64(decimation.every as f64 / o.cycle_hz)
+        .min(Duration::from_millis(100));
+    while !stop.load(Ordering::Relaxed) && o.duration.is_none_or(|d| start.elapsed() < d) {
+        sub.wait_and_drain(wait, &mut |m| {
+            watch.on(m.header.sequence);
+            window_rx += 1;
+            if decimation.keep(m.header.sequence) {
+                viewer.send(m);
+            }
+        })?;
+        let now = Instant::now();
+        if now >= next_check {
+            let p = sub.publishers() > 0;
+            if publishing != Some(p) {
+                report_publisher(&o.service, p);
+                publishing = Some(p);
+            }
+            next_check = now + Duration::from_millis(500);
+        }
+        if !o.status_every.is_zero() && now >= next_status {
+            let secs = o.status_every.as_secs_f64();
+            eprintln!(
+                "uhp-view: {:.0} estimates/s in, {:.0}/s sent | clients {} | lost {} | daemon restarts {}",
+                window_rx as f64 / secs,
+                (viewer.sent - window_sent) as f64 / secs,
+                viewer.clients(),
+                watch.lost,
+                watch.restarts
+            );
+            window_rx = 0;
+            window_sent = viewer.sent;
+            next_status = now + o.status_every;
+        }
+    }
+    let sent = viewer.sent;
+    viewer.stop();
+    Ok(ViewSummary {
+        sequence: watch,
+        sent,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn decimation_is_a_whole_stride_of_the_cycle_rate() {
+        assert_eq!(Decimation::new(1000.0, 100.0).unwrap().every, 10);
+        assert_eq!(Decimation::new(1000.0, 1000.0).unwrap().every, 1);
+        assert_eq!(Decimation::new(1000.0, 300.0).unwrap().every, 3);
+        let d = Decimation::new(1000.0, 100.0).unwrap();
+        let kept: Vec<u64> = (0..35).filter(|s| d.keep(*s)).collect();
+        assert_eq!(kept, [0, 10, 20, 30]);
+        for bad in [0.0, -5.0, f64::NAN, f64::INFINITY, 2000.0] {
+            assert!(matches!(
+                Decimation::new(1000.0, bad),
+                Err(ViewError::Rate { .. })
+            ));
+        }
+    }
+
+    #[test]
+    fn sequence_watch_counts_losses_and_restarts() {
+        let mut w = SequenceWatch::default();
+        for s in [0, 1, 2, 5, 6, 0, 1] {
+            w.on(s);
+        }
+        assert_eq!((w.received, w.lost, w.restarts), (7, 2, 1));
+    }
+}

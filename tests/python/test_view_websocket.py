@@ -1,0 +1,265 @@
+"""uhp-view against a real Foxglove WebSocket client (the `websockets`
+package speaking the Foxglove WebSocket protocol, messages decoded by
+mcap-ros2-support from the schema the server advertises), checked against
+the daemon's MCAP log of the same run; a client that never reads; a daemon
+that stops and starts again under a running viewer."""
+
+import asyncio
+import json
+import os
+import pathlib
+import socket
+import struct
+import subprocess
+import threading
+import time
+import uuid
+
+import pytest
+import websockets
+from mcap.reader import make_reader
+from mcap.records import Schema
+from mcap_ros2.decoder import DecoderFactory
+
+ROOT = pathlib.Path(__file__).resolve().parents[2]
+SUBPROTOCOL = "foxglove.sdk.v1"  # what the foxglove crate's server negotiates
+
+
+def binary(name: str) -> str:
+    env = os.environ.get("UHP_VIEW_BIN" if name == "uhp-view" else "UHP_DAEMON_BIN")
+    b = env or str(ROOT / "target" / "release" / name)
+    assert os.path.exists(b), f"{name} binary not found at {b}: build it (cargo build --release -p {name}) or set its UHP_*_BIN"
+    return b
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def write_config(tmp: pathlib.Path) -> pathlib.Path:
+    cfg = tmp / "uhp.toml"
+    cfg.write_text(
+        '[source]\nkind = "sim"\npacing = "realtime"\n'
+        f'[bus]\ndbc = "{ROOT / "config" / "uhp.dbc"}"\n'
+        f'[outputs]\nservice = "uhp-pytest/view/{os.getpid()}-{uuid.uuid4().hex}"\n'
+        f'mcap_dir = "{tmp / "logs"}"\nflush_ms = 200\nstatus_ms = 0\n'
+    )
+    return cfg
+
+
+class Viewer:
+    """uhp-view in the background, its stderr collected line by line."""
+
+    def __init__(self, cfg, *args):
+        self.port = free_port()
+        self.lines: list[str] = []
+        self.p = subprocess.Popen(
+            [binary("uhp-view"), "--config", str(cfg), "--bind", f"127.0.0.1:{self.port}", "--status", "0", *args],
+            stderr=subprocess.PIPE, text=True,
+        )
+        threading.Thread(target=self._read, daemon=True).start()
+
+    def _read(self):
+        for line in self.p.stderr:
+            self.lines.append(line.rstrip("\n"))
+
+    def wait_for(self, text: str, timeout: float = 60.0, count: int = 1) -> None:
+        deadline = time.time() + timeout
+        while sum(text in l for l in self.lines) < count:
+            assert self.p.poll() is None, f"uhp-view exited: {self.lines}"
+            assert time.time() < deadline, f"uhp-view never said {text!r}: {self.lines}"
+            time.sleep(0.05)
+
+    def stop(self) -> None:
+        self.p.terminate()
+        self.p.wait(timeout=30)
+
+
+def run_daemon(cfg, seconds: float) -> None:
+    subprocess.run([binary("uhp-daemon"), "run", "--config", str(cfg), "--duration", str(seconds), "-q"],
+                   check=True, timeout=300)
+
+
+async def subscribe(url: str, topic: str):
+    """Connect, read serverInfo and the advertisements, subscribe to `topic`."""
+    ws = await websockets.connect(url, subprotocols=[SUBPROTOCOL], max_size=None, open_timeout=30)
+    assert ws.subprotocol == SUBPROTOCOL
+    channels = {}
+    deadline = time.time() + 30
+    while topic not in channels:
+        assert time.time() < deadline, f"{topic} never advertised: {channels}"
+        msg = json.loads(await asyncio.wait_for(ws.recv(), 30))
+        if msg["op"] == "advertise":
+            channels.update({c["topic"]: c for c in msg["channels"]})
+    ch = channels[topic]
+    assert ch["encoding"] == "cdr" and ch["schemaEncoding"] == "ros2msg"
+    await ws.send(json.dumps({"op": "subscribe", "subscriptions": [{"id": 7, "channelId": ch["id"]}]}))
+    return ws, ch
+
+
+def message_data(frame: bytes):
+    """A binary MessageData frame: opcode 1, subscription id, log time, payload."""
+    assert frame[0] == 0x01, frame[:1]
+    sub, t = struct.unpack_from("<IQ", frame, 1)
+    return sub, t, frame[13:]
+
+
+async def collect(ws, until) -> list:
+    got = []
+    while not until():
+        try:
+            frame = await asyncio.wait_for(ws.recv(), 0.2)
+        except asyncio.TimeoutError:
+            continue
+        if isinstance(frame, bytes):
+            got.append(message_data(frame))
+    return got
+
+
+def never_reading_client(port: int, channel_id: int) -> socket.socket:
+    """A client with a tiny receive buffer that upgrades, subscribes and then
+    never reads again (raw socket: nothing reads behind its back)."""
+    s = socket.socket()
+    s.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 2048)
+    s.connect(("127.0.0.1", port))
+    s.sendall(
+        (f"GET / HTTP/1.1\r\nHost: 127.0.0.1:{port}\r\nUpgrade: websocket\r\nConnection: Upgrade\r\n"
+         f"Sec-WebSocket-Key: dGhlIHNhbXBsZSBub25jZQ==\r\nSec-WebSocket-Version: 13\r\n"
+         f"Sec-WebSocket-Protocol: {SUBPROTOCOL}\r\n\r\n").encode()
+    )
+    head = b""
+    while b"\r\n\r\n" not in head:
+        head += s.recv(1)
+    assert b" 101 " in head.split(b"\r\n")[0], head
+    body = json.dumps({"op": "subscribe", "subscriptions": [{"id": 1, "channelId": channel_id}]}).encode()
+    mask = b"\x01\x02\x03\x04"
+    s.sendall(bytes([0x81, 0x80 | 126]) + struct.pack(">H", len(body)) + mask
+              + bytes(b ^ mask[i % 4] for i, b in enumerate(body)))
+    return s
+
+
+def logged_estimates(tmp: pathlib.Path) -> dict:
+    """sequence -> (CDR bytes, decoded) of every estimate in the run's log(s)."""
+    out = {}
+    for path in sorted((tmp / "logs").glob("*.mcap")):
+        with open(path, "rb") as f:
+            reader = make_reader(f, decoder_factories=[DecoderFactory()])
+            for _, _, message, msg in reader.iter_decoded_messages(topics=["/uhp/estimate"]):
+                out.setdefault(path.name, {})[msg.sequence] = (message.data, msg)
+    return out
+
+
+def test_a_foxglove_client_gets_every_tenth_estimate_of_the_log(tmp_path):
+    cfg = write_config(tmp_path)
+    view = Viewer(cfg)  # before the daemon
+    try:
+        view.wait_for("no daemon is publishing")
+        url = f"ws://127.0.0.1:{view.port}"
+
+        async def scenario():
+            ws, ch = await subscribe(url, "/uhp/estimate")
+            stuck = never_reading_client(view.port, ch["id"])
+            done = threading.Event()
+            daemon = threading.Thread(target=lambda: (run_daemon(cfg, 6), done.set()))
+            daemon.start()
+            got = await collect(ws, done.is_set)
+            got += await collect(ws, lambda t0=time.time(): time.time() - t0 > 1.0)
+            daemon.join()
+            await ws.close()
+            stuck.close()
+            return ch, got
+
+        ch, got = asyncio.run(scenario())
+    finally:
+        view.stop()
+    decode = DecoderFactory().decoder_for(
+        "cdr", Schema(id=1, name=ch["schemaName"], encoding="ros2msg", data=ch["schema"].encode())
+    )
+    logs = logged_estimates(tmp_path)
+    assert len(logs) == 1, logs.keys()
+    log = next(iter(logs.values()))
+    assert len(log) == 6000
+    assert got, "no message reached the client"
+    seqs = [decode(payload).sequence for _, _, payload in got]
+    assert all(sub == 7 for sub, _, _ in got)
+    # 100 Hz of 1 kHz: every 10th cycle, none missing, from the first the
+    # client could see to the last of the run.
+    assert all(s % 10 == 0 for s in seqs), seqs[:20]
+    assert seqs == list(range(seqs[0], seqs[-1] + 1, 10)), "no gap in the stride"
+    assert seqs[-1] == 5990
+    assert len(seqs) >= 500, len(seqs)  # the viewer was up before the daemon started
+    for (_, t, payload), s in zip(got, seqs):
+        data, logged = log[s]
+        assert payload == data, f"sequence {s}: the WebSocket's CDR bytes differ from the log's"
+        m = decode(payload)
+        assert (m.x_cn, m.f_cn, m.tension, m.flags) == (logged.x_cn, logged.f_cn, logged.tension, logged.flags)
+        assert t == m.t_close_ns, "message time: when the cycle closed"
+    assert "no authentication" in "\n".join(view.lines)
+
+
+def test_a_client_that_never_reads_does_not_stop_the_stream_at_1_khz(tmp_path):
+    cfg = write_config(tmp_path)
+    view = Viewer(cfg, "--rate", "1000", "--client-queue", "64")
+    try:
+        view.wait_for("no daemon is publishing")
+
+        async def scenario():
+            ws, ch = await subscribe(f"ws://127.0.0.1:{view.port}", "/uhp/estimate")
+            stuck = [never_reading_client(view.port, ch["id"]) for _ in range(2)]
+            done = threading.Event()
+            daemon = threading.Thread(target=lambda: (run_daemon(cfg, 5), done.set()))
+            daemon.start()
+            got = await collect(ws, done.is_set)
+            got += await collect(ws, lambda t0=time.time(): time.time() - t0 > 1.0)
+            daemon.join()
+            # The stuck clients really are stuck: the server's sends to them
+            # filled their tiny windows long ago.
+            for s in stuck:
+                s.close()
+            await ws.close()
+            return got
+
+        got = asyncio.run(scenario())
+    finally:
+        view.stop()
+    log = next(iter(logged_estimates(tmp_path).values()))
+    seqs = [struct.unpack_from("<Q", payload, 4 + 8)[0] for _, _, payload in got]  # header.sequence
+    assert seqs == list(range(seqs[0], 5000)), "every cycle, in order, while two clients never read"
+    assert len(seqs) >= 4000
+    assert all(payload == log[s][0] for (_, _, payload), s in zip(got, seqs))
+
+
+def test_the_viewer_survives_a_daemon_restart(tmp_path):
+    cfg = write_config(tmp_path)
+    view = Viewer(cfg)
+    try:
+        view.wait_for("no daemon is publishing")
+
+        async def scenario():
+            ws, _ = await subscribe(f"ws://127.0.0.1:{view.port}", "/uhp/estimate")
+            got = []
+            for run in (1, 2):
+                done = threading.Event()
+                daemon = threading.Thread(target=lambda: (run_daemon(cfg, 3), done.set()))
+                daemon.start()
+                got += await collect(ws, done.is_set)
+                daemon.join()
+                # The viewer noticed that the daemon is gone before the next starts.
+                await asyncio.to_thread(view.wait_for, "no daemon is publishing", 30, 1 + run)
+            got += await collect(ws, lambda t0=time.time(): time.time() - t0 > 0.5)
+            await ws.close()
+            return got
+
+        got = asyncio.run(scenario())
+    finally:
+        view.stop()
+    seqs = [struct.unpack_from("<Q", payload, 12)[0] for _, _, payload in got]
+    restart = next(i for i in range(1, len(seqs)) if seqs[i] < seqs[i - 1])
+    first, second = seqs[:restart], seqs[restart:]
+    assert first == list(range(first[0], 2991, 10)), "the first daemon's run to its end"
+    assert second == list(range(second[0], 2991, 10)), "the second daemon's run to its end"
+    assert len(first) >= 250 and len(second) >= 250, (len(first), len(second))
+    said = "\n".join(view.lines)
+    assert said.count("a daemon is publishing") == 2 and said.count("no daemon is publishing") >= 2, said

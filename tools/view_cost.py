@@ -1,0 +1,104 @@
+#!/usr/bin/env python3
+"""What uhp-view costs the machine: CPU share of the viewer (and of the
+daemon beside it) with one Foxglove WebSocket client reading everything,
+at 100 Hz and at 1 kHz, and the daemon's CPU share with no viewer at all.
+
+    python tools/view_cost.py [--seconds 15] [--daemon BIN] [--view BIN]
+
+Needs the `websockets` package (tests/python/requirements-daemon.txt).
+Each row: a fresh daemon on the simulated robot in real time, the viewer and
+a client; CPU time (utime + stime of /proc/PID/stat) over a window after a
+2 s warm-up, divided by the window's wall time (100 % = one core).
+"""
+from __future__ import annotations
+
+import argparse
+import asyncio
+import json
+import os
+import pathlib
+import socket
+import subprocess
+import sys
+import tempfile
+import time
+import uuid
+
+import websockets
+
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+TICK = os.sysconf("SC_CLK_TCK")
+
+
+def cpu_s(pid: int) -> float:
+    fields = pathlib.Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / TICK
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+async def client(port: int, seconds: float) -> int:
+    async with websockets.connect(f"ws://127.0.0.1:{port}", subprotocols=["foxglove.sdk.v1"], max_size=None) as ws:
+        while True:
+            msg = json.loads(await ws.recv())
+            if msg["op"] == "advertise":
+                ch = next(c for c in msg["channels"] if c["topic"] == "/uhp/estimate")
+                break
+        await ws.send(json.dumps({"op": "subscribe", "subscriptions": [{"id": 1, "channelId": ch["id"]}]}))
+        n, end = 0, time.time() + seconds
+        while time.time() < end:
+            try:
+                if isinstance(await asyncio.wait_for(ws.recv(), 0.5), bytes):
+                    n += 1
+            except asyncio.TimeoutError:
+                pass
+        return n
+
+
+def row(args, rate: float | None) -> dict:
+    tmp = pathlib.Path(tempfile.mkdtemp(prefix="uhp-view-cost-"))
+    cfg = tmp / "uhp.toml"
+    cfg.write_text(
+        '[source]\nkind = "sim"\npacing = "realtime"\n'
+        f'[bus]\ndbc = "{ROOT / "config" / "uhp.dbc"}"\n'
+        f'[outputs]\nservice = "uhp-view-cost/{os.getpid()}-{uuid.uuid4().hex}"\nmcap_dir = "{tmp}"\nstatus_ms = 0\n'
+    )
+    daemon = subprocess.Popen([args.daemon, "run", "--config", str(cfg), "-q"])
+    view, port = None, free_port()
+    try:
+        if rate is not None:
+            view = subprocess.Popen([args.view, "--config", str(cfg), "--bind", f"127.0.0.1:{port}",
+                                     "--rate", str(rate), "--status", "0"], stderr=subprocess.DEVNULL)
+        time.sleep(2.0)
+        pids = [daemon.pid] + ([view.pid] if view else [])
+        c0, t0 = [cpu_s(p) for p in pids], time.time()
+        got = asyncio.run(client(port, args.seconds)) if view else (time.sleep(args.seconds) or 0)
+        c1, t1 = [cpu_s(p) for p in pids], time.time()
+        share = [100 * (b - a) / (t1 - t0) for a, b in zip(c0, c1)]
+        return {"rate": rate, "daemon_cpu_pct": round(share[0], 2),
+                "view_cpu_pct": round(share[1], 2) if view else None,
+                "received_per_s": round(got / (t1 - t0), 1)}
+    finally:
+        for p in (view, daemon):
+            if p:
+                p.terminate()
+                p.wait(timeout=30)
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--seconds", type=float, default=15.0)
+    ap.add_argument("--daemon", default=os.environ.get("UHP_DAEMON_BIN", str(ROOT / "target/release/uhp-daemon")))
+    ap.add_argument("--view", default=os.environ.get("UHP_VIEW_BIN", str(ROOT / "target/release/uhp-view")))
+    args = ap.parse_args()
+    for rate in (None, 100.0, 1000.0):
+        print(json.dumps(row(args, rate)), flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
