@@ -5,12 +5,14 @@ the daemon's MCAP log of the same run; a client that never reads; a daemon
 that stops and starts again under a running viewer."""
 
 import asyncio
+import fcntl
 import json
 import os
 import pathlib
 import socket
 import struct
 import subprocess
+import termios
 import threading
 import time
 import uuid
@@ -118,6 +120,21 @@ async def collect(ws, until) -> list:
     return got
 
 
+async def during_run(ws, cfg, seconds: float, tail: float = 1.0) -> list:
+    """What the client receives while a daemon runs `seconds`, and `tail` after."""
+    done = threading.Event()
+    daemon = threading.Thread(target=lambda: (run_daemon(cfg, seconds), done.set()))
+    daemon.start()
+    got = await collect(ws, done.is_set)
+    got += await collect(ws, lambda t0=time.time(): time.time() - t0 > tail)
+    daemon.join()
+    return got
+
+
+def unread_bytes(s: socket.socket) -> int:
+    return struct.unpack("i", fcntl.ioctl(s.fileno(), termios.FIONREAD, b"\0\0\0\0"))[0]
+
+
 def never_reading_client(port: int, channel_id: int) -> socket.socket:
     """A client with a tiny receive buffer that upgrades, subscribes and then
     never reads again (raw socket: nothing reads behind its back)."""
@@ -161,12 +178,7 @@ def test_a_foxglove_client_gets_every_tenth_estimate_of_the_log(tmp_path):
         async def scenario():
             ws, ch = await subscribe(url, "/uhp/estimate")
             stuck = never_reading_client(view.port, ch["id"])
-            done = threading.Event()
-            daemon = threading.Thread(target=lambda: (run_daemon(cfg, 6), done.set()))
-            daemon.start()
-            got = await collect(ws, done.is_set)
-            got += await collect(ws, lambda t0=time.time(): time.time() - t0 > 1.0)
-            daemon.join()
+            got = await during_run(ws, cfg, 6)
             await ws.close()
             stuck.close()
             return ch, got
@@ -208,22 +220,19 @@ def test_a_client_that_never_reads_does_not_stop_the_stream_at_1_khz(tmp_path):
         async def scenario():
             ws, ch = await subscribe(f"ws://127.0.0.1:{view.port}", "/uhp/estimate")
             stuck = [never_reading_client(view.port, ch["id"]) for _ in range(2)]
-            done = threading.Event()
-            daemon = threading.Thread(target=lambda: (run_daemon(cfg, 5), done.set()))
-            daemon.start()
-            got = await collect(ws, done.is_set)
-            got += await collect(ws, lambda t0=time.time(): time.time() - t0 > 1.0)
-            daemon.join()
-            # The stuck clients really are stuck: the server's sends to them
-            # filled their tiny windows long ago.
+            got = await during_run(ws, cfg, 5)
+            # They really are stuck: their receive buffers are full of
+            # messages they never read (the server's sends to them block).
+            full = [unread_bytes(s) for s in stuck]
             for s in stuck:
                 s.close()
             await ws.close()
-            return got
+            return got, full
 
-        got = asyncio.run(scenario())
+        got, full = asyncio.run(scenario())
     finally:
         view.stop()
+    assert all(n > 1000 for n in full), full  # a window full of unread messages
     log = next(iter(logged_estimates(tmp_path).values()))
     seqs = [struct.unpack_from("<Q", payload, 4 + 8)[0] for _, _, payload in got]  # header.sequence
     assert seqs == list(range(seqs[0], 5000)), "every cycle, in order, while two clients never read"
@@ -241,11 +250,7 @@ def test_the_viewer_survives_a_daemon_restart(tmp_path):
             ws, _ = await subscribe(f"ws://127.0.0.1:{view.port}", "/uhp/estimate")
             got = []
             for run in (1, 2):
-                done = threading.Event()
-                daemon = threading.Thread(target=lambda: (run_daemon(cfg, 3), done.set()))
-                daemon.start()
-                got += await collect(ws, done.is_set)
-                daemon.join()
+                got += await during_run(ws, cfg, 3, tail=0.0)
                 # The viewer noticed that the daemon is gone before the next starts.
                 await asyncio.to_thread(view.wait_for, "no daemon is publishing", 30, 1 + run)
             got += await collect(ws, lambda t0=time.time(): time.time() - t0 > 0.5)
