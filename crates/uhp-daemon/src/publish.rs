@@ -151,12 +151,25 @@ impl EstimatePublisher {
 pub struct EstimateSubscriber {
     service: String,
     subscriber: Subscriber<PooledIpc, EstimateMessage, ()>,
-    listener: Listener<PooledIpc>,
+    /// None: a polling subscriber, which the daemon's event wakes never.
+    listener: Option<Listener<PooledIpc>>,
     _services: Services,
 }
 
 impl EstimateSubscriber {
     pub fn new(service: &str, qos: Qos) -> Result<EstimateSubscriber, PublishError> {
+        Self::open(service, qos, true)
+    }
+
+    /// Without a listener: `wait_and_drain` sleeps for its timeout instead
+    /// of waiting for the event, and the daemon's notification after each
+    /// publish wakes no process for it (a subscriber that wants every 10th
+    /// estimate needs no wake-up per cycle).
+    pub fn polling(service: &str, qos: Qos) -> Result<EstimateSubscriber, PublishError> {
+        Self::open(service, qos, false)
+    }
+
+    fn open(service: &str, qos: Qos, listen: bool) -> Result<EstimateSubscriber, PublishError> {
         let s = open(service, qos)?;
         let err = |what: &'static str, e: &dyn std::fmt::Debug| PublishError {
             service: service.to_string(),
@@ -168,10 +181,9 @@ impl EstimateSubscriber {
             .subscriber_builder()
             .create()
             .map_err(|e| err("cannot create subscriber", &e))?;
-        let listener = s
-            .event
-            .listener_builder()
-            .create()
+        let listener = listen
+            .then(|| s.event.listener_builder().create())
+            .transpose()
             .map_err(|e| err("cannot create listener", &e))?;
         Ok(EstimateSubscriber {
             service: service.to_string(),
@@ -181,7 +193,8 @@ impl EstimateSubscriber {
         })
     }
 
-    /// Wait up to `timeout` for a notification, then hand every queued
+    /// Wait up to `timeout` for a notification (a polling subscriber:
+    /// sleep `timeout`) when nothing is queued, then hand every queued
     /// message to `f`; returns how many there were.
     pub fn wait_and_drain(
         &self,
@@ -195,9 +208,13 @@ impl EstimateSubscriber {
         };
         let mut n = self.drain(f, &err)?;
         if n == 0 {
-            self.listener
-                .timed_wait(|_| {}, timeout)
-                .map_err(|e| err("wait failed", &e))?;
+            match &self.listener {
+                Some(l) => {
+                    l.timed_wait(|_| {}, timeout)
+                        .map_err(|e| err("wait failed", &e))?;
+                }
+                None => std::thread::sleep(timeout),
+            }
             n = self.drain(f, &err)?;
         }
         Ok(n)

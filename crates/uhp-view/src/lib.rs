@@ -27,6 +27,8 @@ pub const DEFAULT_RATE_HZ: f64 = 100.0;
 pub enum ViewError {
     #[error("rate {rate} Hz: must be finite, positive and at most the cycle rate {cycle_hz} Hz")]
     Rate { rate: f64, cycle_hz: f64 },
+    #[error("client queue of 0 messages: every message would be dropped")]
+    ClientQueue,
     #[error("{0}")]
     Subscribe(#[from] PublishError),
     #[error("Foxglove WebSocket server on {bind}: {detail}")]
@@ -130,6 +132,9 @@ pub struct Viewer {
 
 impl Viewer {
     pub fn start(bind: SocketAddr, client_queue: usize) -> Result<Viewer, ViewError> {
+        if client_queue == 0 {
+            return Err(ViewError::ClientQueue);
+        }
         let err = |e: &dyn std::fmt::Display| ViewError::Server {
             bind,
             detail: e.to_string(),
@@ -202,14 +207,17 @@ pub fn run(o: &ViewOptions, stop: &AtomicBool) -> Result<ViewSummary, ViewError>
         o.cycle_hz,
         o.service
     );
-    let sub = EstimateSubscriber::new(&o.service, o.qos)?;
+    // Polling, not woken by the daemon's event after every publish: a wake-up
+    // per cycle would cost the daemon (its notify) and the viewer far more
+    // than a look every output period.
+    let sub = EstimateSubscriber::polling(&o.service, o.qos)?;
     let start = Instant::now();
     let mut watch = SequenceWatch::default();
     let mut publishing: Option<bool> = None;
     let mut next_check = start;
     let mut next_status = start + o.status_every;
     let (mut window_rx, mut window_sent) = (0u64, viewer.sent);
-    // Wake at least once per output period (the daemon's event usually comes first).
+    // One look per output period.
     let wait = Duration::from_secs_f64(decimation.every as f64 / o.cycle_hz)
         .min(Duration::from_millis(100));
     while !stop.load(Ordering::Relaxed) && o.duration.is_none_or(|d| start.elapsed() < d) {
