@@ -60,8 +60,23 @@ fn record(truth: Params, seconds: u64, dir: &std::path::Path) {
 
 /// Scenario 3 of the validation on the robot `truth`, estimated with `model`.
 fn scenario3(truth: Params, model: Params) -> Vec<targets::Check> {
-    let mut sc = scenario::all(8.0).swap_remove(2);
-    assert_eq!(sc.id, 3);
+    scenario_checks(3, 8.0, truth, model, None)
+}
+
+/// Scenario `id` of the validation (`seconds` long) on the robot `truth`,
+/// estimated with `model`, its seed replaced by `seed` when given.
+fn scenario_checks(
+    id: usize,
+    seconds: f64,
+    truth: Params,
+    model: Params,
+    seed: Option<u64>,
+) -> Vec<targets::Check> {
+    let mut sc = scenario::all(seconds).swap_remove(id - 1);
+    assert_eq!(sc.id, id);
+    if let Some(s) = seed {
+        sc.sim.seed = s;
+    }
     sc.true_params = truth;
     let mut sim = Simulator::new(truth, sc.sim).unwrap();
     let d = EstimatorConfig::default();
@@ -185,4 +200,138 @@ fn identification_recovers_the_robot_and_the_force_estimate() {
         with_prior.iter().any(|c| !c.met()),
         "the perturbed robot must miss a target with Table 1, else this test proves nothing"
     );
+}
+
+// ---- a session log, not the excitation ---------------------------------------
+
+const SESSION_CONFIG: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/config/sim.toml");
+
+/// `seconds` of an ordinary session through the daemon on the robot `truth`:
+/// the drum sinusoids of `motors` (the paper's tests by default), the
+/// simulated patient pushing, the force sensor logged.
+fn record_session(
+    truth: Params,
+    seed: u64,
+    motors: Option<uhp_dyn::sim::MotorProfile>,
+    seconds: u64,
+    dir: &std::path::Path,
+) {
+    let mut cfg = Config::load(std::path::Path::new(SESSION_CONFIG)).unwrap();
+    cfg.params = truth;
+    cfg.sim.seed = seed;
+    cfg.sim.start_ramp = scenario::START_RAMP_S;
+    cfg.sim.human.enabled = true;
+    if let Some(m) = motors {
+        cfg.sim.motors = m;
+    }
+    cfg.source.pacing = Pacing::Fast;
+    cfg.outputs.mcap_dir = dir.to_path_buf();
+    cfg.outputs.service = format!(
+        "uhp-test/ident-session/{}/{}",
+        std::process::id(),
+        std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .unwrap()
+            .as_nanos()
+    );
+    let p = Pipeline::new(cfg).unwrap();
+    let source = p.open_source().unwrap();
+    let mut opts = RunOptions::new();
+    opts.status = false;
+    opts.duration = Some(Duration::from_secs(seconds));
+    run(&p, source, opts).unwrap();
+}
+
+fn session_fit(
+    name: &str,
+    truth: Params,
+    seed: u64,
+    motors: Option<uhp_dyn::sim::MotorProfile>,
+    seconds: u64,
+) -> Identification {
+    let dir = scratch(name);
+    record_session(truth, seed, motors, seconds, &dir);
+    let p = Pipeline::new(Config::load(std::path::Path::new(SESSION_CONFIG)).unwrap()).unwrap();
+    let samples = samples_from_log(&dir, p.assembler()).unwrap();
+    identify(&samples, &Params::default(), &IdentOptions::default()).unwrap()
+}
+
+/// A session log of the heavier robot of validation scenario 5 (+10 % masses
+/// and inertias, +20 % friction), fitted with Table 1 as the prior: the
+/// pretensions, which the joint fit moves by 20 % through their combinations
+/// with the masses (the tangential F_Tr error then grows from 0.16 N to
+/// 2.8 N), stay at the prior; the friction is identified; the estimate with
+/// the written parameters is no worse than with Table 1 on the held-out
+/// part and on a run of that robot no fit has seen.
+fn session_never_worse(
+    name: &str,
+    seed: u64,
+    motors: Option<uhp_dyn::sim::MotorProfile>,
+    seconds: u64,
+) {
+    let truth = scenario::mismatched(Params::default());
+    let r = session_fit(name, truth, seed, motors, seconds);
+    for f in &r.fitted {
+        eprintln!(
+            "{:<8} prior {:12.5e} fit {:12.5e} sigma {:9.2e} {}",
+            f.name, f.prior, f.value, f.sigma, f.note
+        );
+    }
+    eprintln!("written: {}", r.held_out.chosen);
+    for f in &r.held_out.figures {
+        eprintln!(
+            "held out: {}: {:.4} -> {:.4} {}",
+            f.name, f.prior, f.fit, f.unit
+        );
+    }
+    for i in 0..4 {
+        let f = r.get(&format!("n0[{i}]")).unwrap();
+        assert!(
+            (f.value - f.prior).abs() <= f.sigma.min(1e-4),
+            "n0[{i}] moved off the prior beyond what the data say: {f:?}"
+        );
+    }
+    for j in 0..2 {
+        let f = r.get(&format!("f_c[{j}]")).unwrap();
+        let t = truth.f_c[j];
+        assert!(
+            f.identified && (f.value - t).abs() <= 0.02 * t,
+            "{f:?} vs {t}"
+        );
+    }
+    assert!(r.held_out.worse().is_empty(), "{}", r.verdict());
+    let with_fit = scenario_checks(5, 6.0, truth, r.params, Some(seed + 50));
+    let with_prior = scenario_checks(5, 6.0, truth, Params::default(), Some(seed + 50));
+    for (a, b) in with_fit.iter().zip(&with_prior) {
+        eprintln!(
+            "scenario 5, seed {}: {}: {:.3} {} with the fit, {:.3} with Table 1",
+            seed + 50,
+            a.metric,
+            a.ours,
+            a.unit,
+            b.ours
+        );
+        // A maximum is one sample's luck: judged against its target only.
+        assert!(
+            a.met() && (a.metric.contains("max") || a.ours <= 1.05 * b.ours),
+            "{}: {} with the fit vs {} with Table 1 (target {})",
+            a.metric,
+            a.ours,
+            b.ours,
+            a.target
+        );
+    }
+}
+
+#[test]
+fn identification_on_a_session_log_never_makes_the_estimate_worse() {
+    session_never_worse("session-a", 5, None, 20);
+}
+
+#[test]
+fn identification_on_another_session_log_never_makes_the_estimate_worse() {
+    let mut m = uhp_dyn::sim::MotorProfile::default();
+    m.amplitude = [0.35, 0.45];
+    m.period = [3.3, 4.1];
+    session_never_worse("session-b", 17, Some(m), 16);
 }

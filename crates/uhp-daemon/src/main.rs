@@ -102,6 +102,13 @@ enum Cmd {
         /// Largest relative 1-sigma of an identified parameter (default: 3 sigma <= 2 %).
         #[arg(long, default_value_t = 0.02 / 3.0)]
         threshold: f64,
+        /// Fraction of the log, at its end, held out of the fit to check it.
+        #[arg(long, default_value_t = 1.0 / 3.0)]
+        holdout: f64,
+        /// Write the file even when the held-out check finds the fit worse
+        /// than the prior (with a warning in it).
+        #[arg(long)]
+        write_anyway: bool,
     },
 }
 
@@ -158,7 +165,16 @@ fn real_main() -> Result<(), DaemonError> {
             plot,
             hold,
             threshold,
-        } => identify(&log, &config, &out, &plot, hold, threshold),
+            holdout,
+            write_anyway,
+        } => identify(
+            &log,
+            &config,
+            (&out, &plot),
+            hold,
+            threshold,
+            (holdout, write_anyway),
+        ),
         Cmd::Layout => {
             println!(
                 "type_name {}  size {}  align {}  layout_version {}",
@@ -230,24 +246,27 @@ fn start(c: Common, replay: Option<PathBuf>) -> Result<(), DaemonError> {
 fn identify(
     log: &Path,
     config: &Path,
-    out: &Path,
-    plot: &Path,
+    (out, plot): (&Path, &Path),
     hold: Vec<String>,
     threshold: f64,
+    (holdout, write_anyway): (f64, bool),
 ) -> Result<(), DaemonError> {
     use uhp_daemon::identify::{identify, samples_from_log, IdentOptions};
     let sys = |e: uhp_daemon::identify::IdentError| DaemonError::System(e.to_string());
     let (cfg, _) = load(config)?;
     let prior = cfg.params;
+    let estimator = cfg.estimator;
     let p = Pipeline::new(cfg)?;
     let samples = samples_from_log(log, p.assembler()).map_err(sys)?;
     let mut o = IdentOptions {
         threshold,
+        holdout,
+        estimator,
+        write_if_worse: write_anyway,
         ..Default::default()
     };
     o.hold.extend(hold);
     let r = identify(&samples, &prior, &o).map_err(sys)?;
-    r.write_toml(out, &log.display().to_string()).map_err(sys)?;
     println!(
         "{}: {} samples, {:.1} s used, bar tilt up to {:.1} deg",
         log.display(),
@@ -264,6 +283,29 @@ fn identify(
     for (g, n, a, b) in &r.residuals {
         println!("  residual {g}: {n} rows, RMS {a:.4} with the prior, {b:.4} with the fit");
     }
+    let h = &r.held_out;
+    println!(
+        "held out of the fit: {:.1} s from t = {:.1} s; written: {}",
+        h.seconds, h.from_t, h.chosen
+    );
+    for f in &h.figures {
+        println!(
+            "  {}: {:.4} {} with the prior, {:.4} with the fit{}",
+            f.name,
+            f.prior,
+            f.unit,
+            f.fit,
+            if f.worse(h.tolerance) { "  WORSE" } else { "" }
+        );
+    }
+    println!("held-out check: {}", r.verdict());
+    if !h.worse().is_empty() && write_anyway {
+        eprintln!(
+            "uhp-daemon: WARNING: writing {} although the fit is worse than the prior on held-out data",
+            out.display()
+        );
+    }
+    r.write_toml(out, &log.display().to_string()).map_err(sys)?;
     println!("wrote {}", out.display());
     match r.plot(plot, 20.0) {
         Ok(()) => println!("wrote {}", plot.display()),

@@ -214,6 +214,11 @@ fn residuals(
     (res, jm)
 }
 
+/// Every residual at `p`, with its group (rows built with the tanh slope `beta0`).
+pub fn residual_values(p: &Params, rows: &Rows, beta0: [f64; 2]) -> Vec<(usize, f64)> {
+    residuals(p, rows, beta0, &[], false).0
+}
+
 /// RMS of each residual group at `p`.
 pub fn rms_at(p: &Params, rows: &Rows, beta0: [f64; 2]) -> [(usize, f64); 4] {
     group_rms(&residuals(p, rows, beta0, &[], false).0)

@@ -3,12 +3,15 @@
 //! pretensions and the pantograph's masses and mass centres to a log, by
 //! weighted nonlinear least squares on the equations of [`rows`], say which
 //! of them the data determine ([`fit`]), and write a parameter file the
-//! daemon loads plus a measured-vs-predicted figure ([`output`]).
+//! daemon loads plus a measured-vs-predicted figure ([`output`]). The fit
+//! uses the first part of the log; the last part is held out and judges it
+//! against the prior ([`check`]) before anything is written.
 //!
 //! Geometry (lengths, drum radii) and the bodies' inertias stay at the
 //! prior: they come from CAD and Table 1, and the fit needs the geometry to
 //! read the pose from the sensors. See docs/identification.md.
 
+pub mod check;
 pub mod fit;
 pub mod output;
 pub mod rows;
@@ -17,7 +20,7 @@ pub mod signals;
 use crate::assembly::{Assembler, Cycle};
 use crate::mcap_log::{log_files, LogReader, Logged};
 use std::path::Path;
-use uhp_dyn::Sample;
+use uhp_dyn::{EstimatorConfig, Sample};
 use uhp_kin::Params;
 
 /// Settings of the identification (defaults suit the 1 kHz robot and the
@@ -41,6 +44,18 @@ pub struct IdentOptions {
     pub threshold: f64,
     /// Parameters kept at their prior without being tried (`Params` names).
     pub hold: Vec<String>,
+    /// Fraction of the log, at its end, held out of the fit to check it.
+    pub holdout: f64,
+    /// A held-out figure is worse with the fit when it exceeds the prior's
+    /// by more than this (relative). Moves of parameters not identified on
+    /// their own are kept only when they improve the held-out contact force
+    /// by more than this.
+    pub tolerance: f64,
+    /// The estimator whose figures on the held-out samples are checked.
+    pub estimator: EstimatorConfig,
+    /// Write the parameter file even when the check finds it worse than the
+    /// prior (with a warning in the file); otherwise writing is refused.
+    pub write_if_worse: bool,
 }
 
 impl Default for IdentOptions {
@@ -55,6 +70,10 @@ impl Default for IdentOptions {
             // ET's centre is at P_G by construction (paper Sec. 3.2): E3 and
             // ET hang on the same line, so only their sums m c and m c^2 show.
             hold: vec!["c_et".into()],
+            holdout: 1.0 / 3.0,
+            tolerance: 0.05,
+            estimator: EstimatorConfig::default(),
+            write_if_worse: false,
         }
     }
 }
@@ -75,6 +94,8 @@ pub enum IdentError {
     Log(String),
     #[error("writing {path}: {reason}")]
     Write { path: String, reason: String },
+    #[error("not written: on the held-out part of the log the fitted parameters are worse than the prior: {0} (write it anyway with --write-anyway)")]
+    WorseThanPrior(String),
 }
 
 /// Everything the identification found.
@@ -88,6 +109,41 @@ pub struct Identification {
     pub stats: rows::RowStats,
     pub rows: rows::Rows,
     pub iterations: usize,
+    /// The check on the held-out part of the log.
+    pub held_out: HeldOut,
+    /// Write even when `held_out` finds the fit worse (`IdentOptions`).
+    pub write_if_worse: bool,
+}
+
+/// The held-out check of the written parameters against the prior.
+#[derive(Clone, Debug, PartialEq)]
+pub struct HeldOut {
+    /// Log time (s) where the held-out part starts, and its length.
+    pub from_t: f64,
+    pub seconds: f64,
+    /// Which candidate was kept and why.
+    pub chosen: String,
+    pub figures: Vec<check::Figure>,
+    pub tolerance: f64,
+}
+
+impl HeldOut {
+    /// The figures worse with the fit than with the prior.
+    pub fn worse(&self) -> Vec<&check::Figure> {
+        self.figures
+            .iter()
+            .filter(|f| f.worse(self.tolerance))
+            .collect()
+    }
+
+    /// One line naming each worse figure, prior -> fit.
+    pub fn worse_summary(&self) -> String {
+        self.worse()
+            .iter()
+            .map(|f| format!("{} {:.4} -> {:.4} {}", f.name, f.prior, f.fit, f.unit))
+            .collect::<Vec<_>>()
+            .join("; ")
+    }
 }
 
 impl Identification {
@@ -116,10 +172,13 @@ pub fn identify(
         && o.min_drum_speed.is_finite()
         && o.min_drum_speed >= 0.0
         && o.min_tension_fraction.is_finite()
-        && (0.0..1.0).contains(&o.min_tension_fraction);
+        && (0.0..1.0).contains(&o.min_tension_fraction)
+        && (0.1..=0.5).contains(&o.holdout)
+        && o.tolerance.is_finite()
+        && (0.0..1.0).contains(&o.tolerance);
     if !valid {
         return Err(IdentError::Options(
-            "cutoff, threshold and min_seconds must be positive, edge and speed >= 0, tension fraction in [0, 1)".into(),
+            "cutoff, threshold and min_seconds must be positive, edge and speed >= 0, tension fraction in [0, 1), holdout in [0.1, 0.5], tolerance in [0, 1)".into(),
         ));
     }
     let mut hold = Vec::new();
@@ -151,21 +210,25 @@ pub fn identify(
             rows.pantograph.len()
         )));
     }
-    let r = fit::fit(prior, &rows, &hold, o.threshold);
-    if !r.fitted.iter().any(|f| f.identified) {
+    let split = check::split(samples, &rows, o.holdout, o.edge_s)?;
+    let joint = fit::fit(prior, &split.fit_rows, &hold, o.threshold);
+    if !joint.fitted.iter().any(|f| f.identified) {
         return Err(IdentError::NoExcitation(
             "no parameter is identifiable from this log".into(),
         ));
     }
-    let finite = r
-        .fitted
-        .iter()
-        .all(|f| f.value.is_finite() && !f.sigma.is_nan());
-    if !finite || r.params.validate().is_err() {
-        return Err(IdentError::NoExcitation(
-            "the fit did not converge to a valid parameter set".into(),
-        ));
-    }
+    valid_fit(&joint)?;
+    let (r, chosen, est) = choose(prior, joint, &split, &hold, o)?;
+    valid_fit(&r)?;
+    let contact = rows.stats.contact_force_measured;
+    let est_prior = check::estimator_figures(prior, &o.estimator, &split.held_samples, contact)?;
+    let held_out = HeldOut {
+        from_t: split.t_split,
+        seconds: split.held_samples.last().map_or(0.0, |s| s.t) - split.t_split,
+        chosen,
+        figures: check::figures(prior, &est_prior, &r.params, &est, &split.held_rows),
+        tolerance: o.tolerance,
+    };
     let residuals = (0..4)
         .map(|g| {
             (
@@ -184,7 +247,94 @@ pub fn identify(
         stats: rows.stats.clone(),
         rows,
         iterations: r.iterations,
+        held_out,
+        write_if_worse: o.write_if_worse,
     })
+}
+
+fn valid_fit(r: &fit::FitResult) -> Result<(), IdentError> {
+    let finite = r
+        .fitted
+        .iter()
+        .all(|f| f.value.is_finite() && !f.sigma.is_nan());
+    if !finite || r.params.validate().is_err() {
+        return Err(IdentError::NoExcitation(
+            "the fit did not converge to a valid parameter set".into(),
+        ));
+    }
+    Ok(())
+}
+
+/// The joint fit moves parameters the data do not determine on their own
+/// (only through combinations, which an effect the model lacks can bias):
+/// fit again with those at the prior, and keep the joint fit only when it
+/// estimates the held-out contact force better by more than the tolerance.
+fn choose(
+    prior: &Params,
+    joint: fit::FitResult,
+    split: &check::Split,
+    hold: &[usize],
+    o: &IdentOptions,
+) -> Result<(fit::FitResult, String, check::EstimatorFigures), IdentError> {
+    let contact = split.fit_rows.stats.contact_force_measured;
+    let est = |p: &Params| check::estimator_figures(p, &o.estimator, &split.held_samples, contact);
+    let e_joint = est(&joint.params)?;
+    let weak: Vec<usize> = (0..fit::NAMES.len())
+        .filter(|&i| {
+            let f = &joint.fitted[i];
+            !f.identified && f.sigma.is_finite() && f.value != f.prior
+        })
+        .collect();
+    if weak.is_empty() {
+        return Ok((
+            joint,
+            "the fit (every moved parameter identified or in a combination the data determine)"
+                .into(),
+            e_joint,
+        ));
+    }
+    let names = weak
+        .iter()
+        .map(|&i| fit::NAMES[i])
+        .collect::<Vec<_>>()
+        .join(", ");
+    let mut held = hold.to_vec();
+    held.extend(&weak);
+    let mut strict = fit::fit(prior, &split.fit_rows, &held, o.threshold);
+    let e_strict = est(&strict.params)?;
+    let (a, b) = (e_joint.f_cn_rmse, e_strict.f_cn_rmse);
+    if a.is_finite() && (!b.is_finite() || a < (1.0 - o.tolerance) * b) {
+        let mut joint = joint;
+        for &i in &weak {
+            joint.fitted[i].note += &format!(
+                "; kept: the held-out contact force is estimated better with it ({a:.3} N RMSE) than with it at the prior ({b:.3} N)"
+            );
+        }
+        return Ok((
+            joint,
+            format!("the joint fit, {names} moved with the combinations (held-out F_Cn RMSE {a:.3} N, {b:.3} N with them at the prior)"),
+            e_joint,
+        ));
+    }
+    for &i in &weak {
+        let j = &joint.fitted[i];
+        strict.fitted[i] = fit::Fitted {
+            value: j.prior,
+            note: format!(
+                "not identifiable on its own (relative 1-sigma {:.2e} > {:.1e}): kept at its prior; \
+                 the joint fit's {:.6e} did not estimate the held-out contact force better ({a:.3} N RMSE, {b:.3} N at the prior)",
+                j.sigma / j.prior.abs().max(f64::MIN_POSITIVE),
+                o.threshold,
+                j.value
+            ),
+            ..j.clone()
+        };
+    }
+    Ok((
+        strict,
+        format!("the fit with {names} at the prior (held-out F_Cn RMSE {b:.3} N; {a:.3} N with them moved)"),
+        e_strict,
+    ))
 }
 
 /// The samples of a daemon MCAP log (file or directory), decoded from its

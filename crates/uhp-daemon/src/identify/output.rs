@@ -34,6 +34,31 @@ pub struct ResidualRecord {
     pub rms_fit: f64,
 }
 
+/// One figure of the held-out check.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FigureRecord {
+    pub name: String,
+    pub unit: String,
+    pub prior: f64,
+    pub fit: f64,
+    pub worse: bool,
+}
+
+/// The `[identification.held_out]` table: the check on data the fit did not use.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct HeldOutRecord {
+    /// Log time (s) where the held-out part starts, and its length (s).
+    pub from_t: f64,
+    pub seconds: f64,
+    pub chosen: String,
+    pub tolerance: f64,
+    /// "no worse than the prior" or "WORSE than the prior: ...".
+    pub verdict: String,
+    pub figure: Vec<FigureRecord>,
+}
+
 /// The `[identification]` table: how the parameters were obtained.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -45,6 +70,9 @@ pub struct IdentificationRecord {
     pub max_tilt_deg: f64,
     pub parameter: Vec<ParameterRecord>,
     pub residual: Vec<ResidualRecord>,
+    /// Absent in files written before the check existed.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub held_out: Option<HeldOutRecord>,
 }
 
 /// A parameter file: `[params]` (what the daemon uses) and, when written
@@ -90,6 +118,38 @@ impl Identification {
                     rms_fit: *b,
                 })
                 .collect(),
+            held_out: Some(self.held_out_record()),
+        }
+    }
+
+    fn held_out_record(&self) -> HeldOutRecord {
+        let h = &self.held_out;
+        HeldOutRecord {
+            from_t: h.from_t,
+            seconds: h.seconds,
+            chosen: h.chosen.clone(),
+            tolerance: h.tolerance,
+            verdict: self.verdict(),
+            figure: h
+                .figures
+                .iter()
+                .map(|f| FigureRecord {
+                    name: f.name.clone(),
+                    unit: f.unit.to_string(),
+                    prior: f.prior,
+                    fit: f.fit,
+                    worse: f.worse(h.tolerance),
+                })
+                .collect(),
+        }
+    }
+
+    /// The held-out check in words.
+    pub fn verdict(&self) -> String {
+        if self.held_out.worse().is_empty() {
+            "no worse than the prior".into()
+        } else {
+            format!("WORSE than the prior: {}", self.held_out.worse_summary())
         }
     }
 
@@ -109,6 +169,16 @@ impl Identification {
              # [params] is what the estimator uses; [identification] records how each value\n\
              # was obtained (1-sigma, identifiable or kept at the prior) and the residuals.\n",
         );
+        head += &format!(
+            "# Held-out check ({:.1} s from t = {:.1} s, not used by the fit): {}.\n",
+            self.held_out.seconds,
+            self.held_out.from_t,
+            self.verdict()
+        );
+        if !self.held_out.worse().is_empty() {
+            head += "# WARNING: written on request although worse than the prior on data the fit\n\
+                     # did not use; the prior may serve this robot better.\n";
+        }
         for f in &self.fitted {
             head += &format!(
                 "#   {:<8} {:>13.6e} +- {:<10.3e} (prior {:.6e}) {}\n",
@@ -128,7 +198,12 @@ impl Identification {
         Ok(head + "\n" + &body)
     }
 
+    /// Write the parameter file; refused when the held-out check finds the
+    /// fit worse than the prior, unless `write_if_worse`.
     pub fn write_toml(&self, path: &Path, log: &str) -> Result<(), IdentError> {
+        if !self.held_out.worse().is_empty() && !self.write_if_worse {
+            return Err(IdentError::WorseThanPrior(self.held_out.worse_summary()));
+        }
         let text = self.to_toml(log)?;
         std::fs::write(path, text).map_err(|e| IdentError::Write {
             path: path.display().to_string(),
