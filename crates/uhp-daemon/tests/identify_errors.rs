@@ -109,3 +109,74 @@ fn params_file_and_params_together_are_refused_with_the_line() {
     let e = Config::load(&cfg).unwrap_err();
     assert!(e.file.ends_with("p.toml") && e.line == Some(3), "{e}");
 }
+
+#[test]
+fn a_holdout_out_of_range_is_an_options_error() {
+    for holdout in [0.0, 0.05, 0.6, f64::NAN] {
+        let o = IdentOptions {
+            holdout,
+            ..Default::default()
+        };
+        let Err(e) = identify(&simulate(2.0, 0.5), &Params::default(), &o) else {
+            panic!("accepted holdout {holdout}")
+        };
+        assert!(
+            matches!(e, IdentError::Options(_)) && e.to_string().contains("holdout"),
+            "{e}"
+        );
+    }
+}
+
+/// `seconds` of the robot `truth` from rest, starting at log time `t0`.
+fn simulate_robot(truth: Params, seed: u64, seconds: f64, t0: f64) -> Vec<Sample> {
+    let c = SimConfig {
+        seed,
+        start_ramp: 0.5,
+        ..Default::default()
+    };
+    let mut sim = Simulator::new(truth, c).unwrap();
+    (0..(seconds * 1000.0) as usize)
+        .map(|_| {
+            let mut s = sim.step().sample;
+            s.t += t0;
+            s
+        })
+        .collect()
+}
+
+#[test]
+fn a_fit_worse_than_the_prior_on_held_out_data_is_not_written_unless_asked() {
+    // The robot changed during the log: its drums ran 50 % stiffer (friction)
+    // in the first 16 s, then as Table 1 (the prior) after a pause. The fit
+    // on the first part is worse than the prior on the held-out last part.
+    let mut stiff = Params::default();
+    stiff.f_c = stiff.f_c.map(|f| 1.5 * f);
+    let mut s = simulate_robot(stiff, 3, 16.0, 0.0);
+    s.extend(simulate_robot(Params::default(), 4, 8.0, 16.5));
+    let r = identify(&s, &Params::default(), &IdentOptions::default()).unwrap();
+    let worse = r.held_out.worse();
+    assert!(
+        worse.iter().any(|f| f.name.contains("motor 1 torque")),
+        "{:#?}",
+        r.held_out
+    );
+    let dir = std::path::Path::new(env!("CARGO_TARGET_TMPDIR"))
+        .join(format!("ident-worse-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let file = dir.join("robot-params.toml");
+    let _ = std::fs::remove_file(&file);
+    let e = r.write_toml(&file, "changed robot").unwrap_err();
+    assert!(matches!(e, IdentError::WorseThanPrior(_)), "{e}");
+    assert!(e.to_string().contains("motor 1 torque"), "{e}");
+    assert!(!file.exists(), "refused, yet a file was written");
+    // Asked to: written, with the warning and the verdict in the file.
+    let o = IdentOptions {
+        write_if_worse: true,
+        ..Default::default()
+    };
+    let r = identify(&s, &Params::default(), &o).unwrap();
+    r.write_toml(&file, "changed robot").unwrap();
+    let text = std::fs::read_to_string(&file).unwrap();
+    assert!(text.contains("# WARNING"), "{text}");
+    assert!(text.contains("verdict = \"WORSE than the prior"), "{text}");
+}
