@@ -11,7 +11,8 @@ import uhp
 
 @pytest.fixture(scope="module")
 def excitation_log(tmp_path_factory, repo_root, uhp_daemon_bin):
-    """24 s of config/ident-excitation.toml through the daemon, fast."""
+    """36 s of config/ident-excitation.toml through the daemon, fast (the fit uses the
+    first two thirds, the last third checks it)."""
     tmp = tmp_path_factory.mktemp("ident")
     text = (repo_root / "config" / "ident-excitation.toml").read_text()
     text = text.replace('dbc = "uhp.dbc"', f'dbc = "{repo_root / "config" / "uhp.dbc"}"')
@@ -20,7 +21,7 @@ def excitation_log(tmp_path_factory, repo_root, uhp_daemon_bin):
     text = text.replace('mcap_dir = "logs"', f'mcap_dir = "{tmp / "logs"}"')
     cfg = tmp / "ident.toml"
     cfg.write_text(text)
-    subprocess.run([uhp_daemon_bin, "run", "--config", str(cfg), "--duration", "24", "-q"], check=True, timeout=600)
+    subprocess.run([uhp_daemon_bin, "run", "--config", str(cfg), "--duration", "36", "-q"], check=True, timeout=600)
     files = sorted((tmp / "logs").glob("*.mcap"))
     assert len(files) == 1
     return cfg, files[0], tmp
@@ -43,7 +44,10 @@ def test_identify_finds_the_simulated_robots_parameters(excitation_log, repo_roo
         assert not by[name]["identified"] and by[name]["value"] == by[name]["prior"]
     assert math.isinf(by["m_et"]["sigma"])
     assert isinstance(r["params"], uhp.Params)
-    assert r["seconds"] > 20 and r["samples"] >= 24000
+    assert r["seconds"] > 30 and r["samples"] >= 36000
+    h = r["held_out"]
+    assert h["verdict"] == "no worse than the prior", h
+    assert 10 < h["seconds"] < 14 and not any(f["worse"] for f in h["figure"])
     for g in r["residuals"]:
         assert g["rms_fit"] <= g["rms_prior"] + 1e-12
     # The file is the daemon's: load_config accepts it through params_file.
@@ -60,6 +64,8 @@ def test_identify_errors(excitation_log, tmp_path):
         uhp.identify(tmp_path / "none.mcap", cfg)
     with pytest.raises(ValueError, match="not a fitted parameter"):
         uhp.identify(log, cfg, hold=["m_e7"])
+    with pytest.raises(ValueError, match="holdout"):
+        uhp.identify(log, cfg, holdout=0.9)
     empty = tmp_path / "empty.mcap"
     empty.write_bytes(b"")
     with pytest.raises(ValueError):

@@ -260,10 +260,14 @@ pub fn load_config<'py>(py: Python<'py>, path: PathBuf) -> PyResult<Bound<'py, P
 /// `uhp-daemon identify` from Python (docs/identification.md): fit the robot's
 /// parameters to a daemon MCAP log decoded with `config` (whose `[params]`
 /// are the prior); optionally write the parameter file and the plot.
+/// The last `holdout` of the log is held out of the fit and checks it
+/// against the prior; writing `out` is refused (ValueError) when the fit is
+/// worse there, unless `write_anyway`.
 /// Returns {"params": Params, "parameters": [dict], "residuals": [dict],
-/// "samples": int, "seconds": float}; bad input raises ValueError.
+/// "held_out": dict, "samples": int, "seconds": float}; bad input raises ValueError.
 #[pyfunction]
-#[pyo3(signature = (log, config, out=None, plot=None, hold=None, threshold=None))]
+#[pyo3(signature = (log, config, out=None, plot=None, hold=None, threshold=None, holdout=None, write_anyway=false))]
+#[allow(clippy::too_many_arguments)]
 pub fn identify<'py>(
     py: Python<'py>,
     log: PathBuf,
@@ -272,6 +276,8 @@ pub fn identify<'py>(
     plot: Option<PathBuf>,
     hold: Option<Vec<String>>,
     threshold: Option<f64>,
+    holdout: Option<f64>,
+    write_anyway: bool,
 ) -> PyResult<Bound<'py, PyDict>> {
     use uhp_daemon::identify::{identify, samples_from_log, IdentOptions};
     if !log.exists() {
@@ -284,10 +290,17 @@ pub fn identify<'py>(
     let prior = p.config.params;
     let err = |e: uhp_daemon::identify::IdentError| PyValueError::new_err(e.to_string());
     let samples = samples_from_log(&log, p.assembler()).map_err(err)?;
-    let mut o = IdentOptions::default();
+    let mut o = IdentOptions {
+        estimator: p.config.estimator,
+        write_if_worse: write_anyway,
+        ..Default::default()
+    };
     o.hold.extend(hold.unwrap_or_default());
     if let Some(t) = threshold {
         o.threshold = t;
+    }
+    if let Some(h) = holdout {
+        o.holdout = h;
     }
     let r = py.detach(|| identify(&samples, &prior, &o)).map_err(err)?;
     let name = log.display().to_string();
@@ -314,6 +327,7 @@ pub fn identify<'py>(
     }
     d.set_item("parameters", params)?;
     d.set_item("residuals", to_py(py, &rec.residual)?)?;
+    d.set_item("held_out", to_py(py, &rec.held_out)?)?;
     d.set_item("samples", rec.samples)?;
     d.set_item("seconds", rec.seconds)?;
     Ok(d)

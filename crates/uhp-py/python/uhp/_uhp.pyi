@@ -298,10 +298,14 @@ def identify(
     plot: Optional[PathLike] = ...,
     hold: Optional[List[str]] = ...,
     threshold: Optional[float] = ...,
+    holdout: Optional[float] = ...,
+    write_anyway: bool = ...,
 ) -> Dict[str, Any]:
     """`uhp-daemon identify`: fit the parameters to a daemon MCAP log decoded with `config`
     (its [params] are the prior); {"params": Params, "parameters": [dict], "residuals": [dict],
-    "samples": int, "seconds": float}. Writes the parameter file / PNG when `out` / `plot` given."""
+    "held_out": dict, "samples": int, "seconds": float}. Writes the parameter file / PNG when
+    `out` / `plot` given; writing is refused (ValueError) when the fit is worse than the prior on
+    the held-out last `holdout` of the log, unless `write_anyway`."""
 
 def read_mcap_arrays(path: PathLike) -> Tuple[np.ndarray, np.ndarray, int, List[str]]:
     """(messages, frames, diagnostics count, problems) of daemon MCAP logs."""
