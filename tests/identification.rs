@@ -45,11 +45,24 @@ fn scratch(name: &str) -> std::path::PathBuf {
 
 /// Record `seconds` of the excitation on the robot `truth` through the daemon.
 fn record(truth: Params, seconds: u64, dir: &std::path::Path) {
-    let mut cfg = Config::load(std::path::Path::new(CONFIG)).unwrap();
+    let cfg = Config::load(std::path::Path::new(CONFIG)).unwrap();
+    run_daemon(cfg, truth, seconds, dir);
+}
+
+/// Run the daemon of `cfg` on its simulated robot, whose true parameters
+/// are `truth`, for `seconds` (fast), logging to `dir` (own service name).
+fn run_daemon(mut cfg: Config, truth: Params, seconds: u64, dir: &std::path::Path) {
     cfg.params = truth;
     cfg.source.pacing = Pacing::Fast;
     cfg.outputs.mcap_dir = dir.to_path_buf();
-    cfg.outputs.service = format!("uhp-test/ident/{}", std::process::id());
+    cfg.outputs.service = format!(
+        "uhp-test/ident/{}/{}",
+        std::process::id(),
+        std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .unwrap()
+            .as_nanos()
+    );
     let p = Pipeline::new(cfg).unwrap();
     let source = p.open_source().unwrap();
     let mut opts = RunOptions::new();
@@ -217,29 +230,13 @@ fn record_session(
     dir: &std::path::Path,
 ) {
     let mut cfg = Config::load(std::path::Path::new(SESSION_CONFIG)).unwrap();
-    cfg.params = truth;
     cfg.sim.seed = seed;
     cfg.sim.start_ramp = scenario::START_RAMP_S;
     cfg.sim.human.enabled = true;
     if let Some(m) = motors {
         cfg.sim.motors = m;
     }
-    cfg.source.pacing = Pacing::Fast;
-    cfg.outputs.mcap_dir = dir.to_path_buf();
-    cfg.outputs.service = format!(
-        "uhp-test/ident-session/{}/{}",
-        std::process::id(),
-        std::time::SystemTime::now()
-            .duration_since(std::time::UNIX_EPOCH)
-            .unwrap()
-            .as_nanos()
-    );
-    let p = Pipeline::new(cfg).unwrap();
-    let source = p.open_source().unwrap();
-    let mut opts = RunOptions::new();
-    opts.status = false;
-    opts.duration = Some(Duration::from_secs(seconds));
-    run(&p, source, opts).unwrap();
+    run_daemon(cfg, truth, seconds, dir);
 }
 
 fn session_fit(

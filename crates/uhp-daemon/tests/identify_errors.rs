@@ -11,9 +11,18 @@ fn simulate(seconds: f64, amplitude: f64) -> Vec<Sample> {
         ..Default::default()
     };
     c.motors.amplitude = [amplitude; 2];
-    let mut sim = Simulator::new(Params::default(), c).unwrap();
+    run_sim(Params::default(), c, seconds, 0.0)
+}
+
+/// `seconds` of the robot `truth` under `c` from rest, starting at log time `t0`.
+fn run_sim(truth: Params, c: SimConfig, seconds: f64, t0: f64) -> Vec<Sample> {
+    let mut sim = Simulator::new(truth, c).unwrap();
     (0..(seconds * 1000.0) as usize)
-        .map(|_| sim.step().sample)
+        .map(|_| {
+            let mut s = sim.step().sample;
+            s.t += t0;
+            s
+        })
         .collect()
 }
 
@@ -134,14 +143,7 @@ fn simulate_robot(truth: Params, seed: u64, seconds: f64, t0: f64) -> Vec<Sample
         start_ramp: 0.5,
         ..Default::default()
     };
-    let mut sim = Simulator::new(truth, c).unwrap();
-    (0..(seconds * 1000.0) as usize)
-        .map(|_| {
-            let mut s = sim.step().sample;
-            s.t += t0;
-            s
-        })
-        .collect()
+    run_sim(truth, c, seconds, t0)
 }
 
 #[test]

@@ -8,8 +8,8 @@
 //!
 //! Identifiability: with the columns scaled by each parameter's size, the
 //! relative 1-sigma of parameter i is sqrt(s^2 [(J^T W J)^-1]_ii) with every
-//! other free parameter free too. The worst one above the threshold goes back
-//! to its prior and the fit is repeated, until every free parameter passes.
+//! other free parameter free too. Those above the threshold keep the joint
+//! fit's value only if the held-out check confirms it (`super::choose`).
 //! A parameter whose column lies in the span of the others (or is zero) has
 //! an infinite sigma.
 
