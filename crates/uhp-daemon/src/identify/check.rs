@@ -94,7 +94,9 @@ impl Figure {
     /// Worse with the candidate than with the prior by more than `tolerance`
     /// (relative); a figure that cannot be computed with the candidate is worse.
     pub fn worse(&self, tolerance: f64) -> bool {
-        !(self.fit <= self.prior * (1.0 + tolerance)) && !(self.prior.is_nan() && self.fit.is_nan())
+        let within = self.fit <= self.prior * (1.0 + tolerance);
+        let neither = self.prior.is_nan() && self.fit.is_nan();
+        !(within || neither)
     }
 }
 
