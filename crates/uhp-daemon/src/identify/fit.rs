@@ -8,8 +8,8 @@
 //!
 //! Identifiability: with the columns scaled by each parameter's size, the
 //! relative 1-sigma of parameter i is sqrt(s^2 [(J^T W J)^-1]_ii) with every
-//! other free parameter free too. The worst one above the threshold goes back
-//! to its prior and the fit is repeated, until every free parameter passes.
+//! other free parameter free too. Those above the threshold keep the joint
+//! fit's value only if the held-out check confirms it (`super::choose`).
 //! A parameter whose column lies in the span of the others (or is zero) has
 //! an infinite sigma.
 
@@ -212,6 +212,11 @@ fn residuals(
         }
     }
     (res, jm)
+}
+
+/// Every residual at `p`, with its group (rows built with the tanh slope `beta0`).
+pub fn residual_values(p: &Params, rows: &Rows, beta0: [f64; 2]) -> Vec<(usize, f64)> {
+    residuals(p, rows, beta0, &[], false).0
 }
 
 /// RMS of each residual group at `p`.
