@@ -58,12 +58,13 @@ pub struct Panel {
 }
 
 pub const TRUE_COLOR: RGBColor = RGBColor(0, 0, 0);
-pub const PALETTE: [RGBColor; 5] = [
+pub const PALETTE: [RGBColor; 6] = [
     RGBColor(0, 114, 178),
     RGBColor(213, 94, 0),
     RGBColor(0, 158, 115),
     RGBColor(204, 121, 167),
     RGBColor(230, 159, 0),
+    RGBColor(86, 180, 233),
 ];
 
 /// At most `max` points, keeping each bucket's extremes (peaks stay visible).

@@ -419,7 +419,7 @@ pub fn figure(c: &Characterization, dir: &Path) -> Result<String, String> {
             .enumerate()
             .map(|(i, (s, pts))| Series {
                 label: format!("{} ({})", s.label(), ["x", "y"][axis]),
-                color: PALETTE[(i + 2 * axis) % PALETTE.len()],
+                color: PALETTE[(2 * i + axis) % PALETTE.len()],
                 points: pts
                     .iter()
                     .map(|p| (p.hz, if delay { p.delay_ms } else { p.gain }))
