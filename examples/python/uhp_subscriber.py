@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Receive uhp-daemon estimates over iceoryx2 (PyPI package `iceoryx2`).
 
-    python examples/python/uhp_subscriber.py [--service uhp/estimate] [--count N]
+    python examples/python/uhp_subscriber.py [--service uhp/estimate] [--root DIR] [--count N]
 
 The payload is mirrored by ctypes structures whose layout equals the Rust
 `#[repr(C)] EstimateMessage` (docs/daemon.md; `uhp-daemon layout` prints it)
@@ -12,7 +12,9 @@ polling.
 
 import argparse
 import ctypes
+import os
 import sys
+from typing import Optional
 
 import iceoryx2 as iox2
 
@@ -79,9 +81,15 @@ class EstimateMessage(ctypes.Structure):
 class Subscriber:
     """Subscriber + event listener on the daemon's service."""
 
-    def __init__(self, service: str = "uhp/estimate"):
+    def __init__(self, service: str = "uhp/estimate", root: Optional[str] = None):
         iox2.set_log_level_from_env_or(iox2.LogLevel.Error)
-        self.node = iox2.NodeBuilder.new().create(iox2.ServiceType.Ipc)
+        builder = iox2.NodeBuilder.new()
+        if root:
+            # The daemon's private root: it writes the iceoryx2 configuration
+            # (root and this start's prefix) to ROOT/iceoryx2.toml.
+            config = iox2.config.from_file(iox2.FilePath.new(os.path.join(root, "iceoryx2.toml")))
+            builder = builder.config(config)
+        self.node = builder.create(iox2.ServiceType.Ipc)
         name = iox2.ServiceName.new(service)
         # open(): no QoS requirements, so any daemon configuration matches.
         self.pubsub = self.node.service_builder(name).publish_subscribe(EstimateMessage).open()
@@ -112,11 +120,17 @@ class Subscriber:
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--service", default="uhp/estimate")
+    ap.add_argument(
+        "--root",
+        default=os.environ.get("UHP_ICEORYX2_ROOT"),
+        help="the daemon's outputs.iceoryx2_root (the packaged daemon: /run/uhp-daemon/iceoryx2; "
+        "default $UHP_ICEORYX2_ROOT, else iceoryx2's shared /tmp root)",
+    )
     ap.add_argument("--count", type=int, default=0, help="stop after N estimates (0: run until Ctrl-C)")
     ap.add_argument("--timeout", type=float, default=5.0, help="give up after this long without data (s)")
     a = ap.parse_args()
     try:
-        sub = Subscriber(a.service)
+        sub = Subscriber(a.service, a.root)
     except Exception as e:  # the service does not exist yet, or a layout mismatch
         print(f"cannot open iceoryx2 service {a.service!r}: {e}", file=sys.stderr)
         return 1

@@ -238,6 +238,10 @@ pub enum Compression {
 pub struct OutputsConfig {
     /// iceoryx2 publish-subscribe service (and event service) name.
     pub service: String,
+    /// A private iceoryx2 root (a directory only the daemon's user may
+    /// write, e.g. under systemd's RuntimeDirectory); absent: iceoryx2's
+    /// shared default in /tmp (see `ipc_root`).
+    pub iceoryx2_root: Option<PathBuf>,
     /// Samples a subscriber can queue before the oldest is overwritten.
     pub subscriber_buffer: usize,
     pub max_subscribers: usize,
@@ -273,6 +277,7 @@ impl Default for OutputsConfig {
     fn default() -> Self {
         Self {
             service: "uhp/estimate".into(),
+            iceoryx2_root: None,
             subscriber_buffer: 1024,
             max_subscribers: 8,
             notify: true,
@@ -498,6 +503,12 @@ impl Config {
         let o = &self.outputs;
         if o.service.is_empty() {
             return Err(("outputs.service".into(), "must not be empty".into()));
+        }
+        if o.iceoryx2_root.as_ref().is_some_and(|r| !r.is_absolute()) {
+            return Err((
+                "outputs.iceoryx2_root".into(),
+                "must be an absolute path".into(),
+            ));
         }
         if o.subscriber_buffer == 0 || o.max_subscribers == 0 || o.log_queue == 0 {
             return Err((

@@ -8,6 +8,7 @@ use crate::assembly::{Assembler, AssemblyError, Cycle};
 use crate::config::{Config, ConfigError, SourceKind};
 use crate::dbc::{Dbc, DbcError};
 use crate::diag::{cycle_flags as cf, Counters, Diagnostics};
+use crate::ipc_root::Iceoryx2Root;
 use crate::mapping::{Mapping, MappingError};
 use crate::mcap_log::{LogError, LogOptions, LogRecord, LogSummary, McapLogger};
 use crate::notify::Notifier;
@@ -236,7 +237,8 @@ pub fn run(
         subscriber_buffer: cfg.outputs.subscriber_buffer,
         max_subscribers: cfg.outputs.max_subscribers,
     };
-    let mut publisher = EstimatePublisher::new(&cfg.outputs.service, qos)?;
+    let root = Iceoryx2Root::from_setting(cfg.outputs.iceoryx2_root.as_deref());
+    let mut publisher = EstimatePublisher::in_root(&cfg.outputs.service, qos, &root)?;
     publisher.set_notify(cfg.outputs.notify);
     let description = source.describe();
     let logger = if cfg.outputs.mcap {

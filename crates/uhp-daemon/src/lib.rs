@@ -8,6 +8,7 @@
 //! - [`assembly`]: frames to cycles to `uhp_dyn::Sample`s;
 //! - [`payload`], [`publish`], [`pooled_ipc`]: the `#[repr(C)]` message and
 //!   iceoryx2 (the `ipc` service without a heap allocation per publish);
+//!   [`ipc_root`]: the daemon's private iceoryx2 root;
 //! - [`cdr`], [`mcap_log`]: MCAP logging on a writer thread;
 //! - [`daemon`]: the estimation loop that ties them together;
 //! - [`system`]: real-time scheduling, locked memory, CPU affinity;
@@ -27,6 +28,8 @@ pub mod dbc;
 pub mod diag;
 pub mod frame;
 pub mod identify;
+#[cfg(feature = "publish")]
+pub mod ipc_root;
 pub mod mapping;
 pub mod mcap_log;
 pub mod notify;

@@ -8,6 +8,7 @@ use std::sync::atomic::Ordering;
 use std::time::{Duration, Instant};
 use uhp_daemon::config::{Config, Pacing, SourceKind};
 use uhp_daemon::daemon::{run, DaemonError, Pipeline, RunOptions};
+use uhp_daemon::ipc_root::Iceoryx2Root;
 use uhp_daemon::publish::{EstimateSubscriber, Qos};
 
 #[derive(Parser)]
@@ -284,7 +285,8 @@ fn subscribe(
         subscriber_buffer: cfg.outputs.subscriber_buffer,
         max_subscribers: cfg.outputs.max_subscribers,
     };
-    let sub = EstimateSubscriber::new(&cfg.outputs.service, qos)?;
+    let root = Iceoryx2Root::from_setting(cfg.outputs.iceoryx2_root.as_deref());
+    let sub = EstimateSubscriber::in_root(&cfg.outputs.service, qos, &root)?;
     let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
     for sig in [signal_hook::consts::SIGTERM, signal_hook::consts::SIGINT] {
         signal_hook::flag::register(sig, stop.clone())
@@ -295,6 +297,7 @@ fn subscribe(
     let mut n = 0u64;
     let (mut window, mut flags, mut last_seq, mut gaps) = (0u64, 0u32, None::<u64>, 0u64);
     let mut next_print = Instant::now() + Duration::from_secs(1);
+    let mut announced = false;
     while !stop.load(Ordering::Relaxed) {
         let mut done = false;
         let got = sub.wait_and_drain(Duration::from_millis(100), &mut |m| {
@@ -320,6 +323,14 @@ fn subscribe(
                 done = true;
             }
         })?;
+        if got > 0 && !announced {
+            announced = true;
+            eprintln!(
+                "uhp-daemon: `{}` is published by {}",
+                cfg.outputs.service,
+                sub.publishers().join(", ")
+            );
+        }
         if done {
             break;
         }

@@ -2,8 +2,10 @@
 //! an event service of the same name, notified after every publish (unless
 //! `outputs.notify = false`), so that subscribers can wait instead of polling.
 
+use crate::ipc_root::{describe_process, publisher_config, subscriber_config, Iceoryx2Root};
 use crate::payload::EstimateMessage;
 use crate::pooled_ipc::PooledIpc;
+use iceoryx2::node::NodeCreationFailure;
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
@@ -37,9 +39,73 @@ struct Services {
     node: Node<PooledIpc>,
     pubsub: Pubsub,
     event: Event,
+    /// Live processes registered at the service before this one opened it.
+    holders: Result<Vec<String>, String>,
 }
 
-fn open(service: &str, qos: Qos) -> Result<Services, PublishError> {
+/// Which side opens the service: the daemon creates it (and checks who
+/// else holds it), a subscriber in a private root only opens it.
+#[derive(Clone, Copy, PartialEq, Eq)]
+enum Role {
+    Publisher,
+    Subscriber,
+}
+
+/// A node under `config`, with the resources of dead processes removed.
+fn node(config: &Config) -> Result<Node<PooledIpc>, NodeCreationFailure> {
+    let node = NodeBuilder::new()
+        .config(config)
+        // The daemon handles SIGTERM/SIGINT itself.
+        .signal_handling_mode(SignalHandlingMode::Disabled)
+        .create::<PooledIpc>()?;
+    // A daemon killed by SIGKILL (or the watchdog) leaves its ports behind:
+    // remove those of dead processes so that the restarted daemon can publish.
+    let _ = node.try_cleanup_dead_nodes();
+    Ok(node)
+}
+
+/// Remove what dead processes left under `config` (a private root's
+/// previous prefix).
+pub(crate) fn cleanup_dead_nodes(config: &Config) {
+    let _ = node(config);
+}
+
+/// The live processes registered at an existing service, for a log line
+/// (`Err`: the service exists but this user may not read it).
+fn live_holders(name: &ServiceName, config: &Config) -> Result<Vec<String>, String> {
+    let details = PooledIpc::details(name, config, MessagingPattern::PublishSubscribe)
+        .map_err(|e| format!("{e:?}"))?;
+    let Some(dynamic) = details.and_then(|d| d.dynamic_details) else {
+        return Ok(Vec::new());
+    };
+    Ok(dynamic
+        .nodes
+        .iter()
+        .filter_map(|n| match n {
+            NodeState::Dead(_) => None,
+            n => Some(match n.node_id().pid::<PooledIpc>() {
+                Ok(pid) => describe_process(pid.value()),
+                Err(_) => format!("node {:#x}", n.node_id().value()),
+            }),
+        })
+        .collect())
+}
+
+/// "held by pid 1234 (python3, user mallory)", or why nobody can say.
+fn holders_text(holders: &Result<Vec<String>, String>) -> String {
+    match holders {
+        Ok(h) if h.is_empty() => "no live process holds it".into(),
+        Ok(h) => format!("held by {}", h.join(", ")),
+        Err(e) => format!("created by a process of another user (this user cannot read it: {e})"),
+    }
+}
+
+fn open(
+    service: &str,
+    qos: Qos,
+    root: &Iceoryx2Root,
+    role: Role,
+) -> Result<Services, PublishError> {
     let err = |what: &'static str, e: &dyn std::fmt::Debug| PublishError {
         service: service.to_string(),
         what,
@@ -47,27 +113,54 @@ fn open(service: &str, qos: Qos) -> Result<Services, PublishError> {
     };
     // iceoryx2 warns that it runs on its default configuration; that is intended.
     set_log_level_from_env_or(LogLevel::Error);
-    let node = NodeBuilder::new()
-        // The daemon handles SIGTERM/SIGINT itself.
-        .signal_handling_mode(SignalHandlingMode::Disabled)
-        .create::<PooledIpc>()
-        .map_err(|e| err("cannot create node", &e))?;
-    // A daemon killed by SIGKILL (or the watchdog) leaves its ports behind:
-    // remove those of dead processes so that the restarted daemon can publish.
-    let _ = node.try_cleanup_dead_nodes();
+    let config = match role {
+        Role::Publisher => publisher_config(root)?,
+        Role::Subscriber => subscriber_config(root)?,
+    };
+    let config = &config;
+    let node = node(config).map_err(|e| err("cannot create node", &e))?;
     let name: ServiceName = service
         .try_into()
         .map_err(|e| err("bad service name", &e))?;
-    let pubsub = node
+    // Before opening: who else holds the service, if it exists.
+    let holders = match role {
+        Role::Publisher => live_holders(&name, config),
+        Role::Subscriber => Ok(Vec::new()),
+    };
+    let refused = |what: &'static str, e: &dyn std::fmt::Debug| PublishError {
+        service: service.to_string(),
+        what,
+        detail: format!("{e:?}; the service is {}", holders_text(&holders)),
+    };
+    let builder = node
         .service_builder(&name)
         .publish_subscribe::<EstimateMessage>()
         .subscriber_max_buffer_size(qos.subscriber_buffer)
         .history_size(0)
         .max_subscribers(qos.max_subscribers)
         // One daemon per service: a second one fails to create its publisher.
-        .max_publishers(1)
-        .open_or_create()
-        .map_err(|e| err("cannot open or create the publish-subscribe service", &e))?;
+        .max_publishers(1);
+    let private = matches!(root, Iceoryx2Root::Private(_));
+    let pubsub = match (role, private) {
+        (Role::Subscriber, true) => builder
+            .open()
+            .map_err(|e| err("no daemon publishes on this service in its root", &e))?,
+        (Role::Publisher, _) => builder.open_or_create().map_err(|e| {
+            refused(
+                "refusing to publish: the existing service cannot be opened",
+                &e,
+            )
+        })?,
+        (Role::Subscriber, false) => builder
+            .open_or_create()
+            .map_err(|e| err("cannot open or create the publish-subscribe service", &e))?,
+    };
+    if role == Role::Publisher && pubsub.static_config().max_publishers() != 1 {
+        return Err(refused(
+            "refusing to publish: another process created the service for several publishers",
+            &pubsub.static_config().max_publishers(),
+        ));
+    }
     let event = node
         .service_builder(&name)
         .event()
@@ -77,6 +170,7 @@ fn open(service: &str, qos: Qos) -> Result<Services, PublishError> {
         node,
         pubsub,
         event,
+        holders,
     })
 }
 
@@ -90,8 +184,20 @@ pub struct EstimatePublisher {
 }
 
 impl EstimatePublisher {
+    /// Publish in iceoryx2's shared default root (development and tests).
     pub fn new(service: &str, qos: Qos) -> Result<EstimatePublisher, PublishError> {
-        let s = open(service, qos)?;
+        Self::in_root(service, qos, &Iceoryx2Root::Shared)
+    }
+
+    /// Publish under `root` (see [`crate::ipc_root`]). Refuses a service
+    /// that another live process publishes on, or created with other
+    /// settings, naming the processes that hold it.
+    pub fn in_root(
+        service: &str,
+        qos: Qos,
+        root: &Iceoryx2Root,
+    ) -> Result<EstimatePublisher, PublishError> {
+        let s = open(service, qos, root, Role::Publisher)?;
         let err = |what: &'static str, e: &dyn std::fmt::Debug| PublishError {
             service: service.to_string(),
             what,
@@ -101,7 +207,11 @@ impl EstimatePublisher {
             .pubsub
             .publisher_builder()
             .create()
-            .map_err(|e| err("cannot create publisher", &e))?;
+            .map_err(|e| PublishError {
+                service: service.to_string(),
+                what: "refusing to publish: another process publishes on this service",
+                detail: format!("{e:?}; the service is {}", holders_text(&s.holders)),
+            })?;
         let notifier = s
             .event
             .notifier_builder()
@@ -156,8 +266,19 @@ pub struct EstimateSubscriber {
 }
 
 impl EstimateSubscriber {
+    /// Subscribe in iceoryx2's shared default root.
     pub fn new(service: &str, qos: Qos) -> Result<EstimateSubscriber, PublishError> {
-        let s = open(service, qos)?;
+        Self::in_root(service, qos, &Iceoryx2Root::Shared)
+    }
+
+    /// Subscribe to the daemon publishing under `root` (in a private root
+    /// the service must exist: a subscriber never creates it there).
+    pub fn in_root(
+        service: &str,
+        qos: Qos,
+        root: &Iceoryx2Root,
+    ) -> Result<EstimateSubscriber, PublishError> {
+        let s = open(service, qos, root, Role::Subscriber)?;
         let err = |what: &'static str, e: &dyn std::fmt::Debug| PublishError {
             service: service.to_string(),
             what,
@@ -233,5 +354,19 @@ impl EstimateSubscriber {
 
     pub fn node(&self) -> &Node<PooledIpc> {
         &self._services.node
+    }
+
+    /// The processes publishing on the service, for a log line: who feeds
+    /// this subscriber (`pid 1234 (uhp-daemon, user uhp)`).
+    pub fn publishers(&self) -> Vec<String> {
+        let mut out = Vec::new();
+        self._services.pubsub.dynamic_config().list_publishers(|p| {
+            out.push(match p.node_id.pid::<PooledIpc>() {
+                Ok(pid) => describe_process(pid.value()),
+                Err(_) => format!("node {:#x}", p.node_id.value()),
+            });
+            CallbackProgression::Continue
+        });
+        out
     }
 }

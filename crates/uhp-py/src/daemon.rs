@@ -22,6 +22,7 @@ use uhp_daemon::daemon::Pipeline;
 use uhp_daemon::dbc::Dbc;
 use uhp_daemon::diag::cycle_flags as cf;
 use uhp_daemon::frame::CanFrame;
+use uhp_daemon::ipc_root::Iceoryx2Root;
 use uhp_daemon::mapping::Mapping;
 use uhp_daemon::mcap_log::{counter_fields, log_files, LogReader, Logged};
 use uhp_daemon::payload::{CycleHeader, EstimateMessage, LAYOUT_VERSION, TYPE_NAME};
@@ -728,8 +729,10 @@ pub fn read_mcap_arrays<'py>(py: Python<'py>, path: PathBuf) -> PyResult<Bound<'
 /// on a thread of its own so that waiting never holds the GIL.
 ///
 /// `Subscriber(service="uhp/estimate", subscriber_buffer=1024,
-/// max_subscribers=8)`: the QoS must equal the daemon's `[outputs]` (these
-/// are its defaults). The service may be opened before the daemon starts.
+/// max_subscribers=8, root=None)`: the QoS must equal the daemon's
+/// `[outputs]` (these are its defaults). In iceoryx2's shared root (`root`
+/// None) the service may be opened before the daemon starts; under the
+/// daemon's private `outputs.iceoryx2_root` it must be running.
 /// `receive(timeout)` returns every message that arrived as a MESSAGE_DTYPE
 /// array, waiting up to `timeout` s for the first.
 #[pyclass(name = "Subscriber", module = "uhp")]
@@ -747,13 +750,15 @@ const QUEUE: usize = 100_000;
 #[pymethods]
 impl PySubscriber {
     #[new]
-    #[pyo3(signature = (service="uhp/estimate".to_string(), subscriber_buffer=1024, max_subscribers=8))]
+    #[pyo3(signature = (service="uhp/estimate".to_string(), subscriber_buffer=1024, max_subscribers=8, root=None))]
     fn new(
         py: Python<'_>,
         service: String,
         subscriber_buffer: usize,
         max_subscribers: usize,
+        root: Option<PathBuf>,
     ) -> PyResult<Self> {
+        let root = Iceoryx2Root::from_setting(root.as_deref());
         let (tx, rx) = mpsc::sync_channel::<EstimateMessage>(QUEUE);
         let (ready_tx, ready_rx) = mpsc::channel::<Result<(), String>>();
         let stop = Arc::new(AtomicBool::new(false));
@@ -766,7 +771,7 @@ impl PySubscriber {
         let thread = std::thread::Builder::new()
             .name("uhp-subscriber".into())
             .spawn(move || {
-                let sub = match EstimateSubscriber::new(&name, qos) {
+                let sub = match EstimateSubscriber::in_root(&name, qos, &root) {
                     Ok(s) => {
                         let _ = ready_tx.send(Ok(()));
                         s

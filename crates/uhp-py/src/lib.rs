@@ -19,6 +19,9 @@ mod records;
 #[pymodule]
 fn _uhp(m: &Bound<'_, PyModule>) -> PyResult<()> {
     let py = m.py();
+    // The workspace version: the same as `uhp-daemon --version`, the MCAP
+    // metadata record, the wheel and the Debian package.
+    m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     m.add_class::<params::PyParams>()?;
     m.add_class::<estimator::PyEstimator>()?;
     m.add_class::<estimator::PyObserver>()?;

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 from . import _uhp
 from ._uhp import (
+    __version__,
     CAN_FRAME_DTYPE,
     CYCLE_FLAGS,
     ESTIMATE_DTYPE,
@@ -84,6 +85,7 @@ from .logs import McapLog, read_mcap
 from .records import FLAGS, flag_names, to_dataframe
 
 __all__ = [
+    "__version__",
     "CAN_FRAME_DTYPE",
     "CYCLE_FLAGS",
     "Decoder",

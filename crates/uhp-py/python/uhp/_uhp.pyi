@@ -19,6 +19,7 @@ Mask = Union[bool, npt.NDArray[np.bool_]]
 Scalar = Union[float, F64]
 PathLike = Union[str, os.PathLike[str]]
 
+__version__: str
 SAMPLE_DTYPE: np.dtype[np.void]
 ESTIMATE_DTYPE: np.dtype[np.void]
 TRUTH_DTYPE: np.dtype[np.void]
@@ -338,9 +339,16 @@ class SimulatedRobot:
     def encode_clamped(self) -> int: ...
 
 class Subscriber:
-    """A subscriber to the daemon's iceoryx2 estimates."""
+    """A subscriber to the daemon's iceoryx2 estimates (``root``: the daemon's
+    ``outputs.iceoryx2_root``, e.g. ``/run/uhp-daemon/iceoryx2``; None: the shared /tmp root)."""
 
-    def __init__(self, service: str = "uhp/estimate", subscriber_buffer: int = 1024, max_subscribers: int = 8) -> None: ...
+    def __init__(
+        self,
+        service: str = "uhp/estimate",
+        subscriber_buffer: int = 1024,
+        max_subscribers: int = 8,
+        root: Optional[PathLike] = None,
+    ) -> None: ...
     def receive(self, timeout: float = 1.0, max: Optional[int] = None) -> np.ndarray:
         """Every message received so far (waiting up to ``timeout`` s): MESSAGE_DTYPE array."""
     @property

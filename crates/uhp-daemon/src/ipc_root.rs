@@ -1,0 +1,244 @@
+//! Where the daemon's iceoryx2 files live, and who may open them.
+//!
+//! iceoryx2 keeps its service and node files under a root directory (by
+//! default the world-writable `/tmp/iceoryx2`) and its shared memory in
+//! `/dev/shm`, named `<prefix><hash of the service name><suffix>`. In that
+//! shared root any local user can create the daemon's service first (the
+//! daemon then cannot start, and a subscriber reads the other process's
+//! numbers) or pre-create the shared-memory names it will need.
+//!
+//! A private root ([`Iceoryx2Root::Private`], `outputs.iceoryx2_root`) is a
+//! directory that only the daemon's user can write (checked at start), and
+//! each start draws a fresh random prefix, so nobody can guess the names in
+//! `/dev/shm` in advance. The daemon writes the iceoryx2 configuration that
+//! subscribers need (root and prefix) to `<root>/iceoryx2.toml` (mode 0640:
+//! the daemon's group may read it).
+
+use crate::publish::PublishError;
+use iceoryx2::config::Config;
+use std::io::Read;
+use std::os::unix::fs::{MetadataExt, OpenOptionsExt, PermissionsExt};
+use std::path::{Path, PathBuf};
+
+/// The file in a private root that tells subscribers how to open it.
+pub const CONFIG_FILE: &str = "iceoryx2.toml";
+
+/// Where iceoryx2's files live.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum Iceoryx2Root {
+    /// iceoryx2's default (`/tmp/iceoryx2`, prefix `iox2_`), shared by every
+    /// user of the machine: for development and tests.
+    Shared,
+    /// A directory owned by the daemon's user, not writable by others.
+    Private(PathBuf),
+}
+
+impl Iceoryx2Root {
+    /// From `outputs.iceoryx2_root` (absent: shared).
+    pub fn from_setting(setting: Option<&Path>) -> Iceoryx2Root {
+        match setting {
+            Some(p) => Iceoryx2Root::Private(p.to_path_buf()),
+            None => Iceoryx2Root::Shared,
+        }
+    }
+}
+
+fn error(root: &Path, what: &'static str, detail: String) -> PublishError {
+    PublishError {
+        service: format!("(root {})", root.display()),
+        what,
+        detail,
+    }
+}
+
+/// The iceoryx2 configuration text of a root and prefix (also the content
+/// of `<root>/iceoryx2.toml`).
+fn config_text(root: &Path, prefix: &str) -> String {
+    let mut root = root.display().to_string();
+    if !root.ends_with('/') {
+        root.push('/');
+    }
+    format!("# Written by uhp-daemon at start: open its services with this iceoryx2 configuration.\n[global]\nroot-path = \"{root}\"\nprefix = \"{prefix}\"\n")
+}
+
+fn parse(root: &Path, text: &str) -> Result<Config, PublishError> {
+    toml::from_str(text).map_err(|e| error(root, "bad iceoryx2 configuration", e.to_string()))
+}
+
+/// A fresh prefix: `uhp_` and 16 random hex digits.
+fn random_prefix(root: &Path) -> Result<String, PublishError> {
+    let mut bytes = [0u8; 8];
+    std::fs::File::open("/dev/urandom")
+        .and_then(|mut f| f.read_exact(&mut bytes))
+        .map_err(|e| error(root, "cannot read /dev/urandom", e.to_string()))?;
+    Ok(format!("uhp_{:016x}_", u64::from_ne_bytes(bytes)))
+}
+
+/// Create the private root if needed (mode 0750) and check that only this
+/// process's user can write it.
+fn check_private_dir(root: &Path) -> Result<(), PublishError> {
+    if !root.is_absolute() {
+        return Err(error(root, "not an absolute path", String::new()));
+    }
+    match std::fs::create_dir(root) {
+        Ok(()) => std::fs::set_permissions(root, std::fs::Permissions::from_mode(0o750))
+            .map_err(|e| error(root, "cannot set the mode", e.to_string()))?,
+        Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {}
+        Err(e) => return Err(error(root, "cannot create the directory", e.to_string())),
+    }
+    let md = std::fs::symlink_metadata(root)
+        .map_err(|e| error(root, "cannot read the directory", e.to_string()))?;
+    // SAFETY: geteuid has no preconditions.
+    let euid = unsafe { libc::geteuid() };
+    if !md.file_type().is_dir() {
+        return Err(error(
+            root,
+            "is not a directory",
+            "(a symlink is refused)".into(),
+        ));
+    }
+    if md.uid() != euid {
+        return Err(error(
+            root,
+            "is owned by another user",
+            format!("owner uid {}, this process runs as uid {euid}", md.uid()),
+        ));
+    }
+    if md.mode() & 0o022 != 0 {
+        return Err(error(
+            root,
+            "is writable by group or others",
+            format!("mode {:o}: make it 0750 or stricter", md.mode() & 0o7777),
+        ));
+    }
+    Ok(())
+}
+
+/// The configuration a publisher (the daemon) uses: for a private root,
+/// the checked directory, after removing what dead processes of the
+/// previous start left, with a fresh prefix written to `<root>/iceoryx2.toml`.
+pub fn publisher_config(root: &Iceoryx2Root) -> Result<Config, PublishError> {
+    let root = match root {
+        Iceoryx2Root::Shared => return Ok(Config::global_config().clone()),
+        Iceoryx2Root::Private(p) => p,
+    };
+    check_private_dir(root)?;
+    let file = root.join(CONFIG_FILE);
+    if let Ok(old) = std::fs::read_to_string(&file) {
+        if let Ok(old) = parse(root, &old) {
+            crate::publish::cleanup_dead_nodes(&old);
+        }
+    }
+    let text = config_text(root, &random_prefix(root)?);
+    let config = parse(root, &text)?;
+    let tmp = root.join(format!("{CONFIG_FILE}.tmp"));
+    let _ = std::fs::remove_file(&tmp);
+    std::fs::OpenOptions::new()
+        .write(true)
+        .create_new(true)
+        .mode(0o640)
+        .open(&tmp)
+        .and_then(|mut f| std::io::Write::write_all(&mut f, text.as_bytes()))
+        .and_then(|()| std::fs::rename(&tmp, &file))
+        .map_err(|e| error(root, "cannot write iceoryx2.toml", e.to_string()))?;
+    Ok(config)
+}
+
+/// The configuration a subscriber uses: for a private root, the one the
+/// running daemon wrote to `<root>/iceoryx2.toml`.
+pub fn subscriber_config(root: &Iceoryx2Root) -> Result<Config, PublishError> {
+    let root = match root {
+        Iceoryx2Root::Shared => return Ok(Config::global_config().clone()),
+        Iceoryx2Root::Private(p) => p,
+    };
+    let file = root.join(CONFIG_FILE);
+    let text = std::fs::read_to_string(&file).map_err(|e| {
+        error(
+            root,
+            "no daemon configuration to read",
+            format!(
+                "{}: {e} (is the daemon running, and may this user read its root?)",
+                file.display()
+            ),
+        )
+    })?;
+    parse(root, &text)
+}
+
+/// Who a process is, for a log line: `pid 1234 (python3, user mallory)`.
+pub fn describe_process(pid: i32) -> String {
+    let comm = std::fs::read_to_string(format!("/proc/{pid}/comm"))
+        .map(|s| s.trim().to_string())
+        .unwrap_or_else(|_| "?".into());
+    let uid = std::fs::read_to_string(format!("/proc/{pid}/status"))
+        .ok()
+        .and_then(|s| {
+            s.lines()
+                .find_map(|l| l.strip_prefix("Uid:"))
+                .and_then(|l| l.split_whitespace().next())
+                .and_then(|u| u.parse::<u32>().ok())
+        });
+    match uid {
+        Some(uid) => format!("pid {pid} ({comm}, user {})", user_name(uid)),
+        None => format!("pid {pid} ({comm})"),
+    }
+}
+
+fn user_name(uid: u32) -> String {
+    std::fs::read_to_string("/etc/passwd")
+        .ok()
+        .and_then(|p| {
+            p.lines().find_map(|l| {
+                let mut f = l.split(':');
+                let name = f.next()?;
+                (f.nth(1)?.parse::<u32>().ok()? == uid).then(|| name.to_string())
+            })
+        })
+        .unwrap_or_else(|| format!("uid {uid}"))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_written_configuration_parses_to_its_root_and_prefix() {
+        let c = parse(
+            Path::new("/x"),
+            &config_text(Path::new("/run/u/iceoryx2"), "uhp_0123456789abcdef_"),
+        )
+        .unwrap();
+        assert_eq!(c.global.root_path().to_string(), "/run/u/iceoryx2/");
+        assert_eq!(c.global.prefix.to_string(), "uhp_0123456789abcdef_");
+    }
+
+    #[test]
+    fn prefixes_differ_between_starts() {
+        let p = Path::new("/x");
+        assert_ne!(random_prefix(p).unwrap(), random_prefix(p).unwrap());
+    }
+
+    #[test]
+    fn a_world_writable_root_is_refused() {
+        let d = std::env::temp_dir().join(format!("uhp-root-test-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&d);
+        std::fs::create_dir(&d).unwrap();
+        std::fs::set_permissions(&d, std::fs::Permissions::from_mode(0o777)).unwrap();
+        let e = check_private_dir(&d).unwrap_err();
+        assert!(e.to_string().contains("writable by group or others"), "{e}");
+        std::fs::set_permissions(&d, std::fs::Permissions::from_mode(0o750)).unwrap();
+        check_private_dir(&d).unwrap();
+        assert!(check_private_dir(Path::new("relative/root")).is_err());
+        std::fs::remove_dir_all(&d).unwrap();
+    }
+
+    #[test]
+    fn a_process_is_described_by_command_and_user() {
+        let me = describe_process(std::process::id() as i32);
+        assert!(
+            me.starts_with(&format!("pid {} (", std::process::id())),
+            "{me}"
+        );
+        assert!(me.contains("user "), "{me}");
+    }
+}
