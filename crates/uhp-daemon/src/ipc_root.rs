@@ -117,12 +117,18 @@ fn check_private_dir(root: &Path) -> Result<(), PublishError> {
 /// The configuration a publisher (the daemon) uses: for a private root,
 /// the checked directory, after removing what dead processes of the
 /// previous start left, with a fresh prefix written to `<root>/iceoryx2.toml`.
-pub fn publisher_config(root: &Iceoryx2Root) -> Result<Config, PublishError> {
+pub fn publisher_config(root: &Iceoryx2Root) -> Result<PublisherConfig, PublishError> {
     let root = match root {
-        Iceoryx2Root::Shared => return Ok(Config::global_config().clone()),
+        Iceoryx2Root::Shared => {
+            return Ok(PublisherConfig {
+                config: Config::global_config().clone(),
+                _lock: None,
+            })
+        }
         Iceoryx2Root::Private(p) => p,
     };
     check_private_dir(root)?;
+    let lock = lock_root(root)?;
     let file = root.join(CONFIG_FILE);
     if let Ok(old) = std::fs::read_to_string(&file) {
         if let Ok(old) = parse(root, &old) {
@@ -141,7 +147,56 @@ pub fn publisher_config(root: &Iceoryx2Root) -> Result<Config, PublishError> {
         .and_then(|mut f| std::io::Write::write_all(&mut f, text.as_bytes()))
         .and_then(|()| std::fs::rename(&tmp, &file))
         .map_err(|e| error(root, "cannot write iceoryx2.toml", e.to_string()))?;
-    Ok(config)
+    Ok(PublisherConfig {
+        config,
+        _lock: lock,
+    })
+}
+
+/// A publisher's configuration and its hold on a private root.
+pub struct PublisherConfig {
+    pub config: Config,
+    /// The locked `<root>/daemon.lock` (None in the shared root): one
+    /// daemon per private root, so a second one cannot replace the prefix
+    /// the first one's subscribers read.
+    _lock: Option<std::fs::File>,
+}
+
+/// Take `<root>/daemon.lock` (flock, released when the process ends, even
+/// by SIGKILL) and write this pid into it; refuse if a live process holds it.
+fn lock_root(root: &Path) -> Result<Option<std::fs::File>, PublishError> {
+    use std::io::{Seek, Write};
+    use std::os::fd::AsRawFd;
+    let path = root.join("daemon.lock");
+    let mut f = std::fs::OpenOptions::new()
+        .read(true)
+        .write(true)
+        .create(true)
+        .truncate(false)
+        .mode(0o640)
+        .open(&path)
+        .map_err(|e| error(root, "cannot open daemon.lock", e.to_string()))?;
+    // SAFETY: flock on a file descriptor this function owns.
+    if unsafe { libc::flock(f.as_raw_fd(), libc::LOCK_EX | libc::LOCK_NB) } != 0 {
+        let mut holder = String::new();
+        let _ = f.read_to_string(&mut holder);
+        let who = holder
+            .trim()
+            .parse::<i32>()
+            .map(describe_process)
+            .unwrap_or_else(|_| "another process".into());
+        return Err(error(
+            root,
+            "refusing to publish: another daemon publishes in this iceoryx2 root",
+            format!("held by {who}"),
+        ));
+    }
+    let pid = std::process::id();
+    f.set_len(0)
+        .and_then(|()| f.rewind())
+        .and_then(|()| writeln!(f, "{pid}"))
+        .map_err(|e| error(root, "cannot write daemon.lock", e.to_string()))?;
+    Ok(Some(f))
 }
 
 /// The configuration a subscriber uses: for a private root, the one the

@@ -41,6 +41,8 @@ struct Services {
     event: Event,
     /// Live processes registered at the service before this one opened it.
     holders: Result<Vec<String>, String>,
+    /// A publisher's hold on its private root.
+    _root_lock: Option<crate::ipc_root::PublisherConfig>,
 }
 
 /// Which side opens the service: the daemon creates it (and checks who
@@ -113,9 +115,12 @@ fn open(
     };
     // iceoryx2 warns that it runs on its default configuration; that is intended.
     set_log_level_from_env_or(LogLevel::Error);
-    let config = match role {
-        Role::Publisher => publisher_config(root)?,
-        Role::Subscriber => subscriber_config(root)?,
+    let (config, lock) = match role {
+        Role::Publisher => {
+            let c = publisher_config(root)?;
+            (c.config.clone(), Some(c))
+        }
+        Role::Subscriber => (subscriber_config(root)?, None),
     };
     let config = &config;
     let node = node(config).map_err(|e| err("cannot create node", &e))?;
@@ -147,7 +152,7 @@ fn open(
             .map_err(|e| err("no daemon publishes on this service in its root", &e))?,
         (Role::Publisher, _) => builder.open_or_create().map_err(|e| {
             refused(
-                "refusing to publish: the existing service cannot be opened",
+                "refusing to publish: the service cannot be opened or created",
                 &e,
             )
         })?,
@@ -171,6 +176,7 @@ fn open(
         pubsub,
         event,
         holders,
+        _root_lock: lock,
     })
 }
 

@@ -113,7 +113,15 @@ fn a_second_daemon_on_the_same_service_is_refused() {
     let first_status = first.wait().unwrap();
     let err = String::from_utf8_lossy(&second.stderr);
     assert!(!second.status.success(), "two publishers on one service");
-    assert!(err.contains("cannot create publisher"), "{err}");
+    assert!(
+        err.contains("refusing to publish: another process publishes on this service"),
+        "{err}"
+    );
+    // The line says who holds the service: the first daemon.
+    assert!(
+        err.contains(&format!("held by pid {} (uhp-daemon, user ", first.id())),
+        "{err}"
+    );
     assert!(first_status.success(), "the first daemon: {first_status}");
 }
 
