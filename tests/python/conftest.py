@@ -31,7 +31,13 @@ def _cargo() -> str:
 @pytest.fixture(scope="session")
 def uhp_rust_reference(tmp_path_factory) -> dict:
     """Reference values computed by the Rust crates directly (not through the
-    Python bindings): crates/uhp-py/examples/reference_values.rs."""
+    Python bindings): crates/uhp-py/examples/reference_values.rs, or the file
+    $UHP_RUST_REFERENCE it wrote (a test of the installed wheel runs without
+    a Rust toolchain)."""
+    given = os.environ.get("UHP_RUST_REFERENCE")
+    if given:
+        with open(given) as f:
+            return json.load(f)
     out = tmp_path_factory.mktemp("uhp_reference") / "reference_values.json"
     cmd = [_cargo(), "run", "--release", "-q", "-p", "uhp-py", "--example", "reference_values", "--", str(out)]
     proc = subprocess.run(cmd, cwd=REPO, env=os.environ.copy(), capture_output=True, text=True, timeout=1800)

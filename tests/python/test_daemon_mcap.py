@@ -176,3 +176,21 @@ def test_foxglove_layout_plots_fields_that_exist(five_seconds):
         if m.group(2) is not None:
             value = value[int(m.group(2))]
         assert isinstance(value, (int, float)), p
+
+
+def test_one_version_in_the_log_the_binary_and_the_workspace(five_seconds):
+    """The MCAP metadata record, `uhp-daemon --version` and Cargo.toml's
+    workspace version agree (the wheel and the Debian package are checked
+    by tests/packaging)."""
+    import re
+
+    cargo = (ROOT / "Cargo.toml").read_text()
+    workspace = re.search(r'\[workspace\.package\]\s*\nversion = "([^"]+)"', cargo).group(1)
+    out = subprocess.run([daemon_bin(), "--version"], check=True, capture_output=True, text=True).stdout
+    assert out.strip() == f"uhp-daemon {workspace}"
+    with open(five_seconds, "rb") as f:
+        reader = make_reader(f)
+        records = {m.name: m.metadata for m in reader.iter_metadata()}
+        library = reader.get_header().library
+    assert records["uhp-daemon"]["version"] == workspace, records.keys()
+    assert library == f"uhp-daemon {workspace}"
