@@ -92,9 +92,10 @@ if [ -x "$VENV/bin/python" ]; then
 
   step "Packaging: the wheel in a fresh venv without Rust on PATH (tests/packaging/wheel.sh)"
   ref="$LOG_DIR/reference_values.json"
+  rm -f "$ref"
   CARGO_TARGET_DIR="$ROOT/target" cargo run --release -q -p uhp-py --example reference_values -- "$ref" 2>&1 | tail -3
   UHP_RUST_REFERENCE="$ref" AUDITWHEEL="$VENV/bin/auditwheel" tests/packaging/wheel.sh "$ROOT/target/wheels" 2>&1 | tee "$LOG_DIR/wheel.log" | grep -E "^wheel:|passed|failed|error"
-  record "wheel: tags, auditwheel, fresh venv without Rust (tests/packaging/wheel.sh)" "${PIPESTATUS[1]}"
+  record "wheel: tags, auditwheel, fresh venv without Rust (tests/packaging/wheel.sh)" "${PIPESTATUS[0]}"
 
   step "Packaging: the Debian package (tools/build-deb.sh, lintian, tests/packaging/deb.sh)"
   if ! command -v lintian >/dev/null; then

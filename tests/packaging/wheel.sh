@@ -87,7 +87,7 @@ done
 t0=$(date +%s.%N)
 env -i HOME="$HOME" PATH="$clean_path" "$work/venv/bin/python" -m pip install -q --no-index --no-deps "$whl"
 t1=$(date +%s.%N)
-echo "wheel: pip install of the wheel (no Rust on PATH): $(printf '%.1f' "$(echo "$t1 - $t0" | bc)") s"
+echo "wheel: pip install of the wheel (no Rust on PATH): $(awk -v a="$t0" -v b="$t1" 'BEGIN {printf "%.1f", b - a}') s"
 got=$(cd "$work" && env -i HOME="$HOME" PATH="$clean_path" "$work/venv/bin/python" -c 'import uhp, importlib.metadata as m; print(uhp.__version__, m.version("uhp-py"), uhp.__file__)')
 read -r v_mod v_dist file <<<"$got"
 [ "$v_mod" = "$version" ] && [ "$v_dist" = "$version" ] || fail "uhp.__version__ $v_mod, dist $v_dist, workspace $version"
