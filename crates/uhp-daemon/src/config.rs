@@ -238,6 +238,10 @@ pub enum Compression {
 pub struct OutputsConfig {
     /// iceoryx2 publish-subscribe service (and event service) name.
     pub service: String,
+    /// A private iceoryx2 root (a directory only the daemon's user may
+    /// write, e.g. under systemd's RuntimeDirectory); absent: iceoryx2's
+    /// shared default in /tmp (see `ipc_root`).
+    pub iceoryx2_root: Option<PathBuf>,
     /// Samples a subscriber can queue before the oldest is overwritten.
     pub subscriber_buffer: usize,
     pub max_subscribers: usize,
@@ -273,6 +277,7 @@ impl Default for OutputsConfig {
     fn default() -> Self {
         Self {
             service: "uhp/estimate".into(),
+            iceoryx2_root: None,
             subscriber_buffer: 1024,
             max_subscribers: 8,
             notify: true,
@@ -530,6 +535,12 @@ impl Config {
             ));
         }
         let o = &self.outputs;
+        if o.iceoryx2_root.as_ref().is_some_and(|r| !r.is_absolute()) {
+            return Err((
+                "outputs.iceoryx2_root".into(),
+                "must be an absolute path".into(),
+            ));
+        }
         service_name_problem(&o.service).map_err(|m| ("outputs.service".to_string(), m))?;
         file_prefix_problem(&o.mcap_prefix).map_err(|m| ("outputs.mcap_prefix".to_string(), m))?;
         for (key, v, max) in [

@@ -114,7 +114,12 @@ fn a_second_daemon_on_the_same_service_is_refused() {
     let err = String::from_utf8_lossy(&second.stderr);
     assert!(!second.status.success(), "two publishers on one service");
     assert!(
-        err.contains("another daemon publishes on this service"),
+        err.contains("refusing to publish: another process publishes on this service"),
+        "{err}"
+    );
+    // The line says who holds the service: the first daemon.
+    assert!(
+        err.contains(&format!("held by pid {} (uhp-daemon, user ", first.id())),
         "{err}"
     );
     assert!(first_status.success(), "the first daemon: {first_status}");

@@ -91,6 +91,8 @@ pub struct ViewOptions {
     /// The daemon's iceoryx2 service and its QoS (from its configuration).
     pub service: String,
     pub qos: Qos,
+    /// Where the daemon's iceoryx2 files are (`outputs.iceoryx2_root`).
+    pub iceoryx2_root: uhp_daemon::ipc_root::Iceoryx2Root,
     /// Cycles per second of the daemon (`1e6 / bus.period_us`).
     pub cycle_hz: f64,
     pub rate_hz: f64,
@@ -210,7 +212,7 @@ pub fn run(o: &ViewOptions, stop: &AtomicBool) -> Result<ViewSummary, ViewError>
     // Polling, not woken by the daemon's event after every publish: a wake-up
     // per cycle would cost the daemon (its notify) and the viewer far more
     // than a look every output period.
-    let sub = EstimateSubscriber::polling(&o.service, o.qos)?;
+    let sub = EstimateSubscriber::polling(&o.service, o.qos, &o.iceoryx2_root)?;
     let start = Instant::now();
     let mut watch = SequenceWatch::default();
     let mut publishing: Option<bool> = None;
@@ -230,7 +232,7 @@ pub fn run(o: &ViewOptions, stop: &AtomicBool) -> Result<ViewSummary, ViewError>
         })?;
         let now = Instant::now();
         if now >= next_check {
-            let p = sub.publishers() > 0;
+            let p = sub.publisher_count() > 0;
             if publishing != Some(p) {
                 report_publisher(&o.service, p);
                 publishing = Some(p);
