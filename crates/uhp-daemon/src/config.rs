@@ -320,6 +320,12 @@ pub struct Config {
     pub mapping: MappingConfig,
     pub outputs: OutputsConfig,
     pub system: SystemConfig,
+    /// This robot's name in every MCAP file's metadata record (datasets
+    /// partition by it): letters, digits, `.`, `_`, `-`. Empty: the host name.
+    pub robot_id: String,
+    /// Extra key-values for every MCAP file's metadata record (for example a
+    /// pseudonymous `patient_id` set by the session's front end).
+    pub metadata: std::collections::BTreeMap<String, String>,
     /// Directory of the configuration file (relative paths resolve against it).
     #[serde(skip)]
     pub base_dir: PathBuf,

@@ -18,7 +18,6 @@ use crate::source::mcap_replay::McapFeed;
 use crate::source::sim::SimFeed;
 use crate::source::socketcan::SocketCanSource;
 use crate::source::{realtime_ns, CanSource, Paced, SourceError, SourceEvent};
-use std::collections::BTreeMap;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
@@ -223,6 +222,34 @@ impl Outputs<'_> {
     }
 }
 
+/// The configured `robot_id`, or the host name when it is empty; checked to
+/// be a name a dataset can use as a partition (directory) value.
+pub fn robot_id(cfg: &Config) -> Result<String, ConfigError> {
+    let id = if cfg.robot_id.is_empty() {
+        let mut buf = [0u8; 256];
+        // SAFETY: the buffer outlives the call and its length is passed.
+        let r = unsafe { libc::gethostname(buf.as_mut_ptr().cast(), buf.len()) };
+        let n = buf.iter().position(|&b| b == 0).unwrap_or(buf.len());
+        if r != 0 || n == 0 {
+            return Err(cfg.error_at(
+                "robot_id",
+                "is empty and the host name cannot be read: set robot_id".into(),
+            ));
+        }
+        String::from_utf8_lossy(&buf[..n]).into_owned()
+    } else {
+        cfg.robot_id.clone()
+    };
+    let ok = |c: char| c.is_ascii_alphanumeric() || matches!(c, '.' | '_' | '-');
+    if id.len() > 64 || !id.chars().all(ok) {
+        return Err(cfg.error_at(
+            "robot_id",
+            format!("`{id}`: use 1 to 64 letters, digits, `.`, `_` or `-`"),
+        ));
+    }
+    Ok(id)
+}
+
 /// Run until the source ends, the duration is reached or `stop` is set.
 pub fn run(
     p: &Pipeline,
@@ -240,7 +267,8 @@ pub fn run(
     publisher.set_notify(cfg.outputs.notify);
     let description = source.describe();
     let logger = if cfg.outputs.mcap {
-        let mut metadata = BTreeMap::new();
+        let mut metadata = cfg.metadata.clone();
+        metadata.insert("robot_id".into(), robot_id(cfg)?);
         metadata.insert("version".into(), env!("CARGO_PKG_VERSION").into());
         metadata.insert("source".into(), description.clone());
         metadata.insert("config".into(), opts.config_text.clone());

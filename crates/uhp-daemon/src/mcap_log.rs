@@ -56,7 +56,9 @@ uint32 missing_messages\nuint32 stale_messages\nuint64 t_first_frame_ns\nuint64 
 }
 
 /// The counters in a fixed order: one table for schema and encoding.
-pub fn counter_fields(c: &Counters) -> [(&'static str, u64); 29] {
+pub const N_COUNTERS: usize = 29;
+
+pub fn counter_fields(c: &Counters) -> [(&'static str, u64); N_COUNTERS] {
     [
         ("frames", c.frames),
         ("frames_decoded", c.frames_decoded),
@@ -219,6 +221,43 @@ pub fn encode_diagnostics(buf: &mut Vec<u8>, d: &Diagnostics) {
     w.f64(d.progress);
 }
 
+/// A diagnostics record as read back from a log: the counters in
+/// [`counter_fields`] order.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct DiagnosticsRecord {
+    pub t_ns: u64,
+    pub counters: [u64; N_COUNTERS],
+    pub error_classes: [u64; 9],
+    pub cycle_flags_seen: u32,
+    pub estimate_flags_seen: u32,
+    pub subscribers: u32,
+    pub bus_silent: bool,
+    pub progress: f64,
+}
+
+pub fn decode_diagnostics(data: &[u8]) -> Result<DiagnosticsRecord, cdr::CdrError> {
+    let mut r = cdr::Reader::new(data)?;
+    let t_ns = r.u64()?;
+    let mut counters = [0u64; N_COUNTERS];
+    for c in counters.iter_mut() {
+        *c = r.u64()?;
+    }
+    let mut error_classes = [0u64; 9];
+    for c in error_classes.iter_mut() {
+        *c = r.u64()?;
+    }
+    Ok(DiagnosticsRecord {
+        t_ns,
+        counters,
+        error_classes,
+        cycle_flags_seen: r.u32()?,
+        estimate_flags_seen: r.u32()?,
+        subscribers: r.u32()?,
+        bus_silent: r.bool()?,
+        progress: r.f64()?,
+    })
+}
+
 /// What the estimation loop sends to the writer thread. Not boxed: the
 /// channel's ring is preallocated and a Box would allocate per cycle.
 #[allow(clippy::large_enum_variant)]
@@ -300,8 +339,13 @@ impl McapLogger {
             path: opts.dir.clone(),
             source,
         })?;
+        let mut opts = opts;
         let file = LogFile::create(&opts)?;
         let first_file = file.path.clone();
+        // Every file of this run names the run's first file as its session.
+        opts.metadata
+            .entry(SESSION_ID.into())
+            .or_insert_with(|| file_stem(&first_file));
         let (tx, rx) = bounded(opts.queue);
         let handle = std::thread::Builder::new()
             .name("uhp-mcap".into())
@@ -441,8 +485,13 @@ impl LogFile {
             .map_err(mcap_err)?;
         writer
             .write_metadata(&mcap::records::Metadata {
-                name: "uhp-daemon".into(),
-                metadata: o.metadata.clone(),
+                name: METADATA_NAME.into(),
+                metadata: {
+                    let mut m = o.metadata.clone();
+                    m.entry(SESSION_ID.into())
+                        .or_insert_with(|| file_stem(&path));
+                    m
+                },
             })
             .map_err(mcap_err)?;
         // Schemas, channels and metadata reach the disk before the first frame.
@@ -587,6 +636,18 @@ fn writer_thread(
     Ok(sum)
 }
 
+/// The name of the metadata record every log starts with.
+pub const METADATA_NAME: &str = "uhp-daemon";
+/// Its key naming the session: the stem of the run's first file (rotated
+/// files of one run share it).
+pub const SESSION_ID: &str = "session_id";
+
+fn file_stem(p: &Path) -> String {
+    p.file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_default()
+}
+
 /// A new file `PREFIX-YYYYMMDDTHHMMSSZ-NNN.mcap` that did not exist before
 /// (create_new: a restarted daemon never overwrites an old log).
 fn new_file(dir: &Path, prefix: &str) -> Result<(PathBuf, File), LogError> {
@@ -729,6 +790,118 @@ impl Iterator for LogReader {
     }
 }
 
+/// Everything of one log file an offline reader needs, in file order.
+#[derive(Debug, Default)]
+pub struct LogContents {
+    /// The header record's library (e.g. `uhp-daemon 0.1.0`) and profile.
+    pub library: String,
+    pub profile: String,
+    /// Every metadata record: (name, key-values).
+    pub metadata: Vec<(String, BTreeMap<String, String>)>,
+    /// (topic, schema name) of every channel.
+    pub channels: Vec<(String, String)>,
+    pub estimates: Vec<EstimateMessage>,
+    pub diagnostics: Vec<DiagnosticsRecord>,
+    /// Raw CAN frames counted, not kept.
+    pub frames: u64,
+    /// The data-end record was reached (the writer finished the file).
+    pub complete: bool,
+    /// Why reading stopped before that: a cut tail (crash) or corruption.
+    /// Messages of a chunk that is not whole are never returned.
+    pub problem: Option<String>,
+    /// File size (bytes).
+    pub bytes: u64,
+}
+
+/// Reads a whole log: messages only from chunks whose CRC checks (a chunk cut
+/// by a crash is dropped whole), undecodable messages end the read as a problem.
+pub fn read_contents(path: &Path) -> std::io::Result<LogContents> {
+    use mcap::records::Record;
+    use mcap::sans_io::linear_reader::{LinearReadEvent, LinearReader};
+    use std::io::Read;
+    let mut file = File::open(path)?;
+    let mut out = LogContents {
+        bytes: file.metadata()?.len(),
+        ..Default::default()
+    };
+    let opts = mcap::sans_io::LinearReaderOptions::default()
+        .with_skip_end_magic(true)
+        .with_prevalidate_chunk_crcs(true)
+        .with_record_length_limit(MAX_RECORD_LEN);
+    let mut reader = LinearReader::new_with_options(opts);
+    let mut topics: BTreeMap<u16, String> = BTreeMap::new();
+    let mut schemas: BTreeMap<u16, String> = BTreeMap::new();
+    while let Some(event) = reader.next_event() {
+        let (opcode, data) = match event {
+            Ok(LinearReadEvent::ReadRequest(n)) => {
+                let got = file.read(reader.insert(n))?;
+                reader.notify_read(got);
+                continue;
+            }
+            Ok(LinearReadEvent::Record { opcode, data }) => (opcode, data),
+            Err(e) => {
+                out.problem = Some(e.to_string());
+                break;
+            }
+        };
+        let record = match mcap::parse_record(opcode, data) {
+            Ok(r) => r,
+            Err(e) => {
+                out.problem = Some(e.to_string());
+                break;
+            }
+        };
+        let decoded = match record {
+            Record::Header(h) => {
+                out.library = h.library;
+                out.profile = h.profile;
+                Ok(())
+            }
+            Record::Schema { header, .. } => {
+                schemas.insert(header.id, header.name);
+                Ok(())
+            }
+            Record::Channel(c) => {
+                let schema = schemas.get(&c.schema_id).cloned().unwrap_or_default();
+                out.channels.push((c.topic.clone(), schema));
+                topics.insert(c.id, c.topic);
+                Ok(())
+            }
+            Record::Metadata(m) => {
+                out.metadata.push((m.name, m.metadata));
+                Ok(())
+            }
+            Record::Message { header, data } => {
+                match topics.get(&header.channel_id).map(String::as_str) {
+                    Some(TOPIC_ESTIMATE) => decode_estimate(&data)
+                        .map(|m| out.estimates.push(m))
+                        .map_err(|e| format!("{TOPIC_ESTIMATE} message: {e}")),
+                    Some(TOPIC_DIAGNOSTICS) => decode_diagnostics(&data)
+                        .map(|d| out.diagnostics.push(d))
+                        .map_err(|e| format!("{TOPIC_DIAGNOSTICS} message: {e}")),
+                    Some(TOPIC_CAN) => {
+                        out.frames += 1;
+                        Ok(())
+                    }
+                    _ => Ok(()),
+                }
+            }
+            Record::MessageIndex(_) => Ok(()),
+            Record::Chunk { .. } => Ok(()),
+            Record::DataEnd(_) | Record::Footer(_) => {
+                out.complete = true;
+                break;
+            }
+            _ => Ok(()),
+        };
+        if let Err(e) = decoded {
+            out.problem = Some(e);
+            break;
+        }
+    }
+    Ok(out)
+}
+
 /// Rewrite a cut log into a complete one (what `mcap recover` does); returns
 /// the number of messages kept.
 pub fn recover(input: &Path, output: &Path) -> Result<u64, LogError> {
@@ -775,6 +948,36 @@ mod tests {
     fn utc_stamp_is_civil_time() {
         let t = std::time::UNIX_EPOCH + Duration::from_secs(1_700_000_000);
         assert_eq!(utc_stamp(t), "20231114T221320Z");
+    }
+
+    #[test]
+    fn diagnostics_round_trip_through_cdr() {
+        let mut d = Diagnostics {
+            t_ns: 77,
+            counters: Counters::default(),
+            cycle_flags_seen: 3,
+            estimate_flags_seen: 9,
+            bus_silent: true,
+            subscribers: 2,
+            progress: 0.25,
+        };
+        d.counters.lost_sync = 5;
+        d.counters.error_classes[6] = 4;
+        let mut b = Vec::new();
+        encode_diagnostics(&mut b, &d);
+        let r = decode_diagnostics(&b).unwrap();
+        let names = counter_fields(&d.counters);
+        let at = |n: &str| names.iter().position(|(k, _)| *k == n).unwrap();
+        assert_eq!(r.t_ns, 77);
+        assert_eq!(r.counters[at("lost_sync")], 5);
+        assert_eq!(r.counters[at("bus_off")], 4);
+        assert_eq!(r.error_classes[6], 4);
+        assert_eq!(
+            (r.cycle_flags_seen, r.estimate_flags_seen, r.subscribers),
+            (3, 9, 2)
+        );
+        assert!(r.bus_silent && r.progress == 0.25);
+        assert!(decode_diagnostics(&b[..b.len() - 3]).is_err());
     }
 
     #[test]

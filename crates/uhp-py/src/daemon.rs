@@ -722,6 +722,61 @@ pub fn read_mcap_arrays<'py>(py: Python<'py>, path: PathBuf) -> PyResult<Bound<'
     )
 }
 
+/// One daemon log file, whole, for offline analysis (uhp.dataset): a dict of
+/// "messages" (MESSAGE_DTYPE), "diagnostics" (column name -> list: t_ns, each
+/// counter, error_classes, cycle_flags_seen, estimate_flags_seen,
+/// subscribers, bus_silent, progress), "metadata" [(name, dict)], "channels"
+/// [(topic, schema)], "library", "profile", "frames" (count), "complete"
+/// (the writer finished the file), "problem" (why reading stopped early, or
+/// None) and "bytes". Messages of a chunk a crash cut are not returned.
+#[pyfunction]
+pub fn read_log<'py>(py: Python<'py>, path: PathBuf) -> PyResult<Bound<'py, PyDict>> {
+    use uhp_daemon::mcap_log::{read_contents, DiagnosticsRecord};
+    let c = py
+        .detach(|| read_contents(&path))
+        .map_err(|e| PyOSError::new_err(format!("{}: {e}", path.display())))?;
+    let d = PyDict::new(py);
+    d.set_item("messages", messages_to_py(py, &c.estimates)?)?;
+    let diag = PyDict::new(py);
+    let col = |f: &dyn Fn(&DiagnosticsRecord) -> u64| -> Vec<u64> {
+        c.diagnostics.iter().map(f).collect()
+    };
+    diag.set_item("t_ns", col(&|r| r.t_ns))?;
+    let names = counter_fields(&Default::default());
+    for (i, (name, _)) in names.iter().enumerate() {
+        diag.set_item(*name, col(&|r| r.counters[i]))?;
+    }
+    let classes: Vec<Vec<u64>> = c
+        .diagnostics
+        .iter()
+        .map(|r| r.error_classes.to_vec())
+        .collect();
+    diag.set_item("error_classes", classes)?;
+    diag.set_item("cycle_flags_seen", col(&|r| r.cycle_flags_seen as u64))?;
+    diag.set_item(
+        "estimate_flags_seen",
+        col(&|r| r.estimate_flags_seen as u64),
+    )?;
+    diag.set_item("subscribers", col(&|r| r.subscribers as u64))?;
+    diag.set_item("bus_silent", col(&|r| r.bus_silent as u64))?;
+    let progress: Vec<f64> = c.diagnostics.iter().map(|r| r.progress).collect();
+    diag.set_item("progress", progress)?;
+    d.set_item("diagnostics", diag)?;
+    let md = PyList::empty(py);
+    for (name, kv) in &c.metadata {
+        md.append((name, kv.clone().into_pyobject(py)?))?;
+    }
+    d.set_item("metadata", md)?;
+    d.set_item("channels", c.channels.clone())?;
+    d.set_item("library", &c.library)?;
+    d.set_item("profile", &c.profile)?;
+    d.set_item("frames", c.frames)?;
+    d.set_item("complete", c.complete)?;
+    d.set_item("problem", c.problem.clone())?;
+    d.set_item("bytes", c.bytes)?;
+    Ok(d)
+}
+
 // ---- iceoryx2 subscriber ------------------------------------------------------------------
 
 /// A subscriber to the daemon's iceoryx2 estimates (uhp_daemon::publish),
@@ -895,6 +950,7 @@ pub fn add(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PySimulatedRobot>()?;
     m.add_class::<PySubscriber>()?;
     m.add_function(wrap_pyfunction!(read_mcap_arrays, m)?)?;
+    m.add_function(wrap_pyfunction!(read_log, m)?)?;
     m.add_function(wrap_pyfunction!(load_config, m)?)?;
     m.add_function(wrap_pyfunction!(identify, m)?)?;
     m.add_function(wrap_pyfunction!(message_layout, m)?)?;

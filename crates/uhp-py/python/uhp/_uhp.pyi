@@ -306,6 +306,10 @@ def identify(
 def read_mcap_arrays(path: PathLike) -> Tuple[np.ndarray, np.ndarray, int, List[str]]:
     """(messages, frames, diagnostics count, problems) of daemon MCAP logs."""
 
+def read_log(path: PathLike) -> Dict[str, Any]:
+    """One daemon log file whole: messages, diagnostics columns, metadata
+    records, channels, library, profile, frames, complete, problem, bytes."""
+
 def message_layout() -> List[Tuple[str, str, int, int]]:
     """The daemon's payload layout: (name, C type, count, offset)."""
 
