@@ -64,9 +64,11 @@ if [ -x "$VENV/bin/python" ]; then
   record "pip install test requirements" $ok
   # The daemon first: uhp-py's release build then reuses its compiled
   # dependencies from the same target directory.
-  cargo build --release -p uhp-daemon 2>&1 | tail -2
-  record "cargo build --release -p uhp-daemon" "${PIPESTATUS[0]}"
+  # uhp-fleet (the dataset tests' synthetic fleet) shares all of the daemon's crates.
+  cargo build --release -p uhp-daemon -p uhp-fleet 2>&1 | tail -2
+  record "cargo build --release -p uhp-daemon -p uhp-fleet" "${PIPESTATUS[0]}"
   export UHP_DAEMON_BIN="$ROOT/target/release/uhp-daemon"
+  export UHP_FLEET_BIN="$ROOT/target/release/uhp-fleet"
   CARGO_TARGET_DIR="$ROOT/target" "$VENV/bin/python" -m pip install -q ./crates/uhp-py 2>&1 | tail -5
   record "pip install ./crates/uhp-py" "${PIPESTATUS[0]}"
   if ls tests/python/test_*.py >/dev/null 2>&1; then

@@ -62,3 +62,48 @@ def uhp_daemon_bin() -> str:
         if msg.get("reason") == "compiler-artifact" and msg.get("executable") and msg["target"]["name"] == "uhp-daemon":
             return msg["executable"]
     raise RuntimeError("cargo built no uhp-daemon executable")
+
+
+@pytest.fixture(scope="session")
+def uhp_fleet_bin() -> str:
+    """The uhp-fleet generator: $UHP_FLEET_BIN, or built now with cargo (release)."""
+    env = os.environ.get("UHP_FLEET_BIN")
+    if env:
+        if not Path(env).exists():
+            raise RuntimeError(f"UHP_FLEET_BIN={env} does not exist")
+        return env
+    cmd = [_cargo(), "build", "--release", "-q", "-p", "uhp-fleet", "--message-format=json"]
+    proc = subprocess.run(cmd, cwd=REPO, capture_output=True, text=True, timeout=1800)
+    if proc.returncode != 0:
+        raise RuntimeError(f"{' '.join(cmd)} failed:\n{proc.stderr[-4000:]}")
+    for line in proc.stdout.splitlines():
+        msg = json.loads(line)
+        if msg.get("reason") == "compiler-artifact" and msg.get("executable") and msg["target"]["name"] == "uhp-fleet":
+            return msg["executable"]
+    raise RuntimeError("cargo built no uhp-fleet executable")
+
+
+#: The test suite's fleet: 2 robots, 3 patients, 3 weekly sessions of 8 s each
+#: (9 sessions, 72,000 cycles; a few seconds to simulate).
+SMALL_FLEET = ["--robots", "2", "--patients", "3", "--weeks", "3", "--sessions-per-week", "1", "--seconds", "8"]
+
+
+@pytest.fixture(scope="session")
+def small_fleet(uhp_fleet_bin, tmp_path_factory) -> Path:
+    """A synthetic fleet of daemon logs (uhp-fleet) with its manifest.jsonl."""
+    out = tmp_path_factory.mktemp("fleet")
+    cmd = [uhp_fleet_bin, "--out", str(out), "--config", str(REPO / "config" / "sim.toml"), *SMALL_FLEET]
+    proc = subprocess.run(cmd, cwd=REPO, capture_output=True, text=True, timeout=600)
+    if proc.returncode != 0:
+        raise RuntimeError(f"{' '.join(cmd)} failed:\n{proc.stderr[-4000:]}")
+    return out
+
+
+@pytest.fixture(scope="session")
+def fleet_dataset(small_fleet, tmp_path_factory) -> Path:
+    """The small fleet exported once (uhp.dataset.export), shared read-only by the query tests."""
+    from uhp.dataset import export
+
+    dst = tmp_path_factory.mktemp("dataset")
+    export(small_fleet, dst)
+    return dst

@@ -49,9 +49,9 @@ FROM sessions WHERE untrusted_share > 0.05
 ORDER BY untrusted_share DESC, robot, session""",
     "untrusted_scan": """
 SELECT robot, session, min(patient_id) AS patient_id, min(date) AS date,
-       1.0 - avg(CASE WHEN trusted THEN 1.0 ELSE 0.0 END) AS untrusted_share, count(*) AS cycles
+       avg(CASE WHEN trusted THEN 0.0E0 ELSE 1.0E0 END) AS untrusted_share, count(*) AS cycles
 FROM estimates GROUP BY robot, session
-HAVING 1.0 - avg(CASE WHEN trusted THEN 1.0 ELSE 0.0 END) > 0.05
+HAVING avg(CASE WHEN trusted THEN 0.0E0 ELSE 1.0E0 END) > 0.05
 ORDER BY untrusted_share DESC, robot, session""",
     # Robots whose faults per hour of session grew from their first week to their last.
     "faults": """
