@@ -62,47 +62,45 @@ def movements(speed: np.ndarray, usable: np.ndarray, dt: float, threshold: float
     return list(zip(starts[keep].tolist(), ends[keep].tolist()))
 
 
-#: Above this many points the hull is taken of the lowest and highest point
-#: of each 0.1 mm column of x (and the points of least and greatest x): a
-#: hull vertex is lost only inside one column, an area error below 0.1 mm
-#: times the workspace's height.
-HULL_EXACT_POINTS = 20_000
+#: Above this many points the lower hull is taken of each 0.1 mm column's
+#: lowest point and the upper hull of its highest (a hull vertex is lost only
+#: inside one column: an area error below 0.1 mm times the workspace's height).
+HULL_EXACT_POINTS = 2_000
 HULL_COLUMN = 1e-4
 
 
-def _column_extremes(pts: np.ndarray) -> np.ndarray:
-    col = np.floor(pts[:, 0] / HULL_COLUMN).astype(np.int64)
-    order = np.lexsort((pts[:, 1], col))
-    col, p = col[order], pts[order]
-    first = np.concatenate([[True], col[1:] != col[:-1]])
-    last = np.concatenate([col[1:] != col[:-1], [True]])
-    ends = [p[np.argmin(p[:, 0])], p[np.argmax(p[:, 0])]]
-    return np.vstack([p[first], p[last], ends])
+def _chain(points: np.ndarray) -> List[np.ndarray]:
+    """One half of Andrew's monotone chain over points sorted by x."""
+    h: List[np.ndarray] = []
+    for p in points:
+        while len(h) >= 2:
+            a, b = h[-1] - h[-2], p - h[-2]
+            if a[0] * b[1] - a[1] * b[0] > 0:
+                break
+            h.pop()
+        h.append(p)
+    return h
 
 
 def hull_area(x: np.ndarray, y: np.ndarray) -> float:
     """Area of the convex hull of the points (x, y) (Andrew's monotone chain
     and the shoelace formula); 0 for fewer than 3 distinct points."""
-    pts = np.column_stack([np.asarray(x, float), np.asarray(y, float)])
-    if len(pts) > HULL_EXACT_POINTS:
-        pts = _column_extremes(pts)
-    pts = np.unique(pts, axis=0)
+    pts = np.unique(np.column_stack([np.asarray(x, float), np.asarray(y, float)]), axis=0)
     if len(pts) < 3:
         return 0.0
-
-    def half(points: np.ndarray) -> List[np.ndarray]:
-        h: List[np.ndarray] = []
-        for p in points:
-            while len(h) >= 2:
-                a, b = h[-1] - h[-2], p - h[-2]
-                if a[0] * b[1] - a[1] * b[0] > 0:
-                    break
-                h.pop()
-            h.append(p)
-        return h
-
-    lower, upper = half(pts), half(pts[::-1])
+    if len(pts) > HULL_EXACT_POINTS:
+        col = np.floor(pts[:, 0] / HULL_COLUMN).astype(np.int64)
+        order = np.lexsort((pts[:, 1], col))
+        col, p = col[order], pts[order]
+        first = np.concatenate([[True], col[1:] != col[:-1]])
+        last = np.concatenate([col[1:] != col[:-1], [True]])
+        low, high = p[first], p[last]
+    else:
+        low = high = pts
+    lower, upper = _chain(low), _chain(high[::-1])
     hull = np.array(lower[:-1] + upper[:-1])
+    if len(hull) < 3:
+        return 0.0
     hx, hy = hull[:, 0], hull[:, 1]
     return float(0.5 * abs(np.dot(hx, np.roll(hy, -1)) - np.dot(hy, np.roll(hx, -1))))
 
