@@ -3,13 +3,14 @@
 
     python tools/dataset_bench.py --fleet-bin target/release/uhp-fleet [--work DIR] [--out FILE]
 
-1. a synthetic fleet of 1e6 cycles (uhp-fleet: 2 robots, 5 patients, 4 weeks,
-   one 50 s session a week each, no crash-cut session);
+1. a synthetic fleet of 250,000 cycles (uhp-fleet: 2 robots, 5 patients, 4 weeks,
+   one 12.5 s session a week each, no crash-cut session);
 2. its export with 1 and with 2 worker processes (estimates/s, MB/s of MCAP read);
 3. the dataset's size per hour of session, per table;
-4. 1e7 and 1e8 estimate rows made by replicating every partition 10 and 100
-   times under new robot names (hard links: the same Parquet files, new
-   ``robot=`` partitions, so engines read 10x and 100x the rows);
+4. 1e6, 1e7 and 1e8 estimate rows made by replicating every partition 4, 40
+   and 400 times under new robot names (hard links: the same Parquet files,
+   new ``robot=`` partitions, so engines read 4x, 40x and 400x the rows; the
+   parts stay 12,500 rows, so the large sizes have many small files);
 5. DuckDB (2 threads) and Spark local[2] times of every query of uhp.clinic
    at 1e6, 1e7 and 1e8 rows (median of 3 runs, 1 run at 1e8).
 
@@ -33,7 +34,7 @@ REPO = Path(__file__).resolve().parents[1]
 def run_fleet(bin_: str, out: Path) -> float:
     t0 = time.perf_counter()
     subprocess.run([bin_, "--out", str(out), "--config", str(REPO / "config" / "sim.toml"), "--robots", "2",
-                    "--patients", "5", "--weeks", "4", "--sessions-per-week", "1", "--seconds", "50", "--no-cut",
+                    "--patients", "5", "--weeks", "4", "--sessions-per-week", "1", "--seconds", "12.5", "--no-cut",
                     "--jobs", "2"], check=True)
     return time.perf_counter() - t0
 
@@ -101,8 +102,8 @@ def main() -> int:
         b = dir_bytes(base / t)
         lines.append(f"| {t} | {b / 1e6:.1f} | {b / 1e6 / hours:.1f} |")
     lines.append(f"| MCAP logs (for comparison) | {mcap_bytes / 1e6:.1f} | {mcap_bytes / 1e6 / hours:.1f} |")
-    sizes = {"1e6": base}
-    for k, name in ((10, "1e7"), (100, "1e8")):
+    sizes = {}
+    for k, name in ((4, "1e6"), (40, "1e7"), (400, "1e8")):
         d = a.work / f"ds-{name}"
         replicate(base, d, k)
         sizes[name] = d

@@ -53,15 +53,20 @@ def uhp_daemon_bin() -> str:
     default = REPO / "target" / "release" / "uhp-daemon"
     if default.exists() and "CARGO_TARGET_DIR" not in os.environ:
         return str(default)
-    cmd = [_cargo(), "build", "--release", "-q", "-p", "uhp-daemon", "--bin", "uhp-daemon", "--message-format=json"]
+    return _cargo_build("uhp-daemon")
+
+
+def _cargo_build(package: str) -> str:
+    """Build the release binary named like its package; its path."""
+    cmd = [_cargo(), "build", "--release", "-q", "-p", package, "--bin", package, "--message-format=json"]
     proc = subprocess.run(cmd, cwd=REPO, capture_output=True, text=True, timeout=1800)
     if proc.returncode != 0:
         raise RuntimeError(f"{' '.join(cmd)} failed:\n{proc.stderr[-4000:]}")
     for line in proc.stdout.splitlines():
         msg = json.loads(line)
-        if msg.get("reason") == "compiler-artifact" and msg.get("executable") and msg["target"]["name"] == "uhp-daemon":
+        if msg.get("reason") == "compiler-artifact" and msg.get("executable") and msg["target"]["name"] == package:
             return msg["executable"]
-    raise RuntimeError("cargo built no uhp-daemon executable")
+    raise RuntimeError(f"cargo built no {package} executable")
 
 
 @pytest.fixture(scope="session")
@@ -72,15 +77,7 @@ def uhp_fleet_bin() -> str:
         if not Path(env).exists():
             raise RuntimeError(f"UHP_FLEET_BIN={env} does not exist")
         return env
-    cmd = [_cargo(), "build", "--release", "-q", "-p", "uhp-fleet", "--message-format=json"]
-    proc = subprocess.run(cmd, cwd=REPO, capture_output=True, text=True, timeout=1800)
-    if proc.returncode != 0:
-        raise RuntimeError(f"{' '.join(cmd)} failed:\n{proc.stderr[-4000:]}")
-    for line in proc.stdout.splitlines():
-        msg = json.loads(line)
-        if msg.get("reason") == "compiler-artifact" and msg.get("executable") and msg["target"]["name"] == "uhp-fleet":
-            return msg["executable"]
-    raise RuntimeError("cargo built no uhp-fleet executable")
+    return _cargo_build("uhp-fleet")
 
 
 #: The test suite's fleet: 2 robots, 3 patients, 3 weekly sessions of 8 s each

@@ -84,9 +84,14 @@ impl Pipeline {
 
     /// The simulated robot of this configuration, frames unpaced.
     pub fn sim_feed(&self) -> Result<SimFeed, SourceError> {
+        self.sim_feed_with(self.config.params)
+    }
+
+    /// The same with other true parameters than the estimator's (a mismatch).
+    pub fn sim_feed_with(&self, true_params: uhp_kin::Params) -> Result<SimFeed, SourceError> {
         let c = &self.config;
         SimFeed::new(
-            c.params,
+            true_params,
             c.sim,
             self.dbc.clone(),
             self.mapping.clone(),

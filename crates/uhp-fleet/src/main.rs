@@ -22,7 +22,6 @@ use uhp_daemon::config::{Config, Pacing};
 use uhp_daemon::daemon::{run, Pipeline, RunOptions};
 use uhp_daemon::frame::CanFrame;
 use uhp_daemon::source::faults::{Fault, FaultKind, FaultyFeed};
-use uhp_daemon::source::sim::SimFeed;
 use uhp_daemon::source::{FrameFeed, Paced};
 
 #[derive(Parser)]
@@ -198,16 +197,9 @@ fn run_session(base: &Pipeline, p: &SessionPlan, out: &Path) -> Result<String, S
     );
     o.status_ms = 0;
     let pipeline = Pipeline::with_dbc(cfg, base.dbc.clone()).map_err(|e| e.to_string())?;
-    let c = &pipeline.config;
-    let sim = SimFeed::new(
-        p.true_params,
-        c.sim,
-        pipeline.dbc.clone(),
-        pipeline.mapping.clone(),
-        &c.bus,
-        c.source.bitrate,
-    )
-    .map_err(|e| e.to_string())?;
+    let sim = pipeline
+        .sim_feed_with(p.true_params)
+        .map_err(|e| e.to_string())?;
     let faulty = FaultyFeed::new(sim, pipeline.dbc.clone(), SYNC_ID, faults(p))?;
     let feed = Shifted {
         inner: faulty,

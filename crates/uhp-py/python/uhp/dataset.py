@@ -214,6 +214,7 @@ def export_file(root: str, path: str, decimate: int) -> Dict[str, Any]:
     p = Path(path)
     st = p.stat()
     res = PartResult(file=path, status="rejected", size=st.st_size, mtime_ns=st.st_mtime_ns)
+    written: List[Path] = []
     try:
         log = _uhp.read_log(path)
         res.bytes = int(log["bytes"])
@@ -227,23 +228,31 @@ def export_file(root: str, path: str, decimate: int) -> Dict[str, Any]:
         r = Path(root)
         cols = estimate_columns(msgs)
         name = f"{ident.part}.parquet"
-        res.rows = write_atomic(r, partition_dir(r, ESTIMATES, ident.robot, ident.date, ident.session) / name,
-                                cols, const)
+        out = {t: partition_dir(r, t, ident.robot, ident.date, ident.session) / name
+               for t in (ESTIMATES, DECIMATED, DIAGNOSTICS)}
+        written.append(out[ESTIMATES])
+        res.rows = write_atomic(r, out[ESTIMATES], cols, const)
         if decimate > 1:
             keep = cols["sequence"] % decimate == 0
             dec = {k: v[keep] for k, v in cols.items()}
-            write_atomic(r, partition_dir(r, DECIMATED, ident.robot, ident.date, ident.session) / name, dec,
-                         dict(const, decimation=decimate))
-        write_atomic(r, partition_dir(r, DIAGNOSTICS, ident.robot, ident.date, ident.session) / name,
-                     diagnostics_columns(log["diagnostics"]), const)
+            written.append(out[DECIMATED])
+            write_atomic(r, out[DECIMATED], dec, dict(const, decimation=decimate))
+        written.append(out[DIAGNOSTICS])
+        write_atomic(r, out[DIAGNOSTICS], diagnostics_columns(log["diagnostics"]), const)
         res.status = "exported"
         res.robot, res.session, res.date, res.part = ident.robot, ident.session, ident.date, ident.part
         res.patient_id = ident.patient_id
         res.complete = not cut
     except LogRejected as e:
         res.message = str(e)
-    except (OSError, ValueError) as e:
-        res.message = f"cannot read: {e}"
+    except Exception as e:  # noqa: BLE001 - one log's failure must not stop the others
+        res.message = f"cannot export: {type(e).__name__}: {e}"
+    if res.status != "exported":
+        # No part of a log that failed midway stays where a query reads.
+        for f in written:
+            if f.exists():
+                f.unlink()
+        res.rows = 0
     return asdict(res)
 
 
@@ -255,6 +264,14 @@ _METRIC_COLUMNS = ["t", "flags", "q_0", "q_1", "tilt", "x_cn_0", "x_cn_1", "x_cn
 
 def write_session(root: str, robot: str, session: str, date: str, parts: List[Dict[str, Any]]) -> Dict[str, Any]:
     """Recompute one session's row from its exported parts (a worker process)."""
+    try:
+        return _write_session(root, robot, session, date, parts)
+    except Exception as e:  # noqa: BLE001 - reported, the other sessions go on
+        return {"robot": robot, "session": session, "date": date, "metrics": None,
+                "warning": f"no session row: {type(e).__name__}: {e}"}
+
+
+def _write_session(root: str, robot: str, session: str, date: str, parts: List[Dict[str, Any]]) -> Dict[str, Any]:
     pa, pq = _pa()
     r = Path(root)
     est_dir = partition_dir(r, ESTIMATES, robot, date, session)
