@@ -153,7 +153,7 @@ def test_bad_logs_are_reported_by_name_and_the_others_exported(small_fleet, tmp_
     why = {Path(f.file).name: f.message for f in rep.rejected}
     assert set(why) == {"garbage.mcap", "cut-in-first-chunk.mcap", "no-metadata.mcap", "imu-recorder.mcap"}
     assert "not a readable MCAP file" in why["garbage.mcap"]
-    assert "no estimate before the first damaged or missing chunk" in why["cut-in-first-chunk.mcap"]
+    assert "no estimate in an intact chunk" in why["cut-in-first-chunk.mcap"]
     assert "no uhp-daemon metadata record" in why["no-metadata.mcap"]
     assert "another program" in why["imu-recorder.mcap"] and "other-recorder" in why["imu-recorder.mcap"]
     text = "\n".join(rep.lines())

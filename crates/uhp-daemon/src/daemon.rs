@@ -70,11 +70,36 @@ impl Pipeline {
         // Fail on a bad SYNC signal now rather than at run time.
         Assembler::new(dbc.clone(), mapping.clone(), &config.bus)
             .map_err(|e| config.error_at("bus.sync_counter", e.to_string()))?;
-        Ok(Pipeline {
+        // What `run` would refuse, refused here (so `check-config` does too).
+        crate::system::check(&config.system)
+            .map_err(|e| config.error_at("system.cpus", e.to_string()))?;
+        let p = Pipeline {
             config,
             dbc,
             mapping,
-        })
+        };
+        if p.config.source.kind == SourceKind::Sim {
+            p.check_sim()?;
+        }
+        Ok(p)
+    }
+
+    /// The simulated robot's settings, located in the file.
+    fn check_sim(&self) -> Result<(), DaemonError> {
+        let c = &self.config;
+        if let Err(e) = uhp_dyn::sim::Simulator::new(c.params, c.sim) {
+            let key = match &e {
+                uhp_dyn::sim::SimError::Config(k) => {
+                    format!("sim.{}", k.split(':').next().unwrap_or(k).trim())
+                }
+                uhp_dyn::sim::SimError::Params(_) => "params".into(),
+                uhp_dyn::sim::SimError::Kinematics(_) => "sim.initial_q".into(),
+            };
+            return Err(c.error_at(&key, e.to_string()).into());
+        }
+        self.sim_feed()
+            .map_err(|e| c.error_at("sim.sample_period", e.to_string()))?;
+        Ok(())
     }
 
     pub fn assembler(&self) -> Assembler {
@@ -129,6 +154,8 @@ pub struct RunOptions {
     pub duration: Option<Duration>,
     /// Set by SIGTERM/SIGINT (or a test) to stop cleanly.
     pub stop: Arc<AtomicBool>,
+    /// Set by SIGHUP: finish the MCAP file and go on in a new one.
+    pub reopen: Arc<AtomicBool>,
     /// Print the status line.
     pub status: bool,
     /// The configuration file's text, stored in each MCAP file.
@@ -140,6 +167,7 @@ impl RunOptions {
         RunOptions {
             duration: None,
             stop: Arc::new(AtomicBool::new(false)),
+            reopen: Arc::new(AtomicBool::new(false)),
             status: true,
             config_text: String::new(),
         }
@@ -164,7 +192,12 @@ struct Outputs<'a> {
     estimator: Estimator,
     publisher: &'a EstimatePublisher,
     logger: Option<&'a McapLogger>,
+    /// MCAP asked for: without a logger (it could not start) every record is a drop.
+    logging: bool,
     block: bool,
+    /// The source clock now (the latest frame or idle time): when a cycle
+    /// closed on the frame clock, the log time of its estimate.
+    src_t: u64,
     published: u64,
     publish_errors: u64,
     log_dropped: u64,
@@ -179,11 +212,13 @@ struct Outputs<'a> {
 
 impl Outputs<'_> {
     fn log(&mut self, rec: LogRecord) {
-        if let Some(l) = self.logger {
-            if !l.log(rec, self.block) {
-                self.log_dropped += 1;
-                self.pending_flags |= cf::LOG_DROPPED;
-            }
+        let logged = match self.logger {
+            Some(l) => l.log(rec, self.block),
+            None => !self.logging,
+        };
+        if !logged {
+            self.log_dropped += 1;
+            self.pending_flags |= cf::LOG_DROPPED;
         }
     }
 
@@ -201,7 +236,7 @@ impl Outputs<'_> {
             Err(e) => {
                 self.publish_errors += 1;
                 if self.last_publish_error.is_none() {
-                    eprintln!("uhp-daemon: {e} (further publish errors are only counted)");
+                    crate::say!("uhp-daemon: {e} (further publish errors are only counted)");
                     self.last_publish_error = Some(e.to_string());
                 }
             }
@@ -214,7 +249,10 @@ impl Outputs<'_> {
         }
         self.cycle_flags_seen |= msg.header.cycle_flags;
         self.estimate_flags_seen |= est.flags;
-        self.log(LogRecord::Estimate(msg));
+        self.log(LogRecord::Estimate {
+            msg,
+            closed_ns: self.src_t,
+        });
     }
 
     fn merge(&self, mut c: Counters) -> Counters {
@@ -223,6 +261,7 @@ impl Outputs<'_> {
         c.log_dropped = self.log_dropped;
         c.untrusted_estimates = self.untrusted;
         c.stuck_sensor = self.stuck;
+        c.stderr_lost_lines = crate::diag::lost_lines();
         c
     }
 }
@@ -271,6 +310,8 @@ pub fn run(
     let mut publisher = EstimatePublisher::new(&cfg.outputs.service, qos)?;
     publisher.set_notify(cfg.outputs.notify);
     let description = source.describe();
+    let mut log_failed = None;
+    let fast = source.is_fast();
     let logger = if cfg.outputs.mcap {
         let mut metadata = cfg.metadata.clone();
         metadata.insert("robot_id".into(), robot_id(cfg)?);
@@ -282,7 +323,7 @@ pub fn run(
             std::fs::read_to_string(cfg.dbc_path()).unwrap_or_default(),
         );
         let o = &cfg.outputs;
-        Some(McapLogger::start(LogOptions {
+        let started = McapLogger::start(LogOptions {
             dir: o.mcap_dir.clone(),
             prefix: o.mcap_prefix.clone(),
             compression: o.compression == crate::config::Compression::Zstd,
@@ -292,19 +333,41 @@ pub fn run(
             flush_every: Duration::from_millis(o.flush_ms),
             fsync: o.fsync,
             queue: o.log_queue,
+            yield_to_loop: !fast,
             metadata,
-        })?)
+        });
+        // One policy for the log, at start and while running: estimation and
+        // publishing matter more. A log that cannot be written (a full disk)
+        // is said at once, every record is counted as dropped, and the run
+        // ends with the error (exit code 1); no empty file is left.
+        match started {
+            Ok(l) => Some(l),
+            Err(e) => {
+                crate::say!(
+                    "uhp-daemon: MCAP logging could not start: {e}; estimates are still published, \
+                     every record is dropped (counted as log drops, cycles flagged log_dropped)"
+                );
+                log_failed = Some(e);
+                None
+            }
+        }
     } else {
         None
     };
     // After the writer thread exists, so only this thread runs SCHED_FIFO.
-    crate::system::apply(&cfg.system)?;
-    let fast = source.is_fast();
+    if let Err(e) = crate::system::apply(&cfg.system) {
+        if let Some(l) = logger {
+            l.discard();
+        }
+        return Err(e.into());
+    }
     let mut out = Outputs {
         estimator,
         publisher: &publisher,
         logger: logger.as_ref(),
+        logging: cfg.outputs.mcap,
         block: fast,
+        src_t: 0,
         published: 0,
         publish_errors: 0,
         log_dropped: 0,
@@ -320,11 +383,12 @@ pub fn run(
     let notifier = Notifier::from_env();
     notifier.ready();
     if opts.status {
-        let file = logger
-            .as_ref()
-            .map(|l| l.first_file().display().to_string())
-            .unwrap_or("off".into());
-        eprintln!(
+        let file = match (&logger, &log_failed) {
+            (Some(l), _) => l.first_file().display().to_string(),
+            (None, Some(_)) => "not written (see above)".into(),
+            (None, None) => "off".into(),
+        };
+        crate::say!(
             "uhp-daemon: source {description}; publishing on iceoryx2 service `{}`; MCAP {file}",
             cfg.outputs.service
         );
@@ -333,7 +397,6 @@ pub fn run(
     let duration_ns = opts.duration.map(|d| d.as_nanos() as u64);
     let second = 1_000_000_000u64;
     let mut first_t: Option<u64> = None;
-    let mut src_t = 0u64;
     let mut next_diag = u64::MAX;
     let wall_start = Instant::now();
     let status_every = Duration::from_millis(cfg.outputs.status_ms);
@@ -361,6 +424,12 @@ pub fn run(
         if opts.stop.load(Ordering::Relaxed) {
             break;
         }
+        if opts.reopen.load(Ordering::Relaxed) {
+            opts.reopen.store(false, Ordering::Relaxed);
+            if let Some(l) = &logger {
+                l.reopen();
+            }
+        }
         let now_src = source.now_ns();
         let wait = match (asm.deadline_ns(), now_src) {
             (Some(d), Some(now)) => Duration::from_nanos(d.saturating_sub(now)).min(max_idle),
@@ -375,7 +444,7 @@ pub fn run(
                 if duration_ns.is_some_and(|d| f.t_ns.saturating_sub(t0) >= d) {
                     break;
                 }
-                src_t = src_t.max(f.t_ns);
+                out.src_t = out.src_t.max(f.t_ns);
                 // The frame that closes a cycle is logged after the
                 // estimate is published: the controller's latency first.
                 asm.on_frame(&f, &mut |c| out.on_cycle(c));
@@ -383,7 +452,7 @@ pub fn run(
             }
             SourceEvent::Idle => {
                 if let Some(now) = source.now_ns() {
-                    src_t = src_t.max(now);
+                    out.src_t = out.src_t.max(now);
                     asm.on_idle(now, &mut |c| out.on_cycle(c));
                     if let (Some(d), Some(t0)) = (duration_ns, first_t) {
                         if now.saturating_sub(t0) >= d {
@@ -396,23 +465,23 @@ pub fn run(
                 asm.counters.malformed_input += 1;
                 asm.flag_next(cf::MALFORMED_INPUT);
                 if malformed_reported < 10 {
-                    eprintln!("uhp-daemon: malformed input: {why}");
+                    crate::say!("uhp-daemon: malformed input: {why}");
                     malformed_reported += 1;
                     if malformed_reported == 10 {
-                        eprintln!("uhp-daemon: further malformed input is only counted");
+                        crate::say!("uhp-daemon: further malformed input is only counted");
                     }
                 }
             }
             SourceEvent::End => break,
         }
 
-        if src_t >= next_diag {
-            let mut d = diag(&asm, &out, src_t, source.progress());
+        if out.src_t >= next_diag {
+            let mut d = diag(&asm, &out, out.src_t, source.progress());
             d.counters.encode_clamped = source.encode_clamped();
             out.log(LogRecord::Diagnostics(d));
             out.cycle_flags_seen = 0;
             out.estimate_flags_seen = 0;
-            next_diag = next_diag.saturating_add(second).max(src_t + 1);
+            next_diag = next_diag.saturating_add(second).max(out.src_t + 1);
         }
         let now = Instant::now();
         if let Some(iv) = notifier.watchdog {
@@ -433,21 +502,24 @@ pub fn run(
                 out.subscribers,
                 source.progress(),
             );
-            eprintln!("{line}");
+            crate::say!("{line}");
             notifier.status(&line);
             next_status = now + status_every;
         }
     }
 
     asm.finish(&mut |c| out.on_cycle(c));
-    let mut d = diag(&asm, &out, src_t, source.progress());
+    let mut d = diag(&asm, &out, out.src_t, source.progress());
     d.counters.encode_clamped = source.encode_clamped();
     out.log(LogRecord::Diagnostics(d));
     notifier.stopping();
     let counters = d.counters;
     drop(out);
     // The final status comes even when logging failed (then the error).
-    let log = logger.map(|l| l.finish()).transpose();
+    let log = match log_failed {
+        Some(e) => Err(e),
+        None => logger.map(|l| l.finish()).transpose(),
+    };
     if opts.status {
         let files = log.as_ref().ok().and_then(|l| l.as_ref()).map(|l| {
             l.files
@@ -456,7 +528,7 @@ pub fn run(
                 .collect::<Vec<_>>()
                 .join(", ")
         });
-        eprintln!(
+        crate::say!(
             "{}\nuhp-daemon: stopped; MCAP: {}",
             status_line(&counters, wall_start.elapsed(), f64::NAN, false, 0, None),
             files.unwrap_or_else(|| "off".into())
@@ -496,6 +568,9 @@ pub fn status_line(
         c.error_frames,
         c.log_dropped
     );
+    if c.stderr_lost_lines > 0 {
+        s += &format!(" | stderr lost {}", c.stderr_lost_lines);
+    }
     if silent {
         s += " | BUS SILENT";
     }

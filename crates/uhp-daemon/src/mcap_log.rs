@@ -12,7 +12,7 @@ use crossbeam_channel::{bounded, Receiver, Sender, TryRecvError, TrySendError};
 use mcap::records::MessageHeader;
 use std::collections::BTreeMap;
 use std::fs::{File, OpenOptions};
-use std::io::{BufReader, BufWriter, Seek, SeekFrom, Write};
+use std::io::{BufWriter, Seek, SeekFrom, Write};
 use std::path::{Path, PathBuf};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
@@ -56,7 +56,7 @@ uint32 missing_messages\nuint32 stale_messages\nuint64 t_first_frame_ns\nuint64 
 }
 
 /// The counters in a fixed order: one table for schema and encoding.
-pub const N_COUNTERS: usize = 29;
+pub const N_COUNTERS: usize = 30;
 
 pub fn counter_fields(c: &Counters) -> [(&'static str, u64); N_COUNTERS] {
     [
@@ -89,6 +89,7 @@ pub fn counter_fields(c: &Counters) -> [(&'static str, u64); N_COUNTERS] {
         ("encode_clamped", c.encode_clamped),
         ("bus_off", c.error_classes[6]),
         ("bus_error", c.error_classes[7]),
+        ("stderr_lost_lines", c.stderr_lost_lines),
     ]
 }
 
@@ -264,7 +265,12 @@ pub fn decode_diagnostics(data: &[u8]) -> Result<DiagnosticsRecord, cdr::CdrErro
 #[derive(Clone, Copy, Debug)]
 pub enum LogRecord {
     Frame(CanFrame),
-    Estimate(EstimateMessage),
+    /// An estimate and the frame-clock time its cycle closed (its log time;
+    /// the SYNC time it was sampled at stays in the message).
+    Estimate {
+        msg: EstimateMessage,
+        closed_ns: u64,
+    },
     Diagnostics(Diagnostics),
 }
 
@@ -312,6 +318,10 @@ pub struct LogOptions {
     pub flush_every: Duration,
     pub fsync: bool,
     pub queue: usize,
+    /// Run the writer at nice +10, so the estimation loop of a live source
+    /// wins the CPU; off for a fast replay, where nothing is live and the
+    /// loop waits on the writer's queue.
+    pub yield_to_loop: bool,
     /// Written as a metadata record at the start of every file.
     pub metadata: BTreeMap<String, String>,
 }
@@ -328,6 +338,8 @@ pub struct LogSummary {
 /// Handle of the writer thread.
 pub struct McapLogger {
     tx: Option<Sender<LogRecord>>,
+    /// Asks the writer for a new file at its next flush (SIGHUP).
+    reopen: std::sync::Arc<std::sync::atomic::AtomicBool>,
     handle: Option<JoinHandle<Result<LogSummary, LogError>>>,
     first_file: PathBuf,
 }
@@ -347,13 +359,15 @@ impl McapLogger {
             .entry(SESSION_ID.into())
             .or_insert_with(|| file_stem(&first_file));
         let (tx, rx) = bounded(opts.queue);
+        let reopen = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+        let reopen_w = reopen.clone();
         let handle = std::thread::Builder::new()
             .name("uhp-mcap".into())
             .spawn(move || {
                 // Said when it happens, not only at exit: the loop goes on
                 // publishing and counts every record it can no longer log.
-                writer_thread(opts, file, rx).inspect_err(|e| {
-                    eprintln!(
+                writer_thread(opts, file, rx, &reopen_w).inspect_err(|e| {
+                    crate::say!(
                         "uhp-daemon: MCAP logging stopped: {e}; estimates are still published, \
                          further records are dropped (counted as log drops, cycles flagged log_dropped)"
                     )
@@ -365,6 +379,7 @@ impl McapLogger {
             })?;
         Ok(McapLogger {
             tx: Some(tx),
+            reopen,
             handle: Some(handle),
             first_file,
         })
@@ -384,6 +399,26 @@ impl McapLogger {
                 Ok(()) => true,
                 Err(TrySendError::Full(_)) | Err(TrySendError::Disconnected(_)) => false,
             }
+        }
+    }
+
+    /// Finish the current file and go on in a new one, at the writer's next
+    /// flush (within `flush_every`): what SIGHUP does.
+    pub fn reopen(&self) {
+        self.reopen
+            .store(true, std::sync::atomic::Ordering::Relaxed);
+    }
+
+    /// Stop without keeping anything: for a start that failed after the
+    /// logger started (no file of a run that never ran is left behind).
+    pub fn discard(self) {
+        let first = self.first_file.clone();
+        let files = match self.finish() {
+            Ok(s) => s.files,
+            Err(_) => vec![first],
+        };
+        for f in files {
+            let _ = std::fs::remove_file(f);
         }
     }
 
@@ -437,11 +472,21 @@ struct LogFile {
     est: u16,
     diag: u16,
     seq: [u32; 3],
+    /// The latest log time written to this file.
+    last_log_time: u64,
 }
 
 impl LogFile {
+    /// A new file with its header, schemas, channels and metadata on disk;
+    /// a file that cannot get them (a full disk) is removed, not left empty.
     fn create(o: &LogOptions) -> Result<LogFile, LogError> {
         let (path, file) = new_file(&o.dir, &o.prefix)?;
+        LogFile::start(o, path.clone(), file).inspect_err(|_| {
+            let _ = std::fs::remove_file(&path);
+        })
+    }
+
+    fn start(o: &LogOptions, path: PathBuf, file: File) -> Result<LogFile, LogError> {
         let mcap_err = |source| LogError::Mcap {
             path: path.clone(),
             source,
@@ -504,6 +549,7 @@ impl LogFile {
             est,
             diag,
             seq: [0; 3],
+            last_log_time: 0,
         })
     }
 
@@ -519,15 +565,10 @@ impl LogFile {
                 sum.frames += 1;
                 (self.can, 0, f.t_ns, f.t_ns)
             }
-            LogRecord::Estimate(m) => {
-                encode_estimate(buf, m);
+            LogRecord::Estimate { msg, closed_ns } => {
+                encode_estimate(buf, msg);
                 sum.estimates += 1;
-                (
-                    self.est,
-                    1,
-                    m.header.t_first_frame_ns,
-                    m.header.t_publish_ns,
-                )
+                (self.est, 1, *closed_ns, msg.header.t_publish_ns)
             }
             LogRecord::Diagnostics(d) => {
                 encode_diagnostics(buf, d);
@@ -536,6 +577,13 @@ impl LogFile {
             }
         };
         self.seq[i] = self.seq[i].wrapping_add(1);
+        // Records in non-decreasing log time (MCAP readers, `mcap doctor
+        // --strict-message-order`, chunks that do not overlap): a frame
+        // stamped before the previous record (a clock that went backwards,
+        // counted TIME_BACKWARDS) is logged at that record's time; its
+        // message keeps the stamp it came with.
+        let log_time = log_time.max(self.last_log_time);
+        self.last_log_time = log_time;
         let header = MessageHeader {
             channel_id,
             sequence: self.seq[i],
@@ -577,7 +625,7 @@ impl LogFile {
 pub const WRITER_TICK: Duration = Duration::from_millis(5);
 const DRAIN_BATCH: usize = 1024;
 
-/// The writer yields to the estimation loop: nice +10 for this thread only
+/// The writer yields to a live estimation loop: nice +10 for this thread only
 /// (Linux `setpriority` on a thread id; raising niceness needs no privilege).
 fn lower_priority() {
     // SAFETY: plain syscalls; gettid has no arguments, setpriority takes ints.
@@ -591,11 +639,14 @@ fn writer_thread(
     o: LogOptions,
     first: LogFile,
     rx: Receiver<LogRecord>,
+    reopen: &std::sync::atomic::AtomicBool,
 ) -> Result<LogSummary, LogError> {
     let mut sum = LogSummary::default();
     let mut file = first;
     let mut buf = Vec::with_capacity(1024);
-    lower_priority();
+    if o.yield_to_loop {
+        lower_priority();
+    }
     let mut next_flush = Instant::now() + o.flush_every;
     loop {
         // Drain what is queued, then sleep a tick: the writer never parks on
@@ -625,7 +676,8 @@ fn writer_thread(
             file.flush()?;
             next_flush = Instant::now() + o.flush_every;
             let size = std::fs::metadata(&file.path).map(|m| m.len()).unwrap_or(0);
-            if size >= o.rotate_bytes || file.opened.elapsed() >= o.rotate_after {
+            let asked = reopen.swap(false, std::sync::atomic::Ordering::Relaxed);
+            if asked || size >= o.rotate_bytes || file.opened.elapsed() >= o.rotate_after {
                 let next = LogFile::create(&o)?;
                 let done = std::mem::replace(&mut file, next);
                 sum.files.push(done.finish()?);
@@ -705,89 +757,16 @@ pub fn log_files(path: &Path) -> std::io::Result<Vec<PathBuf>> {
     }
 }
 
-/// One message read back from a log.
-#[allow(clippy::large_enum_variant)]
-pub enum Logged {
-    Frame(CanFrame),
-    Estimate(EstimateMessage),
-    /// A diagnostics record (not decoded here; Python and Foxglove read them).
-    Diagnostics,
-}
+pub use crate::mcap_read::{LogReader, Logged, MAX_RECORD_LEN};
 
-/// Reads a daemon log linearly, tolerating a cut tail (after SIGKILL or
-/// power loss everything up to the last flushed chunk is returned). Yields
-/// `Err` once for the undecodable rest and then ends.
-pub struct LogReader {
-    inner: mcap::io::MessageReader<BufReader<Counted>>,
-    read: std::rc::Rc<std::cell::Cell<u64>>,
-    done: bool,
-}
-
-/// A file that counts the bytes read from it (for replay progress).
-pub struct Counted {
-    file: File,
-    read: std::rc::Rc<std::cell::Cell<u64>>,
-}
-impl std::io::Read for Counted {
-    fn read(&mut self, buf: &mut [u8]) -> std::io::Result<usize> {
-        let n = self.file.read(buf)?;
-        self.read.set(self.read.get() + n as u64);
-        Ok(n)
-    }
-}
-
-/// The largest record or decompressed chunk a log reader accepts (bytes).
-pub const MAX_RECORD_LEN: usize = 256 << 20;
-
-impl LogReader {
-    pub fn open(path: &Path) -> std::io::Result<LogReader> {
-        let read = std::rc::Rc::new(std::cell::Cell::new(0));
-        let f = Counted {
-            file: File::open(path)?,
-            read: read.clone(),
-        };
-        // A corrupt length must be an error, not a huge allocation (found by
-        // the mcap_replay fuzz target): no record or chunk of ours comes near this.
-        let opts = mcap::sans_io::LinearReaderOptions::default()
-            .with_skip_end_magic(true)
-            .with_record_length_limit(MAX_RECORD_LEN);
-        Ok(LogReader {
-            inner: mcap::io::MessageReader::new_with_options(BufReader::new(f), opts),
-            read,
-            done: false,
-        })
-    }
-
-    /// Bytes of the file consumed so far.
-    pub fn bytes_read(&self) -> u64 {
-        self.read.get()
-    }
-}
-
-impl Iterator for LogReader {
-    type Item = Result<Logged, String>;
-    fn next(&mut self) -> Option<Self::Item> {
-        if self.done {
-            return None;
-        }
-        loop {
-            match self.inner.next()? {
-                Ok(m) => {
-                    let r = match m.channel.topic.as_str() {
-                        TOPIC_CAN => decode_frame(&m.data).map(Logged::Frame),
-                        TOPIC_ESTIMATE => decode_estimate(&m.data).map(Logged::Estimate),
-                        TOPIC_DIAGNOSTICS => Ok(Logged::Diagnostics),
-                        _ => continue,
-                    };
-                    return Some(r.map_err(|e| format!("{} message: {e}", m.channel.topic)));
-                }
-                Err(e) => {
-                    self.done = true;
-                    return Some(Err(e.to_string()));
-                }
-            }
-        }
-    }
+/// What `recover` kept and skipped.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Recovered {
+    pub messages: u64,
+    /// Metadata records (the daemon's version, configuration and DBC).
+    pub metadata: u64,
+    /// Damaged chunks or records left out (a cut tail is one).
+    pub skipped: u64,
 }
 
 /// Everything of one log file an offline reader needs, in file order.
@@ -798,7 +777,7 @@ pub struct LogContents {
     pub profile: String,
     /// Every metadata record: (name, key-values).
     pub metadata: Vec<(String, BTreeMap<String, String>)>,
-    /// (topic, schema name) of every channel.
+    /// (topic, schema name) of every channel, by channel id.
     pub channels: Vec<(String, String)>,
     pub estimates: Vec<EstimateMessage>,
     pub diagnostics: Vec<DiagnosticsRecord>,
@@ -806,73 +785,38 @@ pub struct LogContents {
     pub frames: u64,
     /// The data-end record was reached (the writer finished the file).
     pub complete: bool,
-    /// Why reading stopped before that: a cut tail (crash) or corruption.
-    /// Messages of a chunk that is not whole are never returned.
+    /// Damaged pieces skipped (a chunk failing its CRC, a cut tail, an
+    /// undecodable message); reading went on after each.
+    pub skipped: u64,
+    /// Why the first of them was skipped (and how many more were).
     pub problem: Option<String>,
     /// File size (bytes).
     pub bytes: u64,
 }
 
-/// Reads a whole log: messages only from chunks whose CRC checks (a chunk cut
-/// by a crash is dropped whole), undecodable messages end the read as a problem.
+/// Reads a whole log through [`crate::mcap_read::Records`]: messages only from
+/// chunks whose CRC checks, a damaged piece skipped and reading resumed.
 pub fn read_contents(path: &Path) -> std::io::Result<LogContents> {
-    use mcap::records::Record;
-    use mcap::sans_io::linear_reader::{LinearReadEvent, LinearReader};
-    use std::io::Read;
-    let mut file = File::open(path)?;
+    use crate::mcap_read::{Item, Records};
+    let mut records = Records::open(path)?;
     let mut out = LogContents {
-        bytes: file.metadata()?.len(),
+        bytes: std::fs::metadata(path)?.len(),
         ..Default::default()
     };
-    let opts = mcap::sans_io::LinearReaderOptions::default()
-        .with_skip_end_magic(true)
-        .with_prevalidate_chunk_crcs(true)
-        .with_record_length_limit(MAX_RECORD_LEN);
-    let mut reader = LinearReader::new_with_options(opts);
-    let mut topics: BTreeMap<u16, String> = BTreeMap::new();
-    let mut schemas: BTreeMap<u16, String> = BTreeMap::new();
-    while let Some(event) = reader.next_event() {
-        let (opcode, data) = match event {
-            Ok(LinearReadEvent::ReadRequest(n)) => {
-                let got = file.read(reader.insert(n))?;
-                reader.notify_read(got);
-                continue;
-            }
-            Ok(LinearReadEvent::Record { opcode, data }) => (opcode, data),
-            Err(e) => {
-                out.problem = Some(e.to_string());
-                break;
-            }
-        };
-        let record = match mcap::parse_record(opcode, data) {
-            Ok(r) => r,
-            Err(e) => {
-                out.problem = Some(e.to_string());
-                break;
-            }
-        };
-        let decoded = match record {
-            Record::Header(h) => {
-                out.library = h.library;
-                out.profile = h.profile;
-                Ok(())
-            }
-            Record::Schema { header, .. } => {
-                schemas.insert(header.id, header.name);
-                Ok(())
-            }
-            Record::Channel(c) => {
-                let schema = schemas.get(&c.schema_id).cloned().unwrap_or_default();
-                out.channels.push((c.topic.clone(), schema));
-                topics.insert(c.id, c.topic);
-                Ok(())
-            }
-            Record::Metadata(m) => {
+    let mut first_problem = None;
+    while let Some(item) = records.next() {
+        let decoded = match item {
+            Item::Metadata(m) => {
                 out.metadata.push((m.name, m.metadata));
                 Ok(())
             }
-            Record::Message { header, data } => {
-                match topics.get(&header.channel_id).map(String::as_str) {
+            Item::Corrupt(why) => Err(why),
+            Item::Message { header, data } => {
+                match records
+                    .channels
+                    .get(&header.channel_id)
+                    .map(|c| c.topic.as_str())
+                {
                     Some(TOPIC_ESTIMATE) => decode_estimate(&data)
                         .map(|m| out.estimates.push(m))
                         .map_err(|e| format!("{TOPIC_ESTIMATE} message: {e}")),
@@ -883,33 +827,53 @@ pub fn read_contents(path: &Path) -> std::io::Result<LogContents> {
                         out.frames += 1;
                         Ok(())
                     }
-                    _ => Ok(()),
+                    Some(_) => Ok(()),
+                    None => Err(format!("message on unknown channel {}", header.channel_id)),
                 }
             }
-            Record::MessageIndex(_) => Ok(()),
-            Record::Chunk { .. } => Ok(()),
-            Record::DataEnd(_) | Record::Footer(_) => {
-                out.complete = true;
-                break;
-            }
-            _ => Ok(()),
         };
-        if let Err(e) = decoded {
-            out.problem = Some(e);
-            break;
+        if let Err(why) = decoded {
+            out.skipped += 1;
+            first_problem.get_or_insert(why);
         }
     }
+    out.problem = first_problem.map(|why| match out.skipped {
+        1 => why,
+        n => format!("{why} (and {} more damaged pieces skipped)", n - 1),
+    });
+    if let Some(h) = records.header.take() {
+        out.library = h.library;
+        out.profile = h.profile;
+    }
+    out.complete = records.reached_end;
+    let mut channels: Vec<_> = records.channels.values().collect();
+    channels.sort_by_key(|c| c.id);
+    out.channels = channels
+        .into_iter()
+        .map(|c| {
+            let schema = records.schemas.get(&c.schema_id);
+            (
+                c.topic.clone(),
+                schema.map(|s| s.header.name.clone()).unwrap_or_default(),
+            )
+        })
+        .collect();
     Ok(out)
 }
 
-/// Rewrite a cut log into a complete one (what `mcap recover` does); returns
-/// the number of messages kept.
-pub fn recover(input: &Path, output: &Path) -> Result<u64, LogError> {
+/// Rewrite a cut or damaged log into a complete one (what `mcap recover`
+/// does): every message of an intact chunk, every metadata record, with the
+/// original schema and channel ids.
+pub fn recover(input: &Path, output: &Path) -> Result<Recovered, LogError> {
     let io = |source, p: &Path| LogError::Io {
         path: p.to_path_buf(),
         source,
     };
-    let f = File::open(input).map_err(|e| io(e, input))?;
+    let mcap_err = |source| LogError::Mcap {
+        path: output.into(),
+        source,
+    };
+    let mut records = crate::mcap_read::Records::open(input).map_err(|e| io(e, input))?;
     let out = OpenOptions::new()
         .write(true)
         .create_new(true)
@@ -917,26 +881,51 @@ pub fn recover(input: &Path, output: &Path) -> Result<u64, LogError> {
         .map_err(|e| io(e, output))?;
     let mut w = mcap::WriteOptions::new()
         .profile("ros2")
+        .library(concat!("uhp-daemon ", env!("CARGO_PKG_VERSION")))
         .compression(Some(mcap::Compression::Zstd))
         .create(BufWriter::new(out))
-        .map_err(|source| LogError::Mcap {
-            path: output.into(),
-            source,
-        })?;
-    let opts = mcap::sans_io::LinearReaderOptions::default().with_skip_end_magic(true);
-    let mut n = 0;
-    for m in mcap::io::MessageReader::new_with_options(BufReader::new(f), opts) {
-        let Ok(m) = m else { break };
-        w.write(&m).map_err(|source| LogError::Mcap {
-            path: output.into(),
-            source,
-        })?;
-        n += 1;
+        .map_err(mcap_err)?;
+    let mut added = std::collections::HashSet::new();
+    let mut n = Recovered::default();
+    while let Some(item) = records.next() {
+        match item {
+            crate::mcap_read::Item::Message { header, data } => {
+                let id = header.channel_id;
+                if added.insert(id) {
+                    let Some(c) = records.channels.get(&id).cloned() else {
+                        n.skipped += 1;
+                        added.remove(&id);
+                        continue;
+                    };
+                    if let Some(s) = records.schemas.get(&c.schema_id) {
+                        w.add_schema_with_id(
+                            s.header.id,
+                            &s.header.name,
+                            &s.header.encoding,
+                            &s.data,
+                        )
+                        .map_err(mcap_err)?;
+                    }
+                    w.add_channel_with_id(
+                        c.id,
+                        c.schema_id,
+                        &c.topic,
+                        &c.message_encoding,
+                        &c.metadata,
+                    )
+                    .map_err(mcap_err)?;
+                }
+                w.write_to_known_channel(&header, &data).map_err(mcap_err)?;
+                n.messages += 1;
+            }
+            crate::mcap_read::Item::Metadata(m) => {
+                w.write_metadata(&m).map_err(mcap_err)?;
+                n.metadata += 1;
+            }
+            crate::mcap_read::Item::Corrupt(_) => n.skipped += 1,
+        }
     }
-    w.finish().map_err(|source| LogError::Mcap {
-        path: output.into(),
-        source,
-    })?;
+    w.finish().map_err(mcap_err)?;
     Ok(n)
 }
 

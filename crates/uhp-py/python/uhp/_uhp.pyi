@@ -298,17 +298,22 @@ def identify(
     plot: Optional[PathLike] = ...,
     hold: Optional[List[str]] = ...,
     threshold: Optional[float] = ...,
+    holdout: Optional[float] = ...,
+    write_anyway: bool = ...,
 ) -> Dict[str, Any]:
     """`uhp-daemon identify`: fit the parameters to a daemon MCAP log decoded with `config`
     (its [params] are the prior); {"params": Params, "parameters": [dict], "residuals": [dict],
-    "samples": int, "seconds": float}. Writes the parameter file / PNG when `out` / `plot` given."""
+    "held_out": dict, "samples": int, "seconds": float}. Writes the parameter file / PNG when
+    `out` / `plot` given; writing is refused (ValueError) when the fit is worse than the prior on
+    the held-out last `holdout` of the log, unless `write_anyway`."""
 
 def read_mcap_arrays(path: PathLike) -> Tuple[np.ndarray, np.ndarray, int, List[str]]:
     """(messages, frames, diagnostics count, problems) of daemon MCAP logs."""
 
 def read_log(path: PathLike) -> Dict[str, Any]:
     """One daemon log file whole: messages, diagnostics columns, metadata
-    records, channels, library, profile, frames, complete, problem, bytes."""
+    records, channels, library, profile, frames, complete, problem, skipped,
+    bytes. Damaged chunks are skipped and reading resumes after them."""
 
 def message_layout() -> List[Tuple[str, str, int, int]]:
     """The daemon's payload layout: (name, C type, count, offset)."""

@@ -109,7 +109,7 @@ def identify_log(path: Path, log: Dict[str, Any]) -> Identity:
     msgs = log["messages"]
     if len(msgs) == 0:
         why = log["problem"] or "the log holds no estimate"
-        raise LogRejected(f"no estimate before the first damaged or missing chunk: {why}")
+        raise LogRejected(f"no estimate in an intact chunk: {why}")
     versions = np.unique(msgs["header"]["layout_version"])
     if versions.tolist() != [_uhp.LAYOUT_VERSION]:
         raise LogRejected(f"payload layout version {versions.tolist()}, this reader knows {_uhp.LAYOUT_VERSION}")
@@ -223,7 +223,9 @@ def export_file(root: str, path: str, decimate: int) -> Dict[str, Any]:
         cut = not log["complete"]
         if cut:
             why = log["problem"] or "no data-end record"
-            res.message = f"cut log (after a crash?): exported up to its last whole chunk ({why})"
+            res.message = f"cut log (after a crash?): exported its intact chunks ({why})"
+        elif log["problem"]:
+            res.message = f"damaged chunks skipped, the intact rest exported ({log['problem']})"
         const = dict(schema_version=SCHEMA_VERSION, patient_id=ident.patient_id, part=ident.part, complete=not cut)
         r = Path(root)
         cols = estimate_columns(msgs)
