@@ -10,7 +10,7 @@ use crate::mcap_log::{
     decode_estimate, decode_frame, TOPIC_CAN, TOPIC_DIAGNOSTICS, TOPIC_ESTIMATE,
 };
 use crate::payload::EstimateMessage;
-use mcap::records::{op, Channel, MessageHeader, Metadata, Record, SchemaHeader};
+use mcap::records::{op, Channel, Header, MessageHeader, Metadata, Record, SchemaHeader};
 use std::collections::{HashMap, VecDeque};
 use std::fs::File;
 use std::io::{BufReader, Read, Seek, SeekFrom};
@@ -50,6 +50,10 @@ pub struct Records {
     /// Every schema and channel seen (data section and summary).
     pub schemas: HashMap<u16, Schema>,
     pub channels: HashMap<u16, Channel>,
+    /// The header record (library, profile), once read.
+    pub header: Option<Header>,
+    /// The data-end (or footer) record was reached: the writer finished the file.
+    pub reached_end: bool,
 }
 
 /// Bytes of a record's opcode and length.
@@ -68,6 +72,8 @@ impl Records {
             done: false,
             schemas: HashMap::new(),
             channels: HashMap::new(),
+            header: None,
+            reached_end: false,
         };
         let mut magic = [0u8; 8];
         let ok = r.file.read_exact(&mut magic).is_ok() && magic == mcap::MAGIC;
@@ -254,14 +260,15 @@ impl Records {
         self.pos = at + RECORD_HEAD + n;
         if matches!(opcode, op::DATA_END | op::FOOTER) {
             // The summary follows: read at open.
+            self.reached_end = true;
             self.done = true;
             return;
         }
         if !matches!(
             opcode,
-            op::CHUNK | op::SCHEMA | op::CHANNEL | op::MESSAGE | op::METADATA
+            op::HEADER | op::CHUNK | op::SCHEMA | op::CHANNEL | op::MESSAGE | op::METADATA
         ) {
-            return; // the header, indexes, attachments: not ours to replay
+            return; // indexes, attachments: not ours to replay
         }
         let body = match self.read_at(at + RECORD_HEAD, n as usize) {
             Ok(b) => b.to_vec(),
@@ -312,6 +319,7 @@ impl Records {
                 data: data.into_owned(),
             }),
             Record::Metadata(m) => self.queue.push_back(Item::Metadata(m)),
+            Record::Header(h) => self.header = Some(h),
             other => self.remember(&other),
         }
     }

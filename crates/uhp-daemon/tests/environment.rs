@@ -372,6 +372,51 @@ fn recover_keeps_the_metadata_and_the_intact_chunks_after_a_damaged_one() {
     assert_eq!(back.frames.len(), full.frames.len() - lost - last);
 }
 
+#[test]
+fn read_contents_skips_a_damaged_chunk_and_tells_a_cut_file_from_a_complete_one() {
+    use uhp_daemon::mcap_log::read_contents;
+    let (dir, log) = record("env-contents", "2");
+    let full = read_contents(&log).unwrap();
+    assert!(
+        full.complete && full.skipped == 0 && full.problem.is_none(),
+        "{:?}",
+        full.problem
+    );
+    assert!(full.library.starts_with("uhp-daemon ") && full.profile == "ros2");
+    assert_eq!(full.metadata.len(), 1);
+    assert!(!full.estimates.is_empty() && !full.diagnostics.is_empty());
+    let mut bytes = std::fs::read(&log).unwrap();
+    let ch = chunks(&bytes);
+    assert!(ch.len() >= 6, "{} chunks", ch.len());
+    bytes[ch[2].0 + ch[2].1 / 2] ^= 0xFF;
+    let damaged = dir.join("damaged.mcap");
+    std::fs::write(&damaged, &bytes).unwrap();
+    let d = read_contents(&damaged).unwrap();
+    // The damaged chunk is left out, the intact ones after it are read.
+    assert!(
+        d.complete && d.skipped == 1 && d.problem.is_some(),
+        "{} {:?}",
+        d.skipped,
+        d.problem
+    );
+    assert!(d.estimates.len() < full.estimates.len());
+    assert_eq!(
+        d.estimates.last().map(|m| m.header.sequence),
+        full.estimates.last().map(|m| m.header.sequence)
+    );
+    bytes.truncate(ch[ch.len() - 1].0 + 100);
+    let cut = dir.join("cut.mcap");
+    std::fs::write(&cut, &bytes).unwrap();
+    let c = read_contents(&cut).unwrap();
+    assert!(
+        !c.complete && c.skipped == 2,
+        "{} {:?}",
+        c.skipped,
+        c.problem
+    );
+    assert!(c.estimates.len() < d.estimates.len() && c.metadata.len() == 1);
+}
+
 fn run_ok_stdout(args: &[&str]) -> String {
     let out = Command::new(bin()).args(args).output().unwrap();
     assert!(
