@@ -13,8 +13,9 @@ use std::time::Duration;
 use uhp_daemon::config::{Config, Pacing};
 use uhp_daemon::daemon::{run, Pipeline, RunOptions};
 use uhp_daemon::identify::{fit, identify, samples_from_log, IdentOptions, Identification};
-use uhp_dyn::rng::Rng;
-use uhp_dyn::{Estimator, EstimatorConfig, PoseSource, Simulator};
+use uhp_sim::rng::Rng;
+use uhp_dyn::{Estimator, EstimatorConfig, PoseSource};
+use uhp_sim::{Simulator};
 use uhp_kin::Params;
 use validation::baseline::PlainEstimator;
 use validation::run::{Run, ScenarioResult, Variant};
@@ -225,7 +226,7 @@ const SESSION_CONFIG: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/config/sim.to
 fn record_session(
     truth: Params,
     seed: u64,
-    motors: Option<uhp_dyn::sim::MotorProfile>,
+    motors: Option<uhp_sim::sim::MotorProfile>,
     seconds: u64,
     dir: &std::path::Path,
 ) {
@@ -243,7 +244,7 @@ fn session_fit(
     name: &str,
     truth: Params,
     seed: u64,
-    motors: Option<uhp_dyn::sim::MotorProfile>,
+    motors: Option<uhp_sim::sim::MotorProfile>,
     seconds: u64,
 ) -> Identification {
     let dir = scratch(name);
@@ -263,7 +264,7 @@ fn session_fit(
 fn session_never_worse(
     name: &str,
     seed: u64,
-    motors: Option<uhp_dyn::sim::MotorProfile>,
+    motors: Option<uhp_sim::sim::MotorProfile>,
     seconds: u64,
 ) {
     let truth = scenario::mismatched(Params::default());
@@ -327,7 +328,7 @@ fn identification_on_a_session_log_never_makes_the_estimate_worse() {
 
 #[test]
 fn identification_on_another_session_log_never_makes_the_estimate_worse() {
-    let mut m = uhp_dyn::sim::MotorProfile::default();
+    let mut m = uhp_sim::sim::MotorProfile::default();
     m.amplitude = [0.35, 0.45];
     m.period = [3.3, 4.1];
     session_never_worse("session-b", 17, Some(m), 16);

@@ -1,7 +1,8 @@
 //! Inputs shared by the benchmarks, and the stateless core of one step.
 #![allow(dead_code)]
 use nalgebra::{Matrix2, Matrix3x2, Vector2, Vector3};
-use uhp_dyn::{Sample, SimConfig, Simulator};
+use uhp_dyn::{Sample};
+use uhp_sim::{SimConfig, Simulator};
 use uhp_kin::{KinError, Params};
 
 /// Inputs of the stateless core: what one estimator step feeds the model.
@@ -60,7 +61,7 @@ pub fn stateless_core(p: &Params, i: &CoreInput) -> Result<CoreOutput, KinError>
 }
 
 /// The simulated robot with a patient pushing: `n` steps of 1 ms.
-pub fn simulate(n: usize) -> Vec<uhp_dyn::SimStep> {
+pub fn simulate(n: usize) -> Vec<uhp_sim::SimStep> {
     let mut cfg = SimConfig::default();
     cfg.human.enabled = true;
     let mut sim = Simulator::new(Params::default(), cfg).expect("default simulator");

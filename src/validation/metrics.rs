@@ -11,7 +11,8 @@
 //!   peak-to-peak range of a component of the true observable force.
 use nalgebra::{Vector2, Vector3};
 use uhp_dyn::pantograph::f_tr_tangent;
-use uhp_dyn::{Estimate, Sample, Truth};
+use uhp_dyn::{Estimate, Sample};
+use uhp_sim::{Truth};
 use uhp_kin::Params;
 
 /// Mean and max of a set of errors, with the count of samples that had no

@@ -6,10 +6,9 @@ use super::scenario::{Scenario, Test, SETTLE_S};
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Mutex;
 use std::time::{Duration, Instant};
-use uhp_dyn::rng::Rng;
-use uhp_dyn::{
-    Estimate, Estimator, EstimatorConfig, MotionFilter, PoseSource, Sample, Simulator, Truth,
-};
+use uhp_sim::rng::Rng;
+use uhp_dyn::{Estimate, Estimator, EstimatorConfig, MotionFilter, PoseSource, Sample};
+use uhp_sim::{Simulator, Truth};
 use uhp_kin::Params;
 
 /// The estimators compared.

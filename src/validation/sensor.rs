@@ -9,8 +9,9 @@ use super::plot::{self, Panel, Series, PALETTE};
 use std::f64::consts::PI;
 use std::fmt::Write;
 use std::path::Path;
-use uhp_dyn::patient::{ForceKind, PatientForce};
-use uhp_dyn::{Estimate, Estimator, EstimatorConfig, MotionFilter, SimConfig, Simulator, Truth};
+use uhp_sim::patient::{ForceKind, PatientForce};
+use uhp_dyn::{Estimate, Estimator, EstimatorConfig, MotionFilter};
+use uhp_sim::{SimConfig, Simulator, Truth};
 use uhp_kin::Params;
 
 /// The estimators characterized; the momentum observer is read from the

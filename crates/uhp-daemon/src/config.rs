@@ -7,7 +7,7 @@
 use serde::Deserialize;
 use std::path::{Path, PathBuf};
 use uhp_dyn::estimator::EstimatorConfig;
-use uhp_dyn::sim::SimConfig;
+use uhp_sim::sim::SimConfig;
 use uhp_kin::Params;
 
 /// A configuration problem, located in the file when possible.

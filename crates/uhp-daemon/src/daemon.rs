@@ -88,13 +88,13 @@ impl Pipeline {
     /// The simulated robot's settings, located in the file.
     fn check_sim(&self) -> Result<(), DaemonError> {
         let c = &self.config;
-        if let Err(e) = uhp_dyn::sim::Simulator::new(c.params, c.sim) {
+        if let Err(e) = uhp_sim::sim::Simulator::new(c.params, c.sim) {
             let key = match &e {
-                uhp_dyn::sim::SimError::Config(k) => {
+                uhp_sim::sim::SimError::Config(k) => {
                     format!("sim.{}", k.split(':').next().unwrap_or(k).trim())
                 }
-                uhp_dyn::sim::SimError::Params(_) => "params".into(),
-                uhp_dyn::sim::SimError::Kinematics(_) => "sim.initial_q".into(),
+                uhp_sim::sim::SimError::Params(_) => "params".into(),
+                uhp_sim::sim::SimError::Kinematics(_) => "sim.initial_q".into(),
             };
             return Err(c.error_at(&key, e.to_string()).into());
         }

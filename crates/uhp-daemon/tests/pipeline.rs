@@ -10,7 +10,7 @@ use std::time::{Duration, Instant};
 use uhp_daemon::config::Config;
 use uhp_daemon::payload::{EstimateMessage, LAYOUT_VERSION};
 use uhp_daemon::publish::{EstimateSubscriber, Qos};
-use uhp_dyn::sim::Simulator;
+use uhp_sim::sim::Simulator;
 
 const CYCLES: usize = 10_000;
 

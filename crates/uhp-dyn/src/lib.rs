@@ -1,4 +1,4 @@
-//! # uhp-dyn: dynamics, estimator and simulator of the UHP (wrist mode)
+//! # uhp-dyn: dynamics and estimator of the UHP (wrist mode)
 //!
 //! `#![no_std]`, no `alloc`. Builds on `uhp-kin`:
 //! - [`sea`]: cable tensions with pretension and slack, F_Tr (Eq. 10), spring
@@ -10,9 +10,9 @@
 //!   tau_c, F_Cn) as one call, for batches;
 //! - [`observer`]: the generalized-momentum observer;
 //! - [`estimator`]: the streaming, fixed-size estimator;
-//! - [`monitor`]: the stuck-sensor test it runs on every sample;
-//! - [`sim`]: a deterministic simulator of the whole robot, with the
-//!   patient-force models of [`patient`].
+//! - [`monitor`]: the stuck-sensor test it runs on every sample.
+//!
+//! The simulated robot is the `uhp-sim` crate: a controller never runs it.
 #![no_std]
 #![forbid(unsafe_code)]
 // The negated comparisons (`!(x > y)`) reject NaN on purpose.
@@ -25,10 +25,7 @@ pub mod filter;
 pub mod monitor;
 pub mod observer;
 pub mod pantograph;
-pub mod patient;
-pub mod rng;
 pub mod sea;
-pub mod sim;
 pub mod types;
 
 pub use contact::{ContactForceEstimate, ContactForceInput, ContactForceModel, LANES};
@@ -39,11 +36,9 @@ pub use pantograph::{
     f_tr_tangent, f_tr_tangent_from_contact, forward_dynamics, gravity, inverse_dynamics,
     kinetic_energy, mass_matrix, mass_matrix_derivative, potential_energy, DynTerms,
 };
-pub use patient::{ForceKind, PatientForce};
 pub use sea::{
     elongation_from_motor_torque, motor_torque, spring_torque_from_motor, spring_torques, tensions,
     transmission_force, transmission_force_from_directions,
 };
-pub use sim::{SimConfig, SimError, SimStep, Simulator, Truth};
 pub use types::{Estimate, Flags, InclinometerKind, Sample};
 pub use uhp_kin;

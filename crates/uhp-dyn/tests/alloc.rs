@@ -2,6 +2,7 @@
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::sync::atomic::{AtomicUsize, Ordering};
 use uhp_dyn::*;
+use uhp_sim::*;
 use uhp_kin::Params;
 
 struct Counting;

@@ -1,6 +1,7 @@
 //! The streaming estimator on the simulated robot, and its handling of bad
 //! and missing input.
 use uhp_dyn::*;
+use uhp_sim::*;
 use uhp_kin::Params;
 
 fn sim(human: bool, noise: bool) -> Simulator {
@@ -363,7 +364,7 @@ fn the_motor_model_holds_through_drum_reversals() {
 /// lower noise floor (no contact force) but a longer delay.
 #[test]
 fn force_observer_bandwidth_trades_noise_for_delay() {
-    use uhp_dyn::{ForceKind, PatientForce};
+    use uhp_sim::{ForceKind, PatientForce};
     let p = Params::default();
     let run = |bw: f64, amplitude: f64| {
         let mut force = PatientForce {

@@ -5,6 +5,7 @@
 //! normal run are never flagged.
 use uhp_dyn::monitor::Monitor;
 use uhp_dyn::*;
+use uhp_sim::*;
 use uhp_kin::Params;
 
 #[derive(Clone, Copy, Debug, PartialEq)]

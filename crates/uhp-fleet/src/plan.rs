@@ -2,7 +2,7 @@
 //! patient is set for that week, which faults a session gets. Pure and
 //! deterministic in the spec (the same spec plans the same fleet).
 
-use uhp_dyn::sim::SimConfig;
+use uhp_sim::sim::SimConfig;
 use uhp_kin::Params;
 
 pub struct FleetSpec {
@@ -62,7 +62,7 @@ fn progress(w: usize, weeks: usize) -> f64 {
 }
 
 /// Patient `k` in week `w`: reach, pull and pace grow with the weeks.
-fn patient(base: &SimConfig, k: usize, w: usize, weeks: usize) -> uhp_dyn::sim::HumanConfig {
+fn patient(base: &SimConfig, k: usize, w: usize, weeks: usize) -> uhp_sim::sim::HumanConfig {
     let p = progress(w, weeks);
     let kind = (k % 3) as f64;
     let mut h = base.human;
@@ -79,7 +79,7 @@ fn patient(base: &SimConfig, k: usize, w: usize, weeks: usize) -> uhp_dyn::sim::
 /// The exercise the robot guides patient `k` through in week `w`: the
 /// therapist widens the drums' strokes (x0.5 -> x1) and quickens them as the
 /// patient improves.
-fn exercise(base: &SimConfig, k: usize, w: usize, weeks: usize) -> uhp_dyn::sim::MotorProfile {
+fn exercise(base: &SimConfig, k: usize, w: usize, weeks: usize) -> uhp_sim::sim::MotorProfile {
     let p = progress(w, weeks);
     let mut m = base.motors;
     let scale = (0.9 + 0.05 * (k % 3) as f64) * (0.5 + 0.5 * p);

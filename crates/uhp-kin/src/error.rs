@@ -30,7 +30,4 @@ impl core::fmt::Display for KinError {
     }
 }
 
-#[cfg(feature = "std")]
-extern crate std;
-#[cfg(feature = "std")]
-impl std::error::Error for KinError {}
+impl core::error::Error for KinError {}

@@ -340,7 +340,4 @@ impl core::fmt::Display for ParamError {
     }
 }
 
-#[cfg(feature = "std")]
-extern crate std;
-#[cfg(feature = "std")]
-impl std::error::Error for ParamError {}
+impl core::error::Error for ParamError {}

@@ -7,7 +7,8 @@
 //!     cargo run --release -p uhp-py --example reference_values -- out.json
 use nalgebra::{Matrix2, Matrix3, Matrix3x2, Vector2, Vector3};
 use serde_json::{json, Map, Value};
-use uhp_dyn::{EstimatorConfig, MomentumObserver, SimConfig};
+use uhp_dyn::{EstimatorConfig, MomentumObserver};
+use uhp_sim::{SimConfig};
 use uhp_kin::{KinError, Params};
 
 /// A small deterministic generator (SplitMix64), uniform in [lo, hi).
@@ -546,7 +547,7 @@ fn main() {
         ..SimConfig::default()
     };
     sim_cfg.human.enabled = true;
-    let mut sim = uhp_dyn::Simulator::new(p, sim_cfg).expect("default sim");
+    let mut sim = uhp_sim::Simulator::new(p, sim_cfg).expect("default sim");
     let mut est =
         uhp_dyn::Estimator::new(p, EstimatorConfig::default()).expect("default estimator");
     let mut obs = MomentumObserver::new([120.0, 80.0]);

@@ -30,7 +30,8 @@ use uhp_daemon::publish::{EstimateSubscriber, Qos};
 use uhp_daemon::source::realtime_ns;
 use uhp_daemon::source::sim::SimFeed;
 use uhp_daemon::source::FrameFeed;
-use uhp_dyn::{Estimator, Sample, SimConfig};
+use uhp_dyn::{Estimator, Sample};
+use uhp_sim::{SimConfig};
 
 /// The repository's DBC (config/uhp.dbc), used when no configuration file is given.
 pub const DEFAULT_DBC: &str = include_str!("../../../config/uhp.dbc");

@@ -8,7 +8,8 @@ use crate::records::{
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyTuple};
-use uhp_dyn::{Estimator, EstimatorConfig, MomentumObserver, SimConfig, Simulator};
+use uhp_dyn::{Estimator, EstimatorConfig, MomentumObserver};
+use uhp_sim::{SimConfig, Simulator};
 use uhp_kin::Params;
 
 fn params_or_default(p: Option<PyRef<'_, PyParams>>) -> Params {
@@ -204,7 +205,7 @@ impl PyObserver {
     }
 }
 
-/// A deterministic simulator of the whole robot (uhp_dyn::Simulator): two
+/// A deterministic simulator of the whole robot (uhp_sim::Simulator): two
 /// motors with Eq. 11 under a position controller, the four cables with
 /// pretension and slack, the pantograph, a patient's spring-damper pull at
 /// the handle and the sensors of spec Sec. 6 (quantisation, seeded noise).
@@ -266,7 +267,7 @@ impl PySimulator {
     /// arrays of SAMPLE_DTYPE and TRUTH_DTYPE, shape (n,).
     fn run<'py>(&mut self, py: Python<'py>, n: usize) -> PyResult<Bound<'py, PyTuple>> {
         let sim = &mut self.inner;
-        let steps: Vec<uhp_dyn::SimStep> = py.detach(move || (0..n).map(|_| sim.step()).collect());
+        let steps: Vec<uhp_sim::SimStep> = py.detach(move || (0..n).map(|_| sim.step()).collect());
         let samples: Vec<_> = steps.iter().map(|s| s.sample).collect();
         let truth: Vec<_> = steps.iter().map(|s| s.truth).collect();
         PyTuple::new(

@@ -12,7 +12,8 @@ use numpy::PyArray1;
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList, PyTuple};
-use uhp_dyn::{Estimate, Sample, Truth};
+use uhp_dyn::{Estimate, Sample};
+use uhp_sim::{Truth};
 
 /// Element type of a record field.
 #[derive(Clone, Copy, PartialEq, Eq)]

@@ -1,4 +1,4 @@
-//! The built-in simulated robot: `uhp_dyn::sim::Simulator` at 1 kHz, each
+//! The built-in simulated robot: `uhp_sim::sim::Simulator` at 1 kHz, each
 //! step encoded by the DBC and the `[mapping]` into exactly the frames a real
 //! UHP sends (SYNC, then the TPDOs in id order, spaced by their time on the
 //! wire), stamped on the wall clock in whole microseconds (as candump keeps them).
@@ -8,7 +8,7 @@ use crate::config::BusConfig;
 use crate::dbc::Dbc;
 use crate::frame::CanFrame;
 use crate::mapping::{Channel, Mapping, STATUSWORD_OPERATION_ENABLED};
-use uhp_dyn::sim::{SimConfig, Simulator};
+use uhp_sim::sim::{SimConfig, Simulator};
 use uhp_kin::Params;
 
 pub struct SimFeed {

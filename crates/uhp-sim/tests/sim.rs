@@ -1,6 +1,7 @@
 //! The simulator: the stiff Coulomb term, determinism, sensors, the lock.
-use uhp_dyn::sim::drum_velocity_step;
+use uhp_sim::sim::drum_velocity_step;
 use uhp_dyn::*;
+use uhp_sim::*;
 use uhp_kin::Params;
 
 #[test]
@@ -202,7 +203,7 @@ fn the_end_stop_keeps_the_robot_inside_the_workspace() {
 /// F_Cn is the model's force, through TOML-style settings and the seed.
 #[test]
 fn patient_force_models_act_at_the_handle() {
-    use uhp_dyn::{ForceKind, PatientForce};
+    use uhp_sim::{ForceKind, PatientForce};
     let p = Params::default();
     let force = PatientForce {
         kind: ForceKind::Steps,

@@ -8,11 +8,11 @@
 //! semi-implicit step with the Coulomb term F_c tanh(beta q') implicit (its
 //! slope near 1e6 /s is far outside an explicit step's stability region, spec
 //! Sec. 6), the pantograph a classical RK4 step with the drums held.
-use crate::pantograph::{dynamics_terms, f_cn_observable, DynTerms};
+use uhp_dyn::pantograph::{dynamics_terms, f_cn_observable, DynTerms};
 use crate::patient::{PatientForce, PatientForceSignal};
 use crate::rng::Rng;
-use crate::sea::{spring_torques, tensions, transmission_force};
-use crate::types::Sample;
+use uhp_dyn::sea::{spring_torques, tensions, transmission_force};
+use uhp_dyn::Sample;
 use core::f64::consts::PI;
 use nalgebra::{Vector2, Vector3};
 use uhp_kin::{
@@ -249,10 +249,7 @@ impl core::fmt::Display for SimError {
     }
 }
 
-#[cfg(feature = "std")]
-extern crate std;
-#[cfg(feature = "std")]
-impl std::error::Error for SimError {}
+impl core::error::Error for SimError {}
 
 /// The true state at a sample instant.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -577,7 +574,7 @@ impl Simulator {
         let rhs = terms.j_tr.transpose() * f_tr + terms.j_cn.transpose() * f_cn + stop
             - terms.c
             - terms.g;
-        let qdd = crate::pantograph::solve2(&terms.m, &rhs).ok_or(KinError::OutOfWorkspace)?;
+        let qdd = uhp_dyn::pantograph::solve2(&terms.m, &rhs).ok_or(KinError::OutOfWorkspace)?;
         Ok((qdd, terms, f_cn))
     }
 
