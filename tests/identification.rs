@@ -1,25 +1,22 @@
-//! Issue 8 acceptance: a log recorded on a simulated robot whose parameters
+//! Identification end to end: a log recorded on a simulated robot whose parameters
 //! are the nominal ones perturbed by +-20 % (deterministic signs), written to
-//! MCAP by the daemon itself, fitted by `identify`; every parameter it calls
+//! MCAP by the daemon itself, fitted by `uhp_ident::identify`; every parameter it calls
 //! identified is within 2 % of the truth, the ones without measurable effect
 //! are reported so, and the estimator with the fitted parameters meets the
-//! nominal case's force targets (issue 5, scenario 3) on that robot, which
+//! nominal case's force targets (validation scenario 3) on that robot, which
 //! it misses with Table 1.
-#[path = "../src/validation/mod.rs"]
-#[allow(dead_code)]
-mod validation;
 
 use std::time::Duration;
 use uhp_daemon::config::{Config, Pacing};
 use uhp_daemon::daemon::{run, Pipeline, RunOptions};
-use uhp_daemon::identify::{fit, identify, samples_from_log, IdentOptions, Identification};
+use uhp_ident::{fit, identify, samples_from_log, IdentOptions, Identification};
 use uhp_sim::rng::Rng;
 use uhp_dyn::{Estimator, EstimatorConfig, PoseSource};
 use uhp_sim::{Simulator};
 use uhp_kin::Params;
-use validation::baseline::PlainEstimator;
-use validation::run::{Run, ScenarioResult, Variant};
-use validation::{metrics, scenario, targets};
+use uhp_validate::baseline::PlainEstimator;
+use uhp_validate::run::{Run, ScenarioResult, Variant};
+use uhp_validate::{metrics, scenario, targets};
 
 const CONFIG: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/config/ident-excitation.toml");
 

@@ -6,13 +6,10 @@
 //! uhp-validate` (docs/validation.md).
 // The negated comparisons (`!(x > y)`) reject NaN on purpose.
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
-#[allow(dead_code)]
-#[path = "../src/validation/mod.rs"]
-mod validation;
 
-use validation::run::{run_all, Variant};
-use validation::scenario;
-use validation::targets::checks;
+use uhp_validate::run::{run_all, Variant};
+use uhp_validate::scenario;
+use uhp_validate::targets::checks;
 
 #[test]
 fn short_scenarios_stay_within_the_targets() {

@@ -51,7 +51,7 @@ def test_identify_finds_the_simulated_robots_parameters(excitation_log, repo_roo
     for g in r["residuals"]:
         assert g["rms_fit"] <= g["rms_prior"] + 1e-12
     # The file is the daemon's: load_config accepts it through params_file.
-    assert out.read_text().startswith("# Robot parameters fitted by `uhp-daemon identify`")
+    assert out.read_text().startswith("# Robot parameters fitted by `uhp-ident`")
     daemon_cfg = tmp / "uses-fit.toml"
     daemon_cfg.write_text(f'params_file = "{out}"\n[bus]\ndbc = "{repo_root / "config" / "uhp.dbc"}"\n')
     assert uhp.load_config(daemon_cfg)["params"].to_dict() == r["params"].to_dict()

@@ -314,7 +314,7 @@ pub struct SystemConfig {
 pub struct Config {
     /// Robot model parameters (uhp_kin::Params, Table 1 by default).
     pub params: Params,
-    /// A parameter file (e.g. written by `uhp-daemon identify`), relative to
+    /// A parameter file (e.g. written by `uhp-ident`), relative to
     /// this file: its `[params]` are used instead of a `[params]` here.
     pub params_file: Option<PathBuf>,
     pub estimator: EstimatorConfig,
@@ -381,7 +381,7 @@ impl Config {
             )
         })?;
         let pf = path.display().to_string();
-        let f: crate::identify::output::ParamsFile =
+        let f: crate::params_file::ParamsFile =
             toml::from_str(&text).map_err(|e| ConfigError {
                 file: pf.clone(),
                 line: e.span().map(|s| line_of_offset(&text, s.start)),

@@ -13,7 +13,7 @@
 //!   reading logs back (chunk CRCs checked, damage skipped);
 //! - [`daemon`]: the estimation loop that ties them together;
 //! - [`system`]: real-time scheduling, locked memory, CPU affinity;
-//! - [`identify`]: grey-box parameter identification from a log.
+//! - [`params_file`]: the parameter file the configuration may name.
 //!
 //! [`publish`] and [`daemon`] need the `publish` feature (iceoryx2, default).
 
@@ -28,13 +28,13 @@ pub mod daemon;
 pub mod dbc;
 pub mod diag;
 pub mod frame;
-pub mod identify;
 #[cfg(feature = "publish")]
 pub mod ipc_root;
 pub mod mapping;
 pub mod mcap_log;
 pub mod mcap_read;
 pub mod notify;
+pub mod params_file;
 pub mod payload;
 #[cfg(feature = "publish")]
 pub mod pooled_ipc;

@@ -1,4 +1,4 @@
-//! `uhp-daemon`: run | replay | check-config | echo | stats | recover | layout | identify.
+//! `uhp-daemon`: run | replay | check-config | echo | stats | recover | layout.
 //! Thin: parsing arguments and printing; the work is in the library.
 
 use clap::{Parser, Subcommand};
@@ -84,34 +84,6 @@ enum Cmd {
     Recover { input: PathBuf, output: PathBuf },
     /// Print the byte layout of the iceoryx2 payload.
     Layout,
-    /// Fit the robot's parameters to a recorded log (docs/identification.md).
-    Identify {
-        /// The log: an MCAP file or a directory of them.
-        log: PathBuf,
-        /// Configuration that decodes the log (DBC, mapping) and whose
-        /// parameters are the prior.
-        #[arg(short, long)]
-        config: PathBuf,
-        /// Parameter file to write (load it with `params_file = ...`).
-        #[arg(short, long, default_value = "robot-params.toml")]
-        out: PathBuf,
-        /// Measured-vs-predicted figure (PNG).
-        #[arg(long, default_value = "identification.png")]
-        plot: PathBuf,
-        /// Keep these parameters at the prior (Params names, e.g. m_e3).
-        #[arg(long)]
-        hold: Vec<String>,
-        /// Largest relative 1-sigma of an identified parameter (default: 3 sigma <= 2 %).
-        #[arg(long, default_value_t = 0.02 / 3.0)]
-        threshold: f64,
-        /// Fraction of the log, at its end, held out of the fit to check it.
-        #[arg(long, default_value_t = 1.0 / 3.0)]
-        holdout: f64,
-        /// Write the file even when the held-out check finds the fit worse
-        /// than the prior (with a warning in it).
-        #[arg(long)]
-        write_anyway: bool,
-    },
 }
 
 fn main() -> ExitCode {
@@ -178,23 +150,6 @@ fn real_main() -> Result<(), DaemonError> {
             );
             Ok(())
         }
-        Cmd::Identify {
-            log,
-            config,
-            out,
-            plot,
-            hold,
-            threshold,
-            holdout,
-            write_anyway,
-        } => identify(
-            &log,
-            &config,
-            (&out, &plot),
-            hold,
-            threshold,
-            (holdout, write_anyway),
-        ),
         Cmd::Layout => {
             out!(
                 "type_name {}  size {}  align {}  layout_version {}",
@@ -270,83 +225,6 @@ fn seconds(option: &str, s: f64) -> Result<Duration, DaemonError> {
             "{option} {s}: must be a positive, finite number of seconds"
         ))),
     }
-}
-
-fn identify(
-    log: &Path,
-    config: &Path,
-    (out, plot): (&Path, &Path),
-    hold: Vec<String>,
-    threshold: f64,
-    (holdout, write_anyway): (f64, bool),
-) -> Result<(), DaemonError> {
-    use uhp_daemon::identify::{identify, samples_from_log, IdentOptions};
-    let sys = |e: uhp_daemon::identify::IdentError| DaemonError::System(e.to_string());
-    let (cfg, _) = load(config)?;
-    let prior = cfg.params;
-    let estimator = cfg.estimator;
-    let p = Pipeline::new(cfg)?;
-    let samples = samples_from_log(log, p.assembler()).map_err(sys)?;
-    let mut o = IdentOptions {
-        threshold,
-        holdout,
-        estimator,
-        write_if_worse: write_anyway,
-        ..Default::default()
-    };
-    o.hold.extend(hold);
-    let r = identify(&samples, &prior, &o).map_err(sys)?;
-    out!(
-        "{}: {} samples, {:.1} s used, bar tilt up to {:.1} deg",
-        log.display(),
-        r.stats.samples,
-        r.stats.seconds,
-        r.stats.max_tilt_deg
-    );
-    for f in &r.fitted {
-        out!(
-            "  {:<8} {:>13.6e} +- {:<10.3e} prior {:>13.6e}  {}",
-            f.name,
-            f.value,
-            f.sigma,
-            f.prior,
-            f.note
-        );
-    }
-    for (g, n, a, b) in &r.residuals {
-        out!("  residual {g}: {n} rows, RMS {a:.4} with the prior, {b:.4} with the fit");
-    }
-    let h = &r.held_out;
-    out!(
-        "held out of the fit: {:.1} s from t = {:.1} s; written: {}",
-        h.seconds, h.from_t, h.chosen
-    );
-    for f in &h.figures {
-        out!(
-            "  {}: {:.4} {} with the prior, {:.4} with the fit{}",
-            f.name,
-            f.prior,
-            f.unit,
-            f.fit,
-            if f.worse(h.tolerance) { "  WORSE" } else { "" }
-        );
-    }
-    out!("held-out check: {}", r.verdict());
-    if !h.worse().is_empty() && write_anyway {
-        say!(
-            "uhp-daemon: WARNING: writing {} although the fit is worse than the prior on held-out data",
-            out.display()
-        );
-    }
-    r.write_toml(out, &log.display().to_string()).map_err(sys)?;
-    out!("wrote {}", out.display());
-    match r.plot(plot, 20.0) {
-        Ok(()) => {
-            out!("wrote {}", plot.display());
-        }
-        Err(e) => say!("uhp-daemon: no plot: {e}"),
-    }
-    Ok(())
 }
 
 fn subscribe(

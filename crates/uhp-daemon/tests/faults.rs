@@ -1,5 +1,5 @@
 //! Fault injection (docs/reliability.md): the simulated robot and replays of
-//! its logs, damaged by `source::faults::FaultyFeed`, through the daemon's
+//! its logs, damaged by `uhp_faults::FaultyFeed`, through the daemon's
 //! real loop (assembler, estimator, iceoryx2, MCAP). For every fault: the
 //! daemon keeps running, no cycle that arrived is lost (estimated, published
 //! and logged), every frame delivered is logged, the damaged cycles are
@@ -17,7 +17,7 @@ use uhp_daemon::daemon::{run, Pipeline, RunOptions};
 use uhp_daemon::diag::{cycle_flags as cf, Counters};
 use uhp_daemon::frame::err_class;
 use uhp_daemon::payload::EstimateMessage;
-use uhp_daemon::source::faults::{Fault, FaultKind as K, FaultLog, FaultyFeed};
+use uhp_faults::{Fault, FaultKind as K, FaultLog, FaultyFeed};
 use uhp_daemon::source::mcap_replay::McapFeed;
 use uhp_daemon::source::{FrameFeed, Paced};
 use uhp_dyn::Flags;

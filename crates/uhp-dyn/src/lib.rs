@@ -10,7 +10,8 @@
 //!   tau_c, F_Cn) as one call, for batches;
 //! - [`observer`]: the generalized-momentum observer;
 //! - [`estimator`]: the streaming, fixed-size estimator;
-//! - [`monitor`]: the stuck-sensor test it runs on every sample.
+//! - [`monitor`]: the stuck-sensor test it runs on every sample;
+//! - [`biquad`]: a 2nd-order low-pass section for offline filtering.
 //!
 //! The simulated robot is the `uhp-sim` crate: a controller never runs it.
 #![no_std]
@@ -18,6 +19,7 @@
 // The negated comparisons (`!(x > y)`) reject NaN on purpose.
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
 
+pub mod biquad;
 pub mod contact;
 pub mod disturbance;
 pub mod estimator;

@@ -21,7 +21,7 @@ use std::time::{Duration, Instant};
 use uhp_daemon::config::{Config, Pacing};
 use uhp_daemon::daemon::{run, Pipeline, RunOptions};
 use uhp_daemon::frame::CanFrame;
-use uhp_daemon::source::faults::{Fault, FaultKind, FaultyFeed};
+use uhp_faults::{Fault, FaultKind, FaultyFeed};
 use uhp_daemon::source::{FrameFeed, Paced};
 
 #[derive(Parser)]

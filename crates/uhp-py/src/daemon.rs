@@ -281,7 +281,7 @@ pub fn identify<'py>(
     holdout: Option<f64>,
     write_anyway: bool,
 ) -> PyResult<Bound<'py, PyDict>> {
-    use uhp_daemon::identify::{identify, samples_from_log, IdentOptions};
+    use uhp_ident::{identify, samples_from_log, IdentOptions};
     if !log.exists() {
         return Err(PyFileNotFoundError::new_err(format!(
             "log {} does not exist",
@@ -290,7 +290,7 @@ pub fn identify<'py>(
     }
     let p = pipeline(Some(&config))?;
     let prior = p.config.params;
-    let err = |e: uhp_daemon::identify::IdentError| PyValueError::new_err(e.to_string());
+    let err = |e: uhp_ident::IdentError| PyValueError::new_err(e.to_string());
     let samples = samples_from_log(&log, p.assembler()).map_err(err)?;
     let mut o = IdentOptions {
         estimator: p.config.estimator,

@@ -3,7 +3,6 @@
 //! [`Paced`], which plays them at their recorded rate or as fast as possible.
 
 pub mod candump;
-pub mod faults;
 pub mod mcap_replay;
 pub mod sim;
 pub mod socketcan;

@@ -1,4 +1,7 @@
-//! Figures in the style of the paper's Figs. 4-6: stacked panels of signals
+//! # uhp-plot: the figures of the offline tools
+//!
+//! Figures in the style of the paper's Figs. 4-6 (uhp-validate) and the
+//! identification's measured-vs-predicted panels (uhp-ident): stacked panels of signals
 //! over time (true vs estimated, then the error), drawn with `plotters` into
 //! PNG files. Text uses a TrueType font of the system (none is shipped).
 use plotters::prelude::*;

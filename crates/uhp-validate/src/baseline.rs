@@ -10,7 +10,7 @@
 //! x_Cn on test 1, ten times the plain figure.) The filters run once
 //! per received sample with their 1 kHz coefficients; the differences divide
 //! by the real time step.
-use super::butterworth::Butterworth2;
+use uhp_dyn::biquad::Biquad;
 use nalgebra::{Vector2, Vector3};
 use uhp_dyn::pantograph::{
     contact_force_min_norm, dynamics_terms, f_tr_tangent, f_tr_tangent_from_contact,
@@ -27,14 +27,14 @@ pub const CUTOFF_HZ: f64 = 15.0;
 /// Backward difference, filter, backward difference, filter.
 #[derive(Clone, Copy, Debug)]
 struct Differentiator {
-    lp: [Butterworth2; 2],
+    lp: [Biquad; 2],
     last: Option<(f64, f64)>,
 }
 
 impl Differentiator {
     fn new(fs: f64) -> Self {
         Self {
-            lp: [Butterworth2::new(CUTOFF_HZ, fs); 2],
+            lp: [Biquad::butterworth(CUTOFF_HZ, fs); 2],
             last: None,
         }
     }

@@ -1,14 +1,17 @@
-//! Fault injection: a [`FrameFeed`] wrapper that damages a clean feed (the
-//! simulated robot, a candump or MCAP replay) the way a bus and its sensors
-//! fail, during chosen input cycles. Used by the fault tests, the soak and
-//! docs/reliability.md; the daemon itself never wraps its source in it.
+//! # uhp-faults: fault injection, for tests only
+//!
+//! A [`FrameFeed`] wrapper that damages a clean feed (the simulated robot, a
+//! candump or MCAP replay) the way a bus and its sensors fail, during chosen
+//! input cycles. Used by the daemon's fault tests, the soak, the synthetic
+//! fleet and docs/reliability.md; the daemon itself never wraps its source in
+//! it, so it is not part of the daemon.
 //!
 //! Input cycle k is the span from the clean feed's k-th SYNC (k = 0 first)
 //! to the next one, whatever the fault does to that SYNC.
 
-use super::FrameFeed;
-use crate::dbc::Dbc;
-use crate::frame::{err_class, CanFrame};
+use uhp_daemon::dbc::Dbc;
+use uhp_daemon::frame::{err_class, CanFrame};
+use uhp_daemon::source::FrameFeed;
 use std::collections::{BTreeSet, VecDeque};
 use std::ops::Range;
 use std::sync::atomic::{AtomicU64, Ordering};
@@ -243,7 +246,7 @@ impl<F: FrameFeed> FaultyFeed<F> {
                     }
                     if !matches!(
                         self.dbc.decode(&f, &mut self.values),
-                        crate::dbc::Decoded::Ok { .. }
+                        uhp_daemon::dbc::Decoded::Ok { .. }
                     ) {
                         continue;
                     }

@@ -1,8 +1,8 @@
 //! The report's figures, in the style of the paper's Figs. 4-6: the true and
 //! estimated signals over time, then the error of each estimator.
-use super::plot::{figure, Panel, Series, PALETTE, TRUE_COLOR};
-use super::run::{ScenarioResult, Variant};
-use super::scenario::Test;
+use uhp_plot::{figure, Panel, Series, PALETTE, TRUE_COLOR};
+use crate::run::{ScenarioResult, Variant};
+use crate::scenario::Test;
 use std::path::Path;
 use uhp_dyn::Estimate;
 
@@ -27,7 +27,7 @@ fn err_series(
     f: impl Fn(usize) -> f64,
 ) -> Series {
     let mut s = series(r, label, color, f);
-    s.points.retain(|p| p.0 >= super::scenario::SETTLE_S);
+    s.points.retain(|p| p.0 >= crate::scenario::SETTLE_S);
     s
 }
 
@@ -129,7 +129,7 @@ pub fn write(r: &ScenarioResult, dir: &Path) -> Result<Vec<(String, String)>, St
             let truth_t: Vec<nalgebra::Vector3<f64>> = r
                 .truth
                 .iter()
-                .map(|t| super::metrics::true_f_tr_tangent(&r.scenario.true_params, t))
+                .map(|t| crate::metrics::true_f_tr_tangent(&r.scenario.true_params, t))
                 .collect();
             let ours = est(r, Variant::ModelAided);
             let mut panels = Vec::new();

@@ -5,7 +5,7 @@
 //!
 //! Everything runs on the simulated robot with the spec's sensor models and
 //! no force sensor (the estimators never see F_Cn).
-use super::plot::{self, Panel, Series, PALETTE};
+use uhp_plot::{self as plot, Panel, Series, PALETTE};
 use std::f64::consts::PI;
 use std::fmt::Write;
 use std::path::Path;

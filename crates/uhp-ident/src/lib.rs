@@ -1,5 +1,6 @@
-//! Grey-box parameter identification from a recorded session (issue 8):
-//! fit the motor parameters of Eq. 11, the spring stiffnesses and
+//! # uhp-ident: grey-box parameter identification from a recorded session
+//!
+//! Fit the motor parameters of Eq. 11, the spring stiffnesses and
 //! pretensions and the pantograph's masses and mass centres to a log, by
 //! weighted nonlinear least squares on the equations of [`rows`], say which
 //! of them the data determine ([`fit`]), and write a parameter file the
@@ -17,8 +18,8 @@ pub mod output;
 pub mod rows;
 pub mod signals;
 
-use crate::assembly::{Assembler, Cycle};
-use crate::mcap_log::{log_files, LogReader, Logged};
+use uhp_daemon::assembly::{Assembler, Cycle};
+use uhp_daemon::mcap_log::{log_files, LogReader, Logged};
 use std::path::Path;
 use uhp_dyn::{EstimatorConfig, Sample};
 use uhp_kin::Params;

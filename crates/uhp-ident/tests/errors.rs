@@ -1,6 +1,6 @@
 //! Identification on bad input: a clear typed error, never a panic or NaN.
 use uhp_daemon::config::Config;
-use uhp_daemon::identify::{identify, IdentError, IdentOptions};
+use uhp_ident::{identify, IdentError, IdentOptions};
 use uhp_sim::sim::{SimConfig, Simulator};
 use uhp_dyn::Sample;
 use uhp_kin::Params;

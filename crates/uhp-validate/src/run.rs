@@ -1,8 +1,8 @@
 //! Run the scenarios: one simulated robot per scenario, every estimator
 //! variant fed the same delivered samples, scenarios in parallel threads.
-use super::baseline::PlainEstimator;
-use super::metrics::{self, Metrics};
-use super::scenario::{Scenario, Test, SETTLE_S};
+use crate::baseline::PlainEstimator;
+use crate::metrics::{self, Metrics};
+use crate::scenario::{Scenario, Test, SETTLE_S};
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Mutex;
 use std::time::{Duration, Instant};

@@ -1,15 +1,12 @@
-//! Issue 5's validation: the six scenarios on the simulated robot, every
-//! estimator variant side by side, written to docs/validation.md and
-//! docs/figures/.
+//! `uhp-validate`: the six scenarios on the simulated robot, every estimator
+//! variant side by side, and the force sensor's characterization, written to
+//! docs/validation.md and docs/figures/.
 //!
-//! `cargo run --release --bin uhp-validate [-- --short] [-- --out DIR]`
-#[path = "../validation/mod.rs"]
-mod validation;
-
+//! `cargo run --release -p uhp-validate [-- --short] [-- --out DIR]`
 use std::io::Write;
 use std::path::PathBuf;
 use std::time::Instant;
-use validation::{figures, report, run, scenario};
+use uhp_validate::{figures, report, run, scenario};
 
 struct Args {
     short: bool,
@@ -19,7 +16,7 @@ struct Args {
 fn args() -> Result<Args, String> {
     let mut a = Args {
         short: false,
-        out: PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/docs")),
+        out: PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../../docs")),
     };
     let mut it = std::env::args().skip(1);
     while let Some(x) = it.next() {
@@ -49,7 +46,7 @@ fn main() {
 
 fn real_main() -> Result<(), String> {
     let a = args()?;
-    validation::plot::ensure_font()?;
+    uhp_plot::ensure_font()?;
     let start = Instant::now();
     let scenarios = scenario::all(if a.short { 4.0 } else { 20.0 });
     let threads = std::thread::available_parallelism()
@@ -87,10 +84,10 @@ fn real_main() -> Result<(), String> {
         step_ns,
     );
     eprint!("\rcharacterizing the virtual force sensor ...");
-    let sensor = validation::sensor::characterize(if a.short { 4.0 } else { 12.0 });
-    let sensor_fig = validation::sensor::figure(&sensor, &fig_dir)?;
+    let sensor = uhp_validate::sensor::characterize(if a.short { 4.0 } else { 12.0 });
+    let sensor_fig = uhp_validate::sensor::figure(&sensor, &fig_dir)?;
     md.push('\n');
-    md.push_str(&validation::sensor::markdown(&sensor, &sensor_fig));
+    md.push_str(&uhp_validate::sensor::markdown(&sensor, &sensor_fig));
     eprintln!(" done");
     let path = a.out.join("validation.md");
     // Sections written by hand into the report survive its regeneration.
@@ -103,7 +100,7 @@ fn real_main() -> Result<(), String> {
     }
     std::fs::write(&path, &md).map_err(|e| format!("{}: {e}", path.display()))?;
     for r in &results {
-        for c in validation::targets::checks(r) {
+        for c in uhp_validate::targets::checks(r) {
             println!(
                 "scenario {} {:<60} ours {:>8.3} plain {:>8.3} target <= {:<5} {}",
                 c.scenario,

@@ -7,65 +7,21 @@
 //! the noise of q'' growing with the whole band (7 rad/s^2 rms from the
 //! potentiometers' 0.05 mm); the 4th order's (fc / f)^8 removes it.
 
-use std::f64::consts::PI;
-
-/// A 2nd-order Butterworth low-pass (bilinear, prewarped), direct form II transposed.
-#[derive(Clone, Copy, Debug)]
-struct Biquad {
-    b: [f64; 3],
-    a: [f64; 2],
-}
-
-impl Biquad {
-    fn butterworth(fc: f64, fs: f64, q: f64) -> Biquad {
-        let k = (PI * fc / fs).tan();
-        let norm = 1.0 / (1.0 + k / q + k * k);
-        let b0 = k * k * norm;
-        Biquad {
-            b: [b0, 2.0 * b0, b0],
-            a: [2.0 * (k * k - 1.0) * norm, (1.0 - k / q + k * k) * norm],
-        }
-    }
-
-    /// Filter in place, the state started at steady state of the first value
-    /// (no start-up step).
-    fn run(&self, x: &mut [f64], reverse: bool) {
-        let n = x.len();
-        if n == 0 {
-            return;
-        }
-        let [b0, b1, b2] = self.b;
-        let [a1, a2] = self.a;
-        let first = if reverse { x[n - 1] } else { x[0] };
-        let mut z2 = (b2 - a2) * first;
-        let mut z1 = (b1 - a1) * first + z2;
-        let mut step = |v: &mut f64| {
-            let u = *v;
-            let y = b0 * u + z1;
-            z1 = b1 * u - a1 * y + z2;
-            z2 = b2 * u - a2 * y;
-            *v = y;
-        };
-        if reverse {
-            x.iter_mut().rev().for_each(&mut step);
-        } else {
-            x.iter_mut().for_each(&mut step);
-        }
-    }
-}
+use uhp_dyn::biquad::Biquad;
 
 /// Zero-phase low-pass of `x` at `fc` (Hz) for sampling rate `fs` (Hz):
 /// |H(f)|^2 = 1 / (1 + (f / fc)^8), no delay.
 pub fn zero_phase(x: &[f64], fc: f64, fs: f64) -> Vec<f64> {
     // 4th-order Butterworth as two sections (Q = 1 / (2 cos(pi/8)), 1 / (2 cos(3 pi/8))).
-    let sections =
-        [0.541_196_100_146_197, 1.306_562_964_876_376].map(|q| Biquad::butterworth(fc, fs, q));
+    let mut sections =
+        [0.541_196_100_146_197, 1.306_562_964_876_376].map(|q| Biquad::lowpass(fc, fs, q));
     let mut y = x.to_vec();
-    for f in &sections {
-        f.run(&mut y, false);
+    for f in &mut sections {
+        y.iter_mut().for_each(|v| *v = f.step(*v));
     }
-    for f in &sections {
-        f.run(&mut y, true);
+    for f in &mut sections {
+        f.reset();
+        y.iter_mut().rev().for_each(|v| *v = f.step(*v));
     }
     y
 }
@@ -92,6 +48,7 @@ pub fn derivatives(x: &[f64], h: f64) -> (Vec<f64>, Vec<f64>) {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use std::f64::consts::PI;
 
     #[test]
     fn zero_phase_keeps_a_slow_sine_without_delay_and_removes_a_fast_one() {

@@ -7,83 +7,11 @@
 use super::fit::{motor_prediction, pantograph_sides};
 use super::{IdentError, Identification};
 use plotters::prelude::*;
-use serde::{Deserialize, Serialize};
 use std::path::Path;
+use uhp_daemon::params_file::{
+    FigureRecord, HeldOutRecord, IdentificationRecord, ParameterRecord, ParamsFile, ResidualRecord,
+};
 use uhp_kin::Params;
-
-/// One parameter's outcome, as written to the file.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct ParameterRecord {
-    pub name: String,
-    pub prior: f64,
-    pub value: f64,
-    /// 1-sigma; for one not identified, what it would have been (inf: none).
-    pub sigma: f64,
-    pub identified: bool,
-    pub note: String,
-}
-
-/// One residual group.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct ResidualRecord {
-    pub group: String,
-    pub rows: usize,
-    pub rms_prior: f64,
-    pub rms_fit: f64,
-}
-
-/// One figure of the held-out check.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct FigureRecord {
-    pub name: String,
-    pub unit: String,
-    pub prior: f64,
-    pub fit: f64,
-    pub worse: bool,
-}
-
-/// The `[identification.held_out]` table: the check on data the fit did not use.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct HeldOutRecord {
-    /// Log time (s) where the held-out part starts, and its length (s).
-    pub from_t: f64,
-    pub seconds: f64,
-    pub chosen: String,
-    pub tolerance: f64,
-    /// "no worse than the prior" or "WORSE than the prior: ...".
-    pub verdict: String,
-    pub figure: Vec<FigureRecord>,
-}
-
-/// The `[identification]` table: how the parameters were obtained.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct IdentificationRecord {
-    pub log: String,
-    pub samples: usize,
-    pub seconds: f64,
-    pub contact_force_measured: bool,
-    pub max_tilt_deg: f64,
-    pub parameter: Vec<ParameterRecord>,
-    pub residual: Vec<ResidualRecord>,
-    /// Absent in files written before the check existed.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub held_out: Option<HeldOutRecord>,
-}
-
-/// A parameter file: `[params]` (what the daemon uses) and, when written
-/// by identification, `[identification]` (what it is based on).
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct ParamsFile {
-    pub params: Params,
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub identification: Option<IdentificationRecord>,
-}
 
 /// One plot panel: its title, three (t, value) series and their labels.
 type Panel = (String, [Vec<(f64, f64)>; 3], [&'static str; 3]);
@@ -164,7 +92,7 @@ impl Identification {
             reason: e.to_string(),
         })?;
         let mut head = String::from(
-            "# Robot parameters fitted by `uhp-daemon identify` (docs/identification.md).\n\
+            "# Robot parameters fitted by `uhp-ident` (docs/identification.md).\n\
              # Use them with `params_file = \"<this file>\"` in the daemon configuration.\n\
              # [params] is what the estimator uses; [identification] records how each value\n\
              # was obtained (1-sigma, identifiable or kept at the prior) and the residuals.\n",
@@ -218,7 +146,7 @@ impl Identification {
             path: path.display().to_string(),
             reason,
         };
-        ensure_font().map_err(err)?;
+        uhp_plot::ensure_font().map_err(err)?;
         let t0 = self
             .rows
             .motor
@@ -288,7 +216,7 @@ impl Identification {
         root.fill(&WHITE).map_err(|x| e(&x))?;
         let root = root
             .titled(
-                "uhp-daemon identify: measured vs predicted",
+                "uhp-ident: measured vs predicted",
                 ("sans-serif", 22).into_font(),
             )
             .map_err(|x| e(&x))?;
@@ -349,30 +277,4 @@ impl Identification {
         root.present().map_err(|x| e(&x))?;
         Ok(())
     }
-}
-
-/// Fonts tried in order (as uhp-validate's figures); `UHP_FONT` names another.
-const FONT_CANDIDATES: [&str; 4] = [
-    "/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf",
-    "/usr/share/fonts/truetype/liberation/LiberationSans-Regular.ttf",
-    "/usr/share/fonts/TTF/DejaVuSans.ttf",
-    "/usr/share/fonts/dejavu/DejaVuSans.ttf",
-];
-
-fn ensure_font() -> Result<(), String> {
-    static FONT: std::sync::OnceLock<Result<(), String>> = std::sync::OnceLock::new();
-    FONT.get_or_init(|| {
-        let env = std::env::var("UHP_FONT").ok();
-        let path = env
-            .iter()
-            .map(String::as_str)
-            .chain(FONT_CANDIDATES)
-            .find(|p| Path::new(p).is_file())
-            .ok_or("no TrueType font for the plot: install fonts-dejavu-core or set UHP_FONT=/path/to/font.ttf")?;
-        let bytes = std::fs::read(path).map_err(|e| format!("reading font {path}: {e}"))?;
-        let bytes: &'static [u8] = Box::leak(bytes.into_boxed_slice());
-        plotters::style::register_font("sans-serif", FontStyle::Normal, bytes)
-            .map_err(|_| format!("{path} is not a usable TrueType font"))
-    })
-    .clone()
 }

@@ -1,8 +1,8 @@
 //! The targets of issue 5 and the check of a run against them (shared by the
 //! report and the regression test).
-use super::metrics::Metrics;
-use super::run::{ScenarioResult, Variant};
-use super::scenario::Test;
+use crate::metrics::Metrics;
+use crate::run::{ScenarioResult, Variant};
+use crate::scenario::Test;
 
 /// One judged figure: what, the value, the target (<=), and the issue's
 /// paper and plain-estimator figures for the table.
