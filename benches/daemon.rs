@@ -5,7 +5,6 @@
 use criterion::{criterion_group, criterion_main, Criterion};
 use std::hint::black_box;
 use uhp_daemon::publish::EstimatePublisher;
-use uhp_dyn::estimator::Estimator;
 
 #[path = "common/daemon.rs"]
 mod daemon;
@@ -50,23 +49,14 @@ fn benches(c: &mut Criterion) {
 
     let publisher = EstimatePublisher::new(&svc, QOS).expect("publisher");
     let logger = logger(&p);
-    let mut sink = Sink {
-        estimator: Estimator::new(p.config.params, p.config.estimator).unwrap(),
-        publisher: &publisher,
-        logger: &logger,
-        block: false,
-        log: true,
-        dropped: 0,
-        published: 0,
-    };
+    let mut out = outputs(&p, &publisher, Some(&logger));
     let mut asm = p.assembler();
     let (mut cyc, mut laps) = (0usize, 0u64);
     g.bench_function("cycle_path", |b| {
         b.iter(|| {
             for f in &frames[cyc * per..(cyc + 1) * per] {
                 let f = lapped(f, laps, ring_ns);
-                asm.on_frame(&f, &mut |c| sink.on_cycle(c));
-                sink.log_frame(&f);
+                out.on_frame(&mut asm, &f);
             }
             cyc += 1;
             if cyc == CYCLES {
@@ -78,7 +68,8 @@ fn benches(c: &mut Criterion) {
     g.finish();
     eprintln!(
         "daemon/cycle_path: {} published, {} log records dropped (live mode: a full queue drops)",
-        sink.published, sink.dropped
+        out.published(),
+        out.log_dropped()
     );
     let _ = logger.finish();
     let _ = std::fs::remove_dir_all(&dir);

@@ -162,15 +162,7 @@ fn cycles(n: usize, mode: CycleMode) {
     let logger = logger(&p);
     // After the subscriber and the writer thread exist, as in `run`.
     uhp_daemon::system::apply(&p.config.system).expect("[system] settings (run as root)");
-    let mut sink = Sink {
-        estimator: Estimator::new(p.config.params, p.config.estimator).unwrap(),
-        publisher: &publisher,
-        logger: &logger,
-        block: false,
-        log,
-        dropped: 0,
-        published: 0,
-    };
+    let mut out = outputs(&p, &publisher, log.then_some(&logger));
     let mut asm = p.assembler();
     let mut path_ns = Vec::with_capacity(n);
     let mut arrival = vec![0u64; n];
@@ -186,8 +178,7 @@ fn cycles(n: usize, mode: CycleMode) {
         let t0 = Instant::now();
         for f in &frames[k * per..(k + 1) * per] {
             arrival[k] = realtime_ns();
-            asm.on_frame(f, &mut |c| sink.on_cycle(c));
-            sink.log_frame(f);
+            out.on_frame(&mut asm, f);
         }
         path_ns.push(t0.elapsed().as_nanos() as u64);
     }
@@ -216,12 +207,12 @@ fn cycles(n: usize, mode: CycleMode) {
     println!(
         "{{\"what\": \"cycle_path{tag}\", {}, \"log_dropped\": {}}}",
         dist(&mut path_ns),
-        sink.dropped
+        out.log_dropped()
     );
     println!(
         "{{\"what\": \"frame_to_subscriber{tag}\", {}, \"published\": {}, \"received\": {received}}}",
         dist(&mut lat),
-        sink.published
+        out.published()
     );
     let _ = logger.finish();
     let _ = std::fs::remove_dir_all(&dir);

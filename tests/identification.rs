@@ -9,11 +9,11 @@
 use std::time::Duration;
 use uhp_daemon::config::{Config, Pacing};
 use uhp_daemon::daemon::{run, Pipeline, RunOptions};
-use uhp_ident::{fit, identify, samples_from_log, IdentOptions, Identification};
-use uhp_sim::rng::Rng;
 use uhp_dyn::{Estimator, EstimatorConfig, PoseSource};
-use uhp_sim::{Simulator};
+use uhp_ident::{fit, identify, samples_from_log, IdentOptions, Identification};
 use uhp_kin::Params;
+use uhp_sim::rng::Rng;
+use uhp_sim::Simulator;
 use uhp_validate::baseline::PlainEstimator;
 use uhp_validate::run::{Run, ScenarioResult, Variant};
 use uhp_validate::{metrics, scenario, targets};

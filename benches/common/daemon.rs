@@ -4,13 +4,10 @@
 #![allow(dead_code)]
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
-use std::time::Duration;
-use uhp_daemon::assembly::Cycle;
 use uhp_daemon::config::Config;
-use uhp_daemon::daemon::Pipeline;
+use uhp_daemon::daemon::{CycleOutputs, Pipeline};
 use uhp_daemon::frame::CanFrame;
-use uhp_daemon::mcap_log::{LogOptions, LogRecord, McapLogger};
-use uhp_daemon::payload::EstimateMessage;
+use uhp_daemon::mcap_writer::{LogOptions, McapLogger};
 use uhp_daemon::publish::{EstimatePublisher, Qos};
 use uhp_daemon::source::{realtime_ns, FrameFeed};
 use uhp_dyn::estimator::Estimator;
@@ -69,65 +66,21 @@ pub fn sim_frames(p: &Pipeline, cycles: usize) -> Vec<CanFrame> {
         .collect()
 }
 
-/// The MCAP logger with the configured options (the daemon's `run` does the same).
+/// The MCAP logger with the configured options, at lower priority as for a
+/// live source (what the daemon's `run` starts).
 pub fn logger(p: &Pipeline) -> McapLogger {
-    let o = &p.config.outputs;
-    McapLogger::start(LogOptions {
-        dir: o.mcap_dir.clone(),
-        prefix: o.mcap_prefix.clone(),
-        compression: o.compression == uhp_daemon::config::Compression::Zstd,
-        chunk_bytes: o.chunk_bytes,
-        rotate_bytes: o.rotate_mib << 20,
-        rotate_after: Duration::from_secs(o.rotate_s),
-        flush_every: Duration::from_millis(o.flush_ms),
-        fsync: o.fsync,
-        queue: o.log_queue,
-        yield_to_loop: true,
-        metadata: BTreeMap::new(),
-    })
-    .expect("logger")
+    McapLogger::start(LogOptions::of(&p.config.outputs, true, BTreeMap::new())).expect("logger")
 }
 
-/// What the daemon does with a closed cycle (daemon.rs `Outputs::on_cycle`):
-/// estimate, publish over iceoryx2, queue the estimate to the MCAP writer.
-pub struct Sink<'a> {
-    pub estimator: Estimator,
-    pub publisher: &'a EstimatePublisher,
-    pub logger: &'a McapLogger,
-    pub block: bool,
-    /// Queue records to the MCAP writer (false: to measure the rest alone).
-    pub log: bool,
-    pub dropped: u64,
-    pub published: u64,
-}
-
-impl Sink<'_> {
-    pub fn on_cycle(&mut self, c: &Cycle) {
-        let mut est = self.estimator.step(&c.sample);
-        est.flags |= c.input_flags.0;
-        let mut msg = EstimateMessage::new(c, est, realtime_ns());
-        msg.header.t_publish_ns = realtime_ns();
-        if self.publisher.publish(&msg).is_ok() {
-            self.published += 1;
-        }
-        if self.log
-            && !self.logger.log(
-                LogRecord::Estimate {
-                    msg,
-                    closed_ns: c.t_last_ns,
-                },
-                self.block,
-            )
-        {
-            self.dropped += 1;
-        }
-    }
-
-    pub fn log_frame(&mut self, f: &CanFrame) {
-        if self.log && !self.logger.log(LogRecord::Frame(*f), self.block) {
-            self.dropped += 1;
-        }
-    }
+/// The daemon's own per-frame and per-cycle path ([`CycleOutputs`]), live
+/// mode (a full log queue drops); `logger` None measures it without MCAP.
+pub fn outputs<'a>(
+    p: &Pipeline,
+    publisher: &'a EstimatePublisher,
+    logger: Option<&'a McapLogger>,
+) -> CycleOutputs<'a> {
+    let estimator = Estimator::new(p.config.params, p.config.estimator).unwrap();
+    CycleOutputs::new(estimator, publisher, logger, logger.is_some(), false)
 }
 
 /// Shift a ring of frames forward in time by `laps` ring lengths, so that

@@ -1,9 +1,9 @@
 //! Inputs shared by the benchmarks, and the stateless core of one step.
 #![allow(dead_code)]
 use nalgebra::{Matrix2, Matrix3x2, Vector2, Vector3};
-use uhp_dyn::{Sample};
-use uhp_sim::{SimConfig, Simulator};
+use uhp_dyn::Sample;
 use uhp_kin::{KinError, Params};
+use uhp_sim::{SimConfig, Simulator};
 
 /// Inputs of the stateless core: what one estimator step feeds the model.
 #[derive(Clone, Copy, Debug)]

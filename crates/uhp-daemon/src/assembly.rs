@@ -13,7 +13,7 @@ use crate::dbc::{Dbc, Decoded};
 use crate::diag::{cycle_flags as cf, Counters};
 use crate::frame::CanFrame;
 use crate::mapping::{Channel, Mapping, CHANNELS, STATUSWORD_FAULT};
-use uhp_dyn::{Flags, Sample};
+use uhp_dyn::{Estimate, Estimator, Flags, Sample};
 
 /// One closed cycle, ready for the estimator.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -34,6 +34,19 @@ pub struct Cycle {
     /// Bit i: DBC message i expected but missing / stale.
     pub missing_messages: u32,
     pub stale_messages: u32,
+}
+
+impl Cycle {
+    /// The cycle's estimate as the daemon publishes and logs it: the
+    /// estimator's step on the cycle's sample, with the cycle's input flags
+    /// (missing, stale, out-of-range inputs) ORed into the estimate's flags.
+    /// The one copy: the daemon, uhp-py's decoder, the tests' reference and
+    /// the benchmarks all call it.
+    pub fn estimate(&self, estimator: &mut Estimator) -> Estimate {
+        let mut e = estimator.step(&self.sample);
+        e.flags |= self.input_flags.0;
+        e
+    }
 }
 
 #[derive(Clone, Copy, Debug)]

@@ -7,8 +7,8 @@
 use serde::Deserialize;
 use std::path::{Path, PathBuf};
 use uhp_dyn::estimator::EstimatorConfig;
-use uhp_sim::sim::SimConfig;
 use uhp_kin::Params;
+use uhp_sim::sim::SimConfig;
 
 /// A configuration problem, located in the file when possible.
 #[derive(Debug, Clone, PartialEq)]
@@ -381,13 +381,12 @@ impl Config {
             )
         })?;
         let pf = path.display().to_string();
-        let f: crate::params_file::ParamsFile =
-            toml::from_str(&text).map_err(|e| ConfigError {
-                file: pf.clone(),
-                line: e.span().map(|s| line_of_offset(&text, s.start)),
-                key: key_at(&text, e.span().map(|s| s.start)),
-                message: e.message().trim().to_string(),
-            })?;
+        let f: crate::params_file::ParamsFile = toml::from_str(&text).map_err(|e| ConfigError {
+            file: pf.clone(),
+            line: e.span().map(|s| line_of_offset(&text, s.start)),
+            key: key_at(&text, e.span().map(|s| s.start)),
+            message: e.message().trim().to_string(),
+        })?;
         if let Err(e) = f.params.validate() {
             return Err(ConfigError {
                 file: pf,

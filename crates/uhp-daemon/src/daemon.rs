@@ -8,9 +8,10 @@ use crate::assembly::{Assembler, AssemblyError, Cycle};
 use crate::config::{Config, ConfigError, SourceKind};
 use crate::dbc::{Dbc, DbcError};
 use crate::diag::{cycle_flags as cf, Counters, Diagnostics};
+use crate::frame::CanFrame;
 use crate::ipc_root::Iceoryx2Root;
 use crate::mapping::{Mapping, MappingError};
-use crate::mcap_log::{LogError, LogOptions, LogRecord, LogSummary, McapLogger};
+use crate::mcap_writer::{LogError, LogOptions, LogRecord, LogSummary, McapLogger};
 use crate::notify::Notifier;
 use crate::payload::EstimateMessage;
 use crate::publish::{EstimatePublisher, PublishError, Qos};
@@ -188,8 +189,11 @@ pub struct RunSummary {
     pub source: String,
 }
 
-/// What happens to each closed cycle.
-struct Outputs<'a> {
+/// What happens to each frame and each closed cycle: the cycle estimated
+/// ([`Cycle::estimate`]), published, counted and logged after the frame that
+/// closed it. [`run`] drives one; the per-cycle benchmarks drive one the
+/// same way, so they measure this code and not a copy.
+pub struct CycleOutputs<'a> {
     estimator: Estimator,
     publisher: &'a EstimatePublisher,
     logger: Option<&'a McapLogger>,
@@ -211,7 +215,55 @@ struct Outputs<'a> {
     last_publish_error: Option<String>,
 }
 
-impl Outputs<'_> {
+impl<'a> CycleOutputs<'a> {
+    /// `logger` None with `logging` true: logging was asked for and could not
+    /// start, so every record counts as dropped. `block`: wait for room in
+    /// the writer's queue (fast replay) instead of dropping (live sources).
+    pub fn new(
+        estimator: Estimator,
+        publisher: &'a EstimatePublisher,
+        logger: Option<&'a McapLogger>,
+        logging: bool,
+        block: bool,
+    ) -> Self {
+        CycleOutputs {
+            estimator,
+            publisher,
+            logger,
+            logging,
+            block,
+            src_t: 0,
+            published: 0,
+            publish_errors: 0,
+            log_dropped: 0,
+            untrusted: 0,
+            stuck: 0,
+            pending_flags: 0,
+            cycle_flags_seen: 0,
+            estimate_flags_seen: 0,
+            subscribers: 0,
+            last_publish_error: None,
+        }
+    }
+
+    /// A frame from the source: the cycle it closes is estimated and
+    /// published first (the controller's latency), then the frame is logged.
+    pub fn on_frame(&mut self, asm: &mut Assembler, f: &CanFrame) {
+        self.src_t = self.src_t.max(f.t_ns);
+        asm.on_frame(f, &mut |c| self.on_cycle(c));
+        self.log(LogRecord::Frame(*f));
+    }
+
+    /// Estimates published so far.
+    pub fn published(&self) -> u64 {
+        self.published
+    }
+
+    /// Log records dropped so far (a full writer queue, or no writer).
+    pub fn log_dropped(&self) -> u64 {
+        self.log_dropped
+    }
+
     fn log(&mut self, rec: LogRecord) {
         let logged = match self.logger {
             Some(l) => l.log(rec, self.block),
@@ -224,8 +276,7 @@ impl Outputs<'_> {
     }
 
     fn on_cycle(&mut self, c: &Cycle) {
-        let mut est = self.estimator.step(&c.sample);
-        est.flags |= c.input_flags.0;
+        let est = c.estimate(&mut self.estimator);
         let mut msg = EstimateMessage::new(c, est, realtime_ns());
         msg.header.cycle_flags |= core::mem::take(&mut self.pending_flags);
         msg.header.t_publish_ns = realtime_ns();
@@ -304,10 +355,7 @@ pub fn run(
     let cfg = &p.config;
     let mut asm = p.assembler();
     let estimator = Estimator::new(cfg.params, cfg.estimator)?;
-    let qos = Qos {
-        subscriber_buffer: cfg.outputs.subscriber_buffer,
-        max_subscribers: cfg.outputs.max_subscribers,
-    };
+    let qos = Qos::of(&cfg.outputs);
     let root = Iceoryx2Root::from_setting(cfg.outputs.iceoryx2_root.as_deref());
     let mut publisher = EstimatePublisher::in_root(&cfg.outputs.service, qos, &root)?;
     publisher.set_notify(cfg.outputs.notify);
@@ -324,20 +372,7 @@ pub fn run(
             "dbc".into(),
             std::fs::read_to_string(cfg.dbc_path()).unwrap_or_default(),
         );
-        let o = &cfg.outputs;
-        let started = McapLogger::start(LogOptions {
-            dir: o.mcap_dir.clone(),
-            prefix: o.mcap_prefix.clone(),
-            compression: o.compression == crate::config::Compression::Zstd,
-            chunk_bytes: o.chunk_bytes,
-            rotate_bytes: o.rotate_mib << 20,
-            rotate_after: Duration::from_secs(o.rotate_s),
-            flush_every: Duration::from_millis(o.flush_ms),
-            fsync: o.fsync,
-            queue: o.log_queue,
-            yield_to_loop: !fast,
-            metadata,
-        });
+        let started = McapLogger::start(LogOptions::of(&cfg.outputs, !fast, metadata));
         // One policy for the log, at start and while running: estimation and
         // publishing matter more. A log that cannot be written (a full disk)
         // is said at once, every record is counted as dropped, and the run
@@ -363,24 +398,13 @@ pub fn run(
         }
         return Err(e.into());
     }
-    let mut out = Outputs {
+    let mut out = CycleOutputs::new(
         estimator,
-        publisher: &publisher,
-        logger: logger.as_ref(),
-        logging: cfg.outputs.mcap,
-        block: fast,
-        src_t: 0,
-        published: 0,
-        publish_errors: 0,
-        log_dropped: 0,
-        untrusted: 0,
-        stuck: 0,
-        pending_flags: 0,
-        cycle_flags_seen: 0,
-        estimate_flags_seen: 0,
-        subscribers: 0,
-        last_publish_error: None,
-    };
+        &publisher,
+        logger.as_ref(),
+        cfg.outputs.mcap,
+        fast,
+    );
 
     let notifier = Notifier::from_env();
     notifier.ready();
@@ -408,7 +432,7 @@ pub fn run(
     let mut malformed_reported = 0u64;
     let max_idle = Duration::from_millis(100);
 
-    let diag = |asm: &Assembler, out: &Outputs, t_ns: u64, progress: Option<f64>| {
+    let diag = |asm: &Assembler, out: &CycleOutputs, t_ns: u64, progress: Option<f64>| {
         let mut c = out.merge(asm.counters);
         c.encode_clamped = 0;
         Diagnostics {
@@ -446,11 +470,7 @@ pub fn run(
                 if duration_ns.is_some_and(|d| f.t_ns.saturating_sub(t0) >= d) {
                     break;
                 }
-                out.src_t = out.src_t.max(f.t_ns);
-                // The frame that closes a cycle is logged after the
-                // estimate is published: the controller's latency first.
-                asm.on_frame(&f, &mut |c| out.on_cycle(c));
-                out.log(LogRecord::Frame(f));
+                out.on_frame(&mut asm, &f);
             }
             SourceEvent::Idle => {
                 if let Some(now) = source.now_ns() {

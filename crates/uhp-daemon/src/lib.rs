@@ -9,8 +9,9 @@
 //! - [`payload`], [`publish`], [`pooled_ipc`]: the `#[repr(C)]` message and
 //!   iceoryx2 (the `ipc` service without a heap allocation per publish);
 //!   [`ipc_root`]: the daemon's private iceoryx2 root;
-//! - [`cdr`], [`mcap_log`]: MCAP logging on a writer thread; [`mcap_read`]:
-//!   reading logs back (chunk CRCs checked, damage skipped);
+//! - the MCAP log: [`cdr`] and [`mcap_schema`] (the record layouts),
+//!   [`mcap_writer`] (the writer thread and rotation), [`mcap_read`] (reading
+//!   logs back with chunk CRCs checked, damage skipped, and recovery);
 //! - [`daemon`]: the estimation loop that ties them together;
 //! - [`system`]: real-time scheduling, locked memory, CPU affinity;
 //! - [`params_file`]: the parameter file the configuration may name.
@@ -31,8 +32,9 @@ pub mod frame;
 #[cfg(feature = "publish")]
 pub mod ipc_root;
 pub mod mapping;
-pub mod mcap_log;
 pub mod mcap_read;
+pub mod mcap_schema;
+pub mod mcap_writer;
 pub mod notify;
 pub mod params_file;
 pub mod payload;

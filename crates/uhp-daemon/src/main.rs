@@ -139,7 +139,7 @@ fn real_main() -> Result<(), DaemonError> {
         } => subscribe(&config, count, Some(timeout), None, true),
         Cmd::Stats { config, seconds } => subscribe(&config, None, None, seconds, false),
         Cmd::Recover { input, output } => {
-            let n = uhp_daemon::mcap_log::recover(&input, &output)?;
+            let n = uhp_daemon::mcap_read::recover(&input, &output)?;
             out!(
                 "{}: {} messages and {} metadata records recovered into {}; {} damaged pieces skipped",
                 input.display(),
@@ -237,10 +237,7 @@ fn subscribe(
     let timeout = timeout.map(|t| seconds("--timeout", t)).transpose()?;
     let stop_after = seconds_opt.map(|t| seconds("--seconds", t)).transpose()?;
     let (cfg, _) = load(config)?;
-    let qos = Qos {
-        subscriber_buffer: cfg.outputs.subscriber_buffer,
-        max_subscribers: cfg.outputs.max_subscribers,
-    };
+    let qos = Qos::of(&cfg.outputs);
     let root = Iceoryx2Root::from_setting(cfg.outputs.iceoryx2_root.as_deref());
     let sub = EstimateSubscriber::in_root(&cfg.outputs.service, qos, &root)?;
     let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));

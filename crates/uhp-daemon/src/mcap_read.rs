@@ -3,18 +3,25 @@
 //! corrupt chunk or record is skipped (one `Corrupt` item) and reading goes
 //! on at the next intact chunk, found by its record header if lengths are
 //! damaged too. A cut tail (SIGKILL, power loss) ends the file after its last
-//! complete chunk. Used by the replay, `identify`, `recover` and uhp-py.
+//! complete chunk. Used by the replay, identification, `recover` and uhp-py; `recover` also
+//! rewrites a damaged log into a complete one.
 
 use crate::frame::CanFrame;
-use crate::mcap_log::{
-    decode_estimate, decode_frame, TOPIC_CAN, TOPIC_DIAGNOSTICS, TOPIC_ESTIMATE,
+use crate::mcap_schema::{
+    decode_diagnostics, decode_estimate, decode_frame, DiagnosticsRecord, TOPIC_CAN,
+    TOPIC_DIAGNOSTICS, TOPIC_ESTIMATE,
 };
+use crate::mcap_writer::LogError;
 use crate::payload::EstimateMessage;
 use mcap::records::{op, Channel, Header, MessageHeader, Metadata, Record, SchemaHeader};
+use std::collections::BTreeMap;
 use std::collections::{HashMap, VecDeque};
 use std::fs::File;
+use std::fs::OpenOptions;
+use std::io::BufWriter;
 use std::io::{BufReader, Read, Seek, SeekFrom};
 use std::path::Path;
+use std::path::PathBuf;
 
 /// The largest record or decompressed chunk a log reader accepts (bytes).
 pub const MAX_RECORD_LEN: usize = 256 << 20;
@@ -426,4 +433,189 @@ impl Iterator for LogReader {
             return Some(r.map_err(|e| format!("{} message: {e}", topic.topic)));
         }
     }
+}
+
+/// The MCAP files of `path`: the file itself, or a directory's `*.mcap`
+/// files in name (= time) order.
+pub fn log_files(path: &Path) -> std::io::Result<Vec<PathBuf>> {
+    if path.is_dir() {
+        let mut v: Vec<PathBuf> = std::fs::read_dir(path)?
+            .filter_map(|e| e.ok().map(|e| e.path()))
+            .filter(|p| p.extension().is_some_and(|x| x == "mcap"))
+            .collect();
+        v.sort();
+        Ok(v)
+    } else {
+        Ok(vec![path.to_path_buf()])
+    }
+}
+
+/// What `recover` kept and skipped.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Recovered {
+    pub messages: u64,
+    /// Metadata records (the daemon's version, configuration and DBC).
+    pub metadata: u64,
+    /// Damaged chunks or records left out (a cut tail is one).
+    pub skipped: u64,
+}
+
+/// Everything of one log file an offline reader needs, in file order.
+#[derive(Debug, Default)]
+pub struct LogContents {
+    /// The header record's library (e.g. `uhp-daemon 0.1.0`) and profile.
+    pub library: String,
+    pub profile: String,
+    /// Every metadata record: (name, key-values).
+    pub metadata: Vec<(String, BTreeMap<String, String>)>,
+    /// (topic, schema name) of every channel, by channel id.
+    pub channels: Vec<(String, String)>,
+    pub estimates: Vec<EstimateMessage>,
+    pub diagnostics: Vec<DiagnosticsRecord>,
+    /// Raw CAN frames counted, not kept.
+    pub frames: u64,
+    /// The data-end record was reached (the writer finished the file).
+    pub complete: bool,
+    /// Damaged pieces skipped (a chunk failing its CRC, a cut tail, an
+    /// undecodable message); reading went on after each.
+    pub skipped: u64,
+    /// Why the first of them was skipped (and how many more were).
+    pub problem: Option<String>,
+    /// File size (bytes).
+    pub bytes: u64,
+}
+
+/// Reads a whole log through [`crate::mcap_read::Records`]: messages only from
+/// chunks whose CRC checks, a damaged piece skipped and reading resumed.
+pub fn read_contents(path: &Path) -> std::io::Result<LogContents> {
+    use crate::mcap_read::{Item, Records};
+    let mut records = Records::open(path)?;
+    let mut out = LogContents {
+        bytes: std::fs::metadata(path)?.len(),
+        ..Default::default()
+    };
+    let mut first_problem = None;
+    while let Some(item) = records.next() {
+        let decoded = match item {
+            Item::Metadata(m) => {
+                out.metadata.push((m.name, m.metadata));
+                Ok(())
+            }
+            Item::Corrupt(why) => Err(why),
+            Item::Message { header, data } => {
+                match records
+                    .channels
+                    .get(&header.channel_id)
+                    .map(|c| c.topic.as_str())
+                {
+                    Some(TOPIC_ESTIMATE) => decode_estimate(&data)
+                        .map(|m| out.estimates.push(m))
+                        .map_err(|e| format!("{TOPIC_ESTIMATE} message: {e}")),
+                    Some(TOPIC_DIAGNOSTICS) => decode_diagnostics(&data)
+                        .map(|d| out.diagnostics.push(d))
+                        .map_err(|e| format!("{TOPIC_DIAGNOSTICS} message: {e}")),
+                    Some(TOPIC_CAN) => {
+                        out.frames += 1;
+                        Ok(())
+                    }
+                    Some(_) => Ok(()),
+                    None => Err(format!("message on unknown channel {}", header.channel_id)),
+                }
+            }
+        };
+        if let Err(why) = decoded {
+            out.skipped += 1;
+            first_problem.get_or_insert(why);
+        }
+    }
+    out.problem = first_problem.map(|why| match out.skipped {
+        1 => why,
+        n => format!("{why} (and {} more damaged pieces skipped)", n - 1),
+    });
+    if let Some(h) = records.header.take() {
+        out.library = h.library;
+        out.profile = h.profile;
+    }
+    out.complete = records.reached_end;
+    let mut channels: Vec<_> = records.channels.values().collect();
+    channels.sort_by_key(|c| c.id);
+    out.channels = channels
+        .into_iter()
+        .map(|c| {
+            let schema = records.schemas.get(&c.schema_id);
+            (
+                c.topic.clone(),
+                schema.map(|s| s.header.name.clone()).unwrap_or_default(),
+            )
+        })
+        .collect();
+    Ok(out)
+}
+
+/// Rewrite a cut or damaged log into a complete one (what `mcap recover`
+/// does): every message of an intact chunk, every metadata record, with the
+/// original schema and channel ids.
+pub fn recover(input: &Path, output: &Path) -> Result<Recovered, LogError> {
+    let io = |source, p: &Path| LogError::Io {
+        path: p.to_path_buf(),
+        source,
+    };
+    let mcap_err = |source| LogError::Mcap {
+        path: output.into(),
+        source,
+    };
+    let mut records = crate::mcap_read::Records::open(input).map_err(|e| io(e, input))?;
+    let out = OpenOptions::new()
+        .write(true)
+        .create_new(true)
+        .open(output)
+        .map_err(|e| io(e, output))?;
+    let mut w = mcap::WriteOptions::new()
+        .profile("ros2")
+        .library(concat!("uhp-daemon ", env!("CARGO_PKG_VERSION")))
+        .compression(Some(mcap::Compression::Zstd))
+        .create(BufWriter::new(out))
+        .map_err(mcap_err)?;
+    let mut added = std::collections::HashSet::new();
+    let mut n = Recovered::default();
+    while let Some(item) = records.next() {
+        match item {
+            crate::mcap_read::Item::Message { header, data } => {
+                let id = header.channel_id;
+                if added.insert(id) {
+                    let Some(c) = records.channels.get(&id).cloned() else {
+                        n.skipped += 1;
+                        added.remove(&id);
+                        continue;
+                    };
+                    if let Some(s) = records.schemas.get(&c.schema_id) {
+                        w.add_schema_with_id(
+                            s.header.id,
+                            &s.header.name,
+                            &s.header.encoding,
+                            &s.data,
+                        )
+                        .map_err(mcap_err)?;
+                    }
+                    w.add_channel_with_id(
+                        c.id,
+                        c.schema_id,
+                        &c.topic,
+                        &c.message_encoding,
+                        &c.metadata,
+                    )
+                    .map_err(mcap_err)?;
+                }
+                w.write_to_known_channel(&header, &data).map_err(mcap_err)?;
+                n.messages += 1;
+            }
+            crate::mcap_read::Item::Metadata(m) => {
+                w.write_metadata(&m).map_err(mcap_err)?;
+                n.metadata += 1;
+            }
+            crate::mcap_read::Item::Corrupt(_) => n.skipped += 1,
+        }
+    }
+    w.finish().map_err(mcap_err)?;
+    Ok(n)
 }

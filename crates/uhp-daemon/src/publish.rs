@@ -31,6 +31,17 @@ pub struct Qos {
     pub max_subscribers: usize,
 }
 
+impl Qos {
+    /// The QoS of the configuration's `[outputs]` (`subscriber_buffer`,
+    /// `max_subscribers`), which the daemon and its subscribers share.
+    pub fn of(o: &crate::config::OutputsConfig) -> Qos {
+        Qos {
+            subscriber_buffer: o.subscriber_buffer,
+            max_subscribers: o.max_subscribers,
+        }
+    }
+}
+
 type Pubsub =
     iceoryx2::service::port_factory::publish_subscribe::PortFactory<PooledIpc, EstimateMessage, ()>;
 type Event = iceoryx2::service::port_factory::event::PortFactory<PooledIpc>;

@@ -63,7 +63,7 @@ fn a_full_disk_stops_logging_with_a_clear_error_while_publishing_goes_on() {
     assert!(!out.status.success(), "{stderr}");
     // The error names the file and the cause, and is said when logging
     // stops (before the run's final status), not only at exit.
-    let file = uhp_daemon::mcap_log::log_files(&logs).unwrap()[0].clone();
+    let file = uhp_daemon::mcap_read::log_files(&logs).unwrap()[0].clone();
     let stopped = format!(
         "uhp-daemon: MCAP logging stopped: MCAP log {}: ",
         file.display()
@@ -89,7 +89,7 @@ fn a_full_disk_stops_logging_with_a_clear_error_while_publishing_goes_on() {
     assert!(stderr.contains("log drops"), "{stderr}");
     eprintln!("full disk: {}", stderr.lines().last().unwrap_or(""));
     // What was written before the disk filled reads back.
-    let files = uhp_daemon::mcap_log::log_files(&logs).unwrap();
+    let files = uhp_daemon::mcap_read::log_files(&logs).unwrap();
     let log = read_log(&files[0]);
     assert!(
         log.estimates.len() > 100,
@@ -183,7 +183,7 @@ fn restarts_within_one_second_never_overwrite() {
             "-q",
         ]);
     }
-    let files = uhp_daemon::mcap_log::log_files(&dir.join("logs")).unwrap();
+    let files = uhp_daemon::mcap_read::log_files(&dir.join("logs")).unwrap();
     assert_eq!(files.len(), 3, "{files:?}");
     for f in &files {
         assert_eq!(read_log(f).estimates.len(), 50, "{}", f.display());

@@ -144,7 +144,7 @@ fn can_channel(bytes: &[u8]) -> u16 {
     let s = mcap::Summary::read(bytes).unwrap().unwrap();
     *s.channels
         .iter()
-        .find(|(_, c)| c.topic == uhp_daemon::mcap_log::TOPIC_CAN)
+        .find(|(_, c)| c.topic == uhp_daemon::mcap_schema::TOPIC_CAN)
         .unwrap()
         .0
 }
@@ -249,7 +249,7 @@ fn mcap_files(dir: &Path) -> Vec<PathBuf> {
     if !dir.is_dir() {
         return Vec::new();
     }
-    uhp_daemon::mcap_log::log_files(dir).unwrap_or_default()
+    uhp_daemon::mcap_read::log_files(dir).unwrap_or_default()
 }
 
 #[test]
@@ -374,7 +374,7 @@ fn recover_keeps_the_metadata_and_the_intact_chunks_after_a_damaged_one() {
 
 #[test]
 fn read_contents_skips_a_damaged_chunk_and_tells_a_cut_file_from_a_complete_one() {
-    use uhp_daemon::mcap_log::read_contents;
+    use uhp_daemon::mcap_read::read_contents;
     let (dir, log) = record("env-contents", "2");
     let full = read_contents(&log).unwrap();
     assert!(

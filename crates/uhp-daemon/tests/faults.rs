@@ -17,10 +17,10 @@ use uhp_daemon::daemon::{run, Pipeline, RunOptions};
 use uhp_daemon::diag::{cycle_flags as cf, Counters};
 use uhp_daemon::frame::err_class;
 use uhp_daemon::payload::EstimateMessage;
-use uhp_faults::{Fault, FaultKind as K, FaultLog, FaultyFeed};
 use uhp_daemon::source::mcap_replay::McapFeed;
 use uhp_daemon::source::{FrameFeed, Paced};
 use uhp_dyn::Flags;
+use uhp_faults::{Fault, FaultKind as K, FaultLog, FaultyFeed};
 
 /// Cycles per run: 3 s of the robot, the fault in the middle second.
 const CYCLES: u64 = 3000;

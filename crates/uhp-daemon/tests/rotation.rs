@@ -7,7 +7,7 @@
 mod common;
 use common::*;
 use std::time::{Duration, Instant};
-use uhp_daemon::mcap_log::log_files;
+use uhp_daemon::mcap_read::log_files;
 
 #[test]
 fn rotated_logs_replay_as_one_run() {

@@ -12,7 +12,7 @@ fn wait_for_estimates(dir: &std::path::Path, n: usize) -> usize {
     loop {
         let logs = dir.join("logs");
         let files = if logs.is_dir() {
-            uhp_daemon::mcap_log::log_files(&logs).unwrap()
+            uhp_daemon::mcap_read::log_files(&logs).unwrap()
         } else {
             vec![]
         };
@@ -80,7 +80,7 @@ fn sigkill_leaves_a_readable_log_and_a_restart_does_not_overwrite_it() {
         "0.3",
         "-q",
     ]);
-    let files = uhp_daemon::mcap_log::log_files(&dir.join("logs")).unwrap();
+    let files = uhp_daemon::mcap_read::log_files(&dir.join("logs")).unwrap();
     assert_eq!(files.len(), 2, "{files:?}");
     assert_eq!(std::fs::read(&path).unwrap(), before, "old log untouched");
 }

@@ -133,7 +133,7 @@ fn soak_no_memory_growth_no_lost_cycle() {
     assert_eq!(lost, 0, "cycles lost at the subscriber");
     assert_eq!(next_seq, cycles, "every cycle published");
     let mut logged = 0;
-    for f in uhp_daemon::mcap_log::log_files(&dir.join("logs")).unwrap() {
+    for f in uhp_daemon::mcap_read::log_files(&dir.join("logs")).unwrap() {
         logged += read_log(&f).estimates.len() as u64;
     }
     assert_eq!(logged, cycles, "every cycle logged");

@@ -477,7 +477,8 @@ mod tests {
         use proptest::prelude::Rng;
         use proptest::test_runner::{RngAlgorithm, TestRng};
         let mut rng = TestRng::deterministic_rng(RngAlgorithm::ChaCha);
-        let mut u = |a: f64, b: f64| a + (b - a) * ((rng.next_u64() >> 11) as f64 / (1u64 << 53) as f64);
+        let mut u =
+            |a: f64, b: f64| a + (b - a) * ((rng.next_u64() >> 11) as f64 / (1u64 << 53) as f64);
         let edge = p.max_tilt();
         let mut inputs = Vec::new();
         for _ in 0..4000 {

@@ -2,8 +2,8 @@
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::sync::atomic::{AtomicUsize, Ordering};
 use uhp_dyn::*;
-use uhp_sim::*;
 use uhp_kin::Params;
+use uhp_sim::*;
 
 struct Counting;
 static ALLOCS: AtomicUsize = AtomicUsize::new(0);

@@ -2,9 +2,9 @@
 //! finite differences of the energies, energy conservation, and inverse
 //! dynamics of a forward-simulated trajectory.
 use nalgebra::{Matrix2, Vector2, Vector3};
-use uhp_sim::sim::rk4_step;
 use uhp_dyn::*;
 use uhp_kin::{pose, tilt, Params};
+use uhp_sim::sim::rk4_step;
 
 const DEG: f64 = core::f64::consts::PI / 180.0;
 

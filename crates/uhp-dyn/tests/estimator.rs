@@ -1,8 +1,8 @@
 //! The streaming estimator on the simulated robot, and its handling of bad
 //! and missing input.
 use uhp_dyn::*;
-use uhp_sim::*;
 use uhp_kin::Params;
+use uhp_sim::*;
 
 fn sim(human: bool, noise: bool) -> Simulator {
     let mut cfg = SimConfig::default();

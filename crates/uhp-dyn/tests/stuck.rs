@@ -5,8 +5,8 @@
 //! normal run are never flagged.
 use uhp_dyn::monitor::Monitor;
 use uhp_dyn::*;
-use uhp_sim::*;
 use uhp_kin::Params;
+use uhp_sim::*;
 
 #[derive(Clone, Copy, Debug, PartialEq)]
 enum Freeze {

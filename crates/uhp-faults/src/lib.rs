@@ -9,13 +9,13 @@
 //! Input cycle k is the span from the clean feed's k-th SYNC (k = 0 first)
 //! to the next one, whatever the fault does to that SYNC.
 
-use uhp_daemon::dbc::Dbc;
-use uhp_daemon::frame::{err_class, CanFrame};
-use uhp_daemon::source::FrameFeed;
 use std::collections::{BTreeSet, VecDeque};
 use std::ops::Range;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
+use uhp_daemon::dbc::Dbc;
+use uhp_daemon::frame::{err_class, CanFrame};
+use uhp_daemon::source::FrameFeed;
 
 /// A signal of the DBC by `MESSAGE.signal`, e.g. `DRIVE1_TPDO2.analog_input_1`.
 pub type SignalRef = &'static str;

@@ -21,8 +21,8 @@ use std::time::{Duration, Instant};
 use uhp_daemon::config::{Config, Pacing};
 use uhp_daemon::daemon::{run, Pipeline, RunOptions};
 use uhp_daemon::frame::CanFrame;
-use uhp_faults::{Fault, FaultKind, FaultyFeed};
 use uhp_daemon::source::{FrameFeed, Paced};
+use uhp_faults::{Fault, FaultKind, FaultyFeed};
 
 #[derive(Parser)]
 #[command(
@@ -150,7 +150,7 @@ impl<F: FrameFeed> FrameFeed for Shifted<F> {
         format!(
             "{} (uhp-fleet: frame clock moved to {})",
             self.inner.describe(),
-            uhp_daemon::mcap_log::utc_stamp(
+            uhp_daemon::mcap_writer::utc_stamp(
                 std::time::UNIX_EPOCH + Duration::from_nanos(self.to_ns)
             )
         )

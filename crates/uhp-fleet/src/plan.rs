@@ -2,8 +2,8 @@
 //! patient is set for that week, which faults a session gets. Pure and
 //! deterministic in the spec (the same spec plans the same fleet).
 
-use uhp_sim::sim::SimConfig;
 use uhp_kin::Params;
+use uhp_sim::sim::SimConfig;
 
 pub struct FleetSpec {
     pub robots: usize,

@@ -18,9 +18,9 @@ pub mod output;
 pub mod rows;
 pub mod signals;
 
-use uhp_daemon::assembly::{Assembler, Cycle};
-use uhp_daemon::mcap_log::{log_files, LogReader, Logged};
 use std::path::Path;
+use uhp_daemon::assembly::{Assembler, Cycle};
+use uhp_daemon::mcap_read::{log_files, LogReader, Logged};
 use uhp_dyn::{EstimatorConfig, Sample};
 use uhp_kin::Params;
 

@@ -82,7 +82,9 @@ fn run(a: Cli) -> Result<(), String> {
         );
     }
     for (g, n, before, after) in &r.residuals {
-        println!("  residual {g}: {n} rows, RMS {before:.4} with the prior, {after:.4} with the fit");
+        println!(
+            "  residual {g}: {n} rows, RMS {before:.4} with the prior, {after:.4} with the fit"
+        );
     }
     let h = &r.held_out;
     println!(

@@ -1,9 +1,9 @@
 //! Identification on bad input: a clear typed error, never a panic or NaN.
 use uhp_daemon::config::Config;
-use uhp_ident::{identify, IdentError, IdentOptions};
-use uhp_sim::sim::{SimConfig, Simulator};
 use uhp_dyn::Sample;
+use uhp_ident::{identify, IdentError, IdentOptions};
 use uhp_kin::Params;
+use uhp_sim::sim::{SimConfig, Simulator};
 
 fn simulate(seconds: f64, amplitude: f64) -> Vec<Sample> {
     let mut c = SimConfig {

@@ -8,8 +8,8 @@
 use nalgebra::{Matrix2, Matrix3, Matrix3x2, Vector2, Vector3};
 use serde_json::{json, Map, Value};
 use uhp_dyn::{EstimatorConfig, MomentumObserver};
-use uhp_sim::{SimConfig};
 use uhp_kin::{KinError, Params};
+use uhp_sim::SimConfig;
 
 /// A small deterministic generator (SplitMix64), uniform in [lo, hi).
 struct Gen(u64);

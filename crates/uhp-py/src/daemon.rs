@@ -24,14 +24,15 @@ use uhp_daemon::diag::cycle_flags as cf;
 use uhp_daemon::frame::CanFrame;
 use uhp_daemon::ipc_root::Iceoryx2Root;
 use uhp_daemon::mapping::Mapping;
-use uhp_daemon::mcap_log::{counter_fields, log_files, LogReader, Logged};
+use uhp_daemon::mcap_read::{log_files, LogReader, Logged};
+use uhp_daemon::mcap_schema::counter_fields;
 use uhp_daemon::payload::{CycleHeader, EstimateMessage, LAYOUT_VERSION, TYPE_NAME};
 use uhp_daemon::publish::{EstimateSubscriber, Qos};
 use uhp_daemon::source::realtime_ns;
 use uhp_daemon::source::sim::SimFeed;
 use uhp_daemon::source::FrameFeed;
 use uhp_dyn::{Estimator, Sample};
-use uhp_sim::{SimConfig};
+use uhp_sim::SimConfig;
 
 /// The repository's DBC (config/uhp.dbc), used when no configuration file is given.
 pub const DEFAULT_DBC: &str = include_str!("../../../config/uhp.dbc");
@@ -259,7 +260,7 @@ pub fn load_config<'py>(py: Python<'py>, path: PathBuf) -> PyResult<Bound<'py, P
     Ok(d)
 }
 
-/// `uhp-daemon identify` from Python (docs/identification.md): fit the robot's
+/// `uhp-ident` from Python (docs/identification.md): fit the robot's
 /// parameters to a daemon MCAP log decoded with `config` (whose `[params]`
 /// are the prior); optionally write the parameter file and the plot.
 /// The last `holdout` of the log is held out of the fit and checks it
@@ -472,17 +473,16 @@ impl PyDecoder {
     }
 }
 
-/// What the daemon does with each closed cycle (daemon::Outputs::on_cycle).
+/// Each closed cycle estimated as the daemon does ([`Cycle::estimate`]),
+/// kept with its sample.
 fn emit(
     est: &mut Estimator,
     samples: &mut Vec<Sample>,
     messages: &mut Vec<EstimateMessage>,
     c: &Cycle,
 ) {
-    let mut e = est.step(&c.sample);
-    e.flags |= c.input_flags.0;
     samples.push(c.sample);
-    messages.push(EstimateMessage::new(c, e, realtime_ns()));
+    messages.push(EstimateMessage::new(c, c.estimate(est), realtime_ns()));
 }
 
 #[pymethods]
@@ -749,7 +749,8 @@ pub fn read_mcap_arrays<'py>(py: Python<'py>, path: PathBuf) -> PyResult<Bound<'
 /// at the next intact chunk.
 #[pyfunction]
 pub fn read_log<'py>(py: Python<'py>, path: PathBuf) -> PyResult<Bound<'py, PyDict>> {
-    use uhp_daemon::mcap_log::{read_contents, DiagnosticsRecord};
+    use uhp_daemon::mcap_read::read_contents;
+    use uhp_daemon::mcap_schema::DiagnosticsRecord;
     let c = py
         .detach(|| read_contents(&path))
         .map_err(|e| PyOSError::new_err(format!("{}: {e}", path.display())))?;

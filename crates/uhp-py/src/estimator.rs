@@ -9,8 +9,8 @@ use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyTuple};
 use uhp_dyn::{Estimator, EstimatorConfig, MomentumObserver};
-use uhp_sim::{SimConfig, Simulator};
 use uhp_kin::Params;
+use uhp_sim::{SimConfig, Simulator};
 
 fn params_or_default(p: Option<PyRef<'_, PyParams>>) -> Params {
     p.map(|p| p.inner).unwrap_or(Params::TABLE1)

@@ -13,7 +13,7 @@ use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList, PyTuple};
 use uhp_dyn::{Estimate, Sample};
-use uhp_sim::{Truth};
+use uhp_sim::Truth;
 
 /// Element type of a record field.
 #[derive(Clone, Copy, PartialEq, Eq)]

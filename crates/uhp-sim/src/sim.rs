@@ -8,13 +8,13 @@
 //! semi-implicit step with the Coulomb term F_c tanh(beta q') implicit (its
 //! slope near 1e6 /s is far outside an explicit step's stability region, spec
 //! Sec. 6), the pantograph a classical RK4 step with the drums held.
-use uhp_dyn::pantograph::{dynamics_terms, f_cn_observable, DynTerms};
 use crate::patient::{PatientForce, PatientForceSignal};
 use crate::rng::Rng;
-use uhp_dyn::sea::{spring_torques, tensions, transmission_force};
-use uhp_dyn::Sample;
 use core::f64::consts::PI;
 use nalgebra::{Vector2, Vector3};
+use uhp_dyn::pantograph::{dynamics_terms, f_cn_observable, DynTerms};
+use uhp_dyn::sea::{spring_torques, tensions, transmission_force};
+use uhp_dyn::Sample;
 use uhp_kin::{
     inclinometer_from_q, spring_elongation, x_tr_from_q, Dual, KinError, ParamError, Params, Real,
 };

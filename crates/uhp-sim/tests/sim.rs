@@ -1,8 +1,8 @@
 //! The simulator: the stiff Coulomb term, determinism, sensors, the lock.
-use uhp_sim::sim::drum_velocity_step;
 use uhp_dyn::*;
-use uhp_sim::*;
 use uhp_kin::Params;
+use uhp_sim::sim::drum_velocity_step;
+use uhp_sim::*;
 
 #[test]
 fn a_drum_with_no_torque_sticks() {

@@ -10,8 +10,8 @@
 //! x_Cn on test 1, ten times the plain figure.) The filters run once
 //! per received sample with their 1 kHz coefficients; the differences divide
 //! by the real time step.
-use uhp_dyn::biquad::Biquad;
 use nalgebra::{Vector2, Vector3};
+use uhp_dyn::biquad::Biquad;
 use uhp_dyn::pantograph::{
     contact_force_min_norm, dynamics_terms, f_tr_tangent, f_tr_tangent_from_contact,
 };

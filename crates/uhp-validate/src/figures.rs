@@ -1,10 +1,10 @@
 //! The report's figures, in the style of the paper's Figs. 4-6: the true and
 //! estimated signals over time, then the error of each estimator.
-use uhp_plot::{figure, Panel, Series, PALETTE, TRUE_COLOR};
 use crate::run::{ScenarioResult, Variant};
 use crate::scenario::Test;
 use std::path::Path;
 use uhp_dyn::Estimate;
+use uhp_plot::{figure, Panel, Series, PALETTE, TRUE_COLOR};
 
 fn series(
     r: &ScenarioResult,

@@ -12,8 +12,8 @@
 use nalgebra::{Vector2, Vector3};
 use uhp_dyn::pantograph::f_tr_tangent;
 use uhp_dyn::{Estimate, Sample};
-use uhp_sim::{Truth};
 use uhp_kin::Params;
+use uhp_sim::Truth;
 
 /// Mean and max of a set of errors, with the count of samples that had no
 /// finite estimate (reported, never silently dropped).

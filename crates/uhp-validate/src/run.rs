@@ -6,10 +6,10 @@ use crate::scenario::{Scenario, Test, SETTLE_S};
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Mutex;
 use std::time::{Duration, Instant};
-use uhp_sim::rng::Rng;
 use uhp_dyn::{Estimate, Estimator, EstimatorConfig, MotionFilter, PoseSource, Sample};
-use uhp_sim::{Simulator, Truth};
 use uhp_kin::Params;
+use uhp_sim::rng::Rng;
+use uhp_sim::{Simulator, Truth};
 
 /// The estimators compared.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]

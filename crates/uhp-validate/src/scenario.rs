@@ -1,8 +1,8 @@
 //! The six validation scenarios of issue 5 on the simulated robot (spec
 //! Sec. 5 tests, spec Sec. 6 sensors), each a simulator setup plus the
 //! parameters the simulated robot truly has and the CAN cycles it loses.
-use uhp_sim::SimConfig;
 use uhp_kin::Params;
+use uhp_sim::SimConfig;
 
 /// Which metrics a scenario is judged on (the others are reported too).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]

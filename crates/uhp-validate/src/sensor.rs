@@ -5,14 +5,14 @@
 //!
 //! Everything runs on the simulated robot with the spec's sensor models and
 //! no force sensor (the estimators never see F_Cn).
-use uhp_plot::{self as plot, Panel, Series, PALETTE};
 use std::f64::consts::PI;
 use std::fmt::Write;
 use std::path::Path;
-use uhp_sim::patient::{ForceKind, PatientForce};
 use uhp_dyn::{Estimate, Estimator, EstimatorConfig, MotionFilter};
-use uhp_sim::{SimConfig, Simulator, Truth};
 use uhp_kin::Params;
+use uhp_plot::{self as plot, Panel, Series, PALETTE};
+use uhp_sim::patient::{ForceKind, PatientForce};
+use uhp_sim::{SimConfig, Simulator, Truth};
 
 /// The estimators characterized; the momentum observer is read from the
 /// default estimator's run.

@@ -4,7 +4,7 @@
 //! iceoryx2 estimate service and serves every n-th estimate on a Foxglove
 //! WebSocket server (subprotocol `foxglove.sdk.v1`). The channel carries the MCAP
 //! log's `ros2msg` schema and CDR bytes, made by the daemon's own encoder
-//! ([`uhp_daemon::mcap_log`]), so the layout of recorded files works live.
+//! ([`uhp_daemon::mcap_schema`]), so the layout of recorded files works live.
 //!
 //! Stages, each with its own small type: [`Decimation`] (which estimates to
 //! forward), [`SequenceWatch`] (losses and daemon restarts seen in the
@@ -14,7 +14,7 @@ use std::net::SocketAddr;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
-use uhp_daemon::mcap_log::{encode_estimate, estimate_msg, SCHEMA_ESTIMATE, TOPIC_ESTIMATE};
+use uhp_daemon::mcap_schema::{encode_estimate, estimate_msg, SCHEMA_ESTIMATE, TOPIC_ESTIMATE};
 use uhp_daemon::payload::EstimateMessage;
 use uhp_daemon::publish::{EstimateSubscriber, PublishError, Qos};
 

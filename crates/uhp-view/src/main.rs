@@ -51,13 +51,8 @@ fn real_main() -> Result<(), String> {
     let o = &cfg.outputs;
     let opts = ViewOptions {
         service: a.service.unwrap_or_else(|| o.service.clone()),
-        qos: Qos {
-            subscriber_buffer: o.subscriber_buffer,
-            max_subscribers: o.max_subscribers,
-        },
-        iceoryx2_root: uhp_daemon::ipc_root::Iceoryx2Root::from_setting(
-            o.iceoryx2_root.as_deref(),
-        ),
+        qos: Qos::of(o),
+        iceoryx2_root: uhp_daemon::ipc_root::Iceoryx2Root::from_setting(o.iceoryx2_root.as_deref()),
         cycle_hz: 1e6 / cfg.bus.period_us as f64,
         rate_hz: a.rate,
         bind: a.bind,

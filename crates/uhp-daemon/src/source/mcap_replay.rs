@@ -4,7 +4,7 @@
 
 use super::{FrameFeed, SourceError};
 use crate::frame::CanFrame;
-use crate::mcap_log::{log_files, LogReader, Logged};
+use crate::mcap_read::{log_files, LogReader, Logged};
 use std::path::{Path, PathBuf};
 
 pub struct McapFeed {

@@ -8,8 +8,8 @@ use crate::config::BusConfig;
 use crate::dbc::Dbc;
 use crate::frame::CanFrame;
 use crate::mapping::{Channel, Mapping, STATUSWORD_OPERATION_ENABLED};
-use uhp_sim::sim::{SimConfig, Simulator};
 use uhp_kin::Params;
+use uhp_sim::sim::{SimConfig, Simulator};
 
 pub struct SimFeed {
     sim: Simulator,

@@ -10,7 +10,7 @@ use uhp_daemon::assembly::Cycle;
 use uhp_daemon::config::Config;
 use uhp_daemon::daemon::Pipeline;
 use uhp_daemon::frame::CanFrame;
-use uhp_daemon::mcap_log::{log_files, LogReader, Logged};
+use uhp_daemon::mcap_read::{log_files, LogReader, Logged};
 use uhp_daemon::payload::{estimate_f64_fields, EstimateMessage};
 use uhp_dyn::estimator::Estimator;
 use uhp_dyn::Estimate;
@@ -123,17 +123,16 @@ pub fn read_log(path: &Path) -> Log {
     log
 }
 
-/// The reference: frames through the library's assembler, each cycle's
-/// sample through a fresh `Estimator::step`, the cycle's input flags ORed in.
+/// The reference: frames through the library's assembler, each cycle
+/// estimated by a fresh estimator (`Cycle::estimate`), without the
+/// publisher, the logger or the loop.
 pub fn reference(config: &Path, frames: &[CanFrame]) -> Vec<(Cycle, Estimate)> {
     let p = Pipeline::new(Config::load(config).unwrap()).unwrap();
     let mut asm = p.assembler();
     let mut est = Estimator::new(p.config.params, p.config.estimator).unwrap();
     let mut out = Vec::new();
     let mut on = |c: &Cycle| {
-        let mut e = est.step(&c.sample);
-        e.flags |= c.input_flags.0;
-        out.push((*c, e));
+        out.push((*c, c.estimate(&mut est)));
     };
     for f in frames {
         asm.on_frame(f, &mut on);
@@ -183,7 +182,7 @@ pub fn assert_same_estimates(what: &str, got: &[EstimateMessage], want: &[Estima
 
 /// The counters of the last diagnostics record of a log, by name.
 pub fn last_diagnostics(path: &Path) -> std::collections::BTreeMap<&'static str, u64> {
-    use uhp_daemon::mcap_log::{counter_fields, TOPIC_DIAGNOSTICS};
+    use uhp_daemon::mcap_schema::{counter_fields, TOPIC_DIAGNOSTICS};
     let bytes = std::fs::read(path).unwrap();
     let mut last = None;
     for m in mcap::MessageStream::new(&bytes).unwrap() {
