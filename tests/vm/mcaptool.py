@@ -214,8 +214,8 @@ def check(a) -> list:
     report.append(f"a replay of the received frames reproduces all {len(rep)} live estimates bit for bit")
 
     # Information, not a pass criterion: the same frames at the robot's own
-    # (nominal) times. The estimator's time base is the SYNC receive time,
-    # so the guest's arrival jitter shows up in the rates and forces.
+    # times. The default (nominal) time base keeps the guest's arrival
+    # jitter out of the rates and forces; this shows what is left of it.
     ref = read(a.reference, TOPIC_ESTIMATE)
     if len(ref) == len(est):
         dt = [abs((e["t"] - est[i - 1]["t"]) - (r["t"] - ref[i - 1]["t"])) for i, (e, r) in
