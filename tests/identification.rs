@@ -1,9 +1,9 @@
-//! Issue 8 acceptance: a log recorded on a simulated robot whose parameters
+//! Identification end to end: a log recorded on a simulated robot whose parameters
 //! are the nominal ones perturbed by +-20 % (deterministic signs), written to
 //! MCAP by the daemon itself, fitted by `identify`; every parameter it calls
 //! identified is within 2 % of the truth, the ones without measurable effect
 //! are reported so, and the estimator with the fitted parameters meets the
-//! nominal case's force targets (issue 5, scenario 3) on that robot, which
+//! nominal case's force targets (validation scenario 3) on that robot, which
 //! it misses with Table 1.
 #[path = "../src/validation/mod.rs"]
 #[allow(dead_code)]
@@ -22,7 +22,7 @@ use validation::{metrics, scenario, targets};
 
 const CONFIG: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/config/ident-excitation.toml");
 
-/// Table 1 with every parameter the issue names moved by +-20 % (seeded signs).
+/// Table 1 with every fitted parameter (`fit::NAMES`) moved by +-20 % (seeded signs).
 fn perturbed() -> Params {
     let mut p = Params::default();
     let mut rng = Rng::new(2026);

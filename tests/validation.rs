@@ -1,6 +1,6 @@
-//! Regression test of issue 5's validation: a 4 s version of each of the six
-//! scenarios (simulated robot, spec Sec. 6 sensors) must keep the default
-//! estimator within the issue's targets and ahead of the plain baseline.
+//! Regression test of the validation: a 4 s version of each of the six
+//! scenarios (simulated robot, docs/model.md Sec. 9 sensors) must keep the default
+//! estimator within the validation targets and ahead of the plain baseline.
 //! (The 20 s scenario 5 misses its target by about 1 %: docs/validation.md.)
 //! Not a timing test. The full 20 s run is `cargo run --release --bin
 //! uhp-validate` (docs/validation.md).

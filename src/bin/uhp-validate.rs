@@ -1,4 +1,4 @@
-//! Issue 5's validation: the six scenarios on the simulated robot, every
+//! The validation: the six scenarios on the simulated robot, every
 //! estimator variant side by side, written to docs/validation.md and
 //! docs/figures/.
 //!

@@ -1,4 +1,4 @@
-//! The plain baseline of issue 5: backward differences, a 2nd-order
+//! The plain baseline of the validation: backward differences, a 2nd-order
 //! Butterworth low-pass at 15 Hz, inverse dynamics with nominal parameters.
 //! Written here, not in the estimator, so that the estimator's gain over
 //! textbook signal processing is measured.
@@ -7,7 +7,7 @@
 //! are used as measured; the low-pass is on the backward differences
 //! (q' = LP(D q), q'' = LP(D q')), the textbook way to make derivatives
 //! usable. (Low-passing the pose as well delays it by about 15 ms: 1.2 mm of
-//! x_Cn on test 1, ten times the issue's plain figure.) The filters run once
+//! x_Cn on test 1, ten times the reference plain figure.) The filters run once
 //! per received sample with their 1 kHz coefficients; the differences divide
 //! by the real time step.
 use super::butterworth::Butterworth2;

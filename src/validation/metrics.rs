@@ -1,4 +1,4 @@
-//! The metrics of spec Sec. 5, computed exactly as defined there.
+//! The validation metrics, as docs/validation.md defines them:
 //!
 //! - x_Cn: e = |(x, y) estimated - (x, y) true|; mean and max of e.
 //! - dA, dB through the motor model: e = predicted - reference, both springs;

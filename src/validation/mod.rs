@@ -1,5 +1,5 @@
-//! Issue 5: the paper's validation on the simulated robot, every estimator
-//! variant side by side, metrics of spec Sec. 5, report and figures.
+//! The paper's validation on the simulated robot, every estimator
+//! variant side by side, metrics (docs/validation.md), report and figures.
 //!
 //! Shared by the `uhp-validate` binary and the regression test
 //! `tests/validation.rs` (both include this directory by path).

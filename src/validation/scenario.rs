@@ -1,5 +1,5 @@
-//! The six validation scenarios of issue 5 on the simulated robot (spec
-//! Sec. 5 tests, spec Sec. 6 sensors), each a simulator setup plus the
+//! The six validation scenarios on the simulated robot (the paper's
+//! tests, the sensors of docs/model.md Sec. 9), each a simulator setup plus the
 //! parameters the simulated robot truly has and the CAN cycles it loses.
 use uhp_dyn::SimConfig;
 use uhp_kin::Params;
@@ -17,7 +17,7 @@ pub enum Test {
 
 #[derive(Clone, Debug)]
 pub struct Scenario {
-    /// 1..=6, the issue's numbering.
+    /// 1..=6, as numbered in docs/validation.md.
     pub id: usize,
     pub name: &'static str,
     pub test: Test,

@@ -3,7 +3,7 @@
 //! step, the noise floor, the noise-against-bandwidth curve of the force
 //! observer, and the F_Cn error on patients the tuning never saw.
 //!
-//! Everything runs on the simulated robot with the spec's sensor models and
+//! Everything runs on the simulated robot with its default sensor models and
 //! no force sensor (the estimators never see F_Cn).
 use super::plot::{self, Panel, Series, PALETTE};
 use std::f64::consts::PI;
@@ -458,7 +458,7 @@ pub fn markdown(c: &Characterization, figure: &str) -> String {
     let _ = writeln!(
         o,
         "How the estimated observable F_Cn follows the true one, measured on the simulated robot \
-        with the spec's sensors and no force sensor. The handle is free (no pull); the drums run \
+        with the sensors of docs/model.md Sec. 9 and no force sensor. The handle is free (no pull); the drums run \
         their default sinusoids. Every run leaves out its first {} s.\n",
         SETTLE as f64 / 1000.0
     );

@@ -1,10 +1,10 @@
-//! The targets of issue 5 and the check of a run against them (shared by the
+//! The validation targets and the check of a run against them (shared by the
 //! report and the regression test).
 use super::metrics::Metrics;
 use super::run::{ScenarioResult, Variant};
 use super::scenario::Test;
 
-/// One judged figure: what, the value, the target (<=), and the issue's
+/// One judged figure: what, the value, the target (<=), and the reference
 /// paper and plain-estimator figures for the table.
 #[derive(Clone, Debug)]
 pub struct Check {
@@ -24,7 +24,7 @@ impl Check {
     }
 }
 
-/// Every target of the issue that applies to this scenario, for the default
+/// Every validation target that applies to this scenario, for the default
 /// estimator (and the plain baseline beside it).
 pub fn checks(r: &ScenarioResult) -> Vec<Check> {
     let ours = &r.main(Variant::ModelAided).metrics;

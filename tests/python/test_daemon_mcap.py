@@ -87,7 +87,7 @@ def test_every_estimate_and_every_frame_decodes(five_seconds):
 
 
 def test_frames_decode_by_the_profile_table(five_seconds):
-    """Decode the raw frames by the issue's table (little-endian) in Python."""
+    """Decode the raw frames by the CAN profile's table (docs/daemon.md, little-endian) in Python."""
     import struct
 
     with open(five_seconds, "rb") as f:

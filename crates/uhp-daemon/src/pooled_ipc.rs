@@ -1,5 +1,5 @@
 //! iceoryx2's `ipc` service with one change, so that a publish in steady
-//! state makes no heap allocation (issue 6): each loan's shared state (the
+//! state makes no heap allocation: each loan's shared state (the
 //! service's `ArcThreadSafetyPolicy`, an `Rc` in `ipc::Service`) lives in a
 //! block that is recycled on its thread instead of freed.
 //!

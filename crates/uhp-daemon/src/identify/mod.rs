@@ -1,4 +1,4 @@
-//! Grey-box parameter identification from a recorded session (issue 8):
+//! Grey-box parameter identification from a recorded session:
 //! fit the motor parameters of Eq. 11, the spring stiffnesses and
 //! pretensions and the pantograph's masses and mass centres to a log, by
 //! weighted nonlinear least squares on the equations of [`rows`], say which
