@@ -1,10 +1,10 @@
-"""An independent MuJoCo model of the UHP wrist-mode closed loop (spec Secs. 3-4).
+"""An independent MuJoCo model of the UHP wrist-mode closed loop (docs/model.md Secs. 4, 6).
 
 Built from the mechanism, not from uhp's reduced equations: a bar on a gimbal at
 P_E (hinge x, then hinge y: R_a = Rx(alpha) Ry(beta)), the slider E2 on a slide
 joint along the bar, the transverse line on a gimbal at P_G (Rx(gamma) Ry(delta))
 carrying E3 and ET, and the loop closed at P_F by a `connect` equality (a ball
-joint: three translations tied, every rotation free, spec Departure 3).
+joint: three translations tied, every rotation free, departure D3 of docs/model.md Sec. 11).
 MuJoCo has five coordinates (alpha, beta, d1, gamma, delta) and three constraint
 rows; every number comes from uhp.Params, nothing is copied here.
 

@@ -1,5 +1,5 @@
 """Cross-check of uhp's reduced dynamics against an independent MuJoCo model of
-the closed-loop mechanism (spec Secs. 3-4; tests/python/mujoco_uhp.py builds it).
+the closed-loop mechanism (docs/model.md Secs. 4, 6; tests/python/mujoco_uhp.py builds it).
 
 MuJoCo knows nothing of uhp's equations: five tree coordinates (two gimbals, the
 slider, the transverse gimbal) and a `connect` ball joint at P_F. The checks:
@@ -111,8 +111,8 @@ def test_mass_matrix_and_bias(params, loop):
     ],
 )
 def test_mass_matrix_negative_controls(params, variant, options):
-    """A MuJoCo model that differs from the spec in one place disagrees with uhp.
-    The spin inertias (Table 1's y, about the element's long axis) are what Departure 3
+    """A MuJoCo model that differs from docs/model.md in one place disagrees with uhp.
+    The spin inertias (Table 1's y, about the element's long axis) are what departure D3
     decides: doubling one must show at a beta tilt."""
     p = params
     if "mass" in options:

@@ -39,7 +39,7 @@ def build():
     x_tr = v3(a0 + a1 * z, b0 + b1 * z, z)
     q_val = ca.vertcat(ca.atan2(x_tr[1], L3 - x_tr[2]), ca.asin(-x_tr[0] / L3))
 
-    # The pantograph in q (spec Sec. 3-4) with symbolic q, q'.
+    # The pantograph in q (docs/model.md Secs. 4, 6) with symbolic q, q'.
     q = ca.SX.sym("q", 2)
     w = ca.SX.sym("w", 2)
     sa, cA, sb, cb = ca.sin(q[0]), ca.cos(q[0]), ca.sin(q[1]), ca.cos(q[1])

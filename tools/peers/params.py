@@ -1,4 +1,4 @@
-"""Table 1 with the spec's assumptions (uhp_kin::Params::TABLE1), for the peers."""
+"""Table 1 with the model's assumptions (uhp_kin::Params::TABLE1, docs/model.md Sec. 2), for the peers."""
 import math
 
 L1, L2, L3, L4, L6, L8, L10 = 0.575, 0.15, 0.18, 0.46, 0.202, 0.268, 0.662

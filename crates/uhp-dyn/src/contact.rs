@@ -1,5 +1,5 @@
 //! The stateless core of one estimate as one call: from the drum angles, the
-//! potentiometers and q', q'' to the minimum-norm contact force (spec Sec. 4,
+//! potentiometers and q', q'' to the minimum-norm contact force (docs/model.md Sec. 6,
 //! paper Eqs. 9-10 and 13-20).
 //!
 //! The same numbers as chaining `sea_forward_kinematics`, `q_from_x_tr`,

@@ -69,7 +69,7 @@ pub enum MotionFilter {
     ForceObserver,
 }
 
-/// Every tuning knob of the estimator, with defaults for the spec's sensors.
+/// Every tuning knob of the estimator, with defaults for the sensors of docs/model.md Sec. 9.
 #[derive(Clone, Copy, Debug, PartialEq)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 #[cfg_attr(feature = "serde", serde(deny_unknown_fields, default))]

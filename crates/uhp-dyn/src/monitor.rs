@@ -7,7 +7,7 @@
 //! of the same reading, from the other sensors, has moved by more than the
 //! channel's `travel` since the reading last changed:
 //! - drum angle q_mj: from the inclinometer pose and potentiometer j,
-//!   q_mj = (d_j - l_j(x_Tr) + l1) / r_mj (spring elongation, spec Sec. 2);
+//!   q_mj = (d_j - l_j(x_Tr) + l1) / r_mj (spring elongation, docs/model.md Sec. 3);
 //! - potentiometer d_j: from the inclinometer pose and encoder j (the same
 //!   relation), or without an inclinometer the motor-torque prediction;
 //! - inclinometer: the pose from the SEA kinematics (encoders + pots).

@@ -1,4 +1,4 @@
-//! The generalized-momentum observer (De Luca; spec Sec. 4, beyond the paper).
+//! The generalized-momentum observer (De Luca; docs/model.md Sec. 7, beyond the paper).
 //!
 //! ```text
 //! p = M q',   r = K_O [ p - p(0) - integral( J_Tr^T F_Tr - beta + r ) ]

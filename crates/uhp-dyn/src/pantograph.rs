@@ -1,4 +1,4 @@
-//! Dynamics of the pantograph in q = (alpha, beta) (spec Sec. 4, paper Eqs. 18-23):
+//! Dynamics of the pantograph in q = (alpha, beta) (docs/model.md Sec. 6, paper Eqs. 18-23):
 //!
 //! ```text
 //! M(q) q'' + c(q, q') + g(q) = J_Tr^T F_Tr + J_Cn^T F_Cn
@@ -118,7 +118,7 @@ fn inv_cos<S: Real>(u: V3<S>) -> (S, S) {
 }
 
 /// The translational kinetic energy, collapsed along the bars. Every mass
-/// centre lies on a bar (spec Sec. 4 table): E1 and E2 on the line through
+/// centre lies on a bar (docs/model.md Sec. 6, Bodies): E1 and E2 on the line through
 /// P_E along u_a, at distances c_E1 and s - c_E2; E3 and ET on the line
 /// through P_G along u_t, at -c_E3 and -c_ET. With |u| = 1, u . u' = 0, so
 /// sum_k m_k |v_k|^2 = A |u_a'|^2 + m_E2 s'^2 + B |u_t'|^2 with
@@ -491,7 +491,7 @@ impl DynTerms {
     }
 
     /// The generalized contact force by inverse dynamics:
-    /// tau_c = M q'' + c + g - J_Tr^T F_Tr (spec Sec. 4).
+    /// tau_c = M q'' + c + g - J_Tr^T F_Tr (docs/model.md Sec. 6).
     pub fn contact_torque(&self, qdd: &Vector2<f64>, f_tr: &Vector3<f64>) -> Vector2<f64> {
         let [a, b] = self.contact_torque_g(arr(qdd), V3::from_na(f_tr));
         Vector2::new(a, b)
@@ -704,7 +704,7 @@ fn tangent_projection(j: &Matrix3x2<f64>, v: &Vector3<f64>) -> Result<Vector3<f6
 }
 
 /// The part of F_Tr tangent to the sphere of P_Tr, J_Tr (J_Tr^T J_Tr)^-1 J_Tr^T F_Tr:
-/// the part the pantograph model determines (spec Sec. 4, paper test 3).
+/// the part the pantograph model determines (docs/model.md Sec. 6, paper test 3).
 pub fn f_tr_tangent(j_tr: &Matrix3x2<f64>, f_tr: &Vector3<f64>) -> Result<Vector3<f64>, KinError> {
     tangent_projection(j_tr, f_tr)
 }

@@ -1,9 +1,9 @@
-//! Dynamics of the drive system (spec Sec. 2, paper Eqs. 9-12).
+//! Dynamics of the drive system (docs/model.md Sec. 5, paper Eqs. 9-12).
 use nalgebra::{Vector2, Vector3};
 use uhp_kin::sea::{A, B, C, D};
 use uhp_kin::{cable_directions, cable_lengths, KinError, Lanes, Params, V3};
 
-/// Cable tensions with pretension, T_i = k_i (n0_i + d_i) (spec departure 2).
+/// Cable tensions with pretension, T_i = k_i (n0_i + d_i) (departure D2, docs/model.md Sec. 11).
 /// A cable that would push is slack: tension 0 and its flag set.
 pub fn tensions(p: &Params, elongation: &[f64; 4]) -> ([f64; 4], [bool; 4]) {
     tensions_g(p, elongation)
@@ -44,7 +44,7 @@ pub(crate) fn transmission_force_g<V: Lanes>(u: &[V3<V>; 4], tension: &[V; 4]) -
     (0..4).fold(V3::cst(0.0, 0.0, 0.0), |f, i| f + u[i].scale(tension[i]))
 }
 
-/// Spring torques on the drums, corrected Eq. 12 (spec departure 1):
+/// Spring torques on the drums, corrected Eq. 12 (departure D1, docs/model.md Sec. 11):
 /// tau_S1 = r_m1 (T_A - T_C), tau_S2 = r_m2 (T_B - T_D).
 pub fn spring_torques(p: &Params, tension: &[f64; 4]) -> Vector2<f64> {
     Vector2::new(
@@ -87,7 +87,7 @@ pub fn spring_torque_from_motor(
     )
 }
 
-/// The paper's test-2 virtual sensor (spec Sec. 5): dA, dB predicted from
+/// The paper's test-2 virtual sensor (docs/model.md Sec. 5): dA, dB predicted from
 /// motor torque and motion through the motor model, without the potentiometers.
 ///
 /// tau_S from Eq. 11, T_A - T_C = tau_S1 / r_m1 (corrected Eq. 12), closed with

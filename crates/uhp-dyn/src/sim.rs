@@ -1,13 +1,13 @@
 //! A deterministic simulator of the whole robot: two motors with Eq. 11 under
 //! a position controller, the four cables with pretension and slack, the
 //! pantograph (M q'' + c + g = J_Tr^T F_Tr + J_Cn^T F_Cn), a patient's
-//! spring-damper pull at the handle, and the sensors of spec Sec. 6
+//! spring-damper pull at the handle, and the sensors of docs/model.md Sec. 9
 //! (quantisation and noise, seeded).
 //!
 //! Integration: 10 substeps per sample (10 kHz). The drums take a
 //! semi-implicit step with the Coulomb term F_c tanh(beta q') implicit (its
-//! slope near 1e6 /s is far outside an explicit step's stability region, spec
-//! Sec. 6), the pantograph a classical RK4 step with the drums held.
+//! slope near 1e6 /s is far outside an explicit step's stability region, docs/model.md
+//! Sec. 9), the pantograph a classical RK4 step with the drums held.
 use crate::pantograph::{dynamics_terms, f_cn_observable, DynTerms};
 use crate::patient::{PatientForce, PatientForceSignal};
 use crate::rng::Rng;
@@ -139,7 +139,7 @@ impl Default for HumanConfig {
     }
 }
 
-/// Sensor models of spec Sec. 6.
+/// Sensor models of docs/model.md Sec. 9.
 #[derive(Clone, Copy, Debug, PartialEq)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 #[cfg_attr(feature = "serde", serde(deny_unknown_fields, default))]
@@ -698,7 +698,7 @@ impl Simulator {
         SimStep { sample, truth }
     }
 
-    /// Spec Sec. 6 sensor models applied to the truth.
+    /// The sensor models (docs/model.md Sec. 9) applied to the truth.
     fn sensors(&mut self, tr: &Truth) -> Sample {
         let s = self.config.sensors;
         let rng = &mut self.rng;

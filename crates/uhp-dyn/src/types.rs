@@ -16,7 +16,7 @@ pub struct Sample {
     pub q_m: [f64; 2],
     /// Potentiometer elongations dA, dB of the upper springs (m).
     pub d_ab: [f64; 2],
-    /// Inclinometer (roll, pitch) of the actuated bar (rad), spec Sec. 4.
+    /// Inclinometer (roll, pitch) of the actuated bar (rad), docs/model.md Sec. 4.
     pub inclinometer: Option<[f64; 2]>,
     /// Motor torques at the drum shaft tau_m1, tau_m2 (N m).
     pub tau_m: Option<[f64; 2]>,
@@ -69,8 +69,8 @@ impl Flags {
     /// A channel was older than the stale limit (set by the caller that
     /// assembles samples, e.g. the daemon).
     pub const STALE_INPUT: Flags = Flags(1 << 4);
-    /// The potentiometers disagree with the motor-torque prediction (spec
-    /// Sec. 2 motor model) or with the inclinometer beyond the threshold.
+    /// The potentiometers disagree with the motor-torque prediction (docs/model.md
+    /// Sec. 5, the test-2 virtual sensor) or with the inclinometer beyond the threshold.
     pub const SENSOR_DISAGREEMENT: Flags = Flags(1 << 5);
     /// No pose measurement this sample: the filter only predicted.
     pub const PREDICTED_ONLY: Flags = Flags(1 << 6);

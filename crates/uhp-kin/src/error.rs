@@ -7,9 +7,9 @@ pub enum KinError {
     /// An input was NaN or infinite.
     NotFinite,
     /// SEA forward kinematics: the cable lengths do not meet the sphere of
-    /// P_Tr (the quadratic of spec Sec. 2 has no real root).
+    /// P_Tr (the quadratic of docs/model.md Sec. 3 has no real root).
     NoRealRoot,
-    /// The actuated bar is tilted to or beyond the workspace edge (spec Sec. 3,
+    /// The actuated bar is tilted to or beyond the workspace edge (docs/model.md Sec. 4,
     /// 17.77 deg with Table 1): Eq. 16 has no real root there.
     OutOfWorkspace,
     /// An x_Tr that is not on the sphere of radius l3 about P_E (Eq. 6).

@@ -1,9 +1,10 @@
 //! # uhp-kin: kinematics of the Universal Haptic Pantograph (wrist mode)
 //!
-//! `#![no_std]`, no `alloc`. The model follows the project's binding model
-//! specification (documented in `docs/model.md`): the SEA cable kinematics (paper Eqs. 1-8 with
-//! the corrected lower-spring sign) and the pantograph linkage (Eqs. 13-17)
-//! in the generalized coordinates q = (alpha, beta).
+//! `#![no_std]`, no `alloc`. The model is the one `docs/model.md` documents
+//! (section numbers in these docs are that page's): the SEA cable kinematics
+//! (paper Eqs. 1-8 with the corrected lower-spring sign, Sec. 3) and the
+//! pantograph linkage (Eqs. 13-17, Sec. 4) in the generalized coordinates
+//! q = (alpha, beta).
 //!
 //! Every formula is written once, generic over [`Real`]; derivatives come
 //! from evaluating it on [`Dual`] numbers.

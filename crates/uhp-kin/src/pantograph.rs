@@ -1,4 +1,4 @@
-//! Kinematics of the pantograph in wrist mode (spec Sec. 3-4, paper Eqs. 13-17).
+//! Kinematics of the pantograph in wrist mode (docs/model.md Sec. 4, paper Eqs. 13-17).
 //!
 //! Generalized coordinates q = (alpha, beta): the actuated bar is a gimbal at
 //! P_E = (0, 0, l3) with orientation Rx(alpha) Ry(beta) and up axis
@@ -37,7 +37,7 @@ pub struct Linkage<T> {
     pub u_t: V3<T>,
     /// Contact point P_Cn = P_G - l8 u_t.
     pub x_cn: V3<T>,
-    /// Mass centres of E1, E2, E3, ET (spec Sec. 4 table).
+    /// Mass centres of E1, E2, E3, ET (docs/model.md Sec. 6, Bodies).
     pub centres: [V3<T>; 4],
 }
 
@@ -62,7 +62,7 @@ fn eq16_discriminant<T: Real>(p: &Params, c: T) -> T {
     c * c * (p.l10 * p.l10) + (p.l6 * p.l6 - p.l10 * p.l10)
 }
 
-/// The whole loop for q = (alpha, beta), generic in the scalar (spec Sec. 3).
+/// The whole loop for q = (alpha, beta), generic in the scalar (docs/model.md Sec. 4).
 ///
 /// The minus branch of Eq. 16 is taken (d1 = 0 at equilibrium). A tilt at or
 /// beyond the edge is [`KinError::OutOfWorkspace`].
@@ -158,7 +158,7 @@ fn check_on_sphere_g<V: Lanes>(
     )
 }
 
-/// q from x_Tr: b = -asin(x / l3), a = atan2(y, l3 - z) (spec Sec. 4).
+/// q from x_Tr: b = -asin(x / l3), a = atan2(y, l3 - z) (docs/model.md Sec. 4).
 pub fn q_from_x_tr(p: &Params, x_tr: &Vector3<f64>) -> Result<Vector2<f64>, KinError> {
     let [a, b] = q_from_x_tr_checked(p, V3::from_na(x_tr), &mut ())?;
     Ok(Vector2::new(a, b))
@@ -246,7 +246,7 @@ fn value_and_jacobian(v: V3<Dual<f64, 2>>) -> (Vector3<f64>, Matrix3x2<f64>) {
     (v.re(), Matrix3x2::from_fn(|i, j| c[i].eps[j]))
 }
 
-/// The pose for q, with J_Tr and J_Cn (spec Sec. 4).
+/// The pose for q, with J_Tr and J_Cn (docs/model.md Sec. 4).
 pub fn pose(p: &Params, q: &Vector2<f64>) -> Result<Pose, KinError> {
     let l = linkage(p, Dual::<f64, 2>::var(q[0], 0), Dual::var(q[1], 1))?;
     let (x_tr, j_tr) = value_and_jacobian(l.x_tr);
@@ -269,7 +269,7 @@ pub fn pose(p: &Params, q: &Vector2<f64>) -> Result<Pose, KinError> {
     })
 }
 
-/// x_Cn for q (the geometric construction of spec Sec. 3).
+/// x_Cn for q (the geometric construction of docs/model.md Sec. 4).
 pub fn x_cn_from_q(p: &Params, q: &Vector2<f64>) -> Result<Vector3<f64>, KinError> {
     Ok(linkage(p, q[0], q[1])?.x_cn.re())
 }
@@ -286,7 +286,7 @@ pub fn contact_velocity(
     Ok(pose(p, q)?.j_cn * qd)
 }
 
-/// What a gravity inclinometer fixed to the bar reports for q (spec Sec. 4):
+/// What a gravity inclinometer fixed to the bar reports for q (docs/model.md Sec. 4):
 /// roll = atan2(sin a, cos a cos b), pitch = asin(cos a sin b), in rad.
 pub fn inclinometer_from_q(q: &Vector2<f64>) -> Vector2<f64> {
     let (sa, ca) = libm::sincos(q[0]);

@@ -1,4 +1,4 @@
-//! The parameter set of the model (spec Sec. 1): paper Table 1 plus the
+//! The parameter set of the model (docs/model.md Sec. 2): paper Table 1 plus the
 //! assumptions the paper needs but does not give, each with its default.
 //!
 //! `Params` is immutable model data (the Pinocchio `Model`); every algorithm
@@ -8,7 +8,7 @@
 /// How far l5 may differ from l3 + l4 (m).
 pub const L5_TOLERANCE: f64 = 1e-6;
 
-/// Standard gravity used by the model (spec: g = 9.81 m/s^2 along -z).
+/// Standard gravity used by the model (g = 9.81 m/s^2 along -z, docs/model.md Sec. 1).
 pub const GRAVITY: f64 = 9.81;
 
 /// Centroidal inertia of one element, diagonal, in Table 1's axes: the
@@ -60,7 +60,7 @@ pub struct Params {
     pub l9: f64,
     /// |P_E P_G|; P_G = (0, 0, l3 + l10) (m).
     pub l10: f64,
-    /// Table 1 pulley radii (m); the model uses `r_m` (spec: both SEAs identical).
+    /// Table 1 pulley radii (m); the model uses `r_m` (assumed: both SEAs identical).
     pub r_p1: f64,
     pub r_p2: f64,
     /// Cable drum radius of each motor (m).
@@ -108,7 +108,7 @@ impl Default for Params {
 }
 
 impl Params {
-    /// Paper Table 1 with the spec's assumptions (spec Sec. 1).
+    /// Paper Table 1 with the model's assumptions (docs/model.md Sec. 2).
     pub const TABLE1: Params = Params {
         l1: 0.575,
         l2: 0.15,
@@ -257,7 +257,7 @@ impl Params {
     }
 
     /// The largest tilt of the actuated bar (rad): asin(l6 / l10), 17.77 deg for
-    /// Table 1 (spec Sec. 3).
+    /// Table 1 (docs/model.md Sec. 4).
     pub fn max_tilt(&self) -> f64 {
         libm::asin(self.l6 / self.l10)
     }

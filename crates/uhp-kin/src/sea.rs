@@ -1,4 +1,4 @@
-//! Kinematics of the drive system: two SEAs, four cables (spec Sec. 2,
+//! Kinematics of the drive system: two SEAs, four cables (docs/model.md Sec. 3,
 //! paper Eqs. 1-8).
 use crate::error::KinError;
 use crate::params::Params;
@@ -64,7 +64,7 @@ pub fn cable_geometry_g<T: Real>(p: &Params, x_tr: V3<T>) -> ([T; 4], [V3<T>; 4]
 }
 
 /// Spring elongations dA..dD relative to the equilibrium reading, with the
-/// corrected loop sign of the lower springs (spec Sec. 2, departure 1):
+/// corrected loop sign of the lower springs (departure D1, docs/model.md Sec. 11):
 /// dA = l_A - l1 + r_m1 q_m1, dC = l_C - l2 - r_m1 q_m1, likewise B, D.
 pub fn spring_elongations_g<T: Real>(p: &Params, x_tr: V3<T>, q_m: [T; 2]) -> [T; 4] {
     elongations_from_lengths_g(p, cable_lengths_g(p, x_tr), q_m)
@@ -99,7 +99,7 @@ pub fn spring_elongation_from_lengths(p: &Params, l: &[f64; 4], q_m: &Vector2<f6
 /// With the sphere x^2 + y^2 + z^2 = 2 l3 z, x and y are linear in z and the
 /// sphere gives a quadratic in z; the root continuous with z = 0 at
 /// equilibrium is the smaller one, computed in the cancellation-free form.
-/// The result is checked against the workspace (spec Sec. 3).
+/// The result is checked against the workspace (docs/model.md Sec. 4).
 pub fn sea_forward_kinematics(
     p: &Params,
     q_m: &Vector2<f64>,

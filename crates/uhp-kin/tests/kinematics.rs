@@ -1,5 +1,5 @@
 //! Kinematics against finite differences, round trips, the paper's equations
-//! and the spec's numbers.
+//! and the numbers of docs/model.md.
 use nalgebra::{Matrix3x2, Vector2, Vector3};
 use uhp_kin::pantograph::x_cn_eq14;
 use uhp_kin::*;
@@ -76,7 +76,7 @@ fn workspace_edge() {
     }
 }
 
-/// Condition numbers quoted in spec Sec. 3.
+/// Condition numbers quoted in docs/model.md Sec. 4.
 #[test]
 fn condition_numbers_match_the_spec() {
     let p = Params::default();
@@ -182,7 +182,7 @@ fn sea_forward_kinematics_errors() {
     );
 }
 
-/// Eq. 14 (with Eq. 16) against the geometric construction of spec Sec. 3.
+/// Eq. 14 (with Eq. 16) against the geometric construction of docs/model.md Sec. 4.
 #[test]
 fn eq14_matches_the_geometric_construction() {
     let p = Params::default();
@@ -263,7 +263,7 @@ fn inclinometer_round_trip_and_offset() {
         let q2 = q_from_inclinometer(&rp).unwrap();
         assert!((q - q2).norm() < 1e-12);
     }
-    // The spec: roll/pitch differ from (alpha, beta) by 0.15 deg at (10, 10).
+    // docs/model.md Sec. 4: roll/pitch differ from (alpha, beta) by 0.15 deg at (10, 10).
     let q = Vector2::new(10.0 * DEG, 10.0 * DEG);
     let rp = inclinometer_from_q(&q);
     let diff = (rp - q).amax() / DEG;

@@ -1,4 +1,4 @@
-//! uhp_dyn in Python: SEA and pantograph dynamics (spec Sec. 2 and 4).
+//! uhp_dyn in Python: SEA and pantograph dynamics (docs/model.md Secs. 5-7).
 //! Same conventions as `kin`: one sample or N, `ok` mask for `Result`s.
 use crate::array::{
     arg, common_len, common_n, first_bad, mask_to_py, outs_to_py, pair, run_batch, run_ranges, Arg,
@@ -13,7 +13,7 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 use uhp_dyn::{ContactForceInput, LANES};
 use uhp_kin::{F64s, LaneMask, Params};
 
-/// Cable tensions with pretension, T_i = k_i (n0_i + d_i) (spec departure 2).
+/// Cable tensions with pretension, T_i = k_i (n0_i + d_i) (departure D2, docs/model.md Sec. 11).
 /// A cable that would push is slack: tension 0 and its flag set.
 ///
 /// elongation (4,)|(N, 4) -> (tension (4,)|(N, 4), slack bool (4,)|(N, 4)).
@@ -60,7 +60,7 @@ pub fn transmission_force<'py>(
     outs_to_py(py, n, outs, None)
 }
 
-/// Spring torques on the drums, corrected Eq. 12 (spec departure 1):
+/// Spring torques on the drums, corrected Eq. 12 (departure D1, docs/model.md Sec. 11):
 /// tau_S1 = r_m1 (T_A - T_C), tau_S2 = r_m2 (T_B - T_D).
 ///
 /// tension (4,)|(N, 4) -> (2,)|(N, 2).
@@ -130,7 +130,7 @@ pub fn spring_torque_from_motor<'py>(
     outs_to_py(py, n, outs, None)
 }
 
-/// The paper's test-2 virtual sensor (spec Sec. 5): dA, dB predicted from
+/// The paper's test-2 virtual sensor (docs/model.md Sec. 5): dA, dB predicted from
 /// motor torque and motion through the motor model, without the
 /// potentiometers. Valid while no cable is slack.
 ///
@@ -378,7 +378,7 @@ pub fn potential_energy<'py>(
 }
 
 /// The generalized contact force by inverse dynamics,
-/// tau_c = M q'' + c + g - J_Tr^T F_Tr at (q, q', q'') (spec Sec. 4).
+/// tau_c = M q'' + c + g - J_Tr^T F_Tr at (q, q', q'') (docs/model.md Sec. 6).
 ///
 /// q, qd, qdd (2,)|(N, 2), f_tr (3,)|(N, 3) -> (tau_c (2,)|(N, 2), ok).
 #[pyfunction]
@@ -497,7 +497,7 @@ fn projection<'py>(
 
 /// The part of F_Tr tangent to the sphere of P_Tr,
 /// J_Tr (J_Tr^T J_Tr)^-1 J_Tr^T F_Tr: the part the pantograph model
-/// determines (spec Sec. 4, paper test 3).
+/// determines (docs/model.md Sec. 6, paper test 3).
 ///
 /// j_tr (3, 2)|(N, 3, 2), f_tr (3,)|(N, 3) -> (f_tr_tangent (3,)|(N, 3), ok).
 #[pyfunction]

@@ -100,7 +100,7 @@ impl PyEstimator {
     }
 }
 
-/// The generalized-momentum observer (De Luca; spec Sec. 4):
+/// The generalized-momentum observer (De Luca; docs/model.md Sec. 7):
 /// p = M q', r = K_O [p - p(0) - integral(J_Tr^T F_Tr - beta + r)],
 /// with beta = g - dT/dq. r tracks tau_c = J_Cn^T F_Cn through a first-order
 /// filter of bandwidth K_O, with no q'' and no differentiated noise.
@@ -207,7 +207,7 @@ impl PyObserver {
 /// A deterministic simulator of the whole robot (uhp_dyn::Simulator): two
 /// motors with Eq. 11 under a position controller, the four cables with
 /// pretension and slack, the pantograph, a patient's spring-damper pull at
-/// the handle and the sensors of spec Sec. 6 (quantisation, seeded noise).
+/// the handle and the sensors of docs/model.md Sec. 9 (quantisation, seeded noise).
 ///
 /// `Simulator(params=None, config=None, **settings)`: `params` are the
 /// robot's true parameters (Table 1 by default); `config` is a dict of

@@ -1,4 +1,4 @@
-//! uhp_kin in Python: SEA and pantograph kinematics (spec Sec. 2-4).
+//! uhp_kin in Python: SEA and pantograph kinematics (docs/model.md Secs. 3-4).
 //!
 //! Every function takes one sample or N samples (leading axis) and loops in
 //! Rust with the GIL released. A function whose Rust version returns a
@@ -80,8 +80,8 @@ pub fn cable_directions<'py>(
 }
 
 /// Spring elongations dA..dD (m) for x_Tr and the drum angles q_m (rad),
-/// with the corrected loop sign of the lower springs (spec Sec. 2,
-/// departure 1): dA = l_A - l1 + r_m1 q_m1, dC = l_C - l2 - r_m1 q_m1.
+/// with the corrected loop sign of the lower springs (docs/model.md Sec. 3,
+/// departure D1): dA = l_A - l1 + r_m1 q_m1, dC = l_C - l2 - r_m1 q_m1.
 ///
 /// x_tr (3,)|(N, 3), q_m (2,)|(N, 2) -> (4,)|(N, 4).
 #[pyfunction]
@@ -189,7 +189,7 @@ fn from_x_tr<'py>(
     outs_to_py(py, n, outs, Some(ok))
 }
 
-/// q from x_Tr: b = -asin(x / l3), a = atan2(y, l3 - z) (spec Sec. 4).
+/// q from x_Tr: b = -asin(x / l3), a = atan2(y, l3 - z) (docs/model.md Sec. 4).
 ///
 /// x_tr (3,)|(N, 3) -> (q (2,)|(N, 2), ok). Off the sphere of radius l3
 /// about P_E (by more than 1e-6 m) or beyond the workspace edge: ok = False.
@@ -287,7 +287,7 @@ pub fn jacobian_x<'py>(
     )
 }
 
-/// x_Cn for q (the geometric construction of spec Sec. 3).
+/// x_Cn for q (the geometric construction of docs/model.md Sec. 4).
 ///
 /// q (2,)|(N, 2) -> (x_cn (3,)|(N, 3), ok).
 #[pyfunction]
@@ -337,7 +337,7 @@ pub fn contact_velocity<'py>(
     outs_to_py(py, n, outs, Some(ok))
 }
 
-/// What a gravity inclinometer fixed to the bar reports for q (spec Sec. 4):
+/// What a gravity inclinometer fixed to the bar reports for q (docs/model.md Sec. 4):
 /// roll = atan2(sin a, cos a cos b), pitch = asin(cos a sin b), in rad.
 ///
 /// q (2,)|(N, 2) -> (2,)|(N, 2).
@@ -407,7 +407,7 @@ const POSE_FIELDS: [(&str, &[usize]); 10] = [
 ];
 
 /// The pose for q, with J_Tr = d x_Tr / d q and J_Cn = d x_Cn / d q
-/// (spec Sec. 4).
+/// (docs/model.md Sec. 4).
 ///
 /// q (2,)|(N, 2) -> (dict, ok). The dict holds the fields of the Rust
 /// `Pose`: q, x_tr, d1 (slider extension), p_f, x_cn, gamma_delta

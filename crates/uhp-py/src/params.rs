@@ -6,9 +6,9 @@ use pyo3::types::{PyDict, PyTuple};
 use serde::Deserialize;
 use uhp_kin::Params;
 
-/// Every parameter of the UHP wrist-mode model (spec Sec. 1), SI units.
+/// Every parameter of the UHP wrist-mode model (docs/model.md Sec. 2), SI units.
 ///
-/// `Params()` is paper Table 1 with the spec's assumptions; keyword
+/// `Params()` is paper Table 1 with the model's assumptions; keyword
 /// arguments override single values (`Params(l3=0.2)`). A parameter set is
 /// validated when it is made (ValueError naming the parameter) and is
 /// immutable: `replace(**changes)` gives a modified copy.
@@ -101,7 +101,7 @@ impl PyParams {
     }
 
     /// The largest tilt of the actuated bar (rad): asin(l6 / l10), 17.77 deg
-    /// for Table 1 (spec Sec. 3).
+    /// for Table 1 (docs/model.md Sec. 4).
     fn max_tilt(&self) -> f64 {
         self.inner.max_tilt()
     }

@@ -4,8 +4,8 @@
 //! - motor j, Eq. 11 with the corrected Eq. 12:
 //!   tau_mj = r_j (T_up - T_low) + I_mj q_m'' + B_mj q_m' + F_cj tanh(beta_j q_m'),
 //!   T_i = k_i (n0_i + d_i); the upper spring's d from the potentiometer, the
-//!   lower one's from the geometry, d_C = l_C - l2 - r_m1 q_m1 (spec Sec. 2);
-//! - the pantograph (spec Sec. 4): sum_i T_i J_Tr^T u_i + J_Cn^T F_Cn
+//!   lower one's from the geometry, d_C = l_C - l2 - r_m1 q_m1 (docs/model.md Sec. 3);
+//! - the pantograph (docs/model.md Sec. 6): sum_i T_i J_Tr^T u_i + J_Cn^T F_Cn
 //!   = M q'' + c + g. The right side is linear in each body's mass and
 //!   quadratic in its mass centre, m_b (Y_b0 + c_b Y_b1 + c_b^2 Y_b2), plus
 //!   a part from the (fixed) inertias; the Y's are read off the model's own

@@ -51,7 +51,7 @@ FLAG_SLACK_D: int
 FLAG_UNTRUSTED: int
 
 class Params:
-    """Every parameter of the UHP wrist-mode model (spec Sec. 1), SI units.
+    """Every parameter of the UHP wrist-mode model (docs/model.md Sec. 2), SI units.
 
     ``Params()`` is paper Table 1; keyword arguments override single values.
     Validated when made; immutable (``replace`` gives a modified copy).
