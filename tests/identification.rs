@@ -20,7 +20,7 @@ use uhp_validate::{metrics, scenario, targets};
 
 const CONFIG: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/config/ident-excitation.toml");
 
-/// Table 1 with every parameter the issue names moved by +-20 % (seeded signs).
+/// Table 1 with every fitted parameter (`fit::NAMES`) moved by +-20 % (seeded signs).
 fn perturbed() -> Params {
     let mut p = Params::default();
     let mut rng = Rng::new(2026);
