@@ -25,9 +25,9 @@ step "Rust: cargo test --workspace"
 cargo test --workspace 2>&1 | tee "$LOG_DIR/cargo-test.log"
 record "cargo test --workspace" "${PIPESTATUS[0]}"
 
-step "Rust: model crates for a bare-metal target (thumbv7em-none-eabihf, no_std, no alloc)"
+step "Rust: model crates and the simulator for a bare-metal target (thumbv7em-none-eabihf, no_std, no alloc)"
 if rustup target list --installed 2>/dev/null | grep -qx thumbv7em-none-eabihf || rustup target add thumbv7em-none-eabihf; then
-  cargo build -p uhp-kin -p uhp-dyn --target thumbv7em-none-eabihf 2>&1 | tail -3
+  cargo build -p uhp-kin -p uhp-dyn -p uhp-sim --target thumbv7em-none-eabihf 2>&1 | tail -3
   record "no_std build for thumbv7em-none-eabihf" "${PIPESTATUS[0]}"
 else
   echo "!!! the thumbv7em-none-eabihf target could not be installed here: bare-metal build NOT checked"
