@@ -15,6 +15,7 @@
 
 pub mod dual;
 pub mod error;
+pub mod model;
 pub mod pantograph;
 pub mod params;
 pub mod real;
@@ -23,6 +24,7 @@ pub mod vec3;
 
 pub use dual::Dual;
 pub use error::KinError;
+pub use model::Model;
 pub use pantograph::{
     contact_velocity, inclinometer_from_q, jacobian_x, linkage, linkage_checked, pose,
     q_and_axis_from_inclinometer, q_from_inclinometer, q_from_x_tr, q_from_x_tr_checked, slider_d1,
