@@ -268,7 +268,7 @@ fn step(c: &mut Criterion) {
 
     // The same core as one call (uhp_dyn::ContactForceModel, what the batch
     // API runs): no repeated cable geometry, no gimbal angles.
-    let model = uhp_dyn::ContactForceModel::new(p).unwrap();
+    let model = uhp_dyn::ContactForceModel::new(uhp_kin::Model::new(p).unwrap());
     ring!(g, "contact_force_estimate", |k| model.estimate(
         black_box(&s.core[k].q_m),
         black_box(&s.core[k].d_ab),
@@ -304,7 +304,8 @@ fn step(c: &mut Criterion) {
 
     // One whole Estimator step on the simulated robot's noisy samples.
     let samples = samples(20_000);
-    let mut est = Estimator::new(p, EstimatorConfig::default()).unwrap();
+    let mut est =
+        Estimator::new(uhp_kin::Model::new(p).unwrap(), EstimatorConfig::default()).unwrap();
     let mut n = 0u64;
     g.bench_function("estimator_step", |b| {
         b.iter(|| {

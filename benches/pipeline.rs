@@ -316,14 +316,16 @@ fn count_quiet(name: &str, n: usize) -> f64 {
                 .map(|i| stateless_core(&p, i).unwrap())
                 .collect();
             let samples = samples(2000);
-            let mut est = Estimator::new(p, EstimatorConfig::default()).unwrap();
+            let mut est =
+                Estimator::new(uhp_kin::Model::new(p).unwrap(), EstimatorConfig::default())
+                    .unwrap();
             for (k, x) in samples.iter().enumerate().take(200) {
                 let mut x = *x;
                 x.t = k as f64 * 1e-3;
                 est.step(&x);
             }
             State {
-                model: uhp_dyn::ContactForceModel::new(p).unwrap(),
+                model: uhp_dyn::ContactForceModel::new(uhp_kin::Model::new(p).unwrap()),
                 p,
                 lane_inputs: lane_inputs(&inputs),
                 inputs,
@@ -417,8 +419,9 @@ fn count(name: &str, n: usize) {
         .map(|i| stateless_core(&p, i).unwrap())
         .collect();
     let samples = samples(2000);
-    let model = uhp_dyn::ContactForceModel::new(p).unwrap();
-    let mut est = Estimator::new(p, EstimatorConfig::default()).unwrap();
+    let model = uhp_dyn::ContactForceModel::new(uhp_kin::Model::new(p).unwrap());
+    let mut est =
+        Estimator::new(uhp_kin::Model::new(p).unwrap(), EstimatorConfig::default()).unwrap();
     // Warm the estimator past its start-up branch.
     for (k, s) in samples.iter().enumerate().take(200) {
         let mut s = *s;
@@ -545,7 +548,8 @@ fn reference(dir: &str) {
     );
     // The estimator on the simulated robot's noisy samples (no force sensor).
     let samples = samples(20_000);
-    let mut est = Estimator::new(p, EstimatorConfig::default()).unwrap();
+    let mut est =
+        Estimator::new(uhp_kin::Model::new(p).unwrap(), EstimatorConfig::default()).unwrap();
     let nan2 = [f64::NAN; 2];
     let mut sin = Vec::new();
     let mut sout = Vec::new();

@@ -89,9 +89,9 @@ fn scenario_checks(
         sc.sim.seed = s;
     }
     sc.true_params = truth;
-    let mut sim = Simulator::new(truth, sc.sim).unwrap();
+    let mut sim = Simulator::new(uhp_kin::Model::new(truth).unwrap(), sc.sim).unwrap();
     let d = EstimatorConfig::default();
-    let mut est = Estimator::new(model, d).unwrap();
+    let mut est = Estimator::new(uhp_kin::Model::new(model).unwrap(), d).unwrap();
     let mut plain =
         PlainEstimator::new(model, d.pose_source, d.q_sea_sigma, d.q_inclinometer_sigma);
     let (mut samples, mut truths, mut e, mut ep) = (vec![], vec![], vec![], vec![]);

@@ -79,7 +79,11 @@ pub fn outputs<'a>(
     publisher: &'a EstimatePublisher,
     logger: Option<&'a McapLogger>,
 ) -> CycleOutputs<'a> {
-    let estimator = Estimator::new(p.config.params, p.config.estimator).unwrap();
+    let estimator = Estimator::new(
+        uhp_kin::Model::new(p.config.params).unwrap(),
+        p.config.estimator,
+    )
+    .unwrap();
     CycleOutputs::new(estimator, publisher, logger, logger.is_some(), false)
 }
 

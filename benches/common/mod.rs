@@ -64,7 +64,7 @@ pub fn stateless_core(p: &Params, i: &CoreInput) -> Result<CoreOutput, KinError>
 pub fn simulate(n: usize) -> Vec<uhp_sim::SimStep> {
     let mut cfg = SimConfig::default();
     cfg.human.enabled = true;
-    let mut sim = Simulator::new(Params::default(), cfg).expect("default simulator");
+    let mut sim = Simulator::new(uhp_kin::Model::default(), cfg).expect("default simulator");
     (0..n).map(|_| sim.step()).collect()
 }
 

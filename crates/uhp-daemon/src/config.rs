@@ -387,15 +387,13 @@ impl Config {
             key: key_at(&text, e.span().map(|s| s.start)),
             message: e.message().trim().to_string(),
         })?;
-        if let Err(e) = f.params.validate() {
-            return Err(ConfigError {
-                file: pf,
-                line: locate(&text, &format!("params.{}", param_key(&e))),
-                key: format!("params.{}", param_key(&e)),
-                message: e.to_string(),
-            });
-        }
-        uhp_dyn::estimator::Estimator::new(f.params, self.estimator)
+        let model = uhp_kin::Model::new(f.params).map_err(|e| ConfigError {
+            file: pf,
+            line: locate(&text, &format!("params.{}", param_key(&e))),
+            key: format!("params.{}", param_key(&e)),
+            message: e.to_string(),
+        })?;
+        uhp_dyn::estimator::Estimator::new(model, self.estimator)
             .map_err(|e| self.error_at("params_file", e.to_string()))?;
         Ok(f.params)
     }
@@ -415,6 +413,14 @@ impl Config {
         c.validate()
             .map_err(|(key, message)| c.error_at(&key, message))?;
         Ok(c)
+    }
+
+    /// The model of `[params]` (checked by `parse`; an error here names the key).
+    pub fn model(&self) -> Result<uhp_kin::Model, ConfigError> {
+        uhp_kin::Model::new(self.params).map_err(|e| {
+            let key = format!("params.{}", param_key(&e));
+            self.error_at(&key, e.to_string())
+        })
     }
 
     /// An error about `key` (dotted), located in this file.
@@ -447,15 +453,7 @@ impl Config {
             return Err((key, e.to_string()));
         }
         if let Err(e) = self.estimator.validate() {
-            let key = match e {
-                uhp_dyn::estimator::EstimatorError::Config { setting, .. } => {
-                    format!("estimator.{setting}")
-                }
-                uhp_dyn::estimator::EstimatorError::Params(p) => {
-                    format!("params.{}", param_key(&p))
-                }
-            };
-            return Err((key, e.to_string()));
+            return Err((format!("estimator.{}", e.setting()), e.to_string()));
         }
         let m = &self.mapping;
         let positive = [

@@ -89,12 +89,11 @@ impl Pipeline {
     /// The simulated robot's settings, located in the file.
     fn check_sim(&self) -> Result<(), DaemonError> {
         let c = &self.config;
-        if let Err(e) = uhp_sim::sim::Simulator::new(c.params, c.sim) {
+        if let Err(e) = uhp_sim::sim::Simulator::new(c.model()?, c.sim) {
             let key = match &e {
                 uhp_sim::sim::SimError::Config(k) => {
                     format!("sim.{}", k.split(':').next().unwrap_or(k).trim())
                 }
-                uhp_sim::sim::SimError::Params(_) => "params".into(),
                 uhp_sim::sim::SimError::Kinematics(_) => "sim.initial_q".into(),
             };
             return Err(c.error_at(&key, e.to_string()).into());
@@ -354,7 +353,7 @@ pub fn run(
 ) -> Result<RunSummary, DaemonError> {
     let cfg = &p.config;
     let mut asm = p.assembler();
-    let estimator = Estimator::new(cfg.params, cfg.estimator)?;
+    let estimator = Estimator::new(cfg.model()?, cfg.estimator)?;
     let qos = Qos::of(&cfg.outputs);
     let root = Iceoryx2Root::from_setting(cfg.outputs.iceoryx2_root.as_deref());
     let mut publisher = EstimatePublisher::in_root(&cfg.outputs.service, qos, &root)?;

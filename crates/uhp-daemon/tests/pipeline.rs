@@ -129,7 +129,7 @@ fn decoded_samples_are_the_simulators_samples() {
     // Independent of the daemon's encoder: the same simulator, same seed.
     let r = run();
     let cfg = Config::load(&r.config).unwrap();
-    let mut sim = Simulator::new(cfg.params, cfg.sim).unwrap();
+    let mut sim = Simulator::new(uhp_kin::Model::new(cfg.params).unwrap(), cfg.sim).unwrap();
     let cycles = reference(&r.config, &r.log.frames);
     let mut t0 = None;
     for (c, _) in &cycles {

@@ -15,7 +15,7 @@
 use nalgebra::{Matrix2, Matrix3x2, Vector2, Vector3};
 use uhp_kin::{
     cable_geometry_g, elongations_from_lengths_g, q_from_x_tr_checked,
-    sea_forward_kinematics_checked, F64s, KinError, LaneMask, Lanes, ParamError, Params,
+    sea_forward_kinematics_checked, F64s, KinError, LaneMask, Lanes, Model, Params,
 };
 
 use crate::pantograph::{contact_force_min_norm_g, dynamics_terms_impl, Tilt, TiltLimit};
@@ -41,7 +41,7 @@ pub struct ContactForceInput {
 /// Checked parameters with what every call derives from them.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct ContactForceModel {
-    params: Params,
+    model: Model,
     tilt: TiltLimit,
 }
 
@@ -129,16 +129,19 @@ impl ContactForceEstimate {
 }
 
 impl ContactForceModel {
-    pub fn new(params: Params) -> Result<Self, ParamError> {
-        params.validate()?;
-        Ok(ContactForceModel {
-            tilt: TiltLimit::new(&params, params.max_tilt()),
-            params,
-        })
+    pub fn new(model: Model) -> Self {
+        ContactForceModel {
+            tilt: TiltLimit::new(&model),
+            model,
+        }
+    }
+
+    pub fn model(&self) -> &Model {
+        &self.model
     }
 
     pub fn params(&self) -> &Params {
-        &self.params
+        self.model.params()
     }
 
     /// The core for drum angles q_m, potentiometers (d_A, d_B) and q', q''.
@@ -216,7 +219,7 @@ impl ContactForceModel {
         qdd: [V; 2],
         failed: &mut V::Failed,
     ) -> Result<ContactForceEstimate<V>, KinError> {
-        let p = &self.params;
+        let p = &self.model;
         let finite = qdd[0].is_finite() & qdd[1].is_finite();
         V::check(failed, finite, KinError::NotFinite)?;
         let x_tr = sea_forward_kinematics_checked(p, q_m, d_ab, failed)?;
@@ -260,7 +263,7 @@ mod tests {
     #[test]
     fn equals_the_chain_of_model_functions() {
         let p = Params::default();
-        let model = ContactForceModel::new(p).unwrap();
+        let model = ContactForceModel::new(Model::new(p).unwrap());
         let mut n = 0;
         for i in 0..15 {
             for j in 0..15 {
@@ -391,7 +394,7 @@ mod tests {
     #[test]
     fn lanes_equal_the_scalar_core_over_the_workspace() {
         let p = Params::default();
-        let model = ContactForceModel::new(p).unwrap();
+        let model = ContactForceModel::new(Model::new(p).unwrap());
         let mut inputs = Vec::new();
         for i in 0..16 {
             for j in 0..16 {
@@ -422,7 +425,7 @@ mod tests {
     #[test]
     fn near_singular_flag_equals_the_angle_test_at_the_threshold() {
         let p = Params::default();
-        let model = ContactForceModel::new(p).unwrap();
+        let model = ContactForceModel::new(Model::new(p).unwrap());
         let thr = p.max_tilt() - p.near_singular_margin;
         let (mut set, mut unset) = (0, 0);
         let mut inputs = Vec::new();
@@ -473,7 +476,7 @@ mod tests {
     #[test]
     fn lanes_equal_the_scalar_core_on_random_and_bad_inputs() {
         let p = Params::default();
-        let model = ContactForceModel::new(p).unwrap();
+        let model = ContactForceModel::new(Model::new(p).unwrap());
         use proptest::prelude::Rng;
         use proptest::test_runner::{RngAlgorithm, TestRng};
         let mut rng = TestRng::deterministic_rng(RngAlgorithm::ChaCha);
@@ -539,7 +542,7 @@ mod tests {
 
     #[test]
     fn bad_input_is_an_error() {
-        let model = ContactForceModel::new(Params::default()).unwrap();
+        let model = ContactForceModel::new(Model::default());
         let z = Vector2::zeros();
         let nan = Vector2::new(f64::NAN, 0.0);
         assert_eq!(model.estimate(&z, &z, &z, &nan), Err(KinError::NotFinite));
@@ -552,6 +555,6 @@ mod tests {
             l3: -1.0,
             ..Default::default()
         };
-        assert!(ContactForceModel::new(p).is_err());
+        assert_eq!(Model::new(p), Err(uhp_kin::ParamError::NotPositive("l3")));
     }
 }

@@ -35,8 +35,9 @@ pub use crate::types::InclinometerKind;
 use crate::types::{Estimate, Flags, Sample};
 use nalgebra::{Matrix3x2, Vector2, Vector3};
 use uhp_kin::{
-    cable_geometry, q_and_axis_from_inclinometer, q_from_x_tr, sea_forward_kinematics,
-    spring_elongation_from_lengths, x_tr_from_q, KinError, ParamError, Params,
+    cable_geometry, q_and_axis_from_inclinometer, q_from_x_tr_checked,
+    sea_forward_kinematics_checked, spring_elongation_from_lengths, x_tr_from_q, KinError, Model,
+    Params,
 };
 
 /// Which measurements of q the filter uses.
@@ -171,10 +172,10 @@ impl Default for EstimatorConfig {
     }
 }
 
-/// Why an estimator could not be built.
+/// Why an estimator could not be built (the parameters are checked when
+/// the [`Model`] is built).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum EstimatorError {
-    Params(ParamError),
     /// A tuning value is out of its range: the setting and what it must be.
     Config {
         setting: &'static str,
@@ -183,25 +184,17 @@ pub enum EstimatorError {
 }
 
 impl EstimatorError {
-    /// The setting a `Config` error names.
-    pub fn setting(&self) -> Option<&'static str> {
+    /// The setting the error names.
+    pub fn setting(&self) -> &'static str {
         match self {
-            EstimatorError::Config { setting, .. } => Some(setting),
-            EstimatorError::Params(_) => None,
+            EstimatorError::Config { setting, .. } => setting,
         }
-    }
-}
-
-impl From<ParamError> for EstimatorError {
-    fn from(e: ParamError) -> Self {
-        EstimatorError::Params(e)
     }
 }
 
 impl core::fmt::Display for EstimatorError {
     fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
         match self {
-            EstimatorError::Params(e) => write!(f, "{e}"),
             EstimatorError::Config {
                 setting,
                 requirement,
@@ -289,9 +282,7 @@ impl EstimatorConfig {
 /// The streaming estimator (fixed size; `step` never allocates).
 #[derive(Clone, Debug)]
 pub struct Estimator {
-    params: Params,
-    /// `params.max_tilt()`, an asin, once.
-    max_tilt: f64,
+    model: Model,
     config: EstimatorConfig,
     q_filter: [KalmanCa; 2],
     force_observer: [DisturbanceObserver; 2],
@@ -304,7 +295,7 @@ pub struct Estimator {
     drum_hold: [(f64, f64); 2],
     observer: MomentumObserver,
     /// The model's acceleration at the last estimate: the filter's input.
-    model: ModelAcceleration,
+    accel_model: ModelAcceleration,
     last_t: f64,
     since_start: u32,
     /// The quasi-static split of the model-aided filter.
@@ -414,18 +405,17 @@ pub struct PoseMeasurements {
 }
 
 impl PoseMeasurements {
-    pub fn new(p: &Params, cfg: &EstimatorConfig, ch: &Channels) -> Self {
+    pub fn new(p: &Model, cfg: &EstimatorConfig, ch: &Channels) -> Self {
         let mut flags = Flags::empty();
         let mut x_tr_sea = None;
         let q_sea = match (ch.q_m.ok(), ch.d_ab.ok()) {
+            // The `_checked` forms read the model's cached workspace edge.
             (Some(qm), Some(d)) => {
-                match sea_forward_kinematics(p, &Vector2::from(qm), &Vector2::from(d)).and_then(
-                    |x| {
-                        x_tr_sea = Some(x);
-                        q_from_x_tr(p, &x)
-                    },
-                ) {
-                    Ok(q) => Some(q),
+                match sea_forward_kinematics_checked(p, qm, d, &mut ()).and_then(|x| {
+                    x_tr_sea = Some(x.na());
+                    q_from_x_tr_checked(p, x, &mut ())
+                }) {
+                    Ok([a, b]) => Some(Vector2::new(a, b)),
                     Err(KinError::NotFinite) => {
                         flags.insert(Flags::MISSING_INPUT);
                         None
@@ -650,12 +640,10 @@ impl QuasiStaticSplit {
 }
 
 impl Estimator {
-    pub fn new(params: Params, config: EstimatorConfig) -> Result<Self, EstimatorError> {
-        params.validate()?;
+    pub fn new(model: Model, config: EstimatorConfig) -> Result<Self, EstimatorError> {
         config.validate()?;
         Ok(Self {
-            params,
-            max_tilt: params.max_tilt(),
+            model,
             config,
             q_filter: [KalmanCa::new(config.q_jerk_psd); 2],
             force_observer: [DisturbanceObserver::new(config.force_omega()); 2],
@@ -664,7 +652,7 @@ impl Estimator {
             encoder_tick: [(f64::NAN, f64::NAN, 0.0); 2],
             drum_hold: [(f64::NAN, f64::NAN); 2],
             observer: MomentumObserver::new(config.observer_gain),
-            model: ModelAcceleration::NONE,
+            accel_model: ModelAcceleration::NONE,
             last_t: f64::NAN,
             since_start: 0,
             split: QuasiStaticSplit::NEW,
@@ -672,8 +660,12 @@ impl Estimator {
         })
     }
 
+    pub fn model(&self) -> &Model {
+        &self.model
+    }
+
     pub fn params(&self) -> &Params {
-        &self.params
+        self.model.params()
     }
 
     pub fn config(&self) -> &EstimatorConfig {
@@ -692,7 +684,7 @@ impl Estimator {
         self.observer.reset();
         self.encoder_tick = [(f64::NAN, f64::NAN, 0.0); 2];
         self.drum_hold = [(f64::NAN, f64::NAN); 2];
-        self.model = ModelAcceleration::NONE;
+        self.accel_model = ModelAcceleration::NONE;
         self.last_t = f64::NAN;
         self.since_start = 0;
         self.monitor.reset();
@@ -735,7 +727,7 @@ impl Estimator {
                 let z = pose.fused(cfg);
                 for (i, f) in self.force_observer.iter_mut().enumerate() {
                     if f.is_initialized() {
-                        f.predict(dt, self.model.accel[i], self.model.stiffness[i]);
+                        f.predict(dt, self.accel_model.accel[i], self.accel_model.stiffness[i]);
                     }
                     match z {
                         Some(q) if f.is_initialized() => f.update(q[i], dt),
@@ -750,7 +742,7 @@ impl Estimator {
                 let mut measured = false;
                 for (i, f) in self.q_filter.iter_mut().enumerate() {
                     if f.is_initialized() {
-                        f.predict(dt, self.model.accel[i], self.model.stiffness[i]);
+                        f.predict(dt, self.accel_model.accel[i], self.accel_model.stiffness[i]);
                     }
                     for (q, sigma) in measurements.iter().flatten() {
                         let r = sigma * sigma;
@@ -832,16 +824,16 @@ impl Estimator {
                 // q'' = model + disturbance, so that M q'' + c + g - J_Tr^T
                 // F_Tr = M (disturbance) exactly. Singular M: no model this
                 // sample, q'' is the disturbance state.
-                match ModelAcceleration::new(&self.params, terms, tau_tr, cables) {
+                match ModelAcceleration::new(&self.model, terms, tau_tr, cables) {
                     Some(model) if self.config.motion_filter == MotionFilter::ModelAided => {
                         self.split_quasi_static(dt, model)
                     }
                     Some(model) => {
-                        self.model = model;
+                        self.accel_model = model;
                         motion.disturbance + model.accel
                     }
                     None => {
-                        self.model = ModelAcceleration::NONE;
+                        self.accel_model = ModelAcceleration::NONE;
                         motion.disturbance
                     }
                 }
@@ -899,7 +891,7 @@ impl Estimator {
             Vector2::zeros()
         };
         let third = Vector2::new(self.q_filter[0].state()[2], self.q_filter[1].state()[2]);
-        self.model = ModelAcceleration {
+        self.accel_model = ModelAcceleration {
             accel: a - slow,
             stiffness: model.stiffness,
         };
@@ -916,7 +908,7 @@ impl Estimator {
         lengths: &[f64; 4],
         tau_s_kinematic: &Vector2<f64>,
     ) -> Option<Vector2<f64>> {
-        let (p, cfg) = (&self.params, &self.config);
+        let (p, cfg) = (&self.model, &self.config);
         let tm = [self.tau_m_filter.state(0)[0], self.tau_m_filter.state(1)[0]];
         let [ma, mb] = [self.q_m_filter.state(0), self.q_m_filter.state(1)];
         let mut tau_s = Vector2::zeros();
@@ -961,7 +953,7 @@ impl Estimator {
         }
         let (dt, mut flags) = self.advance_time(s.t);
         let ch = Channels::check(&self.config, s);
-        let pose = PoseMeasurements::new(&self.params, &self.config, &ch);
+        let pose = PoseMeasurements::new(&self.model, &self.config, &ch);
         flags.insert(ch.flags | pose.flags);
         let motion = self.filter_motion(dt, s.t, &pose, &ch);
         if !motion.measured {
@@ -978,12 +970,12 @@ impl Estimator {
         let mut e = Estimate::invalid(s.t, flags);
         e.q = motion.q.into();
         e.qd = motion.qd.into();
-        e.qdd = (motion.disturbance + self.model.accel).into();
+        e.qdd = (motion.disturbance + self.accel_model.accel).into();
 
-        let terms = match dynamics_terms_lean(&self.params, &motion.q, &motion.qd, self.max_tilt) {
+        let terms = match dynamics_terms_lean(&self.model, &motion.q, &motion.qd) {
             Ok(t) => t,
             Err(_) => {
-                self.model = ModelAcceleration::NONE;
+                self.accel_model = ModelAcceleration::NONE;
                 e.flags = (flags | Flags::OUT_OF_WORKSPACE | Flags::DYNAMICS_INVALID).0;
                 return e;
             }
@@ -998,7 +990,7 @@ impl Estimator {
         let q_m_now = ch.q_m.ok().map(Vector2::from).unwrap_or_else(|| {
             Vector2::new(self.q_m_filter.state(0)[0], self.q_m_filter.state(1)[0])
         });
-        let cables = Cables::new(&self.params, &terms.x_tr, &q_m_now);
+        let cables = Cables::new(&self.model, &terms.x_tr, &q_m_now);
         flags.insert(cables.flags());
         e.elongation = cables.elongation;
         e.tension = cables.tension;
@@ -1045,7 +1037,7 @@ impl Estimator {
                 e.f_tr_tangent_from_f_cn = t.into();
             }
         }
-        let p = &self.params;
+        let p = &self.model;
         let predicted = Predictions {
             cable: pose.x_tr_inclinometer.map(|x| cable_offsets(p, &x)),
             inclinometer: match (pose.q_sea, pose.x_tr_sea, self.config.inclinometer_kind) {
@@ -1095,7 +1087,7 @@ mod tests {
 
     #[test]
     fn pose_from_the_sea_and_the_inclinometer_agree_at_rest() {
-        let p = Params::default();
+        let p = Model::default();
         let cfg = EstimatorConfig::default();
         let mut s = Sample::new(0.0, [0.0, 0.0], [0.0, 0.0]);
         s.inclinometer = Some([0.0, 0.0]);
@@ -1147,7 +1139,7 @@ mod tests {
 
     #[test]
     fn time_jumps_restart_and_the_first_step_is_nominal() {
-        let mut est = Estimator::new(Params::default(), EstimatorConfig::default()).unwrap();
+        let mut est = Estimator::new(Model::default(), EstimatorConfig::default()).unwrap();
         assert_eq!(est.advance_time(0.0), (1e-3, Flags::empty()));
         est.last_t = 0.0;
         let (dt, f) = est.advance_time(0.002);
@@ -1163,7 +1155,7 @@ mod tests {
             ..Default::default()
         };
         let e = bad.validate().unwrap_err();
-        assert_eq!(e.setting(), Some("force_bandwidth_hz"));
+        assert_eq!(e.setting(), "force_bandwidth_hz");
         assert!(displays(&e, "at most a fifth of the sample rate"));
         let bad = EstimatorConfig {
             max_gap: 1e-4,

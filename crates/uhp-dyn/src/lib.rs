@@ -34,9 +34,10 @@ pub use contact::{ContactForceEstimate, ContactForceInput, ContactForceModel, LA
 pub use estimator::{Estimator, EstimatorConfig, EstimatorError, MotionFilter, PoseSource};
 pub use observer::MomentumObserver;
 pub use pantograph::{
-    contact_force_min_norm, coriolis, coriolis_matrix, dynamics_terms, f_cn_observable,
-    f_tr_tangent, f_tr_tangent_from_contact, forward_dynamics, gravity, inverse_dynamics,
-    kinetic_energy, mass_matrix, mass_matrix_derivative, potential_energy, DynTerms,
+    contact_force_min_norm, coriolis, coriolis_matrix, dynamics_terms, dynamics_terms_for,
+    f_cn_observable, f_tr_tangent, f_tr_tangent_from_contact, forward_dynamics, gravity,
+    inverse_dynamics, kinetic_energy, mass_matrix, mass_matrix_derivative, potential_energy,
+    DynTerms,
 };
 pub use sea::{
     elongation_from_motor_torque, motor_torque, spring_torque_from_motor, spring_torques, tensions,

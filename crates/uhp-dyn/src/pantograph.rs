@@ -10,7 +10,7 @@
 //! dT/dq and so c = dM/dt q' - dT/dq, with no second hand-written formula.
 use nalgebra::{Matrix2, Matrix3x2, Vector2, Vector3};
 use uhp_kin::pantograph::{axis_tilt, linkage_checked, E1, E2, E3, ET};
-use uhp_kin::{Dual, KinError, Lanes, Params, Real, V3};
+use uhp_kin::{Dual, KinError, Lanes, Model, Params, Real, V3};
 
 /// Time direction (along q'), inner part of [`Jet`]. `V` is the value
 /// type: `f64`, or lanes of samples (`uhp_kin::F64s`).
@@ -261,17 +261,32 @@ pub fn dynamics_terms(
     dynamics_terms_impl(p, arr(q), arr(qd), Tilt::Angle(p.max_tilt()), true, &mut ())
 }
 
-/// [`dynamics_terms`] for the estimator's step: `max_tilt` given (the
-/// estimator computes its asin once) and `gamma_delta` left NaN (two libm
-/// calls the estimator has no use for). Every other field is the same, bit
-/// for bit.
-pub(crate) fn dynamics_terms_lean(
-    p: &Params,
+/// [`dynamics_terms`] with the model's cached `max_tilt` (no asin per
+/// call): the same terms, bit for bit.
+pub fn dynamics_terms_for(
+    m: &Model,
     q: &Vector2<f64>,
     qd: &Vector2<f64>,
-    max_tilt: f64,
 ) -> Result<DynTerms, KinError> {
-    dynamics_terms_impl(p, arr(q), arr(qd), Tilt::Angle(max_tilt), false, &mut ())
+    dynamics_terms_impl(m, arr(q), arr(qd), Tilt::Angle(m.max_tilt()), true, &mut ())
+}
+
+/// [`dynamics_terms`] for the estimator's step: the model's cached
+/// `max_tilt` (no asin per call) and `gamma_delta` left NaN (two libm calls
+/// the estimator has no use for). Every other field is the same, bit for bit.
+pub(crate) fn dynamics_terms_lean(
+    m: &Model,
+    q: &Vector2<f64>,
+    qd: &Vector2<f64>,
+) -> Result<DynTerms, KinError> {
+    dynamics_terms_impl(
+        m,
+        arr(q),
+        arr(qd),
+        Tilt::Angle(m.max_tilt()),
+        false,
+        &mut (),
+    )
 }
 
 /// How [`dynamics_terms_impl`] gets the bar's tilt and the near-singular flag.
@@ -295,8 +310,8 @@ pub(crate) struct TiltLimit {
 }
 
 impl TiltLimit {
-    pub(crate) fn new(p: &Params, max_tilt: f64) -> Self {
-        let threshold = max_tilt - p.near_singular_margin;
+    pub(crate) fn new(m: &Model) -> Self {
+        let threshold = m.near_singular_tilt();
         TiltLimit {
             threshold,
             cos: libm::cos(threshold),
@@ -757,16 +772,17 @@ mod tests {
     #[test]
     fn lean_terms_are_the_full_terms_without_the_gimbal_angles() {
         let p = Params::default();
+        let m = Model::default();
         let mut n = 0;
         for i in -6..=6 {
             for j in -6..=6 {
                 let q = Vector2::new(i as f64 * 0.05, j as f64 * 0.05);
                 let qd = Vector2::new(0.3 * j as f64, -0.2 * i as f64);
                 let Ok(full) = dynamics_terms(&p, &q, &qd) else {
-                    assert!(dynamics_terms_lean(&p, &q, &qd, p.max_tilt()).is_err());
+                    assert!(dynamics_terms_lean(&m, &q, &qd).is_err());
                     continue;
                 };
-                let mut lean = dynamics_terms_lean(&p, &q, &qd, p.max_tilt()).unwrap();
+                let mut lean = dynamics_terms_lean(&m, &q, &qd).unwrap();
                 assert!(lean.gamma_delta.iter().all(|v| v.is_nan()));
                 lean.gamma_delta = full.gamma_delta;
                 assert_eq!(lean, full);

@@ -26,9 +26,10 @@ fn estimator_steps_do_not_allocate() {
     let p = Params::default();
     let mut cfg = SimConfig::default();
     cfg.human.enabled = true;
-    let mut sim = Simulator::new(p, cfg).unwrap();
+    let mut sim = Simulator::new(uhp_kin::Model::new(p).unwrap(), cfg).unwrap();
     let samples: Vec<Sample> = (0..2000).map(|_| sim.step().sample).collect();
-    let mut est = Estimator::new(p, EstimatorConfig::default()).unwrap();
+    let mut est =
+        Estimator::new(uhp_kin::Model::new(p).unwrap(), EstimatorConfig::default()).unwrap();
     let before = ALLOCS.load(Ordering::SeqCst);
     let mut acc = 0.0;
     for k in 0..100_000 {

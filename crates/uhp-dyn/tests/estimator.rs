@@ -8,7 +8,7 @@ fn sim(human: bool, noise: bool) -> Simulator {
     let mut cfg = SimConfig::default();
     cfg.human.enabled = human;
     cfg.sensors.noise = noise;
-    Simulator::new(Params::default(), cfg).unwrap()
+    Simulator::new(uhp_kin::Model::default(), cfg).unwrap()
 }
 
 fn xy_err(e: &Estimate, t: &Truth) -> f64 {
@@ -26,7 +26,8 @@ fn f_err(e: &Estimate, t: &Truth) -> f64 {
 fn tracks_the_simulated_robot() {
     let p = Params::default();
     let mut sim = sim(true, true);
-    let mut est = Estimator::new(p, EstimatorConfig::default()).unwrap();
+    let mut est =
+        Estimator::new(uhp_kin::Model::new(p).unwrap(), EstimatorConfig::default()).unwrap();
     let (mut x, mut f2, mut n) = (0.0, 0.0, 0);
     for k in 0..5000 {
         let s = sim.step();
@@ -57,7 +58,7 @@ fn a_missing_channel_degrades_and_does_not_poison() {
         ..Default::default()
     };
     let mut sim = sim(false, true);
-    let mut est = Estimator::new(p, cfg).unwrap();
+    let mut est = Estimator::new(uhp_kin::Model::new(p).unwrap(), cfg).unwrap();
     for _ in 0..1000 {
         est.step(&sim.step().sample);
     }
@@ -89,7 +90,8 @@ fn a_missing_channel_degrades_and_does_not_poison() {
 fn out_of_range_values_and_time_jumps_are_flagged() {
     let p = Params::default();
     let mut sim = sim(false, true);
-    let mut est = Estimator::new(p, EstimatorConfig::default()).unwrap();
+    let mut est =
+        Estimator::new(uhp_kin::Model::new(p).unwrap(), EstimatorConfig::default()).unwrap();
     let mut last = sim.step();
     for _ in 0..200 {
         last = sim.step();
@@ -119,7 +121,7 @@ fn out_of_range_values_and_time_jumps_are_flagged() {
 fn a_pose_beyond_the_edge_is_flagged_not_nan() {
     let p = Params::default();
     let mut est = Estimator::new(
-        p,
+        uhp_kin::Model::new(p).unwrap(),
         EstimatorConfig {
             pose_source: PoseSource::Sea,
             ..Default::default()
@@ -140,7 +142,8 @@ fn a_pose_beyond_the_edge_is_flagged_not_nan() {
 fn the_potentiometer_is_checked_against_the_motor_model() {
     let p = Params::default();
     let mut sim = sim(false, true);
-    let mut est = Estimator::new(p, EstimatorConfig::default()).unwrap();
+    let mut est =
+        Estimator::new(uhp_kin::Model::new(p).unwrap(), EstimatorConfig::default()).unwrap();
     let mut disagreements = 0;
     for k in 0..3000 {
         let mut s = sim.step();
@@ -167,7 +170,7 @@ fn inclinometer_only_and_fused() {
     for source in [PoseSource::Inclinometer, PoseSource::Fused] {
         let mut sim = sim(false, true);
         let mut est = Estimator::new(
-            p,
+            uhp_kin::Model::new(p).unwrap(),
             EstimatorConfig {
                 pose_source: source,
                 ..Default::default()
@@ -194,7 +197,7 @@ fn bad_configs_are_errors() {
         ..Default::default()
     };
     assert_eq!(
-        Estimator::new(p, bad).unwrap_err(),
+        Estimator::new(uhp_kin::Model::new(p).unwrap(), bad).unwrap_err(),
         EstimatorError::Config {
             setting: "q_jerk_psd",
             requirement: "finite and positive"
@@ -205,22 +208,25 @@ fn bad_configs_are_errors() {
         ..Default::default()
     };
     assert_eq!(
-        Estimator::new(p, bad).unwrap_err().setting(),
-        Some("elongation_range")
+        Estimator::new(uhp_kin::Model::new(p).unwrap(), bad)
+            .unwrap_err()
+            .setting(),
+        "elongation_range"
     );
     let bad = EstimatorConfig {
         contact_band: [4.0, 1.5],
         ..Default::default()
     };
-    let e = Estimator::new(p, bad).unwrap_err();
-    assert_eq!(e.setting(), Some("contact_band"));
+    let e = Estimator::new(uhp_kin::Model::new(p).unwrap(), bad).unwrap_err();
+    assert_eq!(e.setting(), "contact_band");
     assert!(!e.to_string().contains("positive"), "{e}");
+    // Bad parameters are refused when the model is built.
     let mut bp = p;
     bp.m_e1 = 0.0;
-    assert!(matches!(
-        Estimator::new(bp, EstimatorConfig::default()),
-        Err(EstimatorError::Params(_))
-    ));
+    assert_eq!(
+        uhp_kin::Model::new(bp),
+        Err(uhp_kin::ParamError::NotPositive("m_e1"))
+    );
 }
 
 #[test]
@@ -233,7 +239,7 @@ fn constant_acceleration_filter_and_alpha_beta_inclinometer() {
         ..Default::default()
     };
     let mut sim = sim(true, false);
-    let mut est = Estimator::new(p, cfg).unwrap();
+    let mut est = Estimator::new(uhp_kin::Model::new(p).unwrap(), cfg).unwrap();
     let mut x = 0.0;
     for k in 0..3000 {
         let mut s = sim.step();
@@ -251,7 +257,7 @@ fn constant_acceleration_filter_and_alpha_beta_inclinometer() {
 fn near_singular_and_slack_are_flagged() {
     let p = Params::default();
     let mut est = Estimator::new(
-        p,
+        uhp_kin::Model::new(p).unwrap(),
         EstimatorConfig {
             pose_source: PoseSource::Sea,
             ..Default::default()
@@ -283,7 +289,7 @@ fn near_singular_and_slack_are_flagged() {
     let x = nalgebra::Vector3::zeros();
     let d = uhp_kin::sea_inverse_kinematics(&p, &x, &q_m);
     let mut est = Estimator::new(
-        p,
+        uhp_kin::Model::new(p).unwrap(),
         EstimatorConfig {
             pose_source: PoseSource::Sea,
             ..Default::default()
@@ -313,8 +319,9 @@ fn test2_virtual_sensor_and_observer_on_the_locked_robot() {
         lock_pantograph: true,
         ..Default::default()
     };
-    let mut sim = Simulator::new(p, cfg).unwrap();
-    let mut est = Estimator::new(p, EstimatorConfig::default()).unwrap();
+    let mut sim = Simulator::new(uhp_kin::Model::new(p).unwrap(), cfg).unwrap();
+    let mut est =
+        Estimator::new(uhp_kin::Model::new(p).unwrap(), EstimatorConfig::default()).unwrap();
     let (mut err, mut n) = (0.0, 0);
     for k in 0..6000 {
         let s = sim.step();
@@ -339,8 +346,9 @@ fn the_motor_model_holds_through_drum_reversals() {
     let mut cfg = SimConfig::default();
     cfg.human.enabled = false;
     cfg.lock_pantograph = true;
-    let mut sim = Simulator::new(p, cfg).unwrap();
-    let mut est = Estimator::new(p, EstimatorConfig::default()).unwrap();
+    let mut sim = Simulator::new(uhp_kin::Model::new(p).unwrap(), cfg).unwrap();
+    let mut est =
+        Estimator::new(uhp_kin::Model::new(p).unwrap(), EstimatorConfig::default()).unwrap();
     let (mut worst, mut sum, mut n) = (0.0f64, 0.0, 0);
     for k in 0..6000 {
         let s = sim.step();
@@ -379,13 +387,13 @@ fn force_observer_bandwidth_trades_noise_for_delay() {
             patient_force: force,
             ..Default::default()
         };
-        let mut sim = Simulator::new(p, c).unwrap();
+        let mut sim = Simulator::new(uhp_kin::Model::new(p).unwrap(), c).unwrap();
         let cfg = EstimatorConfig {
             motion_filter: MotionFilter::ForceObserver,
             force_bandwidth_hz: bw,
             ..Default::default()
         };
-        let mut est = Estimator::new(p, cfg).unwrap();
+        let mut est = Estimator::new(uhp_kin::Model::new(p).unwrap(), cfg).unwrap();
         let (mut x, mut y) = (Vec::new(), Vec::new());
         for k in 0..6000 {
             let mut st = sim.step();

@@ -20,7 +20,7 @@ proptest! {
             0.0f64..0.2,
         ), 1..40)
     ) {
-        let mut est = Estimator::new(Params::default(), EstimatorConfig::default()).unwrap();
+        let mut est = Estimator::new(uhp_kin::Model::default(), EstimatorConfig::default()).unwrap();
         let mut t = 0.0;
         for (q_m, d, (incl, has_incl), (tau, has_tau), dt) in steps {
             t += dt;

@@ -5,7 +5,6 @@
 //! normal run are never flagged.
 use uhp_dyn::monitor::Monitor;
 use uhp_dyn::*;
-use uhp_kin::Params;
 use uhp_sim::*;
 
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -30,8 +29,8 @@ const FROM: usize = 2000;
 const TO: usize = 3000;
 
 fn run(cfg: SimConfig, freeze: Freeze, with_inclinometer: bool) -> Run {
-    let mut sim = Simulator::new(Params::default(), cfg).unwrap();
-    let mut est = Estimator::new(Params::default(), EstimatorConfig::default()).unwrap();
+    let mut sim = Simulator::new(uhp_kin::Model::default(), cfg).unwrap();
+    let mut est = Estimator::new(uhp_kin::Model::default(), EstimatorConfig::default()).unwrap();
     let mut held: Option<Sample> = None;
     let mut r = Run {
         flagged: Vec::new(),

@@ -134,7 +134,9 @@ pub fn estimator_figures(
     contact_measured: bool,
 ) -> Result<EstimatorFigures, IdentError> {
     let make = || {
-        Estimator::new(*p, *cfg)
+        let model = uhp_kin::Model::new(*p)
+            .map_err(|e| IdentError::Options(format!("estimator for the held-out check: {e}")))?;
+        Estimator::new(model, *cfg)
             .map_err(|e| IdentError::Options(format!("estimator for the held-out check: {e}")))
     };
     let Some(t0) = samples.first().map(|s| s.t) else {

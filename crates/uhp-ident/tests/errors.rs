@@ -16,7 +16,7 @@ fn simulate(seconds: f64, amplitude: f64) -> Vec<Sample> {
 
 /// `seconds` of the robot `truth` under `c` from rest, starting at log time `t0`.
 fn run_sim(truth: Params, c: SimConfig, seconds: f64, t0: f64) -> Vec<Sample> {
-    let mut sim = Simulator::new(truth, c).unwrap();
+    let mut sim = Simulator::new(uhp_kin::Model::new(truth).unwrap(), c).unwrap();
     (0..(seconds * 1000.0) as usize)
         .map(|_| {
             let mut s = sim.step().sample;

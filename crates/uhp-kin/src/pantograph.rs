@@ -7,6 +7,7 @@
 //! dual numbers.
 use crate::dual::Dual;
 use crate::error::KinError;
+use crate::model::Model;
 use crate::params::Params;
 use crate::real::{Failed, Lanes, Real, Single};
 use crate::vec3::V3;
@@ -136,12 +137,14 @@ pub fn x_tr_from_q(p: &Params, q: &Vector2<f64>) -> Vector3<f64> {
 pub const SPHERE_TOLERANCE: f64 = 1e-6;
 
 fn check_on_sphere(p: &Params, x_tr: &Vector3<f64>) -> Result<(), KinError> {
-    check_on_sphere_g(p, V3::from_na(x_tr), &mut ())
+    check_on_sphere_g(p, p.max_z_tr(), V3::from_na(x_tr), &mut ())
 }
 
+/// On the sphere and below the workspace edge `max_z_tr`.
 #[inline(always)]
 fn check_on_sphere_g<V: Lanes>(
     p: &Params,
+    max_z_tr: f64,
     x: V3<V>,
     failed: &mut V::Failed,
 ) -> Result<(), KinError> {
@@ -151,27 +154,34 @@ fn check_on_sphere_g<V: Lanes>(
     let r = (x.x * x.x + x.y * x.y + dz * dz).sqrt();
     let off = (r - p.l3).abs().gt(V::cst(SPHERE_TOLERANCE));
     V::check(failed, !off, KinError::OffSphere)?;
-    V::check(
-        failed,
-        !x.z.ge(V::cst(p.max_z_tr())),
-        KinError::OutOfWorkspace,
-    )
+    V::check(failed, !x.z.ge(V::cst(max_z_tr)), KinError::OutOfWorkspace)
 }
 
 /// q from x_Tr: b = -asin(x / l3), a = atan2(y, l3 - z) (docs/model.md Sec. 4).
 pub fn q_from_x_tr(p: &Params, x_tr: &Vector3<f64>) -> Result<Vector2<f64>, KinError> {
-    let [a, b] = q_from_x_tr_checked(p, V3::from_na(x_tr), &mut ())?;
+    let [a, b] = q_from_x_tr_g(p, p.max_z_tr(), V3::from_na(x_tr), &mut ())?;
     Ok(Vector2::new(a, b))
 }
 
-/// [`q_from_x_tr`] for any value type, lanes too (see [`Lanes::check`]).
+/// [`q_from_x_tr`] for any value type, lanes too (see [`Lanes::check`]),
+/// with the model's cached workspace edge.
 #[inline(always)]
 pub fn q_from_x_tr_checked<V: Lanes>(
-    p: &Params,
+    m: &Model,
     x_tr: V3<V>,
     failed: &mut V::Failed,
 ) -> Result<[V; 2], KinError> {
-    check_on_sphere_g(p, x_tr, failed)?;
+    q_from_x_tr_g(m, m.max_z_tr(), x_tr, failed)
+}
+
+#[inline(always)]
+fn q_from_x_tr_g<V: Lanes>(
+    p: &Params,
+    max_z_tr: f64,
+    x_tr: V3<V>,
+    failed: &mut V::Failed,
+) -> Result<[V; 2], KinError> {
+    check_on_sphere_g(p, max_z_tr, x_tr, failed)?;
     let sb = ((-x_tr.x) / p.l3).clamp(-1.0, 1.0);
     Ok([x_tr.y.atan2(V::cst(p.l3) - x_tr.z), sb.asin()])
 }

@@ -1,6 +1,7 @@
 //! Kinematics of the drive system: two SEAs, four cables (docs/model.md Sec. 3,
 //! paper Eqs. 1-8).
 use crate::error::KinError;
+use crate::model::Model;
 use crate::params::Params;
 use crate::real::{Lanes, Real};
 use crate::vec3::V3;
@@ -105,15 +106,33 @@ pub fn sea_forward_kinematics(
     q_m: &Vector2<f64>,
     d_ab: &Vector2<f64>,
 ) -> Result<Vector3<f64>, KinError> {
-    let x = sea_forward_kinematics_checked(p, [q_m[0], q_m[1]], [d_ab[0], d_ab[1]], &mut ())?;
+    let x = sea_forward_kinematics_g(
+        p,
+        p.max_z_tr(),
+        [q_m[0], q_m[1]],
+        [d_ab[0], d_ab[1]],
+        &mut (),
+    )?;
     Ok(x.na())
 }
 
 /// [`sea_forward_kinematics`] for any value type, lanes too (see
-/// [`Lanes::check`]).
+/// [`Lanes::check`]), with the model's cached workspace edge.
 #[inline(always)]
 pub fn sea_forward_kinematics_checked<V: Lanes>(
+    m: &Model,
+    q_m: [V; 2],
+    d_ab: [V; 2],
+    failed: &mut V::Failed,
+) -> Result<V3<V>, KinError> {
+    sea_forward_kinematics_g(m, m.max_z_tr(), q_m, d_ab, failed)
+}
+
+/// The forward kinematics with the workspace edge `max_z_tr` given.
+#[inline(always)]
+fn sea_forward_kinematics_g<V: Lanes>(
     p: &Params,
+    max_z_tr: f64,
     q_m: [V; 2],
     d_ab: [V; 2],
     failed: &mut V::Failed,
@@ -142,11 +161,7 @@ pub fn sea_forward_kinematics_checked<V: Lanes>(
     V::check(failed, !(disc.lt(zero) | qb.ge(zero)), KinError::NoRealRoot)?;
     // smaller root of qa z^2 + qb z + qc with qb < 0: 2 qc / (-qb + sqrt(disc))
     let z = qc * 2.0 / (-qb + disc.sqrt());
-    V::check(
-        failed,
-        !z.ge(V::cst(p.max_z_tr())),
-        KinError::OutOfWorkspace,
-    )?;
+    V::check(failed, !z.ge(V::cst(max_z_tr)), KinError::OutOfWorkspace)?;
     let x = V3::new(a0 + z * a1, b0 + z * b1, z);
     let finite = x.x.is_finite() & x.y.is_finite() & x.z.is_finite();
     V::check(failed, finite, KinError::NoRealRoot)?;

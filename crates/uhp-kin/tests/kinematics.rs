@@ -306,6 +306,8 @@ fn params_validation() {
         let mut p = Params::default();
         f(&mut p);
         assert_eq!(p.validate(), Err(e));
+        // A model is built only from parameters that pass.
+        assert_eq!(Model::new(p), Err(e));
     };
     check(|p| p.l3 = 0.0, ParamError::NotPositive("l3"));
     check(|p| p.m_e2 = -1.0, ParamError::NotPositive("m_e2"));
@@ -325,6 +327,63 @@ fn params_validation() {
     check(|p| p.l5 = 5.0, ParamError::L5Inconsistent);
     assert_eq!(ParamError::NotPositive("k_s[1]").key(), "k_s[1]");
     assert_eq!(ParamError::L5Inconsistent.key(), "l5");
+}
+
+/// The model's cached constants are the `Params` methods' values bit for
+/// bit, and its default is Table 1.
+#[test]
+fn model_caches_the_derived_constants() {
+    let m = Model::default();
+    assert_eq!(*m.params(), Params::TABLE1);
+    assert_eq!(Model::new(Params::TABLE1), Ok(m));
+    let mut p = Params::default();
+    p.l6 = 0.25;
+    p.near_singular_margin = 0.05;
+    for p in [Params::TABLE1, p] {
+        let m = Model::new(p).unwrap();
+        assert_eq!(m.max_tilt().to_bits(), p.max_tilt().to_bits());
+        assert_eq!(m.max_z_tr().to_bits(), p.max_z_tr().to_bits());
+        assert_eq!(
+            m.near_singular_tilt().to_bits(),
+            (p.max_tilt() - p.near_singular_margin).to_bits()
+        );
+        assert_eq!(m.l6, p.l6);
+        assert_eq!(Params::from(m), p);
+    }
+    assert_eq!(
+        Model::try_from(Params {
+            l10: 0.1,
+            ..Params::TABLE1
+        }),
+        Err(ParamError::L6NotBelowL10)
+    );
+}
+
+/// The `_checked` forms with the model's cached edge give the plain forms'
+/// results, errors included, up to and beyond the workspace edge.
+#[test]
+fn checked_kinematics_with_the_model_equal_the_plain_forms() {
+    let (p, m) = (Params::default(), Model::default());
+    let mut n = 0;
+    for i in -12..=12 {
+        for j in -12..=12 {
+            let q = Vector2::new(i as f64 * 0.03, j as f64 * 0.03);
+            let x = x_tr_from_q(&p, &q);
+            let q_m = Vector2::new(0.02 * i as f64, -0.01 * j as f64);
+            let d = sea_inverse_kinematics(&p, &x, &q_m);
+            let plain = sea_forward_kinematics(&p, &q_m, &d);
+            let checked =
+                sea_forward_kinematics_checked(&m, [q_m[0], q_m[1]], [d[0], d[1]], &mut ())
+                    .map(|v| v.na());
+            assert_eq!(plain, checked);
+            let plain = q_from_x_tr(&p, &x);
+            let checked =
+                q_from_x_tr_checked(&m, V3::from_na(&x), &mut ()).map(|[a, b]| Vector2::new(a, b));
+            assert_eq!(plain, checked);
+            n += plain.is_err() as usize;
+        }
+    }
+    assert!(n > 10, "{n} poses beyond the edge");
 }
 
 #[test]

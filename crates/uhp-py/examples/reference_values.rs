@@ -547,9 +547,11 @@ fn main() {
         ..SimConfig::default()
     };
     sim_cfg.human.enabled = true;
-    let mut sim = uhp_sim::Simulator::new(p, sim_cfg).expect("default sim");
+    let mut sim =
+        uhp_sim::Simulator::new(uhp_kin::Model::new(p).unwrap(), sim_cfg).expect("default sim");
     let mut est =
-        uhp_dyn::Estimator::new(p, EstimatorConfig::default()).expect("default estimator");
+        uhp_dyn::Estimator::new(uhp_kin::Model::new(p).unwrap(), EstimatorConfig::default())
+            .expect("default estimator");
     let mut obs = MomentumObserver::new([120.0, 80.0]);
     let mut samples = Vec::new();
     let mut truth = Vec::new();

@@ -491,7 +491,9 @@ impl PyDecoder {
     #[pyo3(signature = (config=None))]
     fn new(config: Option<PathBuf>) -> PyResult<Self> {
         let p = pipeline(config.as_deref())?;
-        let estimator = Estimator::new(p.config.params, p.config.estimator)
+        let model = uhp_kin::Model::new(p.config.params)
+            .map_err(|e| PyValueError::new_err(format!("estimator: {e}")))?;
+        let estimator = Estimator::new(model, p.config.estimator)
             .map_err(|e| PyValueError::new_err(format!("estimator: {e}")))?;
         Ok(Self {
             asm: p.assembler(),

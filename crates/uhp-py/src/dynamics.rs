@@ -748,7 +748,8 @@ pub fn contact_force_estimate<'py>(
     qd: &Bound<'py, PyAny>,
     qdd: &Bound<'py, PyAny>,
 ) -> PyResult<Bound<'py, PyAny>> {
-    let model = uhp_dyn::ContactForceModel::new(params.inner)
+    let model = uhp_kin::Model::new(params.inner)
+        .map(uhp_dyn::ContactForceModel::new)
         .map_err(|e| pyo3::exceptions::PyValueError::new_err(format!("params: {e}")))?;
     // Read in place by the batch threads (copying them first was serial).
     let names = ["q_m", "d_ab", "qd", "qdd"];

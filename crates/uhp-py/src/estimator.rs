@@ -9,11 +9,16 @@ use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyTuple};
 use uhp_dyn::{Estimator, EstimatorConfig, MomentumObserver};
-use uhp_kin::Params;
+use uhp_kin::{Model, Params};
 use uhp_sim::{SimConfig, Simulator};
 
 fn params_or_default(p: Option<PyRef<'_, PyParams>>) -> Params {
     p.map(|p| p.inner).unwrap_or(Params::TABLE1)
+}
+
+/// The model of `p`; a bad parameter set is a ValueError that starts with `what`.
+fn model_of(p: Params, what: &str) -> PyResult<Model> {
+    Model::new(p).map_err(|e| PyValueError::new_err(format!("{what}: {e}")))
 }
 
 /// The streaming estimator (uhp_dyn::Estimator): one sample in, one
@@ -46,7 +51,7 @@ impl PyEstimator {
     ) -> PyResult<Self> {
         let merged = merge_kwargs(py, config, settings)?;
         let cfg: EstimatorConfig = from_py(merged.as_ref(), "estimator config")?;
-        let inner = Estimator::new(params_or_default(params), cfg)
+        let inner = Estimator::new(model_of(params_or_default(params), "estimator")?, cfg)
             .map_err(|e| PyValueError::new_err(format!("estimator: {e}")))?;
         Ok(Self { inner })
     }
@@ -230,7 +235,7 @@ impl PySimulator {
     ) -> PyResult<Simulator> {
         let merged = merge_kwargs(py, config, settings)?;
         let cfg: SimConfig = from_py(merged.as_ref(), "sim config")?;
-        Simulator::new(params_or_default(params), cfg)
+        Simulator::new(model_of(params_or_default(params), "simulator")?, cfg)
             .map_err(|e| PyValueError::new_err(format!("simulator: {e}")))
     }
 }

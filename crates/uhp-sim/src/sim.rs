@@ -12,11 +12,11 @@ use crate::patient::{PatientForce, PatientForceSignal};
 use crate::rng::Rng;
 use core::f64::consts::PI;
 use nalgebra::{Vector2, Vector3};
-use uhp_dyn::pantograph::{dynamics_terms, f_cn_observable, DynTerms};
+use uhp_dyn::pantograph::{dynamics_terms_for, f_cn_observable, DynTerms};
 use uhp_dyn::sea::{spring_torques, tensions, transmission_force};
 use uhp_dyn::Sample;
 use uhp_kin::{
-    inclinometer_from_q, spring_elongation, x_tr_from_q, Dual, KinError, ParamError, Params, Real,
+    inclinometer_from_q, spring_elongation, x_tr_from_q, Dual, KinError, Model, Params, Real,
 };
 
 /// The drums' reference: offset + amplitude sin(2 pi t / period + phase).
@@ -232,7 +232,6 @@ impl Default for SimConfig {
 /// Why a simulator could not be built.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum SimError {
-    Params(ParamError),
     /// A setting is not finite or out of its range.
     Config(&'static str),
     /// The initial pose is outside the workspace.
@@ -242,7 +241,6 @@ pub enum SimError {
 impl core::fmt::Display for SimError {
     fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
         match self {
-            SimError::Params(e) => write!(f, "{e}"),
             SimError::Config(n) => write!(f, "simulator setting `{n}` is invalid"),
             SimError::Kinematics(e) => write!(f, "initial pose: {e}"),
         }
@@ -353,7 +351,7 @@ const HUMAN_MODES: usize = 3;
 /// The simulated robot.
 #[derive(Clone, Debug)]
 pub struct Simulator {
-    params: Params,
+    model: Model,
     config: SimConfig,
     rng: Rng,
     t: f64,
@@ -378,8 +376,9 @@ fn quantise(x: f64, quantum: f64) -> f64 {
 }
 
 impl Simulator {
-    pub fn new(true_params: Params, config: SimConfig) -> Result<Self, SimError> {
-        true_params.validate().map_err(SimError::Params)?;
+    /// The robot `true_model` with the settings `config` (checked here; the
+    /// parameters were checked when the model was built).
+    pub fn new(true_model: Model, config: SimConfig) -> Result<Self, SimError> {
         let c = &config;
         if !(c.sample_period.is_finite() && c.sample_period > 0.0) {
             return Err(SimError::Config("sample_period"));
@@ -454,7 +453,7 @@ impl Simulator {
             return Err(SimError::Config("initial state or human model not finite"));
         }
         let last_terms =
-            dynamics_terms(&true_params, &Vector2::from(c.initial_q), &Vector2::zeros())
+            dynamics_terms_for(&true_model, &Vector2::from(c.initial_q), &Vector2::zeros())
                 .map_err(SimError::Kinematics)?;
         let mut rng = Rng::new(c.seed);
         let human_modes = core::array::from_fn(|_| {
@@ -467,7 +466,7 @@ impl Simulator {
             })
         });
         Ok(Self {
-            params: true_params,
+            model: true_model,
             config,
             rng,
             t: 0.0,
@@ -485,8 +484,12 @@ impl Simulator {
         })
     }
 
+    pub fn model(&self) -> &Model {
+        &self.model
+    }
+
     pub fn params(&self) -> &Params {
-        &self.params
+        self.model.params()
     }
 
     pub fn config(&self) -> &SimConfig {
@@ -509,9 +512,9 @@ impl Simulator {
         let x_eq = [
             0.0,
             0.0,
-            self.params.l3
-                + self.params.l10
-                + self.params.l8 * (self.params.l4 - self.params.l10) / self.params.l6,
+            self.model.l3
+                + self.model.l10
+                + self.model.l8 * (self.model.l4 - self.model.l10) / self.model.l6,
         ];
         Vector3::from_fn(|i, _| {
             let mut v = base[i];
@@ -539,9 +542,9 @@ impl Simulator {
         x_tr: &Vector3<f64>,
         q_m: &Vector2<f64>,
     ) -> ([f64; 4], [f64; 4], [bool; 4], Vector3<f64>) {
-        let d = spring_elongation(&self.params, x_tr, q_m);
-        let (t, slack) = tensions(&self.params, &d);
-        (d, t, slack, transmission_force(&self.params, x_tr, &t))
+        let d = spring_elongation(&self.model, x_tr, q_m);
+        let (t, slack) = tensions(&self.model, &d);
+        (d, t, slack, transmission_force(&self.model, x_tr, &t))
     }
 
     /// The end stop's generalized force near the workspace edge.
@@ -551,7 +554,7 @@ impl Simulator {
         let c = a.cos() * b.cos();
         let s = (Dual::cst(1.0) - c * c).sqrt();
         let tilt = s.atan2(c);
-        let limit = self.params.max_tilt() - END_STOP_MARGIN;
+        let limit = self.model.max_tilt() - END_STOP_MARGIN;
         if tilt.re <= limit || !(s.re > 0.0) {
             return Vector2::zeros();
         }
@@ -567,7 +570,7 @@ impl Simulator {
         qd: &Vector2<f64>,
         q_m: &Vector2<f64>,
     ) -> Result<(Vector2<f64>, DynTerms, Vector3<f64>), KinError> {
-        let terms = dynamics_terms(&self.params, q, qd)?;
+        let terms = dynamics_terms_for(&self.model, q, qd)?;
         let (.., f_tr) = self.cables(&terms.x_tr, q_m);
         let f_cn = self.human_force(t, &terms);
         let stop = self.end_stop(q, qd);
@@ -579,7 +582,7 @@ impl Simulator {
     }
 
     fn substep(&mut self, h: f64) -> bool {
-        let p = self.params;
+        let p = self.model;
         let cfg = self.config;
         let x_tr = x_tr_from_q(&p, &self.q);
         let (_, tension, _, _) = self.cables(&x_tr, &self.q_m);
@@ -598,7 +601,7 @@ impl Simulator {
             self.acceleration(t, q, qd, &q_m).map(|r| r.0)
         }) {
             // Keep the invariant that self.q is inside the workspace.
-            Ok((q, qd)) if dynamics_terms(&p, &q, &qd).is_ok() => {
+            Ok((q, qd)) if dynamics_terms_for(&p, &q, &qd).is_ok() => {
                 self.q = q;
                 self.qd = qd;
             }
@@ -641,7 +644,7 @@ impl Simulator {
     }
 
     fn measure(&mut self, qd_m0: Vector2<f64>, end_stop: bool) -> SimStep {
-        let p = self.params;
+        let p = self.model;
         let cfg = self.config;
         let t = self.t;
         let (qdd, terms, f_cn) = match self.acceleration(t, &self.q, &self.qd, &self.q_m) {
@@ -757,7 +760,7 @@ mod multisine_tests {
         let mut c = SimConfig::default();
         c.motors.multisine[1][2] = [0.1, 0.0, 0.0];
         assert!(matches!(
-            Simulator::new(Params::default(), c),
+            Simulator::new(Model::default(), c),
             Err(SimError::Config(_))
         ));
     }

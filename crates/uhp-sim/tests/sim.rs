@@ -49,7 +49,7 @@ fn the_full_robot_sticks_without_a_controller() {
         initial_qd_m: [0.5, -0.4],
         ..Default::default()
     };
-    let mut sim = Simulator::new(p, cfg).unwrap();
+    let mut sim = Simulator::new(uhp_kin::Model::new(p).unwrap(), cfg).unwrap();
     let mut last = sim.step();
     for _ in 0..49 {
         last = sim.step();
@@ -75,7 +75,7 @@ fn deterministic_per_seed() {
             ..Default::default()
         };
         cfg.human.enabled = true;
-        let mut sim = Simulator::new(p, cfg).unwrap();
+        let mut sim = Simulator::new(uhp_kin::Model::new(p).unwrap(), cfg).unwrap();
         (0..300).map(|_| sim.step()).collect::<Vec<_>>()
     };
     assert_eq!(run(7), run(7));
@@ -87,7 +87,7 @@ fn sensors_follow_spec_section_6() {
     let p = Params::default();
     let mut cfg = SimConfig::default();
     cfg.sensors.noise = false;
-    let mut sim = Simulator::new(p, cfg).unwrap();
+    let mut sim = Simulator::new(uhp_kin::Model::new(p).unwrap(), cfg).unwrap();
     let enc = 2.0 * core::f64::consts::PI / 16384.0;
     for _ in 0..2000 {
         let s = sim.step();
@@ -100,7 +100,7 @@ fn sensors_follow_spec_section_6() {
         assert_eq!(s.sample.tau_m.unwrap(), s.truth.tau_m);
     }
     // With noise the potentiometer error is 0.05 mm rms.
-    let mut sim = Simulator::new(p, SimConfig::default()).unwrap();
+    let mut sim = Simulator::new(uhp_kin::Model::new(p).unwrap(), SimConfig::default()).unwrap();
     let n = 5000;
     let rms = ((0..n)
         .map(|_| {
@@ -120,7 +120,7 @@ fn the_lock_holds_the_pantograph() {
         lock_pantograph: true,
         ..Default::default()
     };
-    let mut sim = Simulator::new(p, cfg).unwrap();
+    let mut sim = Simulator::new(uhp_kin::Model::new(p).unwrap(), cfg).unwrap();
     for _ in 0..3000 {
         let s = sim.step();
         assert_eq!(s.truth.q, [0.0, 0.0]);
@@ -130,10 +130,10 @@ fn the_lock_holds_the_pantograph() {
 
 #[test]
 fn bad_configs_are_errors() {
-    let p = Params::default();
+    let m = uhp_kin::Model::default();
     assert!(matches!(
         Simulator::new(
-            p,
+            m,
             SimConfig {
                 substeps: 0,
                 ..Default::default()
@@ -143,7 +143,7 @@ fn bad_configs_are_errors() {
     ));
     assert!(matches!(
         Simulator::new(
-            p,
+            m,
             SimConfig {
                 sample_period: -1.0,
                 ..Default::default()
@@ -153,7 +153,7 @@ fn bad_configs_are_errors() {
     ));
     assert!(matches!(
         Simulator::new(
-            p,
+            m,
             SimConfig {
                 initial_q: [0.0, 0.5],
                 ..Default::default()
@@ -164,22 +164,23 @@ fn bad_configs_are_errors() {
     // Values that used to reach the integrator: a NaN gain, an infinite quantum, a NaN noise.
     let mut c = SimConfig::default();
     c.controller.kp[0] = f64::NAN;
-    assert!(matches!(Simulator::new(p, c), Err(SimError::Config(_))));
+    assert!(matches!(Simulator::new(m, c), Err(SimError::Config(_))));
     let mut c = SimConfig::default();
     c.sensors.encoder_counts = f64::INFINITY;
-    assert!(matches!(Simulator::new(p, c), Err(SimError::Config(_))));
+    assert!(matches!(Simulator::new(m, c), Err(SimError::Config(_))));
     let mut c = SimConfig::default();
     c.sensors.pot_noise = f64::NAN;
-    assert!(matches!(Simulator::new(p, c), Err(SimError::Config(_))));
+    assert!(matches!(Simulator::new(m, c), Err(SimError::Config(_))));
     let mut c = SimConfig::default();
     c.motors.amplitude[1] = f64::INFINITY;
-    assert!(matches!(Simulator::new(p, c), Err(SimError::Config(_))));
-    let mut bad = p;
+    assert!(matches!(Simulator::new(m, c), Err(SimError::Config(_))));
+    // Bad parameters are refused when the model is built.
+    let mut bad = *m.params();
     bad.l3 = -1.0;
-    assert!(matches!(
-        Simulator::new(bad, SimConfig::default()),
-        Err(SimError::Params(_))
-    ));
+    assert_eq!(
+        uhp_kin::Model::new(bad),
+        Err(uhp_kin::ParamError::NotPositive("l3"))
+    );
 }
 
 #[test]
@@ -188,7 +189,7 @@ fn the_end_stop_keeps_the_robot_inside_the_workspace() {
     let mut cfg = SimConfig::default();
     cfg.motors.amplitude = [1.6, 1.6];
     cfg.motors.period = [2.0, 2.0];
-    let mut sim = Simulator::new(p, cfg).unwrap();
+    let mut sim = Simulator::new(uhp_kin::Model::new(p).unwrap(), cfg).unwrap();
     let mut engaged = false;
     for _ in 0..4000 {
         let s = sim.step();
@@ -218,7 +219,7 @@ fn patient_force_models_act_at_the_handle() {
         patient_force: force,
         ..Default::default()
     };
-    let mut sim = Simulator::new(p, c).unwrap();
+    let mut sim = Simulator::new(uhp_kin::Model::new(p).unwrap(), c).unwrap();
     let truth: Vec<_> = (0..400).map(|_| sim.step().truth).collect();
     // Before the first edge, then on, then off again.
     assert_eq!(truth[50].f_cn, [0.0; 3]);
@@ -240,7 +241,7 @@ fn patient_force_models_act_at_the_handle() {
         ..Default::default()
     };
     assert_eq!(
-        Simulator::new(p, bad).unwrap_err(),
+        Simulator::new(uhp_kin::Model::new(p).unwrap(), bad).unwrap_err(),
         SimError::Config("patient_force.band")
     );
 }

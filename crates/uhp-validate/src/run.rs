@@ -7,7 +7,7 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Mutex;
 use std::time::{Duration, Instant};
 use uhp_dyn::{Estimate, Estimator, EstimatorConfig, MotionFilter, PoseSource, Sample};
-use uhp_kin::Params;
+use uhp_kin::Model;
 use uhp_sim::rng::Rng;
 use uhp_sim::{Simulator, Truth};
 
@@ -133,7 +133,7 @@ fn lineup(sc: &Scenario) -> Vec<(Variant, PoseSource)> {
     v
 }
 
-fn build(v: Variant, pose: PoseSource, p: Params) -> Box<dyn StreamEstimator + Send> {
+fn build(v: Variant, pose: PoseSource, p: Model) -> Box<dyn StreamEstimator + Send> {
     let d = EstimatorConfig::default();
     match v {
         Variant::ModelAided | Variant::Observer => Box::new(
@@ -157,7 +157,7 @@ fn build(v: Variant, pose: PoseSource, p: Params) -> Box<dyn StreamEstimator + S
             .expect("the constant-acceleration configuration is valid"),
         ),
         Variant::Plain => Box::new(PlainEstimator::new(
-            p,
+            *p.params(),
             pose,
             d.q_sea_sigma,
             d.q_inclinometer_sigma,
@@ -169,8 +169,10 @@ fn build(v: Variant, pose: PoseSource, p: Params) -> Box<dyn StreamEstimator + S
 /// simulated samples.
 pub fn run_scenario(sc: &Scenario, progress: &AtomicUsize) -> Result<ScenarioResult, String> {
     let start = Instant::now();
-    let nominal = Params::default();
-    let mut sim = Simulator::new(sc.true_params, sc.sim)
+    let nominal = Model::default();
+    let truth_model =
+        Model::new(sc.true_params).map_err(|e| format!("scenario {}: simulator: {e}", sc.id))?;
+    let mut sim = Simulator::new(truth_model, sc.sim)
         .map_err(|e| format!("scenario {}: simulator: {e}", sc.id))?;
     let pairs = lineup(sc);
     let mut estimators: Vec<_> = pairs.iter().map(|&(v, p)| build(v, p, nominal)).collect();
@@ -295,7 +297,7 @@ pub fn step_cost_ns(results: &[ScenarioResult]) -> f64 {
     let n = 100_000;
     let mut runs: Vec<f64> = (0..5)
         .map(|_| {
-            let mut est = Estimator::new(Params::default(), EstimatorConfig::default())
+            let mut est = Estimator::new(Model::default(), EstimatorConfig::default())
                 .expect("the default configuration is valid");
             let mut acc = 0.0;
             let t0 = Instant::now();

@@ -9,7 +9,6 @@ use std::f64::consts::PI;
 use std::fmt::Write;
 use std::path::Path;
 use uhp_dyn::{Estimate, Estimator, EstimatorConfig, MotionFilter};
-use uhp_kin::Params;
 use uhp_plot::{self as plot, Panel, Series, PALETTE};
 use uhp_sim::patient::{ForceKind, PatientForce};
 use uhp_sim::{SimConfig, Simulator, Truth};
@@ -60,7 +59,7 @@ const SETTLE: usize = 2000;
 /// Simulate `samples` after the settling time, estimating without a force
 /// sensor; the estimates and truth after settling.
 fn simulate(sim: SimConfig, sensor: Sensor, samples: usize) -> (Vec<Estimate>, Vec<Truth>) {
-    let p = Params::default();
+    let p = uhp_kin::Model::default();
     let mut s = Simulator::new(p, sim).expect("characterization scenarios are valid");
     let mut e = Estimator::new(p, sensor.config()).expect("characterization configs are valid");
     let (mut est, mut truth) = (Vec::with_capacity(samples), Vec::with_capacity(samples));

@@ -96,7 +96,7 @@ pub fn replay(data: &[u8]) {
     let (dbc, map) = tables();
     let mut asm = Assembler::new(dbc.clone(), map.clone(), &BusConfig::default()).unwrap();
     let mut est = uhp_dyn::estimator::Estimator::new(
-        uhp_kin::Params::default(),
+        uhp_kin::Model::default(),
         uhp_dyn::estimator::EstimatorConfig::default(),
     )
     .unwrap();

@@ -52,7 +52,8 @@ impl SimFeed {
         } else {
             None
         };
-        let sim = Simulator::new(params, sim).map_err(|e| SourceError::Sim(e.to_string()))?;
+        let model = uhp_kin::Model::new(params).map_err(|e| SourceError::Sim(e.to_string()))?;
+        let sim = Simulator::new(model, sim).map_err(|e| SourceError::Sim(e.to_string()))?;
         let mut values = vec![0.0; dbc.slots()];
         for (m, slot) in map.statusword.iter().flatten() {
             let _ = m;

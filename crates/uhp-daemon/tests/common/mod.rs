@@ -129,7 +129,11 @@ pub fn read_log(path: &Path) -> Log {
 pub fn reference(config: &Path, frames: &[CanFrame]) -> Vec<(Cycle, Estimate)> {
     let p = Pipeline::new(Config::load(config).unwrap()).unwrap();
     let mut asm = p.assembler();
-    let mut est = Estimator::new(p.config.params, p.config.estimator).unwrap();
+    let mut est = Estimator::new(
+        uhp_kin::Model::new(p.config.params).unwrap(),
+        p.config.estimator,
+    )
+    .unwrap();
     let mut out = Vec::new();
     let mut on = |c: &Cycle| {
         out.push((*c, c.estimate(&mut est)));
