@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
-# Real-SocketCAN tests in a QEMU guest: the smoke test, then the daemon test.
-# The one entry point for the project's test command.
+# Real-SocketCAN tests in a QEMU guest: the smoke test, the daemon test and
+# the Rust SocketCAN integration test. The one entry point for the project's
+# test command.
 #
 # Exit: 0 every test ran and passed; 1 a test failed; 3 not checked: a test
 # (or the whole suite) could not run on this machine (no QEMU and no way to
@@ -15,7 +16,7 @@ set -uo pipefail
 repo="$(cd "$(dirname "${BASH_SOURCE[0]}")/../.." && pwd)"
 per_test="${UHP_VM_TEST_TIMEOUT:-900}"
 
-tests=(smoke.sh daemon-socketcan.sh)
+tests=(smoke.sh daemon-socketcan.sh rust-socketcan.sh)
 
 not_checked() { echo "NOT CHECKED: socketcan-vm: $*"; echo "socketcan-vm: 0 passed, 0 failed, ${#tests[@]} not checked"; exit 3; }
 
