@@ -134,17 +134,19 @@ else
   record "pip install the uhp-py wheel into .venv" $?
   if ls tests/python/test_*.py >/dev/null 2>&1; then
     step "Python: pytest tests/python"
-    "$VENV/bin/python" -m pytest -q tests/python 2>&1 | tee "$LOG_DIR/pytest.log"
+    # -rs: each skipped test and why, as "SKIPPED [N] file:line: reason".
+    "$VENV/bin/python" -m pytest -q -rs tests/python 2>&1 | tee "$LOG_DIR/pytest.log"
     rc=${PIPESTATUS[0]}
-    counts=$(grep -E '(passed|failed|skipped|error|no tests ran)' "$LOG_DIR/pytest.log" | tail -n1)
+    counts=$(grep -E '[0-9]+ (passed|failed|skipped|errors?)|no tests ran' "$LOG_DIR/pytest.log" | tail -n1)
     npassed=$(grep -Eo '[0-9]+ passed' <<<"$counts" | grep -Eo '[0-9]+' || echo 0)
-    nskipped=$(grep -Eo '[0-9]+ skipped' <<<"$counts" | grep -Eo '[0-9]+' || echo 0)
+    echo "--- pytest: $npassed tests passed"
     if [ "$rc" -eq 5 ] || { [ "$rc" -eq 0 ] && [ "$npassed" -eq 0 ]; }; then
       not_checked "pytest tests/python" "no test ran"
     else
-      record "pytest tests/python ($npassed passed)" "$rc"
+      record "pytest tests/python" "$rc"
     fi
-    [ "$nskipped" -eq 0 ] || not_checked "pytest tests/python: $nskipped skipped tests" "see $LOG_DIR/pytest.log (pytest -rs lists why)"
+    while read -r why; do not_checked "pytest: a skipped test" "$why"; done \
+      < <(grep -E '^SKIPPED \[[0-9]+\] ' "$LOG_DIR/pytest.log" | sed 's/^SKIPPED //')
   else
     not_checked "pytest tests/python" "no tests/python/test_*.py"
   fi
