@@ -2,60 +2,21 @@
 //! into a new file): a full disk stops logging while publishing goes on; the
 //! iceoryx2 resources of a SIGKILLed daemon are cleaned up by the next start,
 //! whose subscribers get every cycle from 0; restarts within one second never
-//! overwrite. The full-disk test mounts a tmpfs and needs root; without it
-//! the test fails unless UHP_TEST_NO_ROOT=1 says it cannot have root here,
-//! and then it reports NOT CHECKED.
+//! overwrite. The full-disk test mounts a tmpfs and needs root
+//! (`common::mount_tmpfs`: without root it fails, or with UHP_TEST_NO_ROOT=1
+//! reports NOT CHECKED).
 
 mod common;
 use common::*;
-use std::process::Command;
 use std::time::{Duration, Instant};
-
-/// A test that needs root and cannot have it: a failure, unless the
-/// developer opted out with UHP_TEST_NO_ROOT=1, then a NOT CHECKED line
-/// (tools/test-all.sh counts those). Written to stderr directly: the test
-/// harness captures `eprintln!` of a passing test.
-fn not_checked_without_root(what: &str, why: &str) {
-    use std::io::Write;
-    if std::env::var("UHP_TEST_NO_ROOT").as_deref() == Ok("1") {
-        let _ = writeln!(
-            std::io::stderr(),
-            "NOT CHECKED: {what}: {why} (UHP_TEST_NO_ROOT=1)"
-        );
-    } else {
-        panic!(
-            "{what} did not run: {why}. Run it as root, or set UHP_TEST_NO_ROOT=1 to have it reported as NOT CHECKED"
-        );
-    }
-}
 
 #[test]
 fn a_full_disk_stops_logging_with_a_clear_error_while_publishing_goes_on() {
     let dir = scratch("full-disk");
     let logs = dir.join("logs");
-    std::fs::create_dir_all(&logs).unwrap();
-    let mounted = Command::new("mount")
-        .args(["-t", "tmpfs", "-o", "size=2m", "tmpfs"])
-        .arg(&logs)
-        .output();
-    let cannot = match mounted {
-        Ok(o) if o.status.success() => None,
-        Ok(o) => Some(format!(
-            "cannot mount a 2 MiB tmpfs (needs root): {}",
-            String::from_utf8_lossy(&o.stderr).trim()
-        )),
-        Err(e) => Some(format!("no mount command: {e}")),
+    let Some(_tmpfs) = mount_tmpfs(&logs, "2m") else {
+        return;
     };
-    if let Some(why) = cannot {
-        return not_checked_without_root("the full-disk test", &why);
-    }
-    struct Unmount(std::path::PathBuf);
-    impl Drop for Unmount {
-        fn drop(&mut self) {
-            let _ = Command::new("umount").arg(&self.0).status();
-        }
-    }
-    let _guard = Unmount(logs.clone());
 
     let svc = service("full-disk");
     // Uncompressed: ~1 MB/s of frame time, so 2 MiB fill after ~2 s.

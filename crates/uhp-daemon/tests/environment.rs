@@ -219,32 +219,6 @@ fn random_byte_flips_never_reach_the_estimator() {
     );
 }
 
-/// Mount a tmpfs of `size` on `dir` (root only); None (with the reason
-/// printed) where it cannot be: the test then FAILS, as a suite that should
-/// have run.
-struct Tmpfs(PathBuf);
-impl Tmpfs {
-    fn mount(dir: &Path, size: &str) -> Tmpfs {
-        std::fs::create_dir_all(dir).unwrap();
-        let o = Command::new("mount")
-            .args(["-t", "tmpfs", "-o", &format!("size={size}"), "tmpfs"])
-            .arg(dir)
-            .output()
-            .expect("mount");
-        assert!(
-            o.status.success(),
-            "cannot mount a tmpfs (the tests run as root): {}",
-            String::from_utf8_lossy(&o.stderr)
-        );
-        Tmpfs(dir.to_path_buf())
-    }
-}
-impl Drop for Tmpfs {
-    fn drop(&mut self) {
-        let _ = Command::new("umount").arg(&self.0).status();
-    }
-}
-
 fn mcap_files(dir: &Path) -> Vec<PathBuf> {
     if !dir.is_dir() {
         return Vec::new();
@@ -256,7 +230,9 @@ fn mcap_files(dir: &Path) -> Vec<PathBuf> {
 fn a_disk_full_at_start_is_the_run_time_policy_and_leaves_no_file() {
     let dir = scratch("env-full-at-start");
     let logs = dir.join("logs");
-    let _fs = Tmpfs::mount(&logs, "256k");
+    let Some(_fs) = mount_tmpfs(&logs, "256k") else {
+        return;
+    };
     // Fill it to the last byte.
     {
         use std::io::Write;

@@ -259,3 +259,47 @@ pub fn run_receiving(
     }
     (got, child.wait_with_output().unwrap())
 }
+
+/// A tmpfs mounted for one test (root only), unmounted on drop.
+pub struct Tmpfs(PathBuf);
+
+impl Drop for Tmpfs {
+    fn drop(&mut self) {
+        let _ = Command::new("umount").arg(&self.0).status();
+    }
+}
+
+/// Mount a tmpfs of `size` (e.g. "2m") on `dir`. Where that cannot be done
+/// the test fails: a test that did not run is no pass. With
+/// UHP_TEST_NO_ROOT=1 (a machine without root) it prints NOT CHECKED
+/// instead, which tools/test-all.sh counts, and returns None: the test
+/// returns at once.
+pub fn mount_tmpfs(dir: &Path, size: &str) -> Option<Tmpfs> {
+    std::fs::create_dir_all(dir).unwrap();
+    let mounted = Command::new("mount")
+        .args(["-t", "tmpfs", "-o", &format!("size={size}"), "tmpfs"])
+        .arg(dir)
+        .output();
+    let why = match mounted {
+        Ok(o) if o.status.success() => return Some(Tmpfs(dir.to_path_buf())),
+        Ok(o) => format!(
+            "cannot mount a {size} tmpfs (needs root): {}",
+            String::from_utf8_lossy(&o.stderr).trim()
+        ),
+        Err(e) => format!("no mount command: {e}"),
+    };
+    let test = std::thread::current().name().unwrap_or("test").to_string();
+    if std::env::var("UHP_TEST_NO_ROOT").as_deref() == Ok("1") {
+        // Straight to stderr: the harness captures eprintln! of a passing test.
+        use std::io::Write;
+        let _ = writeln!(
+            std::io::stderr(),
+            "NOT CHECKED: {test}: {why} (UHP_TEST_NO_ROOT=1)"
+        );
+        None
+    } else {
+        panic!(
+            "{test} did not run: {why}. Run it as root, or set UHP_TEST_NO_ROOT=1 to have it reported as NOT CHECKED"
+        );
+    }
+}
