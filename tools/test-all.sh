@@ -87,7 +87,8 @@ if runnable "fuzz targets" tools/fuzz.sh; then
     FUZZ_SCRATCH="$LOG_DIR/fuzz" tools/fuzz.sh 2>&1 | tee "$LOG_DIR/fuzz.log" | grep -E "^fuzz:|panicked|ERROR"
   rc=${PIPESTATUS[0]}
   if [ "$rc" -eq 2 ]; then
-    not_checked "fuzz targets" "$(grep -m1 SKIPPED "$LOG_DIR/fuzz.log" | sed 's/^fuzz: SKIPPED: //')"
+    why=$(grep -m1 SKIPPED "$LOG_DIR/fuzz.log" | sed 's/^fuzz: SKIPPED: //')
+    not_checked "fuzz targets" "${why:-tools/fuzz.sh exited 2}"
   else
     record "fuzz targets, ${FUZZ_S} s each" "$rc"
   fi
