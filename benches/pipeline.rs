@@ -162,15 +162,7 @@ fn cycles(n: usize, mode: CycleMode) {
     let logger = logger(&p);
     // After the subscriber and the writer thread exist, as in `run`.
     uhp_daemon::system::apply(&p.config.system).expect("[system] settings (run as root)");
-    let mut sink = Sink {
-        estimator: Estimator::new(p.config.params, p.config.estimator).unwrap(),
-        publisher: &publisher,
-        logger: &logger,
-        block: false,
-        log,
-        dropped: 0,
-        published: 0,
-    };
+    let mut out = outputs(&p, &publisher, log.then_some(&logger));
     let mut asm = p.assembler();
     let mut path_ns = Vec::with_capacity(n);
     let mut arrival = vec![0u64; n];
@@ -186,8 +178,7 @@ fn cycles(n: usize, mode: CycleMode) {
         let t0 = Instant::now();
         for f in &frames[k * per..(k + 1) * per] {
             arrival[k] = realtime_ns();
-            asm.on_frame(f, &mut |c| sink.on_cycle(c));
-            sink.log_frame(f);
+            out.on_frame(&mut asm, f);
         }
         path_ns.push(t0.elapsed().as_nanos() as u64);
     }
@@ -216,12 +207,12 @@ fn cycles(n: usize, mode: CycleMode) {
     println!(
         "{{\"what\": \"cycle_path{tag}\", {}, \"log_dropped\": {}}}",
         dist(&mut path_ns),
-        sink.dropped
+        out.log_dropped()
     );
     println!(
         "{{\"what\": \"frame_to_subscriber{tag}\", {}, \"published\": {}, \"received\": {received}}}",
         dist(&mut lat),
-        sink.published
+        out.published()
     );
     let _ = logger.finish();
     let _ = std::fs::remove_dir_all(&dir);
@@ -325,14 +316,16 @@ fn count_quiet(name: &str, n: usize) -> f64 {
                 .map(|i| stateless_core(&p, i).unwrap())
                 .collect();
             let samples = samples(2000);
-            let mut est = Estimator::new(p, EstimatorConfig::default()).unwrap();
+            let mut est =
+                Estimator::new(uhp_kin::Model::new(p).unwrap(), EstimatorConfig::default())
+                    .unwrap();
             for (k, x) in samples.iter().enumerate().take(200) {
                 let mut x = *x;
                 x.t = k as f64 * 1e-3;
                 est.step(&x);
             }
             State {
-                model: uhp_dyn::ContactForceModel::new(p).unwrap(),
+                model: uhp_dyn::ContactForceModel::new(uhp_kin::Model::new(p).unwrap()),
                 p,
                 lane_inputs: lane_inputs(&inputs),
                 inputs,
@@ -426,8 +419,9 @@ fn count(name: &str, n: usize) {
         .map(|i| stateless_core(&p, i).unwrap())
         .collect();
     let samples = samples(2000);
-    let model = uhp_dyn::ContactForceModel::new(p).unwrap();
-    let mut est = Estimator::new(p, EstimatorConfig::default()).unwrap();
+    let model = uhp_dyn::ContactForceModel::new(uhp_kin::Model::new(p).unwrap());
+    let mut est =
+        Estimator::new(uhp_kin::Model::new(p).unwrap(), EstimatorConfig::default()).unwrap();
     // Warm the estimator past its start-up branch.
     for (k, s) in samples.iter().enumerate().take(200) {
         let mut s = *s;
@@ -554,7 +548,8 @@ fn reference(dir: &str) {
     );
     // The estimator on the simulated robot's noisy samples (no force sensor).
     let samples = samples(20_000);
-    let mut est = Estimator::new(p, EstimatorConfig::default()).unwrap();
+    let mut est =
+        Estimator::new(uhp_kin::Model::new(p).unwrap(), EstimatorConfig::default()).unwrap();
     let nan2 = [f64::NAN; 2];
     let mut sin = Vec::new();
     let mut sout = Vec::new();

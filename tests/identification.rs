@@ -1,28 +1,26 @@
-//! Issue 8 acceptance: a log recorded on a simulated robot whose parameters
+//! Identification end to end: a log recorded on a simulated robot whose parameters
 //! are the nominal ones perturbed by +-20 % (deterministic signs), written to
-//! MCAP by the daemon itself, fitted by `identify`; every parameter it calls
+//! MCAP by the daemon itself, fitted by `uhp_ident::identify`; every parameter it calls
 //! identified is within 2 % of the truth, the ones without measurable effect
 //! are reported so, and the estimator with the fitted parameters meets the
-//! nominal case's force targets (issue 5, scenario 3) on that robot, which
+//! nominal case's force targets (validation scenario 3) on that robot, which
 //! it misses with Table 1.
-#[path = "../src/validation/mod.rs"]
-#[allow(dead_code)]
-mod validation;
 
 use std::time::Duration;
 use uhp_daemon::config::{Config, Pacing};
 use uhp_daemon::daemon::{run, Pipeline, RunOptions};
-use uhp_daemon::identify::{fit, identify, samples_from_log, IdentOptions, Identification};
-use uhp_dyn::rng::Rng;
-use uhp_dyn::{Estimator, EstimatorConfig, PoseSource, Simulator};
+use uhp_dyn::{Estimator, EstimatorConfig, PoseSource};
+use uhp_ident::{fit, identify, samples_from_log, IdentOptions, Identification};
 use uhp_kin::Params;
-use validation::baseline::PlainEstimator;
-use validation::run::{Run, ScenarioResult, Variant};
-use validation::{metrics, scenario, targets};
+use uhp_sim::rng::Rng;
+use uhp_sim::Simulator;
+use uhp_validate::baseline::PlainEstimator;
+use uhp_validate::run::{Run, ScenarioResult, Variant};
+use uhp_validate::{metrics, scenario, targets};
 
 const CONFIG: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/config/ident-excitation.toml");
 
-/// Table 1 with every parameter the issue names moved by +-20 % (seeded signs).
+/// Table 1 with every fitted parameter (`fit::NAMES`) moved by +-20 % (seeded signs).
 fn perturbed() -> Params {
     let mut p = Params::default();
     let mut rng = Rng::new(2026);
@@ -91,9 +89,9 @@ fn scenario_checks(
         sc.sim.seed = s;
     }
     sc.true_params = truth;
-    let mut sim = Simulator::new(truth, sc.sim).unwrap();
+    let mut sim = Simulator::new(uhp_kin::Model::new(truth).unwrap(), sc.sim).unwrap();
     let d = EstimatorConfig::default();
-    let mut est = Estimator::new(model, d).unwrap();
+    let mut est = Estimator::new(uhp_kin::Model::new(model).unwrap(), d).unwrap();
     let mut plain =
         PlainEstimator::new(model, d.pose_source, d.q_sea_sigma, d.q_inclinometer_sigma);
     let (mut samples, mut truths, mut e, mut ep) = (vec![], vec![], vec![], vec![]);
@@ -225,7 +223,7 @@ const SESSION_CONFIG: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/config/sim.to
 fn record_session(
     truth: Params,
     seed: u64,
-    motors: Option<uhp_dyn::sim::MotorProfile>,
+    motors: Option<uhp_sim::sim::MotorProfile>,
     seconds: u64,
     dir: &std::path::Path,
 ) {
@@ -243,7 +241,7 @@ fn session_fit(
     name: &str,
     truth: Params,
     seed: u64,
-    motors: Option<uhp_dyn::sim::MotorProfile>,
+    motors: Option<uhp_sim::sim::MotorProfile>,
     seconds: u64,
 ) -> Identification {
     let dir = scratch(name);
@@ -263,7 +261,7 @@ fn session_fit(
 fn session_never_worse(
     name: &str,
     seed: u64,
-    motors: Option<uhp_dyn::sim::MotorProfile>,
+    motors: Option<uhp_sim::sim::MotorProfile>,
     seconds: u64,
 ) {
     let truth = scenario::mismatched(Params::default());
@@ -327,7 +325,7 @@ fn identification_on_a_session_log_never_makes_the_estimate_worse() {
 
 #[test]
 fn identification_on_another_session_log_never_makes_the_estimate_worse() {
-    let mut m = uhp_dyn::sim::MotorProfile::default();
+    let mut m = uhp_sim::sim::MotorProfile::default();
     m.amplitude = [0.35, 0.45];
     m.period = [3.3, 4.1];
     session_never_worse("session-b", 17, Some(m), 16);

@@ -1,18 +1,15 @@
-//! Regression test of issue 5's validation: a 4 s version of each of the six
-//! scenarios (simulated robot, spec Sec. 6 sensors) must keep the default
-//! estimator within the issue's targets and ahead of the plain baseline.
+//! Regression test of the validation: a 4 s version of each of the six
+//! scenarios (simulated robot, docs/model.md Sec. 9 sensors) must keep the default
+//! estimator within the validation targets and ahead of the plain baseline.
 //! (The 20 s scenario 5 misses its target by about 1 %: docs/validation.md.)
 //! Not a timing test. The full 20 s run is `cargo run --release --bin
 //! uhp-validate` (docs/validation.md).
 // The negated comparisons (`!(x > y)`) reject NaN on purpose.
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
-#[allow(dead_code)]
-#[path = "../src/validation/mod.rs"]
-mod validation;
 
-use validation::run::{run_all, Variant};
-use validation::scenario;
-use validation::targets::checks;
+use uhp_validate::run::{run_all, Variant};
+use uhp_validate::scenario;
+use uhp_validate::targets::checks;
 
 #[test]
 fn short_scenarios_stay_within_the_targets() {

@@ -7,8 +7,8 @@
 use serde::Deserialize;
 use std::path::{Path, PathBuf};
 use uhp_dyn::estimator::EstimatorConfig;
-use uhp_dyn::sim::SimConfig;
 use uhp_kin::Params;
+use uhp_sim::sim::SimConfig;
 
 /// A configuration problem, located in the file when possible.
 #[derive(Debug, Clone, PartialEq)]
@@ -314,7 +314,7 @@ pub struct SystemConfig {
 pub struct Config {
     /// Robot model parameters (uhp_kin::Params, Table 1 by default).
     pub params: Params,
-    /// A parameter file (e.g. written by `uhp-daemon identify`), relative to
+    /// A parameter file (e.g. written by `uhp-ident`), relative to
     /// this file: its `[params]` are used instead of a `[params]` here.
     pub params_file: Option<PathBuf>,
     pub estimator: EstimatorConfig,
@@ -381,22 +381,19 @@ impl Config {
             )
         })?;
         let pf = path.display().to_string();
-        let f: crate::identify::output::ParamsFile =
-            toml::from_str(&text).map_err(|e| ConfigError {
-                file: pf.clone(),
-                line: e.span().map(|s| line_of_offset(&text, s.start)),
-                key: key_at(&text, e.span().map(|s| s.start)),
-                message: e.message().trim().to_string(),
-            })?;
-        if let Err(e) = f.params.validate() {
-            return Err(ConfigError {
-                file: pf,
-                line: locate(&text, &format!("params.{}", param_key(&e))),
-                key: format!("params.{}", param_key(&e)),
-                message: e.to_string(),
-            });
-        }
-        uhp_dyn::estimator::Estimator::new(f.params, self.estimator)
+        let f: crate::params_file::ParamsFile = toml::from_str(&text).map_err(|e| ConfigError {
+            file: pf.clone(),
+            line: e.span().map(|s| line_of_offset(&text, s.start)),
+            key: key_at(&text, e.span().map(|s| s.start)),
+            message: e.message().trim().to_string(),
+        })?;
+        let model = uhp_kin::Model::new(f.params).map_err(|e| ConfigError {
+            file: pf,
+            line: locate(&text, &format!("params.{}", param_key(&e))),
+            key: format!("params.{}", param_key(&e)),
+            message: e.to_string(),
+        })?;
+        uhp_dyn::estimator::Estimator::new(model, self.estimator)
             .map_err(|e| self.error_at("params_file", e.to_string()))?;
         Ok(f.params)
     }
@@ -416,6 +413,14 @@ impl Config {
         c.validate()
             .map_err(|(key, message)| c.error_at(&key, message))?;
         Ok(c)
+    }
+
+    /// The model of `[params]` (checked by `parse`; an error here names the key).
+    pub fn model(&self) -> Result<uhp_kin::Model, ConfigError> {
+        uhp_kin::Model::new(self.params).map_err(|e| {
+            let key = format!("params.{}", param_key(&e));
+            self.error_at(&key, e.to_string())
+        })
     }
 
     /// An error about `key` (dotted), located in this file.
@@ -448,15 +453,7 @@ impl Config {
             return Err((key, e.to_string()));
         }
         if let Err(e) = self.estimator.validate() {
-            let key = match e {
-                uhp_dyn::estimator::EstimatorError::Config { setting, .. } => {
-                    format!("estimator.{setting}")
-                }
-                uhp_dyn::estimator::EstimatorError::Params(p) => {
-                    format!("params.{}", param_key(&p))
-                }
-            };
-            return Err((key, e.to_string()));
+            return Err((format!("estimator.{}", e.setting()), e.to_string()));
         }
         let m = &self.mapping;
         let positive = [

@@ -2,43 +2,21 @@
 //! into a new file): a full disk stops logging while publishing goes on; the
 //! iceoryx2 resources of a SIGKILLed daemon are cleaned up by the next start,
 //! whose subscribers get every cycle from 0; restarts within one second never
-//! overwrite.
+//! overwrite. The full-disk test mounts a tmpfs and needs root
+//! (`common::mount_tmpfs`: without root it fails, or with UHP_TEST_NO_ROOT=1
+//! reports NOT CHECKED).
 
 mod common;
 use common::*;
-use std::process::Command;
 use std::time::{Duration, Instant};
 
 #[test]
 fn a_full_disk_stops_logging_with_a_clear_error_while_publishing_goes_on() {
     let dir = scratch("full-disk");
     let logs = dir.join("logs");
-    std::fs::create_dir_all(&logs).unwrap();
-    let mounted = Command::new("mount")
-        .args(["-t", "tmpfs", "-o", "size=2m", "tmpfs"])
-        .arg(&logs)
-        .output();
-    match mounted {
-        Ok(o) if o.status.success() => {}
-        Ok(o) => {
-            eprintln!(
-                "SKIPPED: cannot mount a 2 MiB tmpfs (needs root): {}",
-                String::from_utf8_lossy(&o.stderr).trim()
-            );
-            return;
-        }
-        Err(e) => {
-            eprintln!("SKIPPED: no mount command: {e}");
-            return;
-        }
-    }
-    struct Unmount(std::path::PathBuf);
-    impl Drop for Unmount {
-        fn drop(&mut self) {
-            let _ = Command::new("umount").arg(&self.0).status();
-        }
-    }
-    let _guard = Unmount(logs.clone());
+    let Some(_tmpfs) = mount_tmpfs(&logs, "2m") else {
+        return;
+    };
 
     let svc = service("full-disk");
     // Uncompressed: ~1 MB/s of frame time, so 2 MiB fill after ~2 s.
@@ -63,7 +41,7 @@ fn a_full_disk_stops_logging_with_a_clear_error_while_publishing_goes_on() {
     assert!(!out.status.success(), "{stderr}");
     // The error names the file and the cause, and is said when logging
     // stops (before the run's final status), not only at exit.
-    let file = uhp_daemon::mcap_log::log_files(&logs).unwrap()[0].clone();
+    let file = uhp_daemon::mcap_read::log_files(&logs).unwrap()[0].clone();
     let stopped = format!(
         "uhp-daemon: MCAP logging stopped: MCAP log {}: ",
         file.display()
@@ -89,7 +67,7 @@ fn a_full_disk_stops_logging_with_a_clear_error_while_publishing_goes_on() {
     assert!(stderr.contains("log drops"), "{stderr}");
     eprintln!("full disk: {}", stderr.lines().last().unwrap_or(""));
     // What was written before the disk filled reads back.
-    let files = uhp_daemon::mcap_log::log_files(&logs).unwrap();
+    let files = uhp_daemon::mcap_read::log_files(&logs).unwrap();
     let log = read_log(&files[0]);
     assert!(
         log.estimates.len() > 100,
@@ -183,7 +161,7 @@ fn restarts_within_one_second_never_overwrite() {
             "-q",
         ]);
     }
-    let files = uhp_daemon::mcap_log::log_files(&dir.join("logs")).unwrap();
+    let files = uhp_daemon::mcap_read::log_files(&dir.join("logs")).unwrap();
     assert_eq!(files.len(), 3, "{files:?}");
     for f in &files {
         assert_eq!(read_log(f).estimates.len(), 50, "{}", f.display());

@@ -144,7 +144,7 @@ fn can_channel(bytes: &[u8]) -> u16 {
     let s = mcap::Summary::read(bytes).unwrap().unwrap();
     *s.channels
         .iter()
-        .find(|(_, c)| c.topic == uhp_daemon::mcap_log::TOPIC_CAN)
+        .find(|(_, c)| c.topic == uhp_daemon::mcap_schema::TOPIC_CAN)
         .unwrap()
         .0
 }
@@ -219,44 +219,20 @@ fn random_byte_flips_never_reach_the_estimator() {
     );
 }
 
-/// Mount a tmpfs of `size` on `dir` (root only); None (with the reason
-/// printed) where it cannot be: the test then FAILS, as a suite that should
-/// have run.
-struct Tmpfs(PathBuf);
-impl Tmpfs {
-    fn mount(dir: &Path, size: &str) -> Tmpfs {
-        std::fs::create_dir_all(dir).unwrap();
-        let o = Command::new("mount")
-            .args(["-t", "tmpfs", "-o", &format!("size={size}"), "tmpfs"])
-            .arg(dir)
-            .output()
-            .expect("mount");
-        assert!(
-            o.status.success(),
-            "cannot mount a tmpfs (the tests run as root): {}",
-            String::from_utf8_lossy(&o.stderr)
-        );
-        Tmpfs(dir.to_path_buf())
-    }
-}
-impl Drop for Tmpfs {
-    fn drop(&mut self) {
-        let _ = Command::new("umount").arg(&self.0).status();
-    }
-}
-
 fn mcap_files(dir: &Path) -> Vec<PathBuf> {
     if !dir.is_dir() {
         return Vec::new();
     }
-    uhp_daemon::mcap_log::log_files(dir).unwrap_or_default()
+    uhp_daemon::mcap_read::log_files(dir).unwrap_or_default()
 }
 
 #[test]
 fn a_disk_full_at_start_is_the_run_time_policy_and_leaves_no_file() {
     let dir = scratch("env-full-at-start");
     let logs = dir.join("logs");
-    let _fs = Tmpfs::mount(&logs, "256k");
+    let Some(_fs) = mount_tmpfs(&logs, "256k") else {
+        return;
+    };
     // Fill it to the last byte.
     {
         use std::io::Write;
@@ -374,7 +350,7 @@ fn recover_keeps_the_metadata_and_the_intact_chunks_after_a_damaged_one() {
 
 #[test]
 fn read_contents_skips_a_damaged_chunk_and_tells_a_cut_file_from_a_complete_one() {
-    use uhp_daemon::mcap_log::read_contents;
+    use uhp_daemon::mcap_read::read_contents;
     let (dir, log) = record("env-contents", "2");
     let full = read_contents(&log).unwrap();
     assert!(

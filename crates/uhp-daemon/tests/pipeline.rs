@@ -10,7 +10,7 @@ use std::time::{Duration, Instant};
 use uhp_daemon::config::Config;
 use uhp_daemon::payload::{EstimateMessage, LAYOUT_VERSION};
 use uhp_daemon::publish::{EstimateSubscriber, Qos};
-use uhp_dyn::sim::Simulator;
+use uhp_sim::sim::Simulator;
 
 const CYCLES: usize = 10_000;
 
@@ -129,7 +129,7 @@ fn decoded_samples_are_the_simulators_samples() {
     // Independent of the daemon's encoder: the same simulator, same seed.
     let r = run();
     let cfg = Config::load(&r.config).unwrap();
-    let mut sim = Simulator::new(cfg.params, cfg.sim).unwrap();
+    let mut sim = Simulator::new(uhp_kin::Model::new(cfg.params).unwrap(), cfg.sim).unwrap();
     let cycles = reference(&r.config, &r.log.frames);
     let mut t0 = None;
     for (c, _) in &cycles {

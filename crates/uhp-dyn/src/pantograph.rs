@@ -1,4 +1,4 @@
-//! Dynamics of the pantograph in q = (alpha, beta) (spec Sec. 4, paper Eqs. 18-23):
+//! Dynamics of the pantograph in q = (alpha, beta) (docs/model.md Sec. 6, paper Eqs. 18-23):
 //!
 //! ```text
 //! M(q) q'' + c(q, q') + g(q) = J_Tr^T F_Tr + J_Cn^T F_Cn
@@ -10,7 +10,7 @@
 //! dT/dq and so c = dM/dt q' - dT/dq, with no second hand-written formula.
 use nalgebra::{Matrix2, Matrix3x2, Vector2, Vector3};
 use uhp_kin::pantograph::{axis_tilt, linkage_checked, E1, E2, E3, ET};
-use uhp_kin::{Dual, KinError, Lanes, Params, Real, V3};
+use uhp_kin::{Dual, KinError, Lanes, Model, Params, Real, V3};
 
 /// Time direction (along q'), inner part of [`Jet`]. `V` is the value
 /// type: `f64`, or lanes of samples (`uhp_kin::F64s`).
@@ -118,7 +118,7 @@ fn inv_cos<S: Real>(u: V3<S>) -> (S, S) {
 }
 
 /// The translational kinetic energy, collapsed along the bars. Every mass
-/// centre lies on a bar (spec Sec. 4 table): E1 and E2 on the line through
+/// centre lies on a bar (docs/model.md Sec. 6, Bodies): E1 and E2 on the line through
 /// P_E along u_a, at distances c_E1 and s - c_E2; E3 and ET on the line
 /// through P_G along u_t, at -c_E3 and -c_ET. With |u| = 1, u . u' = 0, so
 /// sum_k m_k |v_k|^2 = A |u_a'|^2 + m_E2 s'^2 + B |u_t'|^2 with
@@ -261,17 +261,32 @@ pub fn dynamics_terms(
     dynamics_terms_impl(p, arr(q), arr(qd), Tilt::Angle(p.max_tilt()), true, &mut ())
 }
 
-/// [`dynamics_terms`] for the estimator's step: `max_tilt` given (the
-/// estimator computes its asin once) and `gamma_delta` left NaN (two libm
-/// calls the estimator has no use for). Every other field is the same, bit
-/// for bit.
-pub(crate) fn dynamics_terms_lean(
-    p: &Params,
+/// [`dynamics_terms`] with the model's cached `max_tilt` (no asin per
+/// call): the same terms, bit for bit.
+pub fn dynamics_terms_for(
+    m: &Model,
     q: &Vector2<f64>,
     qd: &Vector2<f64>,
-    max_tilt: f64,
 ) -> Result<DynTerms, KinError> {
-    dynamics_terms_impl(p, arr(q), arr(qd), Tilt::Angle(max_tilt), false, &mut ())
+    dynamics_terms_impl(m, arr(q), arr(qd), Tilt::Angle(m.max_tilt()), true, &mut ())
+}
+
+/// [`dynamics_terms`] for the estimator's step: the model's cached
+/// `max_tilt` (no asin per call) and `gamma_delta` left NaN (two libm calls
+/// the estimator has no use for). Every other field is the same, bit for bit.
+pub(crate) fn dynamics_terms_lean(
+    m: &Model,
+    q: &Vector2<f64>,
+    qd: &Vector2<f64>,
+) -> Result<DynTerms, KinError> {
+    dynamics_terms_impl(
+        m,
+        arr(q),
+        arr(qd),
+        Tilt::Angle(m.max_tilt()),
+        false,
+        &mut (),
+    )
 }
 
 /// How [`dynamics_terms_impl`] gets the bar's tilt and the near-singular flag.
@@ -295,8 +310,8 @@ pub(crate) struct TiltLimit {
 }
 
 impl TiltLimit {
-    pub(crate) fn new(p: &Params, max_tilt: f64) -> Self {
-        let threshold = max_tilt - p.near_singular_margin;
+    pub(crate) fn new(m: &Model) -> Self {
+        let threshold = m.near_singular_tilt();
         TiltLimit {
             threshold,
             cos: libm::cos(threshold),
@@ -491,7 +506,7 @@ impl DynTerms {
     }
 
     /// The generalized contact force by inverse dynamics:
-    /// tau_c = M q'' + c + g - J_Tr^T F_Tr (spec Sec. 4).
+    /// tau_c = M q'' + c + g - J_Tr^T F_Tr (docs/model.md Sec. 6).
     pub fn contact_torque(&self, qdd: &Vector2<f64>, f_tr: &Vector3<f64>) -> Vector2<f64> {
         let [a, b] = self.contact_torque_g(arr(qdd), V3::from_na(f_tr));
         Vector2::new(a, b)
@@ -704,7 +719,7 @@ fn tangent_projection(j: &Matrix3x2<f64>, v: &Vector3<f64>) -> Result<Vector3<f6
 }
 
 /// The part of F_Tr tangent to the sphere of P_Tr, J_Tr (J_Tr^T J_Tr)^-1 J_Tr^T F_Tr:
-/// the part the pantograph model determines (spec Sec. 4, paper test 3).
+/// the part the pantograph model determines (docs/model.md Sec. 6, paper test 3).
 pub fn f_tr_tangent(j_tr: &Matrix3x2<f64>, f_tr: &Vector3<f64>) -> Result<Vector3<f64>, KinError> {
     tangent_projection(j_tr, f_tr)
 }
@@ -757,16 +772,17 @@ mod tests {
     #[test]
     fn lean_terms_are_the_full_terms_without_the_gimbal_angles() {
         let p = Params::default();
+        let m = Model::default();
         let mut n = 0;
         for i in -6..=6 {
             for j in -6..=6 {
                 let q = Vector2::new(i as f64 * 0.05, j as f64 * 0.05);
                 let qd = Vector2::new(0.3 * j as f64, -0.2 * i as f64);
                 let Ok(full) = dynamics_terms(&p, &q, &qd) else {
-                    assert!(dynamics_terms_lean(&p, &q, &qd, p.max_tilt()).is_err());
+                    assert!(dynamics_terms_lean(&m, &q, &qd).is_err());
                     continue;
                 };
-                let mut lean = dynamics_terms_lean(&p, &q, &qd, p.max_tilt()).unwrap();
+                let mut lean = dynamics_terms_lean(&m, &q, &qd).unwrap();
                 assert!(lean.gamma_delta.iter().all(|v| v.is_nan()));
                 lean.gamma_delta = full.gamma_delta;
                 assert_eq!(lean, full);

@@ -1,4 +1,4 @@
-//! Kinematics of the pantograph in wrist mode (spec Sec. 3-4, paper Eqs. 13-17).
+//! Kinematics of the pantograph in wrist mode (docs/model.md Sec. 4, paper Eqs. 13-17).
 //!
 //! Generalized coordinates q = (alpha, beta): the actuated bar is a gimbal at
 //! P_E = (0, 0, l3) with orientation Rx(alpha) Ry(beta) and up axis
@@ -7,6 +7,7 @@
 //! dual numbers.
 use crate::dual::Dual;
 use crate::error::KinError;
+use crate::model::Model;
 use crate::params::Params;
 use crate::real::{Failed, Lanes, Real, Single};
 use crate::vec3::V3;
@@ -37,7 +38,7 @@ pub struct Linkage<T> {
     pub u_t: V3<T>,
     /// Contact point P_Cn = P_G - l8 u_t.
     pub x_cn: V3<T>,
-    /// Mass centres of E1, E2, E3, ET (spec Sec. 4 table).
+    /// Mass centres of E1, E2, E3, ET (docs/model.md Sec. 6, Bodies).
     pub centres: [V3<T>; 4],
 }
 
@@ -62,7 +63,7 @@ fn eq16_discriminant<T: Real>(p: &Params, c: T) -> T {
     c * c * (p.l10 * p.l10) + (p.l6 * p.l6 - p.l10 * p.l10)
 }
 
-/// The whole loop for q = (alpha, beta), generic in the scalar (spec Sec. 3).
+/// The whole loop for q = (alpha, beta), generic in the scalar (docs/model.md Sec. 4).
 ///
 /// The minus branch of Eq. 16 is taken (d1 = 0 at equilibrium). A tilt at or
 /// beyond the edge is [`KinError::OutOfWorkspace`].
@@ -136,12 +137,14 @@ pub fn x_tr_from_q(p: &Params, q: &Vector2<f64>) -> Vector3<f64> {
 pub const SPHERE_TOLERANCE: f64 = 1e-6;
 
 fn check_on_sphere(p: &Params, x_tr: &Vector3<f64>) -> Result<(), KinError> {
-    check_on_sphere_g(p, V3::from_na(x_tr), &mut ())
+    check_on_sphere_g(p, p.max_z_tr(), V3::from_na(x_tr), &mut ())
 }
 
+/// On the sphere and below the workspace edge `max_z_tr`.
 #[inline(always)]
 fn check_on_sphere_g<V: Lanes>(
     p: &Params,
+    max_z_tr: f64,
     x: V3<V>,
     failed: &mut V::Failed,
 ) -> Result<(), KinError> {
@@ -151,27 +154,34 @@ fn check_on_sphere_g<V: Lanes>(
     let r = (x.x * x.x + x.y * x.y + dz * dz).sqrt();
     let off = (r - p.l3).abs().gt(V::cst(SPHERE_TOLERANCE));
     V::check(failed, !off, KinError::OffSphere)?;
-    V::check(
-        failed,
-        !x.z.ge(V::cst(p.max_z_tr())),
-        KinError::OutOfWorkspace,
-    )
+    V::check(failed, !x.z.ge(V::cst(max_z_tr)), KinError::OutOfWorkspace)
 }
 
-/// q from x_Tr: b = -asin(x / l3), a = atan2(y, l3 - z) (spec Sec. 4).
+/// q from x_Tr: b = -asin(x / l3), a = atan2(y, l3 - z) (docs/model.md Sec. 4).
 pub fn q_from_x_tr(p: &Params, x_tr: &Vector3<f64>) -> Result<Vector2<f64>, KinError> {
-    let [a, b] = q_from_x_tr_checked(p, V3::from_na(x_tr), &mut ())?;
+    let [a, b] = q_from_x_tr_g(p, p.max_z_tr(), V3::from_na(x_tr), &mut ())?;
     Ok(Vector2::new(a, b))
 }
 
-/// [`q_from_x_tr`] for any value type, lanes too (see [`Lanes::check`]).
+/// [`q_from_x_tr`] for any value type, lanes too (see [`Lanes::check`]),
+/// with the model's cached workspace edge.
 #[inline(always)]
 pub fn q_from_x_tr_checked<V: Lanes>(
-    p: &Params,
+    m: &Model,
     x_tr: V3<V>,
     failed: &mut V::Failed,
 ) -> Result<[V; 2], KinError> {
-    check_on_sphere_g(p, x_tr, failed)?;
+    q_from_x_tr_g(m, m.max_z_tr(), x_tr, failed)
+}
+
+#[inline(always)]
+fn q_from_x_tr_g<V: Lanes>(
+    p: &Params,
+    max_z_tr: f64,
+    x_tr: V3<V>,
+    failed: &mut V::Failed,
+) -> Result<[V; 2], KinError> {
+    check_on_sphere_g(p, max_z_tr, x_tr, failed)?;
     let sb = ((-x_tr.x) / p.l3).clamp(-1.0, 1.0);
     Ok([x_tr.y.atan2(V::cst(p.l3) - x_tr.z), sb.asin()])
 }
@@ -246,7 +256,7 @@ fn value_and_jacobian(v: V3<Dual<f64, 2>>) -> (Vector3<f64>, Matrix3x2<f64>) {
     (v.re(), Matrix3x2::from_fn(|i, j| c[i].eps[j]))
 }
 
-/// The pose for q, with J_Tr and J_Cn (spec Sec. 4).
+/// The pose for q, with J_Tr and J_Cn (docs/model.md Sec. 4).
 pub fn pose(p: &Params, q: &Vector2<f64>) -> Result<Pose, KinError> {
     let l = linkage(p, Dual::<f64, 2>::var(q[0], 0), Dual::var(q[1], 1))?;
     let (x_tr, j_tr) = value_and_jacobian(l.x_tr);
@@ -269,7 +279,7 @@ pub fn pose(p: &Params, q: &Vector2<f64>) -> Result<Pose, KinError> {
     })
 }
 
-/// x_Cn for q (the geometric construction of spec Sec. 3).
+/// x_Cn for q (the geometric construction of docs/model.md Sec. 4).
 pub fn x_cn_from_q(p: &Params, q: &Vector2<f64>) -> Result<Vector3<f64>, KinError> {
     Ok(linkage(p, q[0], q[1])?.x_cn.re())
 }
@@ -286,7 +296,7 @@ pub fn contact_velocity(
     Ok(pose(p, q)?.j_cn * qd)
 }
 
-/// What a gravity inclinometer fixed to the bar reports for q (spec Sec. 4):
+/// What a gravity inclinometer fixed to the bar reports for q (docs/model.md Sec. 4):
 /// roll = atan2(sin a, cos a cos b), pitch = asin(cos a sin b), in rad.
 pub fn inclinometer_from_q(q: &Vector2<f64>) -> Vector2<f64> {
     let (sa, ca) = libm::sincos(q[0]);

@@ -1,6 +1,7 @@
-//! Kinematics of the drive system: two SEAs, four cables (spec Sec. 2,
+//! Kinematics of the drive system: two SEAs, four cables (docs/model.md Sec. 3,
 //! paper Eqs. 1-8).
 use crate::error::KinError;
+use crate::model::Model;
 use crate::params::Params;
 use crate::real::{Lanes, Real};
 use crate::vec3::V3;
@@ -64,7 +65,7 @@ pub fn cable_geometry_g<T: Real>(p: &Params, x_tr: V3<T>) -> ([T; 4], [V3<T>; 4]
 }
 
 /// Spring elongations dA..dD relative to the equilibrium reading, with the
-/// corrected loop sign of the lower springs (spec Sec. 2, departure 1):
+/// corrected loop sign of the lower springs (departure D1, docs/model.md Sec. 11):
 /// dA = l_A - l1 + r_m1 q_m1, dC = l_C - l2 - r_m1 q_m1, likewise B, D.
 pub fn spring_elongations_g<T: Real>(p: &Params, x_tr: V3<T>, q_m: [T; 2]) -> [T; 4] {
     elongations_from_lengths_g(p, cable_lengths_g(p, x_tr), q_m)
@@ -99,21 +100,39 @@ pub fn spring_elongation_from_lengths(p: &Params, l: &[f64; 4], q_m: &Vector2<f6
 /// With the sphere x^2 + y^2 + z^2 = 2 l3 z, x and y are linear in z and the
 /// sphere gives a quadratic in z; the root continuous with z = 0 at
 /// equilibrium is the smaller one, computed in the cancellation-free form.
-/// The result is checked against the workspace (spec Sec. 3).
+/// The result is checked against the workspace (docs/model.md Sec. 4).
 pub fn sea_forward_kinematics(
     p: &Params,
     q_m: &Vector2<f64>,
     d_ab: &Vector2<f64>,
 ) -> Result<Vector3<f64>, KinError> {
-    let x = sea_forward_kinematics_checked(p, [q_m[0], q_m[1]], [d_ab[0], d_ab[1]], &mut ())?;
+    let x = sea_forward_kinematics_g(
+        p,
+        p.max_z_tr(),
+        [q_m[0], q_m[1]],
+        [d_ab[0], d_ab[1]],
+        &mut (),
+    )?;
     Ok(x.na())
 }
 
 /// [`sea_forward_kinematics`] for any value type, lanes too (see
-/// [`Lanes::check`]).
+/// [`Lanes::check`]), with the model's cached workspace edge.
 #[inline(always)]
 pub fn sea_forward_kinematics_checked<V: Lanes>(
+    m: &Model,
+    q_m: [V; 2],
+    d_ab: [V; 2],
+    failed: &mut V::Failed,
+) -> Result<V3<V>, KinError> {
+    sea_forward_kinematics_g(m, m.max_z_tr(), q_m, d_ab, failed)
+}
+
+/// The forward kinematics with the workspace edge `max_z_tr` given.
+#[inline(always)]
+fn sea_forward_kinematics_g<V: Lanes>(
     p: &Params,
+    max_z_tr: f64,
     q_m: [V; 2],
     d_ab: [V; 2],
     failed: &mut V::Failed,
@@ -142,11 +161,7 @@ pub fn sea_forward_kinematics_checked<V: Lanes>(
     V::check(failed, !(disc.lt(zero) | qb.ge(zero)), KinError::NoRealRoot)?;
     // smaller root of qa z^2 + qb z + qc with qb < 0: 2 qc / (-qb + sqrt(disc))
     let z = qc * 2.0 / (-qb + disc.sqrt());
-    V::check(
-        failed,
-        !z.ge(V::cst(p.max_z_tr())),
-        KinError::OutOfWorkspace,
-    )?;
+    V::check(failed, !z.ge(V::cst(max_z_tr)), KinError::OutOfWorkspace)?;
     let x = V3::new(a0 + z * a1, b0 + z * b1, z);
     let finite = x.x.is_finite() & x.y.is_finite() & x.z.is_finite();
     V::check(failed, finite, KinError::NoRealRoot)?;

@@ -1,5 +1,5 @@
 //! Kinematics against finite differences, round trips, the paper's equations
-//! and the spec's numbers.
+//! and the numbers of docs/model.md.
 use nalgebra::{Matrix3x2, Vector2, Vector3};
 use uhp_kin::pantograph::x_cn_eq14;
 use uhp_kin::*;
@@ -76,7 +76,7 @@ fn workspace_edge() {
     }
 }
 
-/// Condition numbers quoted in spec Sec. 3.
+/// Condition numbers quoted in docs/model.md Sec. 4.
 #[test]
 fn condition_numbers_match_the_spec() {
     let p = Params::default();
@@ -182,7 +182,7 @@ fn sea_forward_kinematics_errors() {
     );
 }
 
-/// Eq. 14 (with Eq. 16) against the geometric construction of spec Sec. 3.
+/// Eq. 14 (with Eq. 16) against the geometric construction of docs/model.md Sec. 4.
 #[test]
 fn eq14_matches_the_geometric_construction() {
     let p = Params::default();
@@ -263,7 +263,7 @@ fn inclinometer_round_trip_and_offset() {
         let q2 = q_from_inclinometer(&rp).unwrap();
         assert!((q - q2).norm() < 1e-12);
     }
-    // The spec: roll/pitch differ from (alpha, beta) by 0.15 deg at (10, 10).
+    // docs/model.md Sec. 4: roll/pitch differ from (alpha, beta) by 0.15 deg at (10, 10).
     let q = Vector2::new(10.0 * DEG, 10.0 * DEG);
     let rp = inclinometer_from_q(&q);
     let diff = (rp - q).amax() / DEG;
@@ -306,6 +306,8 @@ fn params_validation() {
         let mut p = Params::default();
         f(&mut p);
         assert_eq!(p.validate(), Err(e));
+        // A model is built only from parameters that pass.
+        assert_eq!(Model::new(p), Err(e));
     };
     check(|p| p.l3 = 0.0, ParamError::NotPositive("l3"));
     check(|p| p.m_e2 = -1.0, ParamError::NotPositive("m_e2"));
@@ -325,6 +327,63 @@ fn params_validation() {
     check(|p| p.l5 = 5.0, ParamError::L5Inconsistent);
     assert_eq!(ParamError::NotPositive("k_s[1]").key(), "k_s[1]");
     assert_eq!(ParamError::L5Inconsistent.key(), "l5");
+}
+
+/// The model's cached constants are the `Params` methods' values bit for
+/// bit, and its default is Table 1.
+#[test]
+fn model_caches_the_derived_constants() {
+    let m = Model::default();
+    assert_eq!(*m.params(), Params::TABLE1);
+    assert_eq!(Model::new(Params::TABLE1), Ok(m));
+    let mut p = Params::default();
+    p.l6 = 0.25;
+    p.near_singular_margin = 0.05;
+    for p in [Params::TABLE1, p] {
+        let m = Model::new(p).unwrap();
+        assert_eq!(m.max_tilt().to_bits(), p.max_tilt().to_bits());
+        assert_eq!(m.max_z_tr().to_bits(), p.max_z_tr().to_bits());
+        assert_eq!(
+            m.near_singular_tilt().to_bits(),
+            (p.max_tilt() - p.near_singular_margin).to_bits()
+        );
+        assert_eq!(m.l6, p.l6);
+        assert_eq!(Params::from(m), p);
+    }
+    assert_eq!(
+        Model::try_from(Params {
+            l10: 0.1,
+            ..Params::TABLE1
+        }),
+        Err(ParamError::L6NotBelowL10)
+    );
+}
+
+/// The `_checked` forms with the model's cached edge give the plain forms'
+/// results, errors included, up to and beyond the workspace edge.
+#[test]
+fn checked_kinematics_with_the_model_equal_the_plain_forms() {
+    let (p, m) = (Params::default(), Model::default());
+    let mut n = 0;
+    for i in -12..=12 {
+        for j in -12..=12 {
+            let q = Vector2::new(i as f64 * 0.03, j as f64 * 0.03);
+            let x = x_tr_from_q(&p, &q);
+            let q_m = Vector2::new(0.02 * i as f64, -0.01 * j as f64);
+            let d = sea_inverse_kinematics(&p, &x, &q_m);
+            let plain = sea_forward_kinematics(&p, &q_m, &d);
+            let checked =
+                sea_forward_kinematics_checked(&m, [q_m[0], q_m[1]], [d[0], d[1]], &mut ())
+                    .map(|v| v.na());
+            assert_eq!(plain, checked);
+            let plain = q_from_x_tr(&p, &x);
+            let checked =
+                q_from_x_tr_checked(&m, V3::from_na(&x), &mut ()).map(|[a, b]| Vector2::new(a, b));
+            assert_eq!(plain, checked);
+            n += plain.is_err() as usize;
+        }
+    }
+    assert!(n > 10, "{n} poses beyond the edge");
 }
 
 #[test]

@@ -7,8 +7,9 @@
 //!     cargo run --release -p uhp-py --example reference_values -- out.json
 use nalgebra::{Matrix2, Matrix3, Matrix3x2, Vector2, Vector3};
 use serde_json::{json, Map, Value};
-use uhp_dyn::{EstimatorConfig, MomentumObserver, SimConfig};
+use uhp_dyn::{EstimatorConfig, MomentumObserver};
 use uhp_kin::{KinError, Params};
+use uhp_sim::SimConfig;
 
 /// A small deterministic generator (SplitMix64), uniform in [lo, hi).
 struct Gen(u64);
@@ -546,9 +547,11 @@ fn main() {
         ..SimConfig::default()
     };
     sim_cfg.human.enabled = true;
-    let mut sim = uhp_dyn::Simulator::new(p, sim_cfg).expect("default sim");
+    let mut sim =
+        uhp_sim::Simulator::new(uhp_kin::Model::new(p).unwrap(), sim_cfg).expect("default sim");
     let mut est =
-        uhp_dyn::Estimator::new(p, EstimatorConfig::default()).expect("default estimator");
+        uhp_dyn::Estimator::new(uhp_kin::Model::new(p).unwrap(), EstimatorConfig::default())
+            .expect("default estimator");
     let mut obs = MomentumObserver::new([120.0, 80.0]);
     let mut samples = Vec::new();
     let mut truth = Vec::new();

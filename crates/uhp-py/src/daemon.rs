@@ -24,13 +24,15 @@ use uhp_daemon::diag::cycle_flags as cf;
 use uhp_daemon::frame::CanFrame;
 use uhp_daemon::ipc_root::Iceoryx2Root;
 use uhp_daemon::mapping::Mapping;
-use uhp_daemon::mcap_log::{counter_fields, log_files, LogReader, Logged};
+use uhp_daemon::mcap_read::{log_files, LogReader, Logged};
+use uhp_daemon::mcap_schema::counter_fields;
 use uhp_daemon::payload::{CycleHeader, EstimateMessage, LAYOUT_VERSION, TYPE_NAME};
 use uhp_daemon::publish::{EstimateSubscriber, Qos};
 use uhp_daemon::source::realtime_ns;
 use uhp_daemon::source::sim::SimFeed;
 use uhp_daemon::source::FrameFeed;
-use uhp_dyn::{Estimator, Sample, SimConfig};
+use uhp_dyn::{Estimator, Sample};
+use uhp_sim::SimConfig;
 
 /// The repository's DBC (config/uhp.dbc), used when no configuration file is given.
 pub const DEFAULT_DBC: &str = include_str!("../../../config/uhp.dbc");
@@ -258,7 +260,7 @@ pub fn load_config<'py>(py: Python<'py>, path: PathBuf) -> PyResult<Bound<'py, P
     Ok(d)
 }
 
-/// `uhp-daemon identify` from Python (docs/identification.md): fit the robot's
+/// `uhp-ident` from Python (docs/identification.md): fit the robot's
 /// parameters to a daemon MCAP log decoded with `config` (whose `[params]`
 /// are the prior); optionally write the parameter file and the plot.
 /// The last `holdout` of the log is held out of the fit and checks it
@@ -280,7 +282,7 @@ pub fn identify<'py>(
     holdout: Option<f64>,
     write_anyway: bool,
 ) -> PyResult<Bound<'py, PyDict>> {
-    use uhp_daemon::identify::{identify, samples_from_log, IdentOptions};
+    use uhp_ident::{identify, samples_from_log, IdentOptions};
     if !log.exists() {
         return Err(PyFileNotFoundError::new_err(format!(
             "log {} does not exist",
@@ -289,7 +291,7 @@ pub fn identify<'py>(
     }
     let p = pipeline(Some(&config))?;
     let prior = p.config.params;
-    let err = |e: uhp_daemon::identify::IdentError| PyValueError::new_err(e.to_string());
+    let err = |e: uhp_ident::IdentError| PyValueError::new_err(e.to_string());
     let samples = samples_from_log(&log, p.assembler()).map_err(err)?;
     let mut o = IdentOptions {
         estimator: p.config.estimator,
@@ -471,17 +473,16 @@ impl PyDecoder {
     }
 }
 
-/// What the daemon does with each closed cycle (daemon::Outputs::on_cycle).
+/// Each closed cycle estimated as the daemon does ([`Cycle::estimate`]),
+/// kept with its sample.
 fn emit(
     est: &mut Estimator,
     samples: &mut Vec<Sample>,
     messages: &mut Vec<EstimateMessage>,
     c: &Cycle,
 ) {
-    let mut e = est.step(&c.sample);
-    e.flags |= c.input_flags.0;
     samples.push(c.sample);
-    messages.push(EstimateMessage::new(c, e, realtime_ns()));
+    messages.push(EstimateMessage::new(c, c.estimate(est), realtime_ns()));
 }
 
 #[pymethods]
@@ -490,7 +491,9 @@ impl PyDecoder {
     #[pyo3(signature = (config=None))]
     fn new(config: Option<PathBuf>) -> PyResult<Self> {
         let p = pipeline(config.as_deref())?;
-        let estimator = Estimator::new(p.config.params, p.config.estimator)
+        let model = uhp_kin::Model::new(p.config.params)
+            .map_err(|e| PyValueError::new_err(format!("estimator: {e}")))?;
+        let estimator = Estimator::new(model, p.config.estimator)
             .map_err(|e| PyValueError::new_err(format!("estimator: {e}")))?;
         Ok(Self {
             asm: p.assembler(),
@@ -748,7 +751,8 @@ pub fn read_mcap_arrays<'py>(py: Python<'py>, path: PathBuf) -> PyResult<Bound<'
 /// at the next intact chunk.
 #[pyfunction]
 pub fn read_log<'py>(py: Python<'py>, path: PathBuf) -> PyResult<Bound<'py, PyDict>> {
-    use uhp_daemon::mcap_log::{read_contents, DiagnosticsRecord};
+    use uhp_daemon::mcap_read::read_contents;
+    use uhp_daemon::mcap_schema::DiagnosticsRecord;
     let c = py
         .detach(|| read_contents(&path))
         .map_err(|e| PyOSError::new_err(format!("{}: {e}", path.display())))?;

@@ -8,11 +8,17 @@ use crate::records::{
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyTuple};
-use uhp_dyn::{Estimator, EstimatorConfig, MomentumObserver, SimConfig, Simulator};
-use uhp_kin::Params;
+use uhp_dyn::{Estimator, EstimatorConfig, MomentumObserver};
+use uhp_kin::{Model, Params};
+use uhp_sim::{SimConfig, Simulator};
 
 fn params_or_default(p: Option<PyRef<'_, PyParams>>) -> Params {
     p.map(|p| p.inner).unwrap_or(Params::TABLE1)
+}
+
+/// The model of `p`; a bad parameter set is a ValueError that starts with `what`.
+fn model_of(p: Params, what: &str) -> PyResult<Model> {
+    Model::new(p).map_err(|e| PyValueError::new_err(format!("{what}: {e}")))
 }
 
 /// The streaming estimator (uhp_dyn::Estimator): one sample in, one
@@ -45,7 +51,7 @@ impl PyEstimator {
     ) -> PyResult<Self> {
         let merged = merge_kwargs(py, config, settings)?;
         let cfg: EstimatorConfig = from_py(merged.as_ref(), "estimator config")?;
-        let inner = Estimator::new(params_or_default(params), cfg)
+        let inner = Estimator::new(model_of(params_or_default(params), "estimator")?, cfg)
             .map_err(|e| PyValueError::new_err(format!("estimator: {e}")))?;
         Ok(Self { inner })
     }
@@ -100,7 +106,7 @@ impl PyEstimator {
     }
 }
 
-/// The generalized-momentum observer (De Luca; spec Sec. 4):
+/// The generalized-momentum observer (De Luca; docs/model.md Sec. 7):
 /// p = M q', r = K_O [p - p(0) - integral(J_Tr^T F_Tr - beta + r)],
 /// with beta = g - dT/dq. r tracks tau_c = J_Cn^T F_Cn through a first-order
 /// filter of bandwidth K_O, with no q'' and no differentiated noise.
@@ -204,10 +210,10 @@ impl PyObserver {
     }
 }
 
-/// A deterministic simulator of the whole robot (uhp_dyn::Simulator): two
+/// A deterministic simulator of the whole robot (uhp_sim::Simulator): two
 /// motors with Eq. 11 under a position controller, the four cables with
 /// pretension and slack, the pantograph, a patient's spring-damper pull at
-/// the handle and the sensors of spec Sec. 6 (quantisation, seeded noise).
+/// the handle and the sensors of docs/model.md Sec. 9 (quantisation, seeded noise).
 ///
 /// `Simulator(params=None, config=None, **settings)`: `params` are the
 /// robot's true parameters (Table 1 by default); `config` is a dict of
@@ -229,7 +235,7 @@ impl PySimulator {
     ) -> PyResult<Simulator> {
         let merged = merge_kwargs(py, config, settings)?;
         let cfg: SimConfig = from_py(merged.as_ref(), "sim config")?;
-        Simulator::new(params_or_default(params), cfg)
+        Simulator::new(model_of(params_or_default(params), "simulator")?, cfg)
             .map_err(|e| PyValueError::new_err(format!("simulator: {e}")))
     }
 }
@@ -266,7 +272,7 @@ impl PySimulator {
     /// arrays of SAMPLE_DTYPE and TRUTH_DTYPE, shape (n,).
     fn run<'py>(&mut self, py: Python<'py>, n: usize) -> PyResult<Bound<'py, PyTuple>> {
         let sim = &mut self.inner;
-        let steps: Vec<uhp_dyn::SimStep> = py.detach(move || (0..n).map(|_| sim.step()).collect());
+        let steps: Vec<uhp_sim::SimStep> = py.detach(move || (0..n).map(|_| sim.step()).collect());
         let samples: Vec<_> = steps.iter().map(|s| s.sample).collect();
         let truth: Vec<_> = steps.iter().map(|s| s.truth).collect();
         PyTuple::new(

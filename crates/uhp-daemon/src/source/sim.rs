@@ -1,4 +1,4 @@
-//! The built-in simulated robot: `uhp_dyn::sim::Simulator` at 1 kHz, each
+//! The built-in simulated robot: `uhp_sim::sim::Simulator` at 1 kHz, each
 //! step encoded by the DBC and the `[mapping]` into exactly the frames a real
 //! UHP sends (SYNC, then the TPDOs in id order, spaced by their time on the
 //! wire), stamped on the wall clock in whole microseconds (as candump keeps them).
@@ -8,8 +8,8 @@ use crate::config::BusConfig;
 use crate::dbc::Dbc;
 use crate::frame::CanFrame;
 use crate::mapping::{Channel, Mapping, STATUSWORD_OPERATION_ENABLED};
-use uhp_dyn::sim::{SimConfig, Simulator};
 use uhp_kin::Params;
+use uhp_sim::sim::{SimConfig, Simulator};
 
 pub struct SimFeed {
     sim: Simulator,
@@ -52,7 +52,8 @@ impl SimFeed {
         } else {
             None
         };
-        let sim = Simulator::new(params, sim).map_err(|e| SourceError::Sim(e.to_string()))?;
+        let model = uhp_kin::Model::new(params).map_err(|e| SourceError::Sim(e.to_string()))?;
+        let sim = Simulator::new(model, sim).map_err(|e| SourceError::Sim(e.to_string()))?;
         let mut values = vec![0.0; dbc.slots()];
         for (m, slot) in map.statusword.iter().flatten() {
             let _ = m;

@@ -10,7 +10,7 @@ use uhp_daemon::assembly::Cycle;
 use uhp_daemon::config::Config;
 use uhp_daemon::daemon::Pipeline;
 use uhp_daemon::frame::CanFrame;
-use uhp_daemon::mcap_log::{log_files, LogReader, Logged};
+use uhp_daemon::mcap_read::{log_files, LogReader, Logged};
 use uhp_daemon::payload::{estimate_f64_fields, EstimateMessage};
 use uhp_dyn::estimator::Estimator;
 use uhp_dyn::Estimate;
@@ -123,17 +123,20 @@ pub fn read_log(path: &Path) -> Log {
     log
 }
 
-/// The reference: frames through the library's assembler, each cycle's
-/// sample through a fresh `Estimator::step`, the cycle's input flags ORed in.
+/// The reference: frames through the library's assembler, each cycle
+/// estimated by a fresh estimator (`Cycle::estimate`), without the
+/// publisher, the logger or the loop.
 pub fn reference(config: &Path, frames: &[CanFrame]) -> Vec<(Cycle, Estimate)> {
     let p = Pipeline::new(Config::load(config).unwrap()).unwrap();
     let mut asm = p.assembler();
-    let mut est = Estimator::new(p.config.params, p.config.estimator).unwrap();
+    let mut est = Estimator::new(
+        uhp_kin::Model::new(p.config.params).unwrap(),
+        p.config.estimator,
+    )
+    .unwrap();
     let mut out = Vec::new();
     let mut on = |c: &Cycle| {
-        let mut e = est.step(&c.sample);
-        e.flags |= c.input_flags.0;
-        out.push((*c, e));
+        out.push((*c, c.estimate(&mut est)));
     };
     for f in frames {
         asm.on_frame(f, &mut on);
@@ -183,7 +186,7 @@ pub fn assert_same_estimates(what: &str, got: &[EstimateMessage], want: &[Estima
 
 /// The counters of the last diagnostics record of a log, by name.
 pub fn last_diagnostics(path: &Path) -> std::collections::BTreeMap<&'static str, u64> {
-    use uhp_daemon::mcap_log::{counter_fields, TOPIC_DIAGNOSTICS};
+    use uhp_daemon::mcap_schema::{counter_fields, TOPIC_DIAGNOSTICS};
     let bytes = std::fs::read(path).unwrap();
     let mut last = None;
     for m in mcap::MessageStream::new(&bytes).unwrap() {
@@ -258,4 +261,48 @@ pub fn run_receiving(
         assert!(start.elapsed() < Duration::from_secs(120), "daemon hung");
     }
     (got, child.wait_with_output().unwrap())
+}
+
+/// A tmpfs mounted for one test (root only), unmounted on drop.
+pub struct Tmpfs(PathBuf);
+
+impl Drop for Tmpfs {
+    fn drop(&mut self) {
+        let _ = Command::new("umount").arg(&self.0).status();
+    }
+}
+
+/// Mount a tmpfs of `size` (e.g. "2m") on `dir`. Where that cannot be done
+/// the test fails: a test that did not run is no pass. With
+/// UHP_TEST_NO_ROOT=1 (a machine without root) it prints NOT CHECKED
+/// instead, which tools/test-all.sh counts, and returns None: the test
+/// returns at once.
+pub fn mount_tmpfs(dir: &Path, size: &str) -> Option<Tmpfs> {
+    std::fs::create_dir_all(dir).unwrap();
+    let mounted = Command::new("mount")
+        .args(["-t", "tmpfs", "-o", &format!("size={size}"), "tmpfs"])
+        .arg(dir)
+        .output();
+    let why = match mounted {
+        Ok(o) if o.status.success() => return Some(Tmpfs(dir.to_path_buf())),
+        Ok(o) => format!(
+            "cannot mount a {size} tmpfs (needs root): {}",
+            String::from_utf8_lossy(&o.stderr).trim()
+        ),
+        Err(e) => format!("no mount command: {e}"),
+    };
+    let test = std::thread::current().name().unwrap_or("test").to_string();
+    if std::env::var("UHP_TEST_NO_ROOT").as_deref() == Ok("1") {
+        // Straight to stderr: the harness captures eprintln! of a passing test.
+        use std::io::Write;
+        let _ = writeln!(
+            std::io::stderr(),
+            "NOT CHECKED: {test}: {why} (UHP_TEST_NO_ROOT=1)"
+        );
+        None
+    } else {
+        panic!(
+            "{test} did not run: {why}. Run it as root, or set UHP_TEST_NO_ROOT=1 to have it reported as NOT CHECKED"
+        );
+    }
 }
