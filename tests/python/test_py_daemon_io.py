@@ -25,6 +25,10 @@ def _config(tmp: Path, repo: Path, service: str, pacing: str, mcap: bool, seed: 
         f'[bus]\ndbc = "{repo / "config" / "uhp.dbc"}"\n'
         f'[outputs]\nservice = "{service}"\nmcap = {"true" if mcap else "false"}\n'
         f'mcap_dir = "{tmp / "logs"}"\nstatus_ms = 0\n'
+        # Chunks of 64 KiB: a fast 2 s run is written within one flush, and
+        # with the default chunk size the whole log could be one chunk (a
+        # file cut in half would then hold no complete message).
+        'chunk_bytes = 65536\n'
     )
     return cfg
 
