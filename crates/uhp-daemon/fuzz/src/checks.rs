@@ -101,8 +101,7 @@ pub fn replay(data: &[u8]) {
     )
     .unwrap();
     let mut on_cycle = |c: &uhp_daemon::assembly::Cycle| {
-        let mut e = est.step(&c.sample);
-        e.flags |= c.input_flags.0;
+        let e = c.estimate(&mut est);
         let nan = e.f_cn.iter().chain(e.x_cn.iter()).any(|v| !v.is_finite());
         assert!(!nan || e.flags != 0, "unflagged NaN from {:?}", c.sample);
     };
