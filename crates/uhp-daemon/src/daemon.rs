@@ -10,6 +10,7 @@ use crate::dbc::{Dbc, DbcError};
 use crate::diag::{cycle_flags as cf, Counters, Diagnostics};
 use crate::frame::CanFrame;
 use crate::ipc_root::Iceoryx2Root;
+use crate::losses::LossCounter;
 use crate::mapping::{Mapping, MappingError};
 use crate::mcap_writer::{LogError, LogOptions, LogRecord, LogSummary, McapLogger};
 use crate::notify::Notifier;
@@ -358,6 +359,14 @@ pub fn run(
     let root = Iceoryx2Root::from_setting(cfg.outputs.iceoryx2_root.as_deref());
     let mut publisher = EstimatePublisher::in_root(&cfg.outputs.service, qos, &root)?;
     publisher.set_notify(cfg.outputs.notify);
+    // Without the report service the daemon still publishes; the count stays 0.
+    let mut losses = match LossCounter::open(&publisher, &cfg.outputs.service, qos) {
+        Ok(l) => Some(l),
+        Err(e) => {
+            crate::say!("uhp-daemon: {e}; subscribers' losses are not counted");
+            None
+        }
+    };
     let description = source.describe();
     let mut log_failed = None;
     let fast = source.is_fast();
@@ -429,6 +438,7 @@ pub fn run(
     let mut last_status_cycles = 0u64;
     let mut next_kick = wall_start;
     let mut malformed_reported = 0u64;
+    let mut subscriber_lost = 0u64;
     let max_idle = Duration::from_millis(100);
 
     let diag = |asm: &Assembler, out: &CycleOutputs, t_ns: u64, progress: Option<f64>| {
@@ -499,6 +509,8 @@ pub fn run(
         if out.src_t >= next_diag {
             let mut d = diag(&asm, &out, out.src_t, source.progress());
             d.counters.encode_clamped = source.encode_clamped();
+            subscriber_lost = losses.as_mut().map_or(0, |l| l.poll());
+            d.counters.subscriber_lost = subscriber_lost;
             out.log(LogRecord::Diagnostics(d));
             out.cycle_flags_seen = 0;
             out.estimate_flags_seen = 0;
@@ -512,7 +524,8 @@ pub fn run(
             }
         }
         if opts.status && !status_every.is_zero() && now >= next_status {
-            let c = out.merge(asm.counters);
+            let mut c = out.merge(asm.counters);
+            c.subscriber_lost = subscriber_lost;
             let rate = (c.cycles - last_status_cycles) as f64 / status_every.as_secs_f64();
             last_status_cycles = c.cycles;
             let line = status_line(
@@ -532,6 +545,7 @@ pub fn run(
     asm.finish(&mut |c| out.on_cycle(c));
     let mut d = diag(&asm, &out, out.src_t, source.progress());
     d.counters.encode_clamped = source.encode_clamped();
+    d.counters.subscriber_lost = losses.as_mut().map_or(0, |l| l.poll());
     out.log(LogRecord::Diagnostics(d));
     notifier.stopping();
     let counters = d.counters;
@@ -591,6 +605,9 @@ pub fn status_line(
     );
     if c.stderr_lost_lines > 0 {
         s += &format!(" | stderr lost {}", c.stderr_lost_lines);
+    }
+    if c.subscriber_lost > 0 {
+        s += &format!(" | subscribers lost {}", c.subscriber_lost);
     }
     if silent {
         s += " | BUS SILENT";

@@ -135,6 +135,9 @@ pub struct Counters {
     pub encode_clamped: u64,
     /// Status and diagnostic lines that could not be written to stderr.
     pub stderr_lost_lines: u64,
+    /// Estimates that subscribers lost (overwritten in a full buffer), as
+    /// they reported them (`losses`).
+    pub subscriber_lost: u64,
 }
 
 /// One diagnostics record: the counters plus what was seen in the last period.

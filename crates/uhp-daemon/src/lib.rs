@@ -8,7 +8,8 @@
 //! - [`assembly`]: frames to cycles to `uhp_dyn::Sample`s;
 //! - [`payload`], [`publish`], [`pooled_ipc`]: the `#[repr(C)]` message and
 //!   iceoryx2 (the `ipc` service without a heap allocation per publish);
-//!   [`ipc_root`]: the daemon's private iceoryx2 root;
+//!   [`ipc_root`]: the daemon's private iceoryx2 root; [`losses`]: the
+//!   subscribers' losses, reported back to the daemon;
 //! - the MCAP log: [`cdr`] and [`mcap_schema`] (the record layouts),
 //!   [`mcap_writer`] (the writer thread and rotation), [`mcap_read`] (reading
 //!   logs back with chunk CRCs checked, damage skipped, and recovery);
@@ -31,6 +32,8 @@ pub mod diag;
 pub mod frame;
 #[cfg(feature = "publish")]
 pub mod ipc_root;
+#[cfg(feature = "publish")]
+pub mod losses;
 pub mod mapping;
 pub mod mcap_read;
 pub mod mcap_schema;

@@ -3,6 +3,7 @@
 //! `outputs.notify = false`), so that subscribers can wait instead of polling.
 
 use crate::ipc_root::{describe_process, publisher_config, subscriber_config, Iceoryx2Root};
+use crate::losses::LossReporter;
 use crate::payload::EstimateMessage;
 use crate::pooled_ipc::PooledIpc;
 use iceoryx2::node::NodeCreationFailure;
@@ -244,6 +245,16 @@ impl EstimatePublisher {
         })
     }
 
+    /// The estimate publisher's iceoryx2 id (`UniquePublisherId`), which
+    /// every sample carries.
+    pub fn id(&self) -> u128 {
+        self.publisher.id().value()
+    }
+
+    pub(crate) fn node(&self) -> &Node<PooledIpc> {
+        &self._services.node
+    }
+
     /// Whether `publish` notifies the event service (on by default).
     pub fn set_notify(&mut self, notify: bool) {
         self.notify = notify;
@@ -280,6 +291,8 @@ pub struct EstimateSubscriber {
     subscriber: Subscriber<PooledIpc, EstimateMessage, ()>,
     /// None: a polling subscriber, which the daemon's event wakes never.
     listener: Option<Listener<PooledIpc>>,
+    /// Own losses (sequence gaps), reported to the daemon.
+    losses: LossReporter,
     _services: Services,
 }
 
@@ -332,10 +345,12 @@ impl EstimateSubscriber {
             .then(|| s.event.listener_builder().create())
             .transpose()
             .map_err(|e| err("cannot create listener", &e))?;
+        let shared = !matches!(root, Iceoryx2Root::Private(_));
         Ok(EstimateSubscriber {
             service: service.to_string(),
             subscriber,
             listener,
+            losses: LossReporter::new(service, qos, shared),
             _services: s,
         })
     }
@@ -389,10 +404,23 @@ impl EstimateSubscriber {
             .receive()
             .map_err(|e| err("receive failed", &e))?
         {
+            self.losses
+                .on_sample(s.header.sequence, s.header().publisher_id().value());
             f(&s);
             n += 1;
         }
+        if n > 0 {
+            self.losses.report(&self._services.node);
+        }
         Ok(n)
+    }
+
+    /// Estimates this subscriber lost since the first one it received from
+    /// the current daemon: the gaps in `header.sequence` (a full buffer's
+    /// oldest estimates, overwritten). Reported to the daemon, which counts
+    /// them as `subscriber_lost`.
+    pub fn lost(&self) -> u64 {
+        self.losses.lost()
     }
 
     /// Publishers on the service now: 0 while no daemon runs on it.

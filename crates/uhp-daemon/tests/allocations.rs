@@ -126,8 +126,55 @@ fn publish_allocations(n: usize) -> u64 {
     COUNT.with(|c| c.replace(None)).unwrap()
 }
 
+/// Allocations of the daemon's once-a-second read of the subscribers' loss
+/// reports, while a subscriber that loses estimates reports every round
+/// (its own allocations, on this thread too, are not counted); the total
+/// counted and the subscriber's own count.
+fn loss_poll_allocations(rounds: u64) -> (u64, u64, u64) {
+    use uhp_daemon::ipc_root::Iceoryx2Root;
+    use uhp_daemon::losses::LossCounter;
+    use uhp_daemon::publish::{EstimatePublisher, EstimateSubscriber, Qos};
+    let svc = service("alloc-losses");
+    let qos = Qos {
+        subscriber_buffer: 4,
+        max_subscribers: 2,
+    };
+    let p = EstimatePublisher::new(&svc, qos).unwrap();
+    let mut losses = LossCounter::open(&p, &svc, qos).unwrap();
+    let sub = EstimateSubscriber::polling(&svc, qos, &Iceoryx2Root::Shared).unwrap();
+    let mut m = uhp_daemon::payload::EstimateMessage {
+        header: Default::default(),
+        estimate: uhp_dyn::Estimate::invalid(0.0, uhp_dyn::Flags::empty()),
+    };
+    // 10 published, 4 kept: 6 lost a round.
+    let mut round = |r: u64| {
+        for i in 0..10 {
+            m.header.sequence = 10 * r + i;
+            p.publish(&m).unwrap();
+        }
+        sub.poll(&mut |_| {}).unwrap();
+    };
+    for r in 0..3 {
+        round(r);
+        losses.poll();
+    }
+    let mut n = 0;
+    let mut total = 0;
+    for r in 3..3 + rounds {
+        round(r);
+        COUNT.with(|c| c.set(Some(0)));
+        total = losses.poll();
+        n += COUNT.with(|c| c.replace(None)).unwrap();
+    }
+    (n, total, sub.lost())
+}
+
 #[test]
 fn no_allocation_per_cycle_in_steady_state() {
+    let (n, counted, lost) = loss_poll_allocations(100);
+    assert_eq!(n, 0, "100 reads of loss reports allocated {n} times");
+    assert!(lost >= 6 * 100, "the subscriber lost {lost}");
+    assert_eq!(counted, lost, "losses counted by the daemon");
     let iox = publish_allocations(1000);
     assert_eq!(
         iox, 0,
