@@ -17,10 +17,11 @@ use uhp_daemon::publish::{EstimateSubscriber, Qos};
 
 const SECONDS: u64 = 4;
 
-/// config/sim.toml with this test's service, log directory and buffer.
-fn sim_config(dir: &Path, svc: &str, buffer: usize) -> PathBuf {
-    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config");
-    let mut text = std::fs::read_to_string(root.join("sim.toml")).unwrap();
+/// config/sim.toml with this test's service, log directory and buffer
+/// (and private iceoryx2 root, if any).
+fn sim_config(dir: &Path, svc: &str, buffer: usize, root: &Iceoryx2Root) -> PathBuf {
+    let configs = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config");
+    let mut text = std::fs::read_to_string(configs.join("sim.toml")).unwrap();
     for (from, to) in [
         (
             "service = \"uhp/estimate\"",
@@ -39,6 +40,12 @@ fn sim_config(dir: &Path, svc: &str, buffer: usize) -> PathBuf {
         assert!(text.contains(from), "config/sim.toml has no `{from}`");
         text = text.replace(from, &to);
     }
+    if let Iceoryx2Root::Private(r) = root {
+        text = text.replace(
+            "[outputs]\n",
+            &format!("[outputs]\niceoryx2_root = \"{}\"\n", r.display()),
+        );
+    }
     let p = dir.join("sim.toml");
     std::fs::write(&p, text).unwrap();
     p
@@ -55,20 +62,31 @@ struct Run {
 
 /// Run the daemon for SECONDS while a subscriber with a `buffer`-sample
 /// buffer reads every `period` (None: waits for each notification and
-/// reads at once).
-fn run(tag: &str, period: Option<Duration>, buffer: usize) -> Run {
+/// reads at once). In the shared root the subscriber opens the service
+/// before the daemon starts; in a private one (`private`) it can only
+/// open it once the daemon has created it.
+fn run(tag: &str, period: Option<Duration>, buffer: usize, private: bool) -> Run {
+    use std::os::unix::fs::PermissionsExt;
     let dir = scratch(tag);
     let svc = service(tag);
-    let config = sim_config(&dir, &svc, buffer);
+    let root = if private {
+        let r = dir.join("iceoryx2");
+        std::fs::create_dir(&r).unwrap();
+        std::fs::set_permissions(&r, std::fs::Permissions::from_mode(0o700)).unwrap();
+        Iceoryx2Root::Private(r)
+    } else {
+        Iceoryx2Root::Shared
+    };
+    let config = sim_config(&dir, &svc, buffer, &root);
     let qos = Qos {
         subscriber_buffer: buffer,
         max_subscribers: 8,
     };
-    let sub = match period {
-        Some(_) => EstimateSubscriber::polling(&svc, qos, &Iceoryx2Root::Shared),
-        None => EstimateSubscriber::new(&svc, qos),
-    }
-    .unwrap();
+    let open = || match period {
+        Some(_) => EstimateSubscriber::polling(&svc, qos, &root),
+        None => EstimateSubscriber::in_root(&svc, qos, &root),
+    };
+    let early = (!private).then(|| open().unwrap());
     let mut child = spawn(&[
         "run",
         "--config",
@@ -78,6 +96,21 @@ fn run(tag: &str, period: Option<Duration>, buffer: usize) -> Run {
         "-q",
     ]);
     let start = Instant::now();
+    let sub = match early {
+        Some(s) => s,
+        None => loop {
+            match open() {
+                Ok(s) => break s,
+                Err(e) => {
+                    assert!(
+                        start.elapsed() < Duration::from_secs(20),
+                        "cannot subscribe in the private root: {e}"
+                    );
+                    std::thread::sleep(Duration::from_millis(20));
+                }
+            }
+        },
+    };
     let mut received = 0u64;
     let mut count = |_: &_| received += 1;
     loop {
@@ -122,7 +155,7 @@ fn run(tag: &str, period: Option<Duration>, buffer: usize) -> Run {
 
 #[test]
 fn a_slow_subscribers_losses_are_counted_and_a_fast_ones_are_none() {
-    let slow = run("loss-slow", Some(Duration::from_millis(100)), 16);
+    let slow = run("loss-slow", Some(Duration::from_millis(100)), 16, false);
     let total = *slow.reported.last().unwrap();
     let per_second = total as f64 / (slow.published as f64 / 1000.0);
     eprintln!(
@@ -156,7 +189,18 @@ fn a_slow_subscribers_losses_are_counted_and_a_fast_ones_are_none() {
         slow.reported
     );
 
-    let fast = run("loss-fast", None, 1024);
+    // In a private root only the daemon creates services: the subscriber
+    // opens the report service the daemon made.
+    let private = run("loss-private", Some(Duration::from_millis(100)), 16, true);
+    let total = *private.reported.last().unwrap();
+    eprintln!(
+        "private root: published {}, lost {}, reported {:?}",
+        private.published, private.lost_by_subscriber, private.reported
+    );
+    assert!(total > 0 && total <= private.lost_by_subscriber);
+    assert!(private.lost_by_subscriber - total <= 300);
+
+    let fast = run("loss-fast", None, 1024, false);
     eprintln!(
         "fast: published {}, received {}, lost {}, reported {:?}",
         fast.published, fast.received, fast.lost_by_subscriber, fast.reported
