@@ -20,9 +20,7 @@
 //!    potentiometers; test 3 and the stuck-sensor test.
 use crate::disturbance::DisturbanceObserver;
 use crate::filter::{KalmanCa, KalmanCaPair};
-use crate::monitor::{
-    cable_offsets, inclinometer_from_x_tr, x_tr_from_axis, Monitor, Predictions, StuckConfig,
-};
+use crate::monitor::{cable_offsets, Monitor, Predictions, StuckConfig};
 use crate::observer::MomentumObserver;
 use crate::pantograph::{
     dynamics_terms_lean, f_tr_tangent_from_required, DynTerms, Factor2, JacobianGram,
@@ -35,9 +33,9 @@ pub use crate::types::InclinometerKind;
 use crate::types::{Estimate, Flags, Sample};
 use nalgebra::{Matrix3x2, Vector2, Vector3};
 use uhp_kin::{
-    cable_geometry, q_and_axis_from_inclinometer, q_from_x_tr_checked,
-    sea_forward_kinematics_checked, spring_elongation_from_lengths, x_tr_from_q, KinError, Model,
-    Params,
+    cable_geometry, inclinometer_from_x_tr, q_and_axis_from_inclinometer, q_from_x_tr_checked,
+    sea_forward_kinematics_checked, spring_elongation_from_lengths, x_tr_from_axis, x_tr_from_q,
+    KinError, Model, Params, V3,
 };
 
 /// Which measurements of q the filter uses.
@@ -431,7 +429,7 @@ impl PoseMeasurements {
         let (q_inclinometer, x_tr_inclinometer) = match ch.inclinometer.ok() {
             Some(v) => match cfg.inclinometer_kind {
                 InclinometerKind::RollPitch => match q_and_axis_from_inclinometer(&v.into()) {
-                    Ok((q, u)) => (Some(q), Some(x_tr_from_axis(p, &u))),
+                    Ok((q, u)) => (Some(q), Some(x_tr_from_axis(p, V3::from_na(&u)).re())),
                     Err(_) => (None, None),
                 },
                 InclinometerKind::AlphaBeta => {

@@ -15,7 +15,9 @@
 //! The flag clears as soon as the reading changes. Fixed size, no allocation.
 use crate::types::{InclinometerKind, Sample};
 use nalgebra::{Vector2, Vector3};
-use uhp_kin::{cable_lengths, inclinometer_from_q, x_tr_from_q, Params};
+#[cfg(test)]
+use uhp_kin::{inclinometer_from_q, x_tr_from_q};
+use uhp_kin::{spring_elongation, Params};
 
 /// Thresholds of the stuck-sensor test (`EstimatorConfig::stuck`).
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -164,30 +166,11 @@ pub(crate) struct Predictions {
     pub d_from_torque: [f64; 2],
 }
 
-/// l_j(x_Tr) - l1 for j = A, B.
+/// l_j(x_Tr) - l1 for j = A, B: spring j's elongation at q_mj = 0
+/// (docs/model.md Sec. 3), to which the drum adds r_mj q_mj.
 pub(crate) fn cable_offsets(p: &Params, x_tr: &Vector3<f64>) -> [f64; 2] {
-    let l = cable_lengths(p, x_tr);
-    [l[0] - p.l1, l[1] - p.l1]
-}
-
-/// x_Tr = P_E - l3 u_a for the bar's up axis u_a ([`x_tr_from_q`]'s form).
-pub(crate) fn x_tr_from_axis(p: &Params, u_a: &Vector3<f64>) -> Vector3<f64> {
-    Vector3::new(0.0 - u_a.x * p.l3, 0.0 - u_a.y * p.l3, p.l3 - u_a.z * p.l3)
-}
-
-/// [`inclinometer_from_q`] at q = [`uhp_kin::q_from_x_tr`] of a point on the
-/// sphere, to rounding, with no trigonometry of q: with sin b = -x / l3,
-/// (sin a, cos a) = (y, l3 - z) / r, r = |(y, l3 - z)|, roll = atan2(sin a,
-/// cos a cos b) = atan2(y, (l3 - z) cos b) and pitch = asin(cos a sin b).
-pub(crate) fn inclinometer_from_x_tr(p: &Params, x_tr: &Vector3<f64>) -> Vector2<f64> {
-    let sb = ((-x_tr.x) / p.l3).clamp(-1.0, 1.0);
-    let cb = libm::sqrt(1.0 - sb * sb);
-    let (y, h) = (x_tr.y, p.l3 - x_tr.z);
-    let r = libm::sqrt(y * y + h * h);
-    Vector2::new(
-        libm::atan2(y, h * cb),
-        libm::asin((h / r * sb).clamp(-1.0, 1.0)),
-    )
+    let d = spring_elongation(p, x_tr, &Vector2::zeros());
+    [d[0], d[1]]
 }
 
 /// The stuck-sensor test of every monitored channel: drum angles 1, 2,
@@ -226,11 +209,14 @@ impl Monitor {
         self.stuck
     }
 
-    /// Test one sample. `q_sea`, `q_inc`: the pose from the SEA kinematics
-    /// and from the inclinometer, if any; `d_from_torque`: the motor-torque
-    /// prediction of (dA, dB), NaN without torques. True if any is stuck.
+    /// Test one sample from the poses themselves (the reference of the
+    /// trigonometry-free predictions the estimator passes to
+    /// [`Monitor::step_predicted`]). `q_sea`, `q_inc`: the pose from the SEA
+    /// kinematics and from the inclinometer, if any; `d_from_torque`: the
+    /// motor-torque prediction of (dA, dB), NaN without torques.
+    #[cfg(test)]
     #[allow(clippy::too_many_arguments)]
-    pub fn step(
+    fn step(
         &mut self,
         cfg: &StuckConfig,
         p: &Params,
@@ -253,8 +239,9 @@ impl Monitor {
         self.step_predicted(cfg, p, s, &predicted, dt)
     }
 
-    /// [`Monitor::step`] with the predictions made by the caller (the
-    /// estimator has them without trigonometry of q).
+    /// Test one sample against the other sensors' predictions, made by the
+    /// caller (the estimator has them without trigonometry of q). True if
+    /// any channel is stuck.
     pub(crate) fn step_predicted(
         &mut self,
         cfg: &StuckConfig,
@@ -306,31 +293,6 @@ impl Monitor {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    /// The estimator's trigonometry-free predictions are the public step's
-    /// to rounding, over and beyond the workspace.
-    #[test]
-    fn predictions_without_trigonometry_of_q() {
-        let p = Params::default();
-        let deg = core::f64::consts::PI / 180.0;
-        for i in -12..=12 {
-            for j in -12..=12 {
-                let q = Vector2::new(i as f64 * 2.0 * deg, j as f64 * 2.0 * deg);
-                let x = x_tr_from_q(&p, &q);
-                let (a, b) = (inclinometer_from_x_tr(&p, &x), inclinometer_from_q(&q));
-                assert!((a - b).amax() < 1e-14, "{q:?}: {a:?} vs {b:?}");
-                let rp = inclinometer_from_q(&q);
-                let (qi, u) = uhp_kin::q_and_axis_from_inclinometer(&rp).unwrap();
-                let (c, d) = (
-                    cable_offsets(&p, &x_tr_from_axis(&p, &u)),
-                    cable_offsets(&p, &x_tr_from_q(&p, &qi)),
-                );
-                for k in 0..2 {
-                    assert!((c[k] - d[k]).abs() < 1e-15, "{q:?}: {c:?} vs {d:?}");
-                }
-            }
-        }
-    }
 
     #[test]
     fn a_repeat_is_stuck_only_once_the_prediction_moved() {

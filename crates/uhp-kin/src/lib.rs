@@ -26,9 +26,10 @@ pub use dual::Dual;
 pub use error::KinError;
 pub use model::Model;
 pub use pantograph::{
-    contact_velocity, inclinometer_from_q, jacobian_x, linkage, linkage_checked, pose,
-    q_and_axis_from_inclinometer, q_from_inclinometer, q_from_x_tr, q_from_x_tr_checked, slider_d1,
-    tilt, x_cn_from_q, x_cn_from_x_tr, x_tr_from_q, Linkage, Pose,
+    contact_velocity, inclinometer_from_q, inclinometer_from_x_tr, jacobian_x, linkage,
+    linkage_checked, pose, q_and_axis_from_inclinometer, q_from_inclinometer, q_from_x_tr,
+    q_from_x_tr_checked, slider_d1, tilt, x_cn_from_q, x_cn_from_x_tr, x_tr_from_axis, x_tr_from_q,
+    Linkage, Pose,
 };
 pub use params::{Inertia, ParamError, Params, GRAVITY};
 pub use real::{F64s, Failed, LaneMask, Lanes, Real, Single};

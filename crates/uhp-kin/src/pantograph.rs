@@ -86,7 +86,7 @@ pub fn linkage_checked<T: Real>(
     let u_a = gimbal_axis(alpha, beta);
     let p_e = V3::cst(0.0, 0.0, p.l3);
     let p_g = V3::cst(0.0, 0.0, p.l3 + p.l10);
-    let x_tr = p_e - u_a * p.l3;
+    let x_tr = x_tr_from_axis(p, u_a);
     let c = u_a.z;
     let disc = eq16_discriminant(p, c);
     let zero = T::Value::cst(0.0);
@@ -130,7 +130,14 @@ pub fn axis_tilt<T: Real>(u: V3<T>) -> T {
 
 /// x_Tr from q: P_E - l3 u_a = (-l3 sin b, l3 sin a cos b, l3 (1 - cos a cos b)).
 pub fn x_tr_from_q(p: &Params, q: &Vector2<f64>) -> Vector3<f64> {
-    (V3::cst(0.0, 0.0, p.l3) - gimbal_axis(q[0], q[1]) * p.l3).re()
+    x_tr_from_axis(p, gimbal_axis(q[0], q[1])).re()
+}
+
+/// The transmission point from the bar's up axis: x_Tr = P_E - l3 u_a
+/// (Eq. 13), for a caller that has u_a without q (the inclinometer path).
+#[inline]
+pub fn x_tr_from_axis<T: Real>(p: &Params, u_a: V3<T>) -> V3<T> {
+    V3::cst(0.0, 0.0, p.l3) - u_a * p.l3
 }
 
 /// Distance tolerance for "x_Tr is on the sphere" (m).
@@ -304,6 +311,21 @@ pub fn inclinometer_from_q(q: &Vector2<f64>) -> Vector2<f64> {
     Vector2::new(
         libm::atan2(sa, ca * cb),
         libm::asin((ca * sb).clamp(-1.0, 1.0)),
+    )
+}
+
+/// [`inclinometer_from_q`] at q = [`q_from_x_tr`] of a point on the sphere,
+/// to rounding, with no trigonometry of q: with sin b = -x / l3, (sin a,
+/// cos a) = (y, l3 - z) / r, r = |(y, l3 - z)|, roll = atan2(sin a, cos a
+/// cos b) = atan2(y, (l3 - z) cos b) and pitch = asin(cos a sin b).
+pub fn inclinometer_from_x_tr(p: &Params, x_tr: &Vector3<f64>) -> Vector2<f64> {
+    let sb = ((-x_tr.x) / p.l3).clamp(-1.0, 1.0);
+    let cb = libm::sqrt(1.0 - sb * sb);
+    let (y, h) = (x_tr.y, p.l3 - x_tr.z);
+    let r = libm::sqrt(y * y + h * h);
+    Vector2::new(
+        libm::atan2(y, h * cb),
+        libm::asin((h / r * sb).clamp(-1.0, 1.0)),
     )
 }
 

@@ -401,3 +401,28 @@ fn cable_geometry_is_lengths_and_directions_bit_for_bit() {
         );
     }
 }
+
+/// The inclinometer path's trigonometry-free forms (x_Tr from the bar's axis,
+/// the inclinometer reading from x_Tr) agree with the forms in q to
+/// rounding, over and beyond the workspace.
+#[test]
+fn inclinometer_path_without_trigonometry_of_q() {
+    let p = Params::default();
+    let deg = core::f64::consts::PI / 180.0;
+    for i in -12..=12 {
+        for j in -12..=12 {
+            let q = Vector2::new(i as f64 * 2.0 * deg, j as f64 * 2.0 * deg);
+            let x = x_tr_from_q(&p, &q);
+            let (a, b) = (inclinometer_from_x_tr(&p, &x), inclinometer_from_q(&q));
+            assert!((a - b).amax() < 1e-14, "{q:?}: {a:?} vs {b:?}");
+            let (qi, u) = q_and_axis_from_inclinometer(&b).unwrap();
+            let from_axis = x_tr_from_axis(&p, V3::from_na(&u)).re();
+            let from_q = x_tr_from_q(&p, &qi);
+            assert!(
+                (from_axis - from_q).amax() < 1e-15,
+                "{q:?}: {from_axis:?} vs {from_q:?}"
+            );
+            assert!((from_q - x).amax() < 1e-14, "{q:?}: {from_q:?} vs {x:?}");
+        }
+    }
+}
