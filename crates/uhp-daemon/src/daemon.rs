@@ -14,7 +14,7 @@ use crate::mapping::{Mapping, MappingError};
 use crate::mcap_writer::{LogError, LogOptions, LogRecord, LogSummary, McapLogger};
 use crate::notify::Notifier;
 use crate::payload::EstimateMessage;
-use crate::publish::{EstimatePublisher, PublishError, Qos};
+use crate::publish::{DiagnosticsPublisher, EstimatePublisher, PublishError, Qos};
 use crate::source::candump::CandumpFeed;
 use crate::source::mcap_replay::McapFeed;
 use crate::source::sim::SimFeed;
@@ -212,6 +212,7 @@ pub struct CycleOutputs<'a> {
     estimate_flags_seen: u32,
     subscribers: u32,
     last_publish_error: Option<String>,
+    diagnostics_publish_errors: u64,
 }
 
 impl<'a> CycleOutputs<'a> {
@@ -242,6 +243,7 @@ impl<'a> CycleOutputs<'a> {
             estimate_flags_seen: 0,
             subscribers: 0,
             last_publish_error: None,
+            diagnostics_publish_errors: 0,
         }
     }
 
@@ -306,6 +308,19 @@ impl<'a> CycleOutputs<'a> {
         });
     }
 
+    /// The once-a-second record, published over iceoryx2 and then logged:
+    /// the same record (and CDR bytes) in both. A failed publish is counted
+    /// (and said once), never a reason to stop the loop.
+    fn on_diagnostics(&mut self, d: Diagnostics, publisher: &mut DiagnosticsPublisher) {
+        if let Err(e) = publisher.publish(&d) {
+            if self.diagnostics_publish_errors == 0 {
+                crate::say!("uhp-daemon: {e} (further diagnostics publish errors are only counted)");
+            }
+            self.diagnostics_publish_errors += 1;
+        }
+        self.log(LogRecord::Diagnostics(d));
+    }
+
     fn merge(&self, mut c: Counters) -> Counters {
         c.published = self.published;
         c.publish_errors = self.publish_errors;
@@ -313,6 +328,7 @@ impl<'a> CycleOutputs<'a> {
         c.untrusted_estimates = self.untrusted;
         c.stuck_sensor = self.stuck;
         c.stderr_lost_lines = crate::diag::lost_lines();
+        c.diagnostics_publish_errors = self.diagnostics_publish_errors;
         c
     }
 }
@@ -358,6 +374,7 @@ pub fn run(
     let root = Iceoryx2Root::from_setting(cfg.outputs.iceoryx2_root.as_deref());
     let mut publisher = EstimatePublisher::in_root(&cfg.outputs.service, qos, &root)?;
     publisher.set_notify(cfg.outputs.notify);
+    let mut diagnostics = publisher.diagnostics(qos)?;
     let description = source.describe();
     let mut log_failed = None;
     let fast = source.is_fast();
@@ -414,8 +431,9 @@ pub fn run(
             (None, None) => "off".into(),
         };
         crate::say!(
-            "uhp-daemon: source {description}; publishing on iceoryx2 service `{}`; MCAP {file}",
-            cfg.outputs.service
+            "uhp-daemon: source {description}; publishing on iceoryx2 service `{}` (diagnostics on `{}`); MCAP {file}",
+            cfg.outputs.service,
+            crate::publish::diagnostics_service(&cfg.outputs.service)
         );
     }
 
@@ -499,7 +517,7 @@ pub fn run(
         if out.src_t >= next_diag {
             let mut d = diag(&asm, &out, out.src_t, source.progress());
             d.counters.encode_clamped = source.encode_clamped();
-            out.log(LogRecord::Diagnostics(d));
+            out.on_diagnostics(d, &mut diagnostics);
             out.cycle_flags_seen = 0;
             out.estimate_flags_seen = 0;
             next_diag = next_diag.saturating_add(second).max(out.src_t + 1);
@@ -532,7 +550,7 @@ pub fn run(
     asm.finish(&mut |c| out.on_cycle(c));
     let mut d = diag(&asm, &out, out.src_t, source.progress());
     d.counters.encode_clamped = source.encode_clamped();
-    out.log(LogRecord::Diagnostics(d));
+    out.on_diagnostics(d, &mut diagnostics);
     notifier.stopping();
     let counters = d.counters;
     drop(out);
@@ -591,6 +609,12 @@ pub fn status_line(
     );
     if c.stderr_lost_lines > 0 {
         s += &format!(" | stderr lost {}", c.stderr_lost_lines);
+    }
+    if c.diagnostics_publish_errors > 0 {
+        s += &format!(
+            " | diagnostics publish errors {}",
+            c.diagnostics_publish_errors
+        );
     }
     if silent {
         s += " | BUS SILENT";

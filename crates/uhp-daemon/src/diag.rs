@@ -135,6 +135,8 @@ pub struct Counters {
     pub encode_clamped: u64,
     /// Status and diagnostic lines that could not be written to stderr.
     pub stderr_lost_lines: u64,
+    /// Diagnostics records that could not be published over iceoryx2.
+    pub diagnostics_publish_errors: u64,
 }
 
 /// One diagnostics record: the counters plus what was seen in the last period.

@@ -48,7 +48,7 @@ uint32 missing_messages\nuint32 stale_messages\nuint64 t_first_frame_ns\nuint64 
 }
 
 /// The counters in a fixed order: one table for schema and encoding.
-pub const N_COUNTERS: usize = 30;
+pub const N_COUNTERS: usize = 31;
 
 pub fn counter_fields(c: &Counters) -> [(&'static str, u64); N_COUNTERS] {
     [
@@ -82,6 +82,7 @@ pub fn counter_fields(c: &Counters) -> [(&'static str, u64); N_COUNTERS] {
         ("bus_off", c.error_classes[6]),
         ("bus_error", c.error_classes[7]),
         ("stderr_lost_lines", c.stderr_lost_lines),
+        ("diagnostics_publish_errors", c.diagnostics_publish_errors),
     ]
 }
 

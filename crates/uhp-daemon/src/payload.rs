@@ -1,6 +1,8 @@
 //! The message published once per cycle: a versioned `#[repr(C)]` header and
 //! the estimator's `uhp_dyn::Estimate`, unchanged. Its layout is documented in
-//! docs/daemon.md and printed by `uhp-daemon layout`.
+//! docs/daemon.md and printed by `uhp-daemon layout`. And the one published
+//! once a second: the diagnostics record's CDR bytes, as the MCAP log holds
+//! them ([`DiagnosticsMessage`]).
 
 use crate::assembly::Cycle;
 use uhp_dyn::Estimate;
@@ -49,6 +51,53 @@ pub struct EstimateMessage {
 unsafe impl iceoryx2::prelude::ZeroCopySend for EstimateMessage {
     unsafe fn type_name() -> &'static str {
         TYPE_NAME
+    }
+}
+
+/// Bytes a [`DiagnosticsMessage`] can carry: the record is about 360 bytes
+/// of CDR, the rest is room for counters appended later.
+pub const DIAGNOSTICS_CAPACITY: usize = 1024;
+/// The iceoryx2 type name of [`DiagnosticsMessage`].
+pub const DIAGNOSTICS_TYPE_NAME: &str = "uhp::DiagnosticsCdr.v1";
+
+/// One diagnostics record as published over iceoryx2: the CDR bytes of the
+/// MCAP log's `/uhp/diagnostics` message (`mcap_schema::encode_diagnostics`,
+/// schema `mcap_schema::diagnostics_msg`), so that the record has one
+/// encoding and one copy of its field list.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[repr(C)]
+pub struct DiagnosticsMessage {
+    /// Bytes of `cdr` in use.
+    pub len: u32,
+    pub reserved: u32,
+    /// CDR, encapsulation header first.
+    pub cdr: [u8; DIAGNOSTICS_CAPACITY],
+}
+
+// SAFETY: repr(C), only integers and bytes (no pointers).
+#[cfg(feature = "publish")]
+unsafe impl iceoryx2::prelude::ZeroCopySend for DiagnosticsMessage {
+    unsafe fn type_name() -> &'static str {
+        DIAGNOSTICS_TYPE_NAME
+    }
+}
+
+impl DiagnosticsMessage {
+    /// `cdr` in a message, or None when it does not fit.
+    pub fn new(cdr: &[u8]) -> Option<DiagnosticsMessage> {
+        let mut m = DiagnosticsMessage {
+            len: u32::try_from(cdr.len()).ok()?,
+            reserved: 0,
+            cdr: [0; DIAGNOSTICS_CAPACITY],
+        };
+        m.cdr.get_mut(..cdr.len())?.copy_from_slice(cdr);
+        Some(m)
+    }
+
+    /// The CDR bytes, or None for a length beyond the capacity (a message
+    /// this daemon did not write).
+    pub fn bytes(&self) -> Option<&[u8]> {
+        self.cdr.get(..self.len as usize)
     }
 }
 
@@ -200,5 +249,21 @@ mod tests {
         assert_eq!(end, core::mem::size_of::<EstimateMessage>());
         assert_eq!(core::mem::size_of::<CycleHeader>(), 56);
         assert_eq!(core::mem::align_of::<EstimateMessage>(), 8);
+    }
+
+    #[test]
+    fn a_diagnostics_record_fits_its_message_and_reads_back() {
+        let mut b = Vec::new();
+        crate::mcap_schema::encode_diagnostics(&mut b, &Default::default());
+        assert!(b.len() <= DIAGNOSTICS_CAPACITY / 2, "{} bytes", b.len());
+        let m = DiagnosticsMessage::new(&b).unwrap();
+        assert_eq!(m.bytes(), Some(&b[..]));
+        assert!(DiagnosticsMessage::new(&[0; DIAGNOSTICS_CAPACITY + 1]).is_none());
+        let bad = DiagnosticsMessage {
+            len: DIAGNOSTICS_CAPACITY as u32 + 1,
+            ..m
+        };
+        assert_eq!(bad.bytes(), None);
+        assert_eq!(core::mem::size_of::<DiagnosticsMessage>(), 8 + DIAGNOSTICS_CAPACITY);
     }
 }

@@ -1,9 +1,12 @@
 //! iceoryx2: one publish-subscribe service carrying [`EstimateMessage`] and
 //! an event service of the same name, notified after every publish (unless
-//! `outputs.notify = false`), so that subscribers can wait instead of polling.
+//! `outputs.notify = false`), so that subscribers can wait instead of polling;
+//! and the same pair at [`diagnostics_service`] carrying the once-a-second
+//! [`DiagnosticsMessage`], on the same node.
 
 use crate::ipc_root::{describe_process, publisher_config, subscriber_config, Iceoryx2Root};
-use crate::payload::EstimateMessage;
+use crate::diag::Diagnostics;
+use crate::payload::{DiagnosticsMessage, EstimateMessage, DIAGNOSTICS_CAPACITY};
 use crate::pooled_ipc::PooledIpc;
 use iceoryx2::node::NodeCreationFailure;
 use iceoryx2::port::listener::Listener;
@@ -13,8 +16,17 @@ use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
 use std::time::Duration;
 
-/// Event id sent after each published estimate.
+/// Event id sent after each published estimate (and diagnostics record).
 pub const EVENT_NEW_ESTIMATE: usize = 1;
+
+/// The diagnostics service of the estimate service `service`.
+pub fn diagnostics_service(service: &str) -> String {
+    format!("{service}/diagnostics")
+}
+
+/// Diagnostics records a subscriber may queue (one a second: the estimates'
+/// one-second buffer would be twenty minutes of records).
+pub const DIAGNOSTICS_BUFFER: usize = 16;
 
 #[derive(Debug, thiserror::Error)]
 #[error("iceoryx2 service `{service}`: {what}: {detail}")]
@@ -40,15 +52,31 @@ impl Qos {
             max_subscribers: o.max_subscribers,
         }
     }
+
+    /// The QoS of the diagnostics service that goes with this one.
+    pub fn diagnostics(self) -> Qos {
+        Qos {
+            subscriber_buffer: self.subscriber_buffer.min(DIAGNOSTICS_BUFFER),
+            ..self
+        }
+    }
 }
 
-type Pubsub =
-    iceoryx2::service::port_factory::publish_subscribe::PortFactory<PooledIpc, EstimateMessage, ()>;
+/// What the daemon's services carry.
+pub trait Payload: ZeroCopySend + core::fmt::Debug + Copy + 'static {}
+impl Payload for EstimateMessage {}
+impl Payload for DiagnosticsMessage {}
+
+type Pubsub<T> =
+    iceoryx2::service::port_factory::publish_subscribe::PortFactory<PooledIpc, T, ()>;
 type Event = iceoryx2::service::port_factory::event::PortFactory<PooledIpc>;
 
-struct Services {
+struct Services<T: Payload> {
     node: Node<PooledIpc>,
-    pubsub: Pubsub,
+    /// The node's iceoryx2 configuration (for another service on it).
+    config: Config,
+    private: bool,
+    pubsub: Pubsub<T>,
     event: Event,
     /// Live processes registered at the service before this one opened it.
     holders: Result<Vec<String>, String>,
@@ -113,17 +141,13 @@ fn holders_text(holders: &Result<Vec<String>, String>) -> String {
     }
 }
 
-fn open(
+/// A node in `root` and `service` opened on it.
+fn open<T: Payload>(
     service: &str,
     qos: Qos,
     root: &Iceoryx2Root,
     role: Role,
-) -> Result<Services, PublishError> {
-    let err = |what: &'static str, e: &dyn std::fmt::Debug| PublishError {
-        service: service.to_string(),
-        what,
-        detail: format!("{e:?}"),
-    };
+) -> Result<Services<T>, PublishError> {
     // iceoryx2 warns that it runs on its default configuration; that is intended.
     set_log_level_from_env_or(LogLevel::Error);
     let (config, lock) = match role {
@@ -133,8 +157,40 @@ fn open(
         }
         Role::Subscriber => (subscriber_config(root)?, None),
     };
-    let config = &config;
-    let node = node(config).map_err(|e| err("cannot create node", &e))?;
+    let node = node(&config).map_err(|e| PublishError {
+        service: service.to_string(),
+        what: "cannot create node",
+        detail: format!("{e:?}"),
+    })?;
+    let private = matches!(root, Iceoryx2Root::Private(_));
+    let (pubsub, event, holders) = open_on(&node, &config, private, service, qos, role)?;
+    Ok(Services {
+        node,
+        config,
+        private,
+        pubsub,
+        event,
+        holders,
+        _root_lock: lock,
+    })
+}
+
+/// `service` (publish-subscribe and event) on an existing node, with the
+/// live processes that held it before: a publisher refuses a service that
+/// another process publishes on or created with other settings.
+fn open_on<T: Payload>(
+    node: &Node<PooledIpc>,
+    config: &Config,
+    private: bool,
+    service: &str,
+    qos: Qos,
+    role: Role,
+) -> Result<(Pubsub<T>, Event, Result<Vec<String>, String>), PublishError> {
+    let err = |what: &'static str, e: &dyn std::fmt::Debug| PublishError {
+        service: service.to_string(),
+        what,
+        detail: format!("{e:?}"),
+    };
     let name: ServiceName = service
         .try_into()
         .map_err(|e| err("bad service name", &e))?;
@@ -150,13 +206,12 @@ fn open(
     };
     let builder = node
         .service_builder(&name)
-        .publish_subscribe::<EstimateMessage>()
+        .publish_subscribe::<T>()
         .subscriber_max_buffer_size(qos.subscriber_buffer)
         .history_size(0)
         .max_subscribers(qos.max_subscribers)
         // One daemon per service: a second one fails to create its publisher.
         .max_publishers(1);
-    let private = matches!(root, Iceoryx2Root::Private(_));
     let pubsub = match (role, private) {
         (Role::Subscriber, true) => builder
             .open()
@@ -182,13 +237,7 @@ fn open(
         .event()
         .open_or_create()
         .map_err(|e| err("cannot open or create the event service", &e))?;
-    Ok(Services {
-        node,
-        pubsub,
-        event,
-        holders,
-        _root_lock: lock,
-    })
+    Ok((pubsub, event, holders))
 }
 
 pub struct EstimatePublisher {
@@ -197,7 +246,7 @@ pub struct EstimatePublisher {
     notifier: Notifier<PooledIpc>,
     event_id: EventId,
     notify: bool,
-    _services: Services,
+    _services: Services<EstimateMessage>,
 }
 
 impl EstimatePublisher {
@@ -272,20 +321,110 @@ impl EstimatePublisher {
         }
         Ok(n)
     }
+
+    /// The publisher of the diagnostics service that goes with this one
+    /// ([`diagnostics_service`]), on the same node (in a private root the
+    /// same prefix), with the same checks of who holds it and the same
+    /// notification setting.
+    pub fn diagnostics(&self, qos: Qos) -> Result<DiagnosticsPublisher, PublishError> {
+        let service = diagnostics_service(&self.service);
+        let s = &self._services;
+        let (pubsub, event, holders) = open_on::<DiagnosticsMessage>(
+            &s.node,
+            &s.config,
+            s.private,
+            &service,
+            qos.diagnostics(),
+            Role::Publisher,
+        )?;
+        let publisher = pubsub
+            .publisher_builder()
+            .create()
+            .map_err(|e| PublishError {
+                service: service.clone(),
+                what: "refusing to publish: another process publishes on this service",
+                detail: format!("{e:?}; the service is {}", holders_text(&holders)),
+            })?;
+        let notifier = event
+            .notifier_builder()
+            .create()
+            .map_err(|e| PublishError {
+                service: service.clone(),
+                what: "cannot create notifier",
+                detail: format!("{e:?}"),
+            })?;
+        Ok(DiagnosticsPublisher {
+            service,
+            publisher,
+            notifier,
+            notify: self.notify,
+            buf: Vec::with_capacity(DIAGNOSTICS_CAPACITY),
+            _pubsub: pubsub,
+            _event: event,
+        })
+    }
 }
 
-/// A subscriber that waits on the event (used by `echo`/`stats` and tests).
-pub struct EstimateSubscriber {
+/// Publishes the once-a-second diagnostics record: the MCAP log's CDR bytes
+/// of it, encoded into a buffer allocated once.
+pub struct DiagnosticsPublisher {
     service: String,
-    subscriber: Subscriber<PooledIpc, EstimateMessage, ()>,
+    publisher: Publisher<PooledIpc, DiagnosticsMessage, ()>,
+    notifier: Notifier<PooledIpc>,
+    notify: bool,
+    buf: Vec<u8>,
+    _pubsub: Pubsub<DiagnosticsMessage>,
+    _event: Event,
+}
+
+impl DiagnosticsPublisher {
+    /// Encode, publish and notify (if on); returns how many subscribers
+    /// received it.
+    pub fn publish(&mut self, d: &Diagnostics) -> Result<usize, PublishError> {
+        let err = |what: &'static str, e: &dyn std::fmt::Debug| PublishError {
+            service: self.service.clone(),
+            what,
+            detail: format!("{e:?}"),
+        };
+        crate::mcap_schema::encode_diagnostics(&mut self.buf, d);
+        let msg = DiagnosticsMessage::new(&self.buf)
+            .ok_or_else(|| err("record larger than the message", &self.buf.len()))?;
+        let sample = self
+            .publisher
+            .loan_uninit()
+            .map_err(|e| err("loan failed", &e))?;
+        let n = sample
+            .write_payload(msg)
+            .send()
+            .map_err(|e| err("send failed", &e))?;
+        if self.notify {
+            self.notifier
+                .notify_with_custom_event_id(EventId::new(EVENT_NEW_ESTIMATE))
+                .map_err(|e| err("notify failed", &e))?;
+        }
+        Ok(n)
+    }
+}
+
+/// A subscriber to one of the daemon's services, which waits on its event
+/// (used by `echo`/`stats` and tests) or polls.
+pub struct ServiceSubscriber<T: Payload> {
+    service: String,
+    subscriber: Subscriber<PooledIpc, T, ()>,
     /// None: a polling subscriber, which the daemon's event wakes never.
     listener: Option<Listener<PooledIpc>>,
-    _services: Services,
+    _services: Services<T>,
 }
 
-impl EstimateSubscriber {
+/// The estimates, one per cycle.
+pub type EstimateSubscriber = ServiceSubscriber<EstimateMessage>;
+/// The diagnostics records, one a second: open it at
+/// [`diagnostics_service`] with [`Qos::diagnostics`].
+pub type DiagnosticsSubscriber = ServiceSubscriber<DiagnosticsMessage>;
+
+impl<T: Payload> ServiceSubscriber<T> {
     /// Subscribe in iceoryx2's shared default root.
-    pub fn new(service: &str, qos: Qos) -> Result<EstimateSubscriber, PublishError> {
+    pub fn new(service: &str, qos: Qos) -> Result<ServiceSubscriber<T>, PublishError> {
         Self::in_root(service, qos, &Iceoryx2Root::Shared)
     }
 
@@ -295,7 +434,7 @@ impl EstimateSubscriber {
         service: &str,
         qos: Qos,
         root: &Iceoryx2Root,
-    ) -> Result<EstimateSubscriber, PublishError> {
+    ) -> Result<ServiceSubscriber<T>, PublishError> {
         Self::open(service, qos, root, true)
     }
 
@@ -307,7 +446,7 @@ impl EstimateSubscriber {
         service: &str,
         qos: Qos,
         root: &Iceoryx2Root,
-    ) -> Result<EstimateSubscriber, PublishError> {
+    ) -> Result<ServiceSubscriber<T>, PublishError> {
         Self::open(service, qos, root, false)
     }
 
@@ -316,7 +455,7 @@ impl EstimateSubscriber {
         qos: Qos,
         root: &Iceoryx2Root,
         listen: bool,
-    ) -> Result<EstimateSubscriber, PublishError> {
+    ) -> Result<ServiceSubscriber<T>, PublishError> {
         let s = open(service, qos, root, Role::Subscriber)?;
         let err = |what: &'static str, e: &dyn std::fmt::Debug| PublishError {
             service: service.to_string(),
@@ -332,7 +471,7 @@ impl EstimateSubscriber {
             .then(|| s.event.listener_builder().create())
             .transpose()
             .map_err(|e| err("cannot create listener", &e))?;
-        Ok(EstimateSubscriber {
+        Ok(ServiceSubscriber {
             service: service.to_string(),
             subscriber,
             listener,
@@ -346,7 +485,7 @@ impl EstimateSubscriber {
     pub fn wait_and_drain(
         &self,
         timeout: Duration,
-        f: &mut dyn FnMut(&EstimateMessage),
+        f: &mut dyn FnMut(&T),
     ) -> Result<usize, PublishError> {
         let err = |what: &'static str, e: &dyn std::fmt::Debug| PublishError {
             service: self.service.clone(),
@@ -369,7 +508,7 @@ impl EstimateSubscriber {
 
     /// Hand every queued message to `f` without waiting (a subscriber that
     /// polls on its own period, e.g. a controller on its own core).
-    pub fn poll(&self, f: &mut dyn FnMut(&EstimateMessage)) -> Result<usize, PublishError> {
+    pub fn poll(&self, f: &mut dyn FnMut(&T)) -> Result<usize, PublishError> {
         let err = |what: &'static str, e: &dyn std::fmt::Debug| PublishError {
             service: self.service.clone(),
             what,
@@ -380,7 +519,7 @@ impl EstimateSubscriber {
 
     fn drain(
         &self,
-        f: &mut dyn FnMut(&EstimateMessage),
+        f: &mut dyn FnMut(&T),
         err: &dyn Fn(&'static str, &dyn std::fmt::Debug) -> PublishError,
     ) -> Result<usize, PublishError> {
         let mut n = 0;

@@ -2,9 +2,11 @@
 //!
 //! A process of its own beside `uhp-daemon`: it subscribes to the daemon's
 //! iceoryx2 estimate service and serves every n-th estimate on a Foxglove
-//! WebSocket server (subprotocol `foxglove.sdk.v1`). The channel carries the MCAP
-//! log's `ros2msg` schema and CDR bytes, made by the daemon's own encoder
-//! ([`uhp_daemon::mcap_schema`]), so the layout of recorded files works live.
+//! WebSocket server (subprotocol `foxglove.sdk.v1`), and every diagnostics
+//! record of its diagnostics service. The channels carry the MCAP log's
+//! `ros2msg` schemas and CDR bytes, made by the daemon's own encoder
+//! ([`uhp_daemon::mcap_schema`]; the diagnostics arrive encoded), so the
+//! layout of recorded files works live.
 //!
 //! Stages, each with its own small type: [`Decimation`] (which estimates to
 //! forward), [`SequenceWatch`] (losses and daemon restarts seen in the
@@ -14,9 +16,14 @@ use std::net::SocketAddr;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
-use uhp_daemon::mcap_schema::{encode_estimate, estimate_msg, SCHEMA_ESTIMATE, TOPIC_ESTIMATE};
-use uhp_daemon::payload::EstimateMessage;
-use uhp_daemon::publish::{EstimateSubscriber, PublishError, Qos};
+use uhp_daemon::mcap_schema::{
+    decode_diagnostics, diagnostics_msg, encode_estimate, estimate_msg, SCHEMA_DIAGNOSTICS,
+    SCHEMA_ESTIMATE, TOPIC_DIAGNOSTICS, TOPIC_ESTIMATE,
+};
+use uhp_daemon::payload::{DiagnosticsMessage, EstimateMessage};
+use uhp_daemon::publish::{
+    diagnostics_service, DiagnosticsSubscriber, EstimateSubscriber, PublishError, Qos,
+};
 
 /// The Foxglove convention.
 pub const DEFAULT_BIND: &str = "127.0.0.1:8765";
@@ -110,26 +117,33 @@ pub struct ViewOptions {
 pub struct ViewSummary {
     pub sequence: SequenceWatch,
     pub sent: u64,
+    /// Diagnostics records received, and those that were not a record
+    /// (refused, not forwarded).
+    pub diagnostics: u64,
+    pub bad_diagnostics: u64,
 }
 
-/// The estimate channel with the MCAP log's schema and encoding.
-fn estimate_channel() -> Result<Arc<foxglove::RawChannel>, foxglove::FoxgloveError> {
-    foxglove::ChannelBuilder::new(TOPIC_ESTIMATE)
+/// A channel with one of the MCAP log's schemas and its encoding.
+fn channel(
+    topic: &str,
+    schema: &str,
+    text: String,
+) -> Result<Arc<foxglove::RawChannel>, foxglove::FoxgloveError> {
+    foxglove::ChannelBuilder::new(topic)
         .message_encoding("cdr")
-        .schema(foxglove::Schema::new(
-            SCHEMA_ESTIMATE,
-            "ros2msg",
-            estimate_msg().into_bytes(),
-        ))
+        .schema(foxglove::Schema::new(schema, "ros2msg", text.into_bytes()))
         .build_raw()
 }
 
-/// The WebSocket side: the server and its channel.
+/// The WebSocket side: the server and its channels.
 pub struct Viewer {
     server: foxglove::WebSocketServerHandle,
     estimates: Arc<foxglove::RawChannel>,
+    diagnostics: Arc<foxglove::RawChannel>,
     buf: Vec<u8>,
     pub sent: u64,
+    pub diagnostics_received: u64,
+    pub bad_diagnostics: u64,
 }
 
 impl Viewer {
@@ -147,12 +161,18 @@ impl Viewer {
             .message_backlog_size(client_queue)
             .start_blocking()
             .map_err(|e| err(&e))?;
-        let estimates = estimate_channel().map_err(|e| err(&e))?;
+        let estimates =
+            channel(TOPIC_ESTIMATE, SCHEMA_ESTIMATE, estimate_msg()).map_err(|e| err(&e))?;
+        let diagnostics = channel(TOPIC_DIAGNOSTICS, SCHEMA_DIAGNOSTICS, diagnostics_msg())
+            .map_err(|e| err(&e))?;
         Ok(Viewer {
             server,
             estimates,
+            diagnostics,
             buf: Vec::with_capacity(1024),
             sent: 0,
+            diagnostics_received: 0,
+            bad_diagnostics: 0,
         })
     }
 
@@ -180,6 +200,26 @@ impl Viewer {
         self.sent += 1;
     }
 
+    /// Forward a diagnostics record's bytes as they came (the daemon encoded
+    /// them as it logs them), at its frame time as the log does; what does
+    /// not decode as a record is counted and dropped.
+    pub fn send_diagnostics(&mut self, m: &DiagnosticsMessage) {
+        let Some((bytes, t_ns)) = m
+            .bytes()
+            .and_then(|b| Some((b, decode_diagnostics(b).ok()?.t_ns)))
+        else {
+            self.bad_diagnostics += 1;
+            return;
+        };
+        self.diagnostics_received += 1;
+        self.diagnostics.log_with_meta(
+            bytes,
+            foxglove::PartialMetadata {
+                log_time: Some(t_ns),
+            },
+        );
+    }
+
     /// Close every connection and wait for the server's tasks.
     pub fn stop(self) {
         self.server.stop().wait_blocking();
@@ -192,6 +232,51 @@ fn report_publisher(service: &str, publishing: bool) {
         eprintln!("uhp-view: a daemon is publishing on `{service}`");
     } else {
         eprintln!("uhp-view: no daemon is publishing on `{service}` (waiting for one)");
+    }
+}
+
+/// The diagnostics subscription, opened when it can be: a daemon that does
+/// not publish diagnostics (or not yet, in a private root) leaves the
+/// estimates served alone, and the viewer tries again.
+struct Diagnostics {
+    service: String,
+    qos: Qos,
+    sub: Option<DiagnosticsSubscriber>,
+    /// The last failure to open, said once per change.
+    said: Option<String>,
+}
+
+impl Diagnostics {
+    fn new(o: &ViewOptions) -> Diagnostics {
+        let mut d = Diagnostics {
+            service: diagnostics_service(&o.service),
+            qos: o.qos.diagnostics(),
+            sub: None,
+            said: None,
+        };
+        d.try_open(&o.iceoryx2_root);
+        d
+    }
+
+    fn try_open(&mut self, root: &uhp_daemon::ipc_root::Iceoryx2Root) {
+        if self.sub.is_some() {
+            return;
+        }
+        match DiagnosticsSubscriber::polling(&self.service, self.qos, root) {
+            Ok(s) => {
+                if self.said.take().is_some() {
+                    eprintln!("uhp-view: subscribed to `{}`", self.service);
+                }
+                self.sub = Some(s);
+            }
+            Err(e) => {
+                let e = e.to_string();
+                if self.said.as_ref() != Some(&e) {
+                    eprintln!("uhp-view: no diagnostics ({e}); serving the estimates, trying again");
+                    self.said = Some(e);
+                }
+            }
+        }
     }
 }
 
@@ -213,6 +298,7 @@ pub fn run(o: &ViewOptions, stop: &AtomicBool) -> Result<ViewSummary, ViewError>
     // per cycle would cost the daemon (its notify) and the viewer far more
     // than a look every output period.
     let sub = EstimateSubscriber::polling(&o.service, o.qos, &o.iceoryx2_root)?;
+    let mut diagnostics = Diagnostics::new(o);
     let start = Instant::now();
     let mut watch = SequenceWatch::default();
     let mut publishing: Option<bool> = None;
@@ -230,8 +316,12 @@ pub fn run(o: &ViewOptions, stop: &AtomicBool) -> Result<ViewSummary, ViewError>
                 viewer.send(m);
             }
         })?;
+        if let Some(d) = &diagnostics.sub {
+            d.poll(&mut |m| viewer.send_diagnostics(m))?;
+        }
         let now = Instant::now();
         if now >= next_check {
+            diagnostics.try_open(&o.iceoryx2_root);
             let p = sub.publisher_count() > 0;
             if publishing != Some(p) {
                 report_publisher(&o.service, p);
@@ -242,9 +332,10 @@ pub fn run(o: &ViewOptions, stop: &AtomicBool) -> Result<ViewSummary, ViewError>
         if !o.status_every.is_zero() && now >= next_status {
             let secs = o.status_every.as_secs_f64();
             eprintln!(
-                "uhp-view: {:.0} estimates/s in, {:.0}/s sent | clients {} | lost {} | daemon restarts {}",
+                "uhp-view: {:.0} estimates/s in, {:.0}/s sent | diagnostics {} | clients {} | lost {} | daemon restarts {}",
                 window_rx as f64 / secs,
                 (viewer.sent - window_sent) as f64 / secs,
+                viewer.diagnostics_received,
                 viewer.clients(),
                 watch.lost,
                 watch.restarts
@@ -254,12 +345,14 @@ pub fn run(o: &ViewOptions, stop: &AtomicBool) -> Result<ViewSummary, ViewError>
             next_status = now + o.status_every;
         }
     }
-    let sent = viewer.sent;
-    viewer.stop();
-    Ok(ViewSummary {
+    let summary = ViewSummary {
         sequence: watch,
-        sent,
-    })
+        sent: viewer.sent,
+        diagnostics: viewer.diagnostics_received,
+        bad_diagnostics: viewer.bad_diagnostics,
+    };
+    viewer.stop();
+    Ok(summary)
 }
 
 #[cfg(test)]

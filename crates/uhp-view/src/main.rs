@@ -66,8 +66,8 @@ fn real_main() -> Result<(), String> {
     }
     let s = uhp_view::run(&opts, &stop).map_err(|e| e.to_string())?;
     eprintln!(
-        "uhp-view: stopped; {} estimates received, {} sent, {} lost, {} daemon restarts",
-        s.sequence.received, s.sent, s.sequence.lost, s.sequence.restarts
+        "uhp-view: stopped; {} estimates received, {} sent, {} lost, {} daemon restarts; {} diagnostics records ({} refused)",
+        s.sequence.received, s.sent, s.sequence.lost, s.sequence.restarts, s.diagnostics, s.bad_diagnostics
     );
     Ok(())
 }
