@@ -1,8 +1,9 @@
 """uhp-view against a real Foxglove WebSocket client (the `websockets`
 package speaking the Foxglove WebSocket protocol, messages decoded by
 mcap-ros2-support from the schema the server advertises), checked against
-the daemon's MCAP log of the same run; a client that never reads; a daemon
-that stops and starts again under a running viewer."""
+the daemon's MCAP log of the same run (estimates and diagnostics); a client
+that never reads; a daemon that stops and starts again under a running
+viewer."""
 
 import asyncio
 import fcntl
@@ -84,21 +85,36 @@ def run_daemon(cfg, seconds: float) -> None:
                    check=True, timeout=300)
 
 
-async def subscribe(url: str, topic: str):
-    """Connect, read serverInfo and the advertisements, subscribe to `topic`."""
+async def subscribe_all(url: str, topics: list):
+    """Connect, read serverInfo and the advertisements, subscribe to each of
+    `topics` (subscription ids 7, 8, ...); the channel of each."""
     ws = await websockets.connect(url, subprotocols=[SUBPROTOCOL], max_size=None, open_timeout=30)
     assert ws.subprotocol == SUBPROTOCOL
     channels = {}
     deadline = time.time() + 30
-    while topic not in channels:
-        assert time.time() < deadline, f"{topic} never advertised: {channels}"
+    while not all(t in channels for t in topics):
+        assert time.time() < deadline, f"{topics} never advertised: {channels}"
         msg = json.loads(await asyncio.wait_for(ws.recv(), 30))
         if msg["op"] == "advertise":
             channels.update({c["topic"]: c for c in msg["channels"]})
-    ch = channels[topic]
-    assert ch["encoding"] == "cdr" and ch["schemaEncoding"] == "ros2msg"
-    await ws.send(json.dumps({"op": "subscribe", "subscriptions": [{"id": 7, "channelId": ch["id"]}]}))
+    chs = [channels[t] for t in topics]
+    assert all(ch["encoding"] == "cdr" and ch["schemaEncoding"] == "ros2msg" for ch in chs)
+    subs = [{"id": 7 + i, "channelId": ch["id"]} for i, ch in enumerate(chs)]
+    await ws.send(json.dumps({"op": "subscribe", "subscriptions": subs}))
+    return ws, chs
+
+
+async def subscribe(url: str, topic: str):
+    """Connect and subscribe to `topic` (subscription id 7)."""
+    ws, (ch,) = await subscribe_all(url, [topic])
     return ws, ch
+
+
+def decoder(ch):
+    """mcap-ros2-support's decoder for the schema the server advertised."""
+    return DecoderFactory().decoder_for(
+        "cdr", Schema(id=1, name=ch["schemaName"], encoding="ros2msg", data=ch["schema"].encode())
+    )
 
 
 def message_data(frame: bytes):
@@ -168,6 +184,17 @@ def logged_estimates(tmp: pathlib.Path) -> dict:
     return out
 
 
+def logged_diagnostics(tmp: pathlib.Path) -> list:
+    """(log time, CDR bytes, decoded) of every diagnostics record in the run's log(s)."""
+    out = []
+    for path in sorted((tmp / "logs").glob("*.mcap")):
+        with open(path, "rb") as f:
+            reader = make_reader(f, decoder_factories=[DecoderFactory()])
+            for _, _, message, msg in reader.iter_decoded_messages(topics=["/uhp/diagnostics"]):
+                out.append((message.log_time, message.data, msg))
+    return out
+
+
 def test_a_foxglove_client_gets_every_tenth_estimate_of_the_log(tmp_path):
     cfg = write_config(tmp_path)
     view = Viewer(cfg)  # before the daemon
@@ -176,19 +203,20 @@ def test_a_foxglove_client_gets_every_tenth_estimate_of_the_log(tmp_path):
         url = f"ws://127.0.0.1:{view.port}"
 
         async def scenario():
-            ws, ch = await subscribe(url, "/uhp/estimate")
+            ws, (ch, dch) = await subscribe_all(url, ["/uhp/estimate", "/uhp/diagnostics"])
             stuck = never_reading_client(view.port, ch["id"])
             got = await during_run(ws, cfg, 6)
             await ws.close()
             stuck.close()
-            return ch, got
+            return ch, dch, got
 
-        ch, got = asyncio.run(scenario())
+        ch, dch, all_got = asyncio.run(scenario())
     finally:
         view.stop()
-    decode = DecoderFactory().decoder_for(
-        "cdr", Schema(id=1, name=ch["schemaName"], encoding="ros2msg", data=ch["schema"].encode())
-    )
+    assert {sub for sub, _, _ in all_got} <= {7, 8}
+    got = [m for m in all_got if m[0] == 7]
+    check_diagnostics(dch, [m for m in all_got if m[0] == 8], logged_diagnostics(tmp_path))
+    decode = decoder(ch)
     logs = logged_estimates(tmp_path)
     assert len(logs) == 1, logs.keys()
     log = next(iter(logs.values()))
@@ -209,6 +237,29 @@ def test_a_foxglove_client_gets_every_tenth_estimate_of_the_log(tmp_path):
         assert (m.x_cn, m.f_cn, m.tension, m.flags) == (logged.x_cn, logged.f_cn, logged.tension, logged.flags)
         assert t == m.t_close_ns, "message time: when the cycle closed"
     assert "no authentication" in "\n".join(view.lines)
+
+
+def check_diagnostics(ch, got: list, logged: list) -> None:
+    """The client received every diagnostics record of the 6 s run, byte for
+    byte the log's, at the log's time: about one a second, ~1000 cycles apart."""
+    assert ch["schemaName"] == "uhp_msgs/msg/Diagnostics"
+    decode = decoder(ch)
+    assert 6 <= len(logged) <= 7, [m.t_ns for _, _, m in logged]
+    assert [payload for _, _, payload in got] == [data for _, data, _ in logged], (
+        "every record of the log, in order, with the log's CDR bytes"
+    )
+    assert [t for _, t, _ in got] == [t for t, _, _ in logged], "message time: the log time (frame clock)"
+    recs = [decode(payload) for _, _, payload in got]
+    assert [r.t_ns for r in recs] == [t for _, t, _ in got]
+    for (_, _, want), r in zip(logged, recs):
+        assert (r.cycles, r.frames, r.published, r.lost_sync, r.diagnostics_publish_errors) == (
+            want.cycles, want.frames, want.published, want.lost_sync, 0)
+    # Once a second of frame time (the last one at the end of the run).
+    for a, b in zip(recs[:-2], recs[1:-1]):
+        assert abs((b.t_ns - a.t_ns) - 1_000_000_000) < 20_000_000, (a.t_ns, b.t_ns)
+        assert 990 <= b.cycles - a.cycles <= 1010, (a.cycles, b.cycles)
+    assert recs[-1].cycles == 6000 and recs[-1].published == 6000
+    assert recs[0].subscribers >= 1, "the viewer's estimate subscription, seen by the daemon"
 
 
 def test_a_client_that_never_reads_does_not_stop_the_stream_at_1_khz(tmp_path):
@@ -247,7 +298,7 @@ def test_the_viewer_survives_a_daemon_restart(tmp_path):
         view.wait_for("no daemon is publishing")
 
         async def scenario():
-            ws, _ = await subscribe(f"ws://127.0.0.1:{view.port}", "/uhp/estimate")
+            ws, _ = await subscribe_all(f"ws://127.0.0.1:{view.port}", ["/uhp/estimate", "/uhp/diagnostics"])
             got = []
             for run in (1, 2):
                 got += await during_run(ws, cfg, 3, tail=0.0)
@@ -257,9 +308,15 @@ def test_the_viewer_survives_a_daemon_restart(tmp_path):
             await ws.close()
             return got
 
-        got = asyncio.run(scenario())
+        all_got = asyncio.run(scenario())
     finally:
         view.stop()
+    got = [m for m in all_got if m[0] == 7]
+    # Both daemons' diagnostics: the second's count from 0 again.
+    logged = logged_diagnostics(tmp_path)
+    assert [payload for sub, _, payload in all_got if sub == 8] == [data for _, data, _ in logged]
+    cycles = [m.cycles for _, _, m in logged]
+    assert len(cycles) >= 6 and cycles.count(3000) == 2 and cycles[0] < 1100, cycles
     seqs = [struct.unpack_from("<Q", payload, 12)[0] for _, _, payload in got]
     restart = next(i for i in range(1, len(seqs)) if seqs[i] < seqs[i - 1])
     first, second = seqs[:restart], seqs[restart:]
