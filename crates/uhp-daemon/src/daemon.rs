@@ -314,7 +314,9 @@ impl<'a> CycleOutputs<'a> {
     fn on_diagnostics(&mut self, d: Diagnostics, publisher: &mut DiagnosticsPublisher) {
         if let Err(e) = publisher.publish(&d) {
             if self.diagnostics_publish_errors == 0 {
-                crate::say!("uhp-daemon: {e} (further diagnostics publish errors are only counted)");
+                crate::say!(
+                    "uhp-daemon: {e} (further diagnostics publish errors are only counted)"
+                );
             }
             self.diagnostics_publish_errors += 1;
         }

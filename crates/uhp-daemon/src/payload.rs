@@ -264,6 +264,9 @@ mod tests {
             ..m
         };
         assert_eq!(bad.bytes(), None);
-        assert_eq!(core::mem::size_of::<DiagnosticsMessage>(), 8 + DIAGNOSTICS_CAPACITY);
+        assert_eq!(
+            core::mem::size_of::<DiagnosticsMessage>(),
+            8 + DIAGNOSTICS_CAPACITY
+        );
     }
 }

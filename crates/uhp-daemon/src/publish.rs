@@ -4,8 +4,8 @@
 //! and the same pair at [`diagnostics_service`] carrying the once-a-second
 //! [`DiagnosticsMessage`], on the same node.
 
-use crate::ipc_root::{describe_process, publisher_config, subscriber_config, Iceoryx2Root};
 use crate::diag::Diagnostics;
+use crate::ipc_root::{describe_process, publisher_config, subscriber_config, Iceoryx2Root};
 use crate::payload::{DiagnosticsMessage, EstimateMessage, DIAGNOSTICS_CAPACITY};
 use crate::pooled_ipc::PooledIpc;
 use iceoryx2::node::NodeCreationFailure;
@@ -67,8 +67,7 @@ pub trait Payload: ZeroCopySend + core::fmt::Debug + Copy + 'static {}
 impl Payload for EstimateMessage {}
 impl Payload for DiagnosticsMessage {}
 
-type Pubsub<T> =
-    iceoryx2::service::port_factory::publish_subscribe::PortFactory<PooledIpc, T, ()>;
+type Pubsub<T> = iceoryx2::service::port_factory::publish_subscribe::PortFactory<PooledIpc, T, ()>;
 type Event = iceoryx2::service::port_factory::event::PortFactory<PooledIpc>;
 
 struct Services<T: Payload> {

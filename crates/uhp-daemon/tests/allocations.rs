@@ -2,7 +2,8 @@
 //! the loop's thread, at most a few one-time allocations happen between the
 //! 1,000th and the 5,900th cycle of a simulated run (counted from inside the
 //! loop, by a source that wraps the simulator), and 1,000 iceoryx2 publishes
-//! with their notifications allocate nothing (`pooled_ipc`: iceoryx2 0.10's
+//! with their notifications allocate nothing, estimates or diagnostics records
+//! (encoded on the loop's thread) alike (`pooled_ipc`: iceoryx2 0.10's
 //! `ipc::Service` puts each loan's shared state in a fresh `Rc`, one allocation
 //! per publish). Start-up and shutdown allocate, and how much varies with the
 //! service name's length (iceoryx2 formats paths), so whole runs are not
@@ -126,12 +127,38 @@ fn publish_allocations(n: usize) -> u64 {
     COUNT.with(|c| c.replace(None)).unwrap()
 }
 
+/// Allocations of `n` diagnostics publishes (CDR encoding included).
+fn diagnostics_publish_allocations(n: usize) -> u64 {
+    use uhp_daemon::publish::{EstimatePublisher, Qos};
+    let qos = Qos {
+        subscriber_buffer: 16,
+        max_subscribers: 2,
+    };
+    let p = EstimatePublisher::new(&service("alloc-diag"), qos).unwrap();
+    let mut d = p.diagnostics(qos).unwrap();
+    let mut rec = uhp_daemon::diag::Diagnostics::default();
+    for _ in 0..10 {
+        d.publish(&rec).unwrap();
+    }
+    COUNT.with(|c| c.set(Some(0)));
+    for k in 0..n {
+        rec.counters.cycles = k as u64;
+        d.publish(&rec).unwrap();
+    }
+    COUNT.with(|c| c.replace(None)).unwrap()
+}
+
 #[test]
 fn no_allocation_per_cycle_in_steady_state() {
     let iox = publish_allocations(1000);
     assert_eq!(
         iox, 0,
         "1000 iceoryx2 publishes (with notify) allocated {iox} times"
+    );
+    let diag = diagnostics_publish_allocations(1000);
+    assert_eq!(
+        diag, 0,
+        "1000 diagnostics publishes (with notify) allocated {diag} times"
     );
     let (n, cycles) = allocations_in_steady_state();
     assert_eq!(cycles, 6000);

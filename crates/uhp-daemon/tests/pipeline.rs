@@ -1,7 +1,8 @@
 //! Simulated robot -> daemon -> iceoryx2 subscriber, 10 s at 1 kHz: every
 //! cycle arrives, bit for bit what Estimator::step gives on the decoded
-//! frames; replaying the MCAP log and a candump log of the same frames
-//! reproduces it bit for bit.
+//! frames, and every diagnostics record, byte for byte the log's; replaying
+//! the MCAP log and a candump log of the same frames reproduces it bit for
+//! bit.
 
 mod common;
 use common::*;
@@ -9,7 +10,7 @@ use std::sync::OnceLock;
 use std::time::{Duration, Instant};
 use uhp_daemon::config::Config;
 use uhp_daemon::payload::{EstimateMessage, LAYOUT_VERSION};
-use uhp_daemon::publish::{EstimateSubscriber, Qos};
+use uhp_daemon::publish::{diagnostics_service, DiagnosticsSubscriber, EstimateSubscriber, Qos};
 use uhp_sim::sim::Simulator;
 
 const CYCLES: usize = 10_000;
@@ -18,6 +19,8 @@ struct Run {
     dir: std::path::PathBuf,
     config: std::path::PathBuf,
     received: Vec<EstimateMessage>,
+    /// The CDR bytes of every diagnostics record received over iceoryx2.
+    diagnostics: Vec<Vec<u8>>,
     log: Log,
 }
 
@@ -35,14 +38,13 @@ fn run() -> &'static Run {
             "[sim]\nseed = 7\n",
         );
         // Subscribe before the daemon starts: it must not miss cycle 0.
-        let sub = EstimateSubscriber::new(
-            &svc,
-            Qos {
-                subscriber_buffer: 16384,
-                max_subscribers: 8,
-            },
-        )
-        .unwrap();
+        let qos = Qos {
+            subscriber_buffer: 16384,
+            max_subscribers: 8,
+        };
+        let sub = EstimateSubscriber::new(&svc, qos).unwrap();
+        let diag =
+            DiagnosticsSubscriber::new(&diagnostics_service(&svc), qos.diagnostics()).unwrap();
         let mut child = spawn(&[
             "run",
             "--config",
@@ -51,12 +53,16 @@ fn run() -> &'static Run {
             "10",
         ]);
         let mut received = Vec::new();
+        let mut diagnostics = Vec::new();
         let start = Instant::now();
         let mut exited = None;
         loop {
             let n = sub
                 .wait_and_drain(Duration::from_millis(50), &mut |m| received.push(*m))
-                .unwrap();
+                .unwrap()
+                + diag
+                    .poll(&mut |m| diagnostics.push(m.bytes().expect("within capacity").to_vec()))
+                    .unwrap();
             if exited.is_none() {
                 exited = child.try_wait().unwrap();
             } else if n == 0 {
@@ -78,6 +84,7 @@ fn run() -> &'static Run {
             dir,
             config,
             received,
+            diagnostics,
             log,
         }
     })
@@ -186,6 +193,51 @@ fn mcap_log_holds_every_estimate_and_diagnostics() {
     assert!(
         s.chunk_indexes.iter().all(|c| c.compression == "zstd"),
         "chunks compressed"
+    );
+}
+
+#[test]
+fn diagnostics_subscriber_receives_every_logged_record_byte_for_byte() {
+    use uhp_daemon::mcap_schema::{counter_fields, decode_diagnostics, TOPIC_DIAGNOSTICS};
+    let r = run();
+    let bytes = std::fs::read(only_log(&r.dir)).unwrap();
+    let logged: Vec<Vec<u8>> = mcap::MessageStream::new(&bytes)
+        .unwrap()
+        .map(|m| m.unwrap())
+        .filter(|m| m.channel.topic == TOPIC_DIAGNOSTICS)
+        .map(|m| m.data.into_owned())
+        .collect();
+    // 10 s of frame time: a record at 1 s, 2 s, ..., 9 s and the last at the end.
+    assert_eq!(logged.len(), 10, "records in the log");
+    assert_eq!(
+        r.diagnostics, logged,
+        "every record over iceoryx2, in order, the log's CDR bytes"
+    );
+    let names = counter_fields(&Default::default());
+    let at = |n: &str| names.iter().position(|(k, _)| *k == n).unwrap();
+    let recs: Vec<_> = r
+        .diagnostics
+        .iter()
+        .map(|b| decode_diagnostics(b).unwrap())
+        .collect();
+    let cycles: Vec<u64> = recs.iter().map(|d| d.counters[at("cycles")]).collect();
+    for (k, w) in recs.windows(2).take(recs.len() - 2).enumerate() {
+        let dc = w[1].counters[at("cycles")] - w[0].counters[at("cycles")];
+        assert!((990..=1010).contains(&dc), "record {k}: cycles {cycles:?}");
+        let dt = w[1].t_ns - w[0].t_ns;
+        assert!(
+            dt.abs_diff(1_000_000_000) < 10_000_000,
+            "record {k}: {dt} ns apart"
+        );
+    }
+    assert!((990..=1010).contains(&cycles[0]), "{cycles:?}");
+    let last = recs.last().unwrap();
+    assert_eq!(last.counters[at("cycles")], CYCLES as u64);
+    assert_eq!(last.counters[at("published")], CYCLES as u64);
+    assert_eq!(last.counters[at("diagnostics_publish_errors")], 0);
+    assert!(
+        recs.iter().all(|d| d.subscribers == 1),
+        "this test's estimate subscriber"
     );
 }
 

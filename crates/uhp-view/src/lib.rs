@@ -272,7 +272,9 @@ impl Diagnostics {
             Err(e) => {
                 let e = e.to_string();
                 if self.said.as_ref() != Some(&e) {
-                    eprintln!("uhp-view: no diagnostics ({e}); serving the estimates, trying again");
+                    eprintln!(
+                        "uhp-view: no diagnostics ({e}); serving the estimates, trying again"
+                    );
                     self.said = Some(e);
                 }
             }
