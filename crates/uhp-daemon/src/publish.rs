@@ -69,6 +69,8 @@ impl Payload for DiagnosticsMessage {}
 
 type Pubsub<T> = iceoryx2::service::port_factory::publish_subscribe::PortFactory<PooledIpc, T, ()>;
 type Event = iceoryx2::service::port_factory::event::PortFactory<PooledIpc>;
+/// Live processes at a service, or why they cannot be listed.
+type Holders = Result<Vec<String>, String>;
 
 struct Services<T: Payload> {
     node: Node<PooledIpc>,
@@ -78,7 +80,7 @@ struct Services<T: Payload> {
     pubsub: Pubsub<T>,
     event: Event,
     /// Live processes registered at the service before this one opened it.
-    holders: Result<Vec<String>, String>,
+    holders: Holders,
     /// A publisher's hold on its private root.
     _root_lock: Option<crate::ipc_root::PublisherConfig>,
 }
@@ -184,7 +186,7 @@ fn open_on<T: Payload>(
     service: &str,
     qos: Qos,
     role: Role,
-) -> Result<(Pubsub<T>, Event, Result<Vec<String>, String>), PublishError> {
+) -> Result<(Pubsub<T>, Event, Holders), PublishError> {
     let err = |what: &'static str, e: &dyn std::fmt::Debug| PublishError {
         service: service.to_string(),
         what,

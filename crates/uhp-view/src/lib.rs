@@ -378,6 +378,64 @@ mod tests {
     }
 
     #[test]
+    fn a_missing_diagnostics_service_is_opened_when_it_appears() {
+        use std::os::unix::fs::PermissionsExt;
+        use uhp_daemon::ipc_root::Iceoryx2Root;
+        use uhp_daemon::publish::EstimatePublisher;
+        let dir = std::env::temp_dir().join(format!("uhp-view-diag-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir(&dir).unwrap();
+        std::fs::set_permissions(&dir, std::fs::Permissions::from_mode(0o700)).unwrap();
+        let root = Iceoryx2Root::Private(dir.clone());
+        let qos = Qos {
+            subscriber_buffer: 16,
+            max_subscribers: 2,
+        };
+        // In a private root a subscriber never creates a service: a daemon
+        // publishing estimates only leaves the viewer without diagnostics.
+        let publisher = EstimatePublisher::in_root("uhp-view-test/diag", qos, &root).unwrap();
+        let o = ViewOptions {
+            service: "uhp-view-test/diag".into(),
+            qos,
+            iceoryx2_root: root.clone(),
+            cycle_hz: 1000.0,
+            rate_hz: 100.0,
+            bind: DEFAULT_BIND.parse().unwrap(),
+            client_queue: 8,
+            status_every: Duration::ZERO,
+            duration: None,
+        };
+        let mut d = Diagnostics::new(&o);
+        assert!(d.sub.is_none());
+        assert!(d
+            .said
+            .as_deref()
+            .unwrap()
+            .contains("uhp-view-test/diag/diagnostics"));
+        let mut dp = publisher.diagnostics(qos).unwrap();
+        d.try_open(&root);
+        let sub = d
+            .sub
+            .as_ref()
+            .expect("opened once the daemon publishes diagnostics");
+        assert!(d.said.is_none());
+        let mut rec = uhp_daemon::diag::Diagnostics::default();
+        rec.counters.cycles = 1234;
+        assert_eq!(dp.publish(&rec).unwrap(), 1);
+        let mut got = Vec::new();
+        sub.poll(&mut |m| got.push(decode_diagnostics(m.bytes().unwrap()).unwrap()))
+            .unwrap();
+        assert_eq!(got.len(), 1);
+        let cycles = uhp_daemon::mcap_schema::counter_fields(&rec.counters)
+            .iter()
+            .position(|(k, _)| *k == "cycles")
+            .unwrap();
+        assert_eq!(got[0].counters[cycles], 1234);
+        drop((d, dp, publisher));
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
     fn sequence_watch_counts_losses_and_restarts() {
         let mut w = SequenceWatch::default();
         for s in [0, 1, 2, 5, 6, 0, 1] {
