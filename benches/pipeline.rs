@@ -24,7 +24,9 @@
 //!   controller on its own core) instead of waking it by the event; `rt`
 //!   runs the loop with the daemon's `[system]` real-time settings
 //!   (SCHED_FIFO 80, mlockall, pinned to the last CPU; needs root or
-//!   LimitRTPRIO/LimitMEMLOCK);
+//!   LimitRTPRIO/LimitMEMLOCK); `UHP_BENCH_SERVICE` names its iceoryx2
+//!   service, so that another process (`uhp-view --service NAME`) can
+//!   subscribe during the run;
 //! - `replay <seconds>`: record `seconds` of the simulated robot to MCAP with
 //!   the daemon's own loop, then replay that log as fast as possible with
 //!   logging on: frames per second;
@@ -123,7 +125,7 @@ fn last_cpu() -> usize {
 fn cycles(n: usize, mode: CycleMode) {
     let CycleMode { log, poll, rt } = mode;
     let dir = scratch("cycles");
-    let svc = service("cycles");
+    let svc = std::env::var("UHP_BENCH_SERVICE").unwrap_or_else(|_| service("cycles"));
     let system = if rt {
         format!(
             "[system]\nrealtime_priority = 80\nlock_memory = true\ncpus = [{}]\n",

@@ -544,7 +544,12 @@ impl Config {
                 "must be an absolute path".into(),
             ));
         }
-        service_name_problem(&o.service).map_err(|m| ("outputs.service".to_string(), m))?;
+        service_name_problem(&o.service)
+            .and_then(|()| {
+                service_name_problem(&diagnostics_service(&o.service))
+                    .map_err(|m| format!("with `/diagnostics` (the diagnostics service): {m}"))
+            })
+            .map_err(|m| ("outputs.service".to_string(), m))?;
         file_prefix_problem(&o.mcap_prefix).map_err(|m| ("outputs.mcap_prefix".to_string(), m))?;
         for (key, v, max) in [
             (
@@ -635,6 +640,11 @@ pub const MAX_SUBSCRIBER_SAMPLES: usize = 1 << 18;
 pub const MAX_CHUNK_BYTES: u64 = 64 << 20;
 /// iceoryx2's limit on a service name.
 pub const MAX_SERVICE_NAME: usize = 255;
+
+/// The diagnostics service that goes with the estimate service `service`.
+pub fn diagnostics_service(service: &str) -> String {
+    format!("{service}/diagnostics")
+}
 
 /// Why `name` cannot be an iceoryx2 service name (that of the event service too).
 pub fn service_name_problem(name: &str) -> Result<(), String> {

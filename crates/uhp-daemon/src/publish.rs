@@ -19,10 +19,7 @@ use std::time::Duration;
 /// Event id sent after each published estimate (and diagnostics record).
 pub const EVENT_NEW_ESTIMATE: usize = 1;
 
-/// The diagnostics service of the estimate service `service`.
-pub fn diagnostics_service(service: &str) -> String {
-    format!("{service}/diagnostics")
-}
+pub use crate::config::diagnostics_service;
 
 /// Diagnostics records a subscriber may queue (one a second: the estimates'
 /// one-second buffer would be twenty minutes of records).

@@ -214,6 +214,13 @@ fn what_run_refuses_check_config_refuses() {
         2,
         "outputs.service",
     );
+    // Short enough alone, too long with the diagnostics service's suffix.
+    let long = "x".repeat(250);
+    refused_by_both(
+        &format!("[outputs]\nservice = \"{long}\"\n"),
+        2,
+        "outputs.service",
+    );
     refused_by_both(
         "[outputs]\nmcap_prefix = \"../../x/y\"\n",
         2,
