@@ -213,3 +213,59 @@ fn times_on_the_command_line_are_positive_and_finite() {
         );
     }
 }
+
+#[test]
+fn a_diagnostics_service_another_process_publishes_on_is_refused() {
+    use iceoryx2::prelude::*;
+    use uhp_daemon::payload::DiagnosticsMessage;
+    use uhp_daemon::publish::{diagnostics_service, Qos};
+    let dir = scratch("cli-diag-squat");
+    let svc = service("cli-diag-squat");
+    let config = write_config(&dir, &svc, "kind = \"sim\"", "mcap = false", "");
+    // This process publishes on the daemon's diagnostics service first, with
+    // the daemon's own settings (plain `ipc`, as any other program would).
+    let node = NodeBuilder::new()
+        .signal_handling_mode(SignalHandlingMode::Disabled)
+        .create::<ipc::Service>()
+        .unwrap();
+    let diag = diagnostics_service(&svc);
+    let name: ServiceName = diag.as_str().try_into().unwrap();
+    let qos = Qos {
+        subscriber_buffer: 16384,
+        max_subscribers: 8,
+    }
+    .diagnostics();
+    let factory = node
+        .service_builder(&name)
+        .publish_subscribe::<DiagnosticsMessage>()
+        .subscriber_max_buffer_size(qos.subscriber_buffer)
+        .history_size(0)
+        .max_subscribers(qos.max_subscribers)
+        .max_publishers(1)
+        .create()
+        .unwrap();
+    let squatter = factory.publisher_builder().create().unwrap();
+    let out = Command::new(bin())
+        .args([
+            "run",
+            "--config",
+            config.to_str().unwrap(),
+            "--duration",
+            "1",
+            "-q",
+        ])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success(), "the daemon started: {err}");
+    assert!(
+        err.contains("refusing to publish: another process publishes on this service")
+            && err.contains(&format!("`{diag}`")),
+        "{err}"
+    );
+    assert!(
+        err.contains(&format!("held by pid {} (", std::process::id())),
+        "{err}"
+    );
+    drop((squatter, factory));
+}
