@@ -15,7 +15,7 @@ use crate::mapping::{Mapping, MappingError};
 use crate::mcap_writer::{LogError, LogOptions, LogRecord, LogSummary, McapLogger};
 use crate::notify::Notifier;
 use crate::payload::EstimateMessage;
-use crate::publish::{EstimatePublisher, PublishError, Qos};
+use crate::publish::{DiagnosticsPublisher, EstimatePublisher, PublishError, Qos};
 use crate::source::candump::CandumpFeed;
 use crate::source::mcap_replay::McapFeed;
 use crate::source::sim::SimFeed;
@@ -213,6 +213,7 @@ pub struct CycleOutputs<'a> {
     estimate_flags_seen: u32,
     subscribers: u32,
     last_publish_error: Option<String>,
+    diagnostics_publish_errors: u64,
 }
 
 impl<'a> CycleOutputs<'a> {
@@ -243,6 +244,7 @@ impl<'a> CycleOutputs<'a> {
             estimate_flags_seen: 0,
             subscribers: 0,
             last_publish_error: None,
+            diagnostics_publish_errors: 0,
         }
     }
 
@@ -307,6 +309,21 @@ impl<'a> CycleOutputs<'a> {
         });
     }
 
+    /// The once-a-second record, published over iceoryx2 and then logged:
+    /// the same record (and CDR bytes) in both. A failed publish is counted
+    /// (and said once), never a reason to stop the loop.
+    fn on_diagnostics(&mut self, d: Diagnostics, publisher: &mut DiagnosticsPublisher) {
+        if let Err(e) = publisher.publish(&d) {
+            if self.diagnostics_publish_errors == 0 {
+                crate::say!(
+                    "uhp-daemon: {e} (further diagnostics publish errors are only counted)"
+                );
+            }
+            self.diagnostics_publish_errors += 1;
+        }
+        self.log(LogRecord::Diagnostics(d));
+    }
+
     fn merge(&self, mut c: Counters) -> Counters {
         c.published = self.published;
         c.publish_errors = self.publish_errors;
@@ -314,6 +331,7 @@ impl<'a> CycleOutputs<'a> {
         c.untrusted_estimates = self.untrusted;
         c.stuck_sensor = self.stuck;
         c.stderr_lost_lines = crate::diag::lost_lines();
+        c.diagnostics_publish_errors = self.diagnostics_publish_errors;
         c
     }
 }
@@ -367,6 +385,7 @@ pub fn run(
             None
         }
     };
+    let mut diagnostics = publisher.diagnostics(qos)?;
     let description = source.describe();
     let mut log_failed = None;
     let fast = source.is_fast();
@@ -423,8 +442,9 @@ pub fn run(
             (None, None) => "off".into(),
         };
         crate::say!(
-            "uhp-daemon: source {description}; publishing on iceoryx2 service `{}`; MCAP {file}",
-            cfg.outputs.service
+            "uhp-daemon: source {description}; publishing on iceoryx2 service `{}` (diagnostics on `{}`); MCAP {file}",
+            cfg.outputs.service,
+            crate::publish::diagnostics_service(&cfg.outputs.service)
         );
     }
 
@@ -511,7 +531,7 @@ pub fn run(
             d.counters.encode_clamped = source.encode_clamped();
             subscriber_lost = losses.as_mut().map_or(0, |l| l.poll());
             d.counters.subscriber_lost = subscriber_lost;
-            out.log(LogRecord::Diagnostics(d));
+            out.on_diagnostics(d, &mut diagnostics);
             out.cycle_flags_seen = 0;
             out.estimate_flags_seen = 0;
             next_diag = next_diag.saturating_add(second).max(out.src_t + 1);
@@ -546,7 +566,7 @@ pub fn run(
     let mut d = diag(&asm, &out, out.src_t, source.progress());
     d.counters.encode_clamped = source.encode_clamped();
     d.counters.subscriber_lost = losses.as_mut().map_or(0, |l| l.poll());
-    out.log(LogRecord::Diagnostics(d));
+    out.on_diagnostics(d, &mut diagnostics);
     notifier.stopping();
     let counters = d.counters;
     drop(out);
@@ -608,6 +628,12 @@ pub fn status_line(
     }
     if c.subscriber_lost > 0 {
         s += &format!(" | subscribers lost {}", c.subscriber_lost);
+    }
+    if c.diagnostics_publish_errors > 0 {
+        s += &format!(
+            " | diagnostics publish errors {}",
+            c.diagnostics_publish_errors
+        );
     }
     if silent {
         s += " | BUS SILENT";

@@ -138,6 +138,8 @@ pub struct Counters {
     /// Estimates that subscribers lost (overwritten in a full buffer), as
     /// they reported them (`losses`).
     pub subscriber_lost: u64,
+    /// Diagnostics records that could not be published over iceoryx2.
+    pub diagnostics_publish_errors: u64,
 }
 
 /// One diagnostics record: the counters plus what was seen in the last period.
