@@ -13,11 +13,14 @@
 //! - inclinometer: the pose from the SEA kinematics (encoders + pots).
 //!
 //! The flag clears as soon as the reading changes. Fixed size, no allocation.
-use crate::types::{InclinometerKind, Sample};
+use crate::types::Sample;
 use nalgebra::{Vector2, Vector3};
-#[cfg(test)]
-use uhp_kin::{inclinometer_from_q, x_tr_from_q};
 use uhp_kin::{spring_elongation, Params};
+#[cfg(test)]
+use {
+    crate::types::InclinometerKind,
+    uhp_kin::{inclinometer_from_q, x_tr_from_q},
+};
 
 /// Thresholds of the stuck-sensor test (`EstimatorConfig::stuck`).
 #[derive(Clone, Copy, Debug, PartialEq)]
