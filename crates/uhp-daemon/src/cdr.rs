@@ -127,6 +127,6 @@ mod tests {
         assert_eq!(r.u8().unwrap(), 7);
         assert_eq!(r.u64().unwrap(), 0x0102030405060708);
         assert_eq!(r.u32().unwrap(), 3);
-        assert!(Reader::new(&b[..3]).is_err());
+        assert_eq!(Reader::new(&b[..3]).err(), Some(CdrError::Truncated));
     }
 }

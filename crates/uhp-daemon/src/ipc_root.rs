@@ -280,10 +280,18 @@ mod tests {
         std::fs::create_dir(&d).unwrap();
         std::fs::set_permissions(&d, std::fs::Permissions::from_mode(0o777)).unwrap();
         let e = check_private_dir(&d).unwrap_err();
-        assert!(e.to_string().contains("writable by group or others"), "{e}");
+        assert_eq!(
+            (e.what, e.detail.as_str()),
+            (
+                "is writable by group or others",
+                "mode 777: make it 0750 or stricter"
+            ),
+            "{e}"
+        );
         std::fs::set_permissions(&d, std::fs::Permissions::from_mode(0o750)).unwrap();
         check_private_dir(&d).unwrap();
-        assert!(check_private_dir(Path::new("relative/root")).is_err());
+        let e = check_private_dir(Path::new("relative/root")).unwrap_err();
+        assert_eq!(e.what, "not an absolute path", "{e}");
         std::fs::remove_dir_all(&d).unwrap();
     }
 

@@ -288,7 +288,10 @@ mod tests {
             (3, 9, 2)
         );
         assert!(r.bus_silent && r.progress == 0.25);
-        assert!(decode_diagnostics(&b[..b.len() - 3]).is_err());
+        assert_eq!(
+            decode_diagnostics(&b[..b.len() - 3]).unwrap_err(),
+            cdr::CdrError::Truncated
+        );
     }
 
     #[test]

@@ -163,7 +163,11 @@ mod tests {
         let e = std::thread::spawn(move || apply(&s).unwrap_err())
             .join()
             .unwrap();
-        assert!(matches!(e, SystemError::Affinity { .. }), "{e}");
+        assert!(
+            matches!(&e, SystemError::Affinity { cpus, err, .. }
+                if *cpus == [1000] && err.raw_os_error() == Some(libc::EINVAL)),
+            "{e}"
+        );
         assert!(e.to_string().contains("system.cpus"), "{e}");
     }
 }

@@ -280,7 +280,7 @@ mod tests {
                         let chain = sea_forward_kinematics(&p, &q_m, &d_ab)
                             .and_then(|x| q_from_x_tr(&p, &x))
                             .and_then(|q| dynamics_terms(&p, &q, &qd));
-                        assert!(chain.is_err(), "{e:?} at {q:?}");
+                        assert_eq!(chain, Err(e), "at {q:?}");
                         continue;
                     }
                 };
@@ -550,7 +550,7 @@ mod tests {
         assert_eq!(model.estimate(&z, &z, &nan, &z), Err(KinError::NotFinite));
         // Springs stretched far beyond the workspace.
         let far = Vector2::new(0.5, -0.5);
-        assert!(model.estimate(&z, &far, &z, &z).is_err());
+        assert_eq!(model.estimate(&z, &far, &z, &z), Err(KinError::NoRealRoot));
         let p = Params {
             l3: -1.0,
             ..Default::default()

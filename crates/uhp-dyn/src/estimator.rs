@@ -1155,7 +1155,13 @@ mod tests {
             ..Default::default()
         };
         let e = bad.validate().unwrap_err();
-        assert_eq!(e.setting(), "force_bandwidth_hz");
+        assert_eq!(
+            e,
+            EstimatorError::Config {
+                setting: "force_bandwidth_hz",
+                requirement: "at most a fifth of the sample rate (1 / nominal_dt)"
+            }
+        );
         assert!(displays(&e, "at most a fifth of the sample rate"));
         let bad = EstimatorConfig {
             max_gap: 1e-4,

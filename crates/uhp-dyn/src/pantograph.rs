@@ -778,9 +778,12 @@ mod tests {
             for j in -6..=6 {
                 let q = Vector2::new(i as f64 * 0.05, j as f64 * 0.05);
                 let qd = Vector2::new(0.3 * j as f64, -0.2 * i as f64);
-                let Ok(full) = dynamics_terms(&p, &q, &qd) else {
-                    assert!(dynamics_terms_lean(&m, &q, &qd).is_err());
-                    continue;
+                let full = match dynamics_terms(&p, &q, &qd) {
+                    Ok(full) => full,
+                    Err(e) => {
+                        assert_eq!(dynamics_terms_lean(&m, &q, &qd), Err(e));
+                        continue;
+                    }
                 };
                 let mut lean = dynamics_terms_lean(&m, &q, &qd).unwrap();
                 assert!(lean.gamma_delta.iter().all(|v| v.is_nan()));

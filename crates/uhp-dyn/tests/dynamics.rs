@@ -3,7 +3,7 @@
 //! dynamics of a forward-simulated trajectory.
 use nalgebra::{Matrix2, Vector2, Vector3};
 use uhp_dyn::*;
-use uhp_kin::{pose, tilt, Params};
+use uhp_kin::{pose, tilt, KinError, Params};
 use uhp_sim::sim::rk4_step;
 
 const DEG: f64 = core::f64::consts::PI / 180.0;
@@ -218,25 +218,37 @@ fn momentum_observer_tracks_a_constant_contact_force() {
 fn bad_inputs_are_errors() {
     let p = Params::default();
     let nan = Vector2::new(f64::NAN, 0.0);
-    assert!(mass_matrix(&p, &nan).is_err());
-    assert!(coriolis(&p, &Vector2::zeros(), &nan).is_err());
-    assert!(inverse_dynamics(
-        &p,
-        &Vector2::zeros(),
-        &Vector2::zeros(),
-        &nan,
-        &Vector3::zeros()
-    )
-    .is_err());
-    assert!(forward_dynamics(
-        &p,
-        &Vector2::zeros(),
-        &Vector2::zeros(),
-        &Vector3::new(f64::INFINITY, 0.0, 0.0),
-        &Vector3::zeros()
-    )
-    .is_err());
-    assert!(gravity(&p, &Vector2::new(0.0, 0.4)).is_err());
+    assert_eq!(mass_matrix(&p, &nan).unwrap_err(), KinError::NotFinite);
+    assert_eq!(
+        coriolis(&p, &Vector2::zeros(), &nan).unwrap_err(),
+        KinError::NotFinite
+    );
+    assert_eq!(
+        inverse_dynamics(
+            &p,
+            &Vector2::zeros(),
+            &Vector2::zeros(),
+            &nan,
+            &Vector3::zeros()
+        )
+        .unwrap_err(),
+        KinError::NotFinite
+    );
+    assert_eq!(
+        forward_dynamics(
+            &p,
+            &Vector2::zeros(),
+            &Vector2::zeros(),
+            &Vector3::new(f64::INFINITY, 0.0, 0.0),
+            &Vector3::zeros()
+        )
+        .unwrap_err(),
+        KinError::NotFinite
+    );
+    assert_eq!(
+        gravity(&p, &Vector2::new(0.0, 0.4)).unwrap_err(),
+        KinError::OutOfWorkspace
+    );
 }
 
 /// Reference values recomputed independently (positions and rotation

@@ -208,18 +208,23 @@ fn bad_configs_are_errors() {
         ..Default::default()
     };
     assert_eq!(
-        Estimator::new(uhp_kin::Model::new(p).unwrap(), bad)
-            .unwrap_err()
-            .setting(),
-        "elongation_range"
+        Estimator::new(uhp_kin::Model::new(p).unwrap(), bad).unwrap_err(),
+        EstimatorError::Config {
+            setting: "elongation_range",
+            requirement: "finite and increasing"
+        }
     );
     let bad = EstimatorConfig {
         contact_band: [4.0, 1.5],
         ..Default::default()
     };
-    let e = Estimator::new(uhp_kin::Model::new(p).unwrap(), bad).unwrap_err();
-    assert_eq!(e.setting(), "contact_band");
-    assert!(!e.to_string().contains("positive"), "{e}");
+    assert_eq!(
+        Estimator::new(uhp_kin::Model::new(p).unwrap(), bad).unwrap_err(),
+        EstimatorError::Config {
+            setting: "contact_band",
+            requirement: "finite, the lower value >= 0 and below the upper"
+        }
+    );
     // Bad parameters are refused when the model is built.
     let mut bp = p;
     bp.m_e1 = 0.0;

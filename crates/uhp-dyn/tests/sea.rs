@@ -2,7 +2,7 @@
 //! work, and the motor model both ways.
 use nalgebra::{Vector2, Vector3};
 use uhp_dyn::*;
-use uhp_kin::{cable_directions, spring_elongation, x_tr_from_q, Params};
+use uhp_kin::{cable_directions, spring_elongation, x_tr_from_q, KinError, Params};
 
 #[test]
 fn tensions_pretension_and_slack() {
@@ -93,7 +93,8 @@ fn motor_model_both_ways_and_the_virtual_sensor() {
     let expected = 2.0 * p.f_c[0] / (p.r_m[0] * (p.k_s[0] + p.k_s[2]));
     assert!((jump.abs() - expected).abs() < 1e-3 * expected);
     assert!((expected / 2.0 - 2.2e-3).abs() < 0.05e-3);
-    assert!(
-        elongation_from_motor_torque(&p, &x, &Vector2::new(f64::NAN, 0.0), &qd_m, &qdd_m).is_err()
+    assert_eq!(
+        elongation_from_motor_torque(&p, &x, &Vector2::new(f64::NAN, 0.0), &qd_m, &qdd_m),
+        Err(KinError::NotFinite)
     );
 }

@@ -207,8 +207,14 @@ mod tests {
         assert_eq!(days_from_date("2000-03-01"), Ok(11_017));
         // 2026-01-05 is a Monday: 1970-01-01 was a Thursday.
         assert_eq!((days_from_date("2026-01-05").unwrap() + 3) % 7, 0);
-        assert!(days_from_date("2026-13-01").is_err());
-        assert!(days_from_date("yesterday").is_err());
+        assert_eq!(
+            days_from_date("2026-13-01"),
+            Err("date `2026-13-01`: expected YYYY-MM-DD".to_string())
+        );
+        assert_eq!(
+            days_from_date("yesterday"),
+            Err("date `yesterday`: expected YYYY-MM-DD".to_string())
+        );
     }
 
     #[test]
@@ -238,13 +244,16 @@ mod tests {
         assert!(!lost.is_empty() && lost.windows(2).all(|w| w[1] >= w[0]));
         // Two robots with different true springs.
         assert_ne!(p[0].true_params.k_s, p[1].true_params.k_s);
-        assert!(plan(
-            &FleetSpec {
-                robots: 0,
-                ..spec()
-            },
-            &SimConfig::default()
-        )
-        .is_err());
+        assert_eq!(
+            plan(
+                &FleetSpec {
+                    robots: 0,
+                    ..spec()
+                },
+                &SimConfig::default()
+            )
+            .err(),
+            Some("robots, patients, weeks and sessions per week must be positive".to_string())
+        );
     }
 }

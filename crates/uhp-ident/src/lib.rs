@@ -79,7 +79,7 @@ impl Default for IdentOptions {
     }
 }
 
-#[derive(Debug, thiserror::Error)]
+#[derive(Debug, PartialEq, thiserror::Error)]
 pub enum IdentError {
     #[error("the log holds no samples")]
     NoSamples,

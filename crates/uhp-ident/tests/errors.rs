@@ -1,5 +1,5 @@
 //! Identification on bad input: a clear typed error, never a panic or NaN.
-use uhp_daemon::config::Config;
+use uhp_daemon::config::{Config, ConfigError};
 use uhp_dyn::Sample;
 use uhp_ident::{identify, IdentError, IdentOptions};
 use uhp_kin::Params;
@@ -32,29 +32,38 @@ fn fit(s: &[Sample]) -> Result<(), IdentError> {
 
 #[test]
 fn no_samples_is_an_error() {
-    assert!(matches!(fit(&[]), Err(IdentError::NoSamples)));
+    assert_eq!(fit(&[]), Err(IdentError::NoSamples));
 }
 
 #[test]
 fn a_log_without_motor_torque_names_the_channel() {
     let mut s = simulate(2.0, 0.5);
     s.iter_mut().for_each(|x| x.tau_m = None);
-    let e = fit(&s).expect_err("no torque");
-    assert!(matches!(e, IdentError::MissingChannel(_)), "{e}");
-    assert!(e.to_string().contains("tau_m"), "{e}");
+    assert_eq!(
+        fit(&s),
+        Err(IdentError::MissingChannel("tau_m (motor torque)"))
+    );
 }
 
 #[test]
 fn a_short_log_says_how_much_is_needed() {
     let e = fit(&simulate(4.0, 0.5)).unwrap_err();
-    assert!(matches!(e, IdentError::TooShort { .. }), "{e}");
+    // 4 s less the filter edge at each end (0.3 s plus one sample).
+    assert!(
+        matches!(e, IdentError::TooShort { seconds, needed: 10.0 } if (seconds - 3.398).abs() < 1e-9),
+        "{e:?}"
+    );
     assert!(e.to_string().contains("at least 10.0 s"), "{e}");
 }
 
 #[test]
 fn a_log_without_excitation_is_refused() {
-    let e = fit(&simulate(12.0, 0.0)).unwrap_err();
-    assert!(matches!(e, IdentError::NoExcitation(_)), "{e}");
+    assert_eq!(
+        fit(&simulate(12.0, 0.0)),
+        Err(IdentError::NoExcitation(
+            "drum 1 moved only 0.0000 rad; run an excitation (config/ident-excitation.toml)".into()
+        ))
+    );
 }
 
 #[test]
@@ -84,9 +93,12 @@ fn an_unknown_held_parameter_is_an_options_error() {
     let Err(e) = identify(&simulate(2.0, 0.5), &Params::default(), &o) else {
         panic!("accepted an unknown parameter")
     };
-    assert!(
-        matches!(e, IdentError::Options(_)) && e.to_string().contains("m_e7"),
-        "{e}"
+    assert_eq!(
+        e,
+        IdentError::Options(format!(
+            "hold: `m_e7` is not a fitted parameter (one of {})",
+            uhp_ident::fit::NAMES.join(", ")
+        ))
     );
 }
 
@@ -102,8 +114,15 @@ fn params_file_and_params_together_are_refused_with_the_line() {
     .unwrap();
     let cfg = dir.join("a.toml");
     std::fs::write(&cfg, "params_file = \"p.toml\"\n[params]\nl1 = 0.575\n").unwrap();
-    let e = Config::load(&cfg).unwrap_err();
-    assert_eq!((e.line, e.key.as_str()), (Some(1), "params_file"), "{e}");
+    assert_eq!(
+        Config::load(&cfg).unwrap_err(),
+        ConfigError {
+            file: cfg.display().to_string(),
+            line: Some(1),
+            key: "params_file".into(),
+            message: "give the parameters either in [params] or in params_file, not both".into(),
+        }
+    );
     std::fs::write(&cfg, "params_file = \"p.toml\"\n").unwrap();
     assert_eq!(
         Config::load(&cfg).unwrap().params.k_s,
@@ -115,8 +134,15 @@ fn params_file_and_params_together_are_refused_with_the_line() {
         "[params]\n\nk_s = [4100.0, -1.0, 4000.0, 3900.0]\n",
     )
     .unwrap();
-    let e = Config::load(&cfg).unwrap_err();
-    assert!(e.file.ends_with("p.toml") && e.line == Some(3), "{e}");
+    assert_eq!(
+        Config::load(&cfg).unwrap_err(),
+        ConfigError {
+            file: dir.join("p.toml").display().to_string(),
+            line: Some(3),
+            key: "params.k_s[1]".into(),
+            message: "parameter `k_s[1]` must be positive".into(),
+        }
+    );
 }
 
 #[test]
@@ -129,9 +155,12 @@ fn a_holdout_out_of_range_is_an_options_error() {
         let Err(e) = identify(&simulate(2.0, 0.5), &Params::default(), &o) else {
             panic!("accepted holdout {holdout}")
         };
-        assert!(
-            matches!(e, IdentError::Options(_)) && e.to_string().contains("holdout"),
-            "{e}"
+        assert_eq!(
+            e,
+            IdentError::Options(
+                "cutoff, threshold and min_seconds must be positive, edge and speed >= 0, tension fraction in [0, 1), holdout in [0.1, 0.5], tolerance in [0, 1)".into()
+            ),
+            "holdout {holdout}"
         );
     }
 }
@@ -168,7 +197,7 @@ fn a_fit_worse_than_the_prior_on_held_out_data_is_not_written_unless_asked() {
     let file = dir.join("robot-params.toml");
     let _ = std::fs::remove_file(&file);
     let e = r.write_toml(&file, "changed robot").unwrap_err();
-    assert!(matches!(e, IdentError::WorseThanPrior(_)), "{e}");
+    assert_eq!(e, IdentError::WorseThanPrior(r.held_out.worse_summary()));
     assert!(e.to_string().contains("motor 1 torque"), "{e}");
     assert!(!file.exists(), "refused, yet a file was written");
     // Asked to: written, with the warning and the verdict in the file.

@@ -163,7 +163,10 @@ fn sea_forward_kinematics_errors() {
         KinError::NotFinite
     );
     // Cable lengths that cannot meet the sphere.
-    assert!(sea_forward_kinematics(&p, &Vector2::zeros(), &Vector2::new(0.5, 0.5)).is_err());
+    assert_eq!(
+        sea_forward_kinematics(&p, &Vector2::zeros(), &Vector2::new(0.5, 0.5)).unwrap_err(),
+        KinError::NoRealRoot
+    );
     assert_eq!(
         sea_forward_kinematics(&p, &Vector2::zeros(), &Vector2::new(-1.0, 0.0)).unwrap_err(),
         KinError::InvalidCableLength

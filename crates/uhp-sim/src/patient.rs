@@ -348,9 +348,9 @@ mod tests {
             ..Default::default()
         };
         m.components[3][0] = 0.0;
-        assert!(m
-            .validate()
-            .unwrap_err()
-            .starts_with("patient_force.components"));
+        assert_eq!(
+            m.validate(),
+            Err("patient_force.components: frequency positive, amplitude and phase finite")
+        );
     }
 }

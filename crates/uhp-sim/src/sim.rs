@@ -759,9 +759,11 @@ mod multisine_tests {
         );
         let mut c = SimConfig::default();
         c.motors.multisine[1][2] = [0.1, 0.0, 0.0];
-        assert!(matches!(
-            Simulator::new(Model::default(), c),
-            Err(SimError::Config(_))
-        ));
+        assert_eq!(
+            Simulator::new(Model::default(), c).err(),
+            Some(SimError::Config(
+                "motors.multisine: amplitude and phase finite, period positive"
+            ))
+        );
     }
 }

@@ -131,49 +131,64 @@ fn the_lock_holds_the_pantograph() {
 #[test]
 fn bad_configs_are_errors() {
     let m = uhp_kin::Model::default();
-    assert!(matches!(
+    assert_eq!(
         Simulator::new(
             m,
             SimConfig {
                 substeps: 0,
                 ..Default::default()
             }
-        ),
-        Err(SimError::Config(_))
-    ));
-    assert!(matches!(
+        )
+        .unwrap_err(),
+        SimError::Config("substeps")
+    );
+    assert_eq!(
         Simulator::new(
             m,
             SimConfig {
                 sample_period: -1.0,
                 ..Default::default()
             }
-        ),
-        Err(SimError::Config(_))
-    ));
-    assert!(matches!(
+        )
+        .unwrap_err(),
+        SimError::Config("sample_period")
+    );
+    assert_eq!(
         Simulator::new(
             m,
             SimConfig {
                 initial_q: [0.0, 0.5],
                 ..Default::default()
             }
-        ),
-        Err(SimError::Kinematics(_))
-    ));
+        )
+        .unwrap_err(),
+        SimError::Kinematics(uhp_kin::KinError::OutOfWorkspace)
+    );
     // Values that used to reach the integrator: a NaN gain, an infinite quantum, a NaN noise.
     let mut c = SimConfig::default();
     c.controller.kp[0] = f64::NAN;
-    assert!(matches!(Simulator::new(m, c), Err(SimError::Config(_))));
+    assert_eq!(
+        Simulator::new(m, c).unwrap_err(),
+        SimError::Config("controller gains must be finite and >= 0")
+    );
     let mut c = SimConfig::default();
     c.sensors.encoder_counts = f64::INFINITY;
-    assert!(matches!(Simulator::new(m, c), Err(SimError::Config(_))));
+    assert_eq!(
+        Simulator::new(m, c).unwrap_err(),
+        SimError::Config("sensors: counts and quanta must be finite and positive")
+    );
     let mut c = SimConfig::default();
     c.sensors.pot_noise = f64::NAN;
-    assert!(matches!(Simulator::new(m, c), Err(SimError::Config(_))));
+    assert_eq!(
+        Simulator::new(m, c).unwrap_err(),
+        SimError::Config("sensors: noise levels must be finite and >= 0")
+    );
     let mut c = SimConfig::default();
     c.motors.amplitude[1] = f64::INFINITY;
-    assert!(matches!(Simulator::new(m, c), Err(SimError::Config(_))));
+    assert_eq!(
+        Simulator::new(m, c).unwrap_err(),
+        SimError::Config("motors: amplitude, phase and offset must be finite")
+    );
     // Bad parameters are refused when the model is built.
     let mut bad = *m.params();
     bad.l3 = -1.0;

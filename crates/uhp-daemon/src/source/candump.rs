@@ -296,21 +296,22 @@ mod tests {
 
     #[test]
     fn garbage_is_an_error_not_a_panic() {
-        for l in [
-            "garbage",
-            "(x.1) can0 080#01",
-            "(1.1) can0",
-            "(1.1) can0 08G#01",
-            "(1.1) can0 080#0",
-            "(1.1) can0 080#001122334455667788",
-            "(1.1) can0 123##1AA",
-            "(1.1) can0 FFF#00",
-            "(1.1) can0 080#R9",
-            "(1.1) can0 57638894#60",
-            "(1.1) can0 9FFFFFFF#00",
-            "(99999999999999999999.1) can0 080#01",
+        use LineError::*;
+        for (l, want) in [
+            ("garbage", Timestamp),
+            ("(x.1) can0 080#01", Timestamp),
+            ("(1.1) can0", Interface),
+            ("(1.1) can0 08G#01", Identifier),
+            ("(1.1) can0 080#0", Data),
+            ("(1.1) can0 080#001122334455667788", Data),
+            ("(1.1) can0 123##1AA", CanFd),
+            ("(1.1) can0 FFF#00", Identifier),
+            ("(1.1) can0 080#R9", Data),
+            ("(1.1) can0 57638894#60", Identifier),
+            ("(1.1) can0 9FFFFFFF#00", Identifier),
+            ("(99999999999999999999.1) can0 080#01", Timestamp),
         ] {
-            assert!(parse_line(l).is_err(), "{l}");
+            assert_eq!(parse_line(l), Err(want), "{l}");
         }
     }
 
