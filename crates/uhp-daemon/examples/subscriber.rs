@@ -3,7 +3,8 @@
 //!     cargo run -p uhp-daemon --example subscriber -- [SERVICE] [COUNT]
 //!
 //! Waits on the event service instead of polling; checks the layout version
-//! and the sequence numbers.
+//! and the sequence numbers. tests/examples.rs runs it against the daemon
+//! on the simulated robot.
 
 use std::time::Duration;
 use uhp_daemon::payload::LAYOUT_VERSION;
