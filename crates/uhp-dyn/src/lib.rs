@@ -11,6 +11,8 @@
 //! - [`observer`]: the generalized-momentum observer;
 //! - [`estimator`]: the streaming, fixed-size estimator;
 //! - [`monitor`]: the stuck-sensor test it runs on every sample;
+//! - [`regressor`]: the motor and pantograph dynamics as regressor rows,
+//!   linear in the parameters, for identification;
 //! - [`biquad`]: a 2nd-order low-pass section for offline filtering.
 //!
 //! The simulated robot is the `uhp-sim` crate: a controller never runs it.
@@ -27,6 +29,7 @@ pub mod filter;
 pub mod monitor;
 pub mod observer;
 pub mod pantograph;
+pub mod regressor;
 pub mod sea;
 pub mod types;
 

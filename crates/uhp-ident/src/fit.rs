@@ -15,6 +15,7 @@
 
 use super::rows::{MotorRow, PantographRow, Rows, PAIR};
 use nalgebra::{DMatrix, DVector};
+use uhp_dyn::regressor;
 use uhp_kin::Params;
 
 /// A parameter whose whole size changes the fit by less than two noise
@@ -122,13 +123,18 @@ pub const GROUPS: [&str; 4] = [
 
 /// Prediction of a motor row: Eq. 11 + corrected Eq. 12.
 pub fn motor_prediction(p: &Params, r: &MotorRow, beta0: f64) -> f64 {
+    regressor::dot(
+        &motor_row(p, r, beta0),
+        &regressor::motor_parameters(p, r.j),
+    )
+}
+
+/// The regressor row of a motor row, its Coulomb column linearised in beta
+/// about the `beta0` it was filtered with.
+fn motor_row(p: &Params, r: &MotorRow, beta0: f64) -> [f64; 5] {
     let j = r.j;
-    let (up, low) = PAIR[j];
     let fric = r.fric + (p.beta[j] - beta0) * r.fric_dbeta;
-    p.r_m[j] * (p.k_s[up] * (p.n0[up] + r.d_up) - p.k_s[low] * (p.n0[low] + r.d_low))
-        + p.i_m[j] * r.qdd
-        + p.b_m[j] * r.qd
-        + p.f_c[j] * fric
+    regressor::motor(p, j, r.qd, r.qdd, fric, r.d_up, r.d_low)
 }
 
 /// Both sides of a pantograph row: (cables + contact, M q'' + c + g).
@@ -136,14 +142,7 @@ pub fn pantograph_sides(p: &Params, r: &PantographRow, i: usize) -> (f64, f64) {
     let cable: f64 = (0..4)
         .map(|s| p.k_s[s] * (p.n0[s] + r.d[s]) * r.g[s][i])
         .sum();
-    let m = [p.m_e1, p.m_e2, p.m_e3, p.m_et];
-    let c = [p.c_e1, p.c_e2, p.c_e3, p.c_et];
-    let mut inertial = r.y_inertia[i];
-    for b in 0..4 {
-        let y = r.y_body[b];
-        inertial += m[b] * (y[0][i] + c[b] * y[1][i] + c[b] * c[b] * y[2][i]);
-    }
-    (cable + r.contact[i], inertial)
+    (cable + r.contact[i], r.inertial.required_force(p, i))
 }
 
 /// Residuals by group, and the Jacobian of the residuals in the free
@@ -164,15 +163,15 @@ fn residuals(
         res.push((j, r.tau - motor_prediction(p, r, beta0[j])));
         if let Some(m) = jm.as_mut() {
             let (up, low) = PAIR[j];
-            let fric = r.fric + (p.beta[j] - beta0[j]) * r.fric_dbeta;
+            let y = motor_row(p, r, beta0[j]);
             let d: [(usize, f64); 8] = [
-                (I_IM + j, r.qdd),
-                (I_BM + j, r.qd),
-                (I_FC + j, fric),
+                (I_IM + j, y[0]),
+                (I_BM + j, y[1]),
+                (I_FC + j, y[2]),
                 (I_BETA + j, p.f_c[j] * r.fric_dbeta),
-                (I_K + up, p.r_m[j] * (p.n0[up] + r.d_up)),
+                (I_K + up, y[3]),
                 (I_N0 + up, p.r_m[j] * p.k_s[up]),
-                (I_K + low, -p.r_m[j] * (p.n0[low] + r.d_low)),
+                (I_K + low, y[4]),
                 (I_N0 + low, -p.r_m[j] * p.k_s[low]),
             ];
             for (i, v) in d {
@@ -199,7 +198,7 @@ fn residuals(
                     }
                 }
                 for b in 0..4 {
-                    let y = r.y_body[b];
+                    let y = r.inertial.body[b];
                     let cb = c_of[b];
                     if let Some(c) = col(I_M + 2 * b) {
                         m[(row, c)] = -(y[0][i] + cb * y[1][i] + cb * cb * y[2][i]);

@@ -8,8 +8,9 @@
 //! - the pantograph (docs/model.md Sec. 6): sum_i T_i J_Tr^T u_i + J_Cn^T F_Cn
 //!   = M q'' + c + g. The right side is linear in each body's mass and
 //!   quadratic in its mass centre, m_b (Y_b0 + c_b Y_b1 + c_b^2 Y_b2), plus
-//!   a part from the (fixed) inertias; the Y's are read off the model's own
-//!   `dynamics_terms` evaluated on unit-mass parameter sets.
+//!   a part from the (fixed) inertias: `uhp_dyn::regressor::pantograph`.
+//!
+//! Both are the regressor rows of `uhp_dyn::regressor`.
 //!
 //! Every channel is smoothed by the same zero-phase low-pass, so the two
 //! sides of each equation see the same filter; the motor rows are filtered
@@ -20,12 +21,12 @@ use super::signals::{derivatives, zero_phase};
 use super::{IdentError, IdentOptions};
 use nalgebra::{Vector2, Vector3};
 use uhp_dyn::pantograph::dynamics_terms;
-use uhp_dyn::Sample;
-use uhp_kin::sea::{A, B, C, D};
+use uhp_dyn::{regressor, Sample};
+use uhp_kin::sea::{C, D};
 use uhp_kin::{cable_directions, cable_lengths, q_from_x_tr, sea_forward_kinematics, Params};
 
 /// Springs (upper, lower) driven by motor j.
-pub const PAIR: [(usize, usize); 2] = [(A, C), (B, D)];
+pub const PAIR: [(usize, usize); 2] = regressor::SPRINGS;
 
 /// One row of a motor equation (filtered, at a decimated instant).
 #[derive(Clone, Copy, Debug)]
@@ -55,10 +56,8 @@ pub struct PantographRow {
     pub d: [f64; 4],
     /// J_Cn^T F_Cn (N m), zero without a force sensor.
     pub contact: [f64; 2],
-    /// M q'' + c + g of the inertias alone (masses zero).
-    pub y_inertia: [f64; 2],
-    /// Per body E1, E2, E3, ET: Y_b0, Y_b1, Y_b2 (per kg, per kg m, per kg m^2).
-    pub y_body: [[[f64; 2]; 3]; 4],
+    /// M q'' + c + g in the bodies' masses and mass centres.
+    pub inertial: regressor::PantographRow,
 }
 
 /// What the rows were built from.
@@ -186,31 +185,6 @@ fn segments(
     Ok((out, dt, contact))
 }
 
-/// A parameter set with every mass zero and, unless `inertias`, every inertia zero.
-fn unit_body(prior: &Params, body: Option<(usize, f64)>, inertias: bool) -> Params {
-    let mut p = *prior;
-    p.m_e1 = 0.0;
-    p.m_e2 = 0.0;
-    p.m_e3 = 0.0;
-    p.m_et = 0.0;
-    if !inertias {
-        let z = uhp_kin::Inertia::new(0.0, 0.0, 0.0);
-        (p.i_e1, p.i_e2, p.i_e3, p.i_et) = (z, z, z, z);
-    }
-    if let Some((b, c)) = body {
-        match b {
-            0 => (p.m_e1, p.c_e1) = (1.0, c),
-            1 => (p.m_e2, p.c_e2) = (1.0, c),
-            2 => (p.m_e3, p.c_e3) = (1.0, c),
-            _ => (p.m_et, p.c_et) = (1.0, c),
-        }
-    }
-    p
-}
-
-/// The sample points of the mass-centre polynomial (m).
-const C_PROBE: f64 = 0.25;
-
 /// Build every row from the samples with the prior's geometry.
 pub fn build(samples: &[Sample], prior: &Params, o: &IdentOptions) -> Result<Rows, IdentError> {
     let fs_guess = 1000.0;
@@ -244,10 +218,6 @@ pub fn build(samples: &[Sample], prior: &Params, o: &IdentOptions) -> Result<Row
         contact_force_measured: contact,
         ..Default::default()
     };
-    let body_sets: Vec<[Params; 3]> = (0..4)
-        .map(|b| [-C_PROBE, 0.0, C_PROBE].map(|c| unit_body(prior, Some((b, c)), false)))
-        .collect();
-    let inertia_set = unit_body(prior, None, true);
     let mut motor = Vec::new();
     let mut pantograph = Vec::new();
     let lp = |x: &[f64]| zero_phase(x, o.cutoff_hz, fs);
@@ -326,20 +296,7 @@ pub fn build(samples: &[Sample], prior: &Params, o: &IdentOptions) -> Result<Row
             let d = [d_ab[0][k], d_ab[1][k], d_low[0][k], d_low[1][k]];
             let taut = (0..4).all(|i| prior.n0[i] + d[i] > o.min_tension_fraction * prior.n0[i]);
             let row = (uhp_kin::tilt(&qk) < tilt_limit && taut)
-                .then(|| {
-                    pantograph_row(
-                        s.t[k],
-                        &qk,
-                        &qdk,
-                        &qddk,
-                        d,
-                        &f_cn,
-                        k,
-                        prior,
-                        &body_sets,
-                        &inertia_set,
-                    )
-                })
+                .then(|| pantograph_row(s.t[k], &qk, &qdk, &qddk, d, &f_cn, k, prior))
                 .flatten();
             match row {
                 Some(r) => pantograph.push(r),
@@ -365,8 +322,6 @@ fn pantograph_row(
     f_cn: &[Vec<f64>; 3],
     k: usize,
     prior: &Params,
-    body_sets: &[[Params; 3]],
-    inertia_set: &Params,
 ) -> Option<PantographRow> {
     let terms = dynamics_terms(prior, q, qd).ok()?;
     let u = cable_directions(prior, &terms.x_tr);
@@ -377,25 +332,12 @@ fn pantograph_row(
     });
     let f = Vector3::new(f_cn[0][k], f_cn[1][k], f_cn[2][k]);
     let c = terms.j_cn.transpose() * f;
-    let force = |p: &Params| -> Option<[f64; 2]> {
-        let r = dynamics_terms(p, q, qd).ok()?.required_force(qdd);
-        Some([r[0], r[1]])
-    };
-    let y_inertia = force(inertia_set)?;
-    let mut y_body = [[[0.0; 2]; 3]; 4];
-    for (b, sets) in body_sets.iter().enumerate() {
-        let [fm, f0, fp] = [force(&sets[0])?, force(&sets[1])?, force(&sets[2])?];
-        for i in 0..2 {
-            y_body[b][0][i] = f0[i];
-            y_body[b][1][i] = (fp[i] - fm[i]) / (2.0 * C_PROBE);
-            y_body[b][2][i] = ((fp[i] + fm[i]) / 2.0 - f0[i]) / (C_PROBE * C_PROBE);
-        }
-    }
+    let inertial = regressor::pantograph(prior, q, qd, qdd).ok()?;
     let all = g
         .iter()
         .flatten()
-        .chain(&y_inertia)
-        .chain(y_body.iter().flatten().flatten());
+        .chain(&inertial.inertia)
+        .chain(inertial.body.iter().flatten().flatten());
     if !all.into_iter().all(|v| v.is_finite()) {
         return None;
     }
@@ -404,45 +346,6 @@ fn pantograph_row(
         g,
         d,
         contact: [c[0], c[1]],
-        y_inertia,
-        y_body,
+        inertial,
     })
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    /// The body polynomials restate the model: sum_b m_b P_b(c_b) plus the
-    /// inertia part must be the model's own M q'' + c + g.
-    #[test]
-    fn body_polynomials_reproduce_the_model() {
-        let p = Params::default();
-        let sets: Vec<[Params; 3]> = (0..4)
-            .map(|b| [-C_PROBE, 0.0, C_PROBE].map(|c| unit_body(&p, Some((b, c)), false)))
-            .collect();
-        let inertia = unit_body(&p, None, true);
-        let (q, qd, qdd) = (
-            Vector2::new(0.1, -0.15),
-            Vector2::new(0.7, 1.1),
-            Vector2::new(-5.0, 9.0),
-        );
-        let f = [vec![0.0], vec![0.0], vec![0.0]];
-        let r = pantograph_row(0.0, &q, &qd, &qdd, [0.0; 4], &f, 0, &p, &sets, &inertia).unwrap();
-        let want = dynamics_terms(&p, &q, &qd).unwrap().required_force(&qdd);
-        let m = [p.m_e1, p.m_e2, p.m_e3, p.m_et];
-        let c = [p.c_e1, p.c_e2, p.c_e3, p.c_et];
-        for i in 0..2 {
-            let mut got = r.y_inertia[i];
-            for b in 0..4 {
-                let y = r.y_body[b];
-                got += m[b] * (y[0][i] + c[b] * y[1][i] + c[b] * c[b] * y[2][i]);
-            }
-            assert!(
-                (got - want[i]).abs() < 1e-9 * want[i].abs().max(1.0),
-                "{got} vs {}",
-                want[i]
-            );
-        }
-    }
 }
