@@ -8,7 +8,7 @@
 
 use std::time::Duration;
 use uhp_daemon::config::{Config, Pacing};
-use uhp_daemon::daemon::{run, Pipeline, RunOptions};
+use uhp_daemon::daemon::Pipeline;
 use uhp_dyn::{Estimator, EstimatorConfig, PoseSource};
 use uhp_ident::{fit, identify, samples_from_log, IdentOptions, Identification};
 use uhp_kin::Params;
@@ -62,11 +62,7 @@ fn run_daemon(mut cfg: Config, truth: Params, seconds: u64, dir: &std::path::Pat
             .as_nanos()
     );
     let p = Pipeline::new(cfg).unwrap();
-    let source = p.open_source().unwrap();
-    let mut opts = RunOptions::new();
-    opts.status = false;
-    opts.duration = Some(Duration::from_secs(seconds));
-    run(&p, source, opts).unwrap();
+    p.run_for(Duration::from_secs(seconds)).unwrap();
 }
 
 /// Scenario 3 of the validation on the robot `truth`, estimated with `model`.

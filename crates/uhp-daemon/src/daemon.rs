@@ -147,6 +147,15 @@ impl Pipeline {
             )),
         })
     }
+
+    /// Run the configured source for `duration` of frame time without the
+    /// status line: a recording, e.g. of an excitation.
+    pub fn run_for(&self, duration: Duration) -> Result<RunSummary, DaemonError> {
+        let mut opts = RunOptions::new();
+        opts.status = false;
+        opts.duration = Some(duration);
+        run(self, self.open_source()?, opts)
+    }
 }
 
 /// How a run is bounded and reported.

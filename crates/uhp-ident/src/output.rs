@@ -265,14 +265,7 @@ impl Identification {
                     .label(labels[k])
                     .legend(move |(x, y)| Circle::new((x + 8, y), 3, c.filled()));
             }
-            chart
-                .configure_series_labels()
-                .position(SeriesLabelPosition::UpperRight)
-                .background_style(WHITE.mix(0.85))
-                .border_style(RGBColor(180, 180, 180))
-                .label_font(("sans-serif", 13))
-                .draw()
-                .map_err(|x| e(&x))?;
+            uhp_plot::draw_legend(&mut chart).map_err(|x| e(&x))?;
         }
         root.present().map_err(|x| e(&x))?;
         Ok(())

@@ -5,7 +5,7 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::time::Duration;
 use uhp_daemon::config::{Config, Pacing};
-use uhp_daemon::daemon::{run, Pipeline, RunOptions};
+use uhp_daemon::daemon::Pipeline;
 
 const CONFIG: &str = concat!(
     env!("CARGO_MANIFEST_DIR"),
@@ -26,11 +26,7 @@ fn record(seconds: u64, dir: &Path) {
     cfg.outputs.mcap_dir = dir.to_path_buf();
     cfg.outputs.service = format!("uhp-test/ident-cli/{}", std::process::id());
     let p = Pipeline::new(cfg).unwrap();
-    let source = p.open_source().unwrap();
-    let mut opts = RunOptions::new();
-    opts.status = false;
-    opts.duration = Some(Duration::from_secs(seconds));
-    run(&p, source, opts).unwrap();
+    p.run_for(Duration::from_secs(seconds)).unwrap();
 }
 
 fn uhp_ident(args: &[&std::ffi::OsStr]) -> std::process::Output {
