@@ -739,7 +739,11 @@ mod tests {
         let e = Config::parse("[bus]\nperiod_us = 1000\nperiod_ms = 1\n", "x.toml").unwrap_err();
         assert_eq!(e.line, Some(3), "{e}");
         assert_eq!(e.key, "period_ms");
-        assert!(e.message.contains("unknown field"), "{e}");
+        assert!(
+            e.message
+                .starts_with("unknown field `period_ms`, expected one of"),
+            "{e}"
+        );
     }
 
     #[test]
@@ -747,6 +751,7 @@ mod tests {
         let e = Config::parse("[outputs]\n\nflush_ms = \"soon\"\n", "x.toml").unwrap_err();
         assert_eq!(e.line, Some(3), "{e}");
         assert_eq!(e.key, "flush_ms");
+        assert_eq!(e.message, "invalid type: string \"soon\", expected u64");
     }
 
     #[test]

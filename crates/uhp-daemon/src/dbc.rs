@@ -484,7 +484,7 @@ mod tests {
         for (body, want) in [
             (
                 "BO_ 256 M: 8 A\n SG_ s : 0|16@1- (1,0) [10|-10] \"\" A\n",
-                "min must not exceed max",
+                "signal s has range [10|-10]: min must not exceed max",
             ),
             (
                 "BO_ 256 M: 8 A\n SG_ a : 0|64@1- (1,0) [0|0] \"\" A\n SG_ b : 8|8@1+ (1,0) [0|0] \"\" A\n",
@@ -495,8 +495,11 @@ mod tests {
                 "signals a and b share bits",
             ),
         ] {
-            let e = Dbc::parse(&format!("{head}{body}")).unwrap_err().to_string();
-            assert!(e.contains(want), "{body}: {e}");
+            let e = Dbc::parse(&format!("{head}{body}")).unwrap_err();
+            assert!(
+                matches!(&e, DbcError::Invalid { message, problem } if message == "M" && problem == want),
+                "{body}: {e}"
+            );
         }
         // Motorola and Intel signals side by side that do not overlap.
         let ok = "BO_ 256 M: 8 A\n SG_ a : 7|16@0- (1,0) [0|0] \"\" A\n SG_ b : 16|8@1+ (1,0) [0|0] \"\" A\n";
