@@ -7,7 +7,8 @@
 use crate::cdr;
 use crate::diag::{Counters, Diagnostics};
 use crate::frame::CanFrame;
-use crate::payload::{estimate_f64_fields, CycleHeader, EstimateMessage};
+use crate::payload::{CycleHeader, EstimateMessage};
+use uhp_dyn::record::{Field, Value, ValueMut};
 use uhp_dyn::Estimate;
 
 pub const TOPIC_CAN: &str = "/uhp/can";
@@ -28,22 +29,27 @@ uint8 dlc
 uint8[8] data
 ";
 
-/// ros2msg text of the estimate message, generated from the payload's field table.
+/// The estimate message's fields: the iceoryx2 payload's header and estimate
+/// fields (`CycleHeader::FIELDS`, `Estimate::FIELDS`), flattened, without
+/// the estimate's `reserved` word.
+fn logged(f: &Field) -> bool {
+    f.name != "reserved"
+}
+
+/// ros2msg text of the estimate message, generated from the payload's field tables.
 pub fn estimate_msg() -> String {
-    let mut s = String::from(
-        "# One estimate per cycle: the iceoryx2 payload, flattened.\n\
-uint32 layout_version\nuint32 cycle_flags\nuint64 sequence\nint32 sync_counter\nuint32 frames\n\
-uint32 missing_messages\nuint32 stale_messages\nuint64 t_first_frame_ns\nuint64 t_close_ns\nuint64 t_publish_ns\n",
-    );
-    let e = Estimate::invalid(0.0, uhp_dyn::Flags::empty());
-    for (name, v) in estimate_f64_fields(&e) {
-        if v.len() == 1 {
-            s += &format!("float64 {name}\n");
+    let mut s = String::from("# One estimate per cycle: the iceoryx2 payload, flattened.\n");
+    for f in CycleHeader::FIELDS.iter().chain(&Estimate::FIELDS) {
+        if !logged(f) {
+            continue;
+        }
+        let t = f.elem.c_name();
+        if f.count == 1 {
+            s += &format!("{t} {}\n", f.name);
         } else {
-            s += &format!("float64[{}] {name}\n", v.len());
+            s += &format!("{t}[{}] {}\n", f.count, f.name);
         }
     }
-    s += "uint32 flags\n";
     s
 }
 
@@ -125,77 +131,64 @@ pub fn decode_frame(data: &[u8]) -> Result<CanFrame, cdr::CdrError> {
     Ok(f)
 }
 
+fn put(w: &mut cdr::Writer<'_>, v: Value<'_>) {
+    match v {
+        Value::F64(x) => x.iter().for_each(|x| w.f64(*x)),
+        Value::U64(x) => x.iter().for_each(|x| w.u64(*x)),
+        Value::U32(x) => x.iter().for_each(|x| w.u32(*x)),
+        Value::I32(x) => x.iter().for_each(|x| w.i32(*x)),
+    }
+}
+
+fn get(r: &mut cdr::Reader<'_>, v: ValueMut<'_>) -> Result<(), cdr::CdrError> {
+    match v {
+        ValueMut::F64(x) => x.iter_mut().try_for_each(|x| {
+            *x = r.f64()?;
+            Ok(())
+        }),
+        ValueMut::U64(x) => x.iter_mut().try_for_each(|x| {
+            *x = r.u64()?;
+            Ok(())
+        }),
+        ValueMut::U32(x) => x.iter_mut().try_for_each(|x| {
+            *x = r.u32()?;
+            Ok(())
+        }),
+        ValueMut::I32(x) => x.iter_mut().try_for_each(|x| {
+            *x = r.i32()?;
+            Ok(())
+        }),
+    }
+}
+
 pub fn encode_estimate(buf: &mut Vec<u8>, m: &EstimateMessage) {
     let mut w = cdr::Writer::new(buf);
-    let h = &m.header;
-    w.u32(h.layout_version);
-    w.u32(h.cycle_flags);
-    w.u64(h.sequence);
-    w.i32(h.sync_counter);
-    w.u32(h.frames);
-    w.u32(h.missing_messages);
-    w.u32(h.stale_messages);
-    w.u64(h.t_first_frame_ns);
-    w.u64(h.t_close_ns);
-    w.u64(h.t_publish_ns);
-    for (_, v) in estimate_f64_fields(&m.estimate) {
-        for x in v {
-            w.f64(*x);
+    for (f, v) in CycleHeader::FIELDS.iter().zip(m.header.values()) {
+        debug_assert!(logged(f));
+        put(&mut w, v);
+    }
+    for (f, v) in Estimate::FIELDS.iter().zip(m.estimate.values()) {
+        if logged(f) {
+            put(&mut w, v);
         }
     }
-    w.u32(m.estimate.flags);
 }
 
 pub fn decode_estimate(data: &[u8]) -> Result<EstimateMessage, cdr::CdrError> {
     let mut r = cdr::Reader::new(data)?;
-    let header = CycleHeader {
-        layout_version: r.u32()?,
-        cycle_flags: r.u32()?,
-        sequence: r.u64()?,
-        sync_counter: r.i32()?,
-        frames: r.u32()?,
-        missing_messages: r.u32()?,
-        stale_messages: r.u32()?,
-        t_first_frame_ns: r.u64()?,
-        t_close_ns: r.u64()?,
-        t_publish_ns: r.u64()?,
+    let mut m = EstimateMessage {
+        header: CycleHeader::default(),
+        estimate: Estimate::invalid(0.0, uhp_dyn::Flags::empty()),
     };
-    let mut e = Estimate::invalid(0.0, uhp_dyn::Flags::empty());
-    let mut vals = [0.0f64; 64];
-    let n: usize = estimate_f64_fields(&e).iter().map(|(_, v)| v.len()).sum();
-    for v in vals.iter_mut().take(n) {
-        *v = r.f64()?;
+    for v in m.header.values_mut() {
+        get(&mut r, v)?;
     }
-    let mut it = vals.iter().copied();
-    let mut fill = |dst: &mut [f64]| {
-        dst.iter_mut()
-            .for_each(|d| *d = it.next().unwrap_or(f64::NAN))
-    };
-    fill(core::slice::from_mut(&mut e.t));
-    fill(&mut e.x_tr);
-    fill(&mut e.q);
-    fill(&mut e.qd);
-    fill(&mut e.qdd);
-    fill(&mut e.x_cn);
-    fill(&mut e.x_cn_dot);
-    fill(&mut e.elongation);
-    fill(&mut e.tension);
-    fill(&mut e.f_tr);
-    fill(&mut e.tau_s);
-    fill(&mut e.tau_c);
-    fill(&mut e.f_cn);
-    fill(&mut e.tau_c_observer);
-    fill(&mut e.f_cn_observer);
-    fill(&mut e.f_cn_unobservable);
-    fill(&mut e.d_ab_from_torque);
-    fill(&mut e.f_tr_tangent_from_f_cn);
-    fill(&mut e.f_tr_tangent);
-    fill(core::slice::from_mut(&mut e.tilt));
-    e.flags = r.u32()?;
-    Ok(EstimateMessage {
-        header,
-        estimate: e,
-    })
+    for (f, v) in Estimate::FIELDS.iter().zip(m.estimate.values_mut()) {
+        if logged(f) {
+            get(&mut r, v)?;
+        }
+    }
+    Ok(m)
 }
 
 pub fn encode_diagnostics(buf: &mut Vec<u8>, d: &Diagnostics) {

@@ -3,6 +3,7 @@
 //! docs/daemon.md and printed by `uhp-daemon layout`.
 
 use crate::assembly::Cycle;
+use uhp_dyn::record::{Field, Value};
 use uhp_dyn::Estimate;
 
 /// Bumped on any change of [`EstimateMessage`]'s layout.
@@ -10,29 +11,30 @@ pub const LAYOUT_VERSION: u32 = 1;
 /// The iceoryx2 type name; a subscriber in another language must use it.
 pub const TYPE_NAME: &str = "uhp::EstimateMessage.v1";
 
-/// Cycle metadata.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
-#[repr(C)]
-pub struct CycleHeader {
-    /// [`LAYOUT_VERSION`].
-    pub layout_version: u32,
-    /// Daemon cycle flags (`diag::cycle_flags`).
-    pub cycle_flags: u32,
-    /// Cycle sequence number, from 0, no gaps.
-    pub sequence: u64,
-    /// SYNC counter of the cycle, -1 without one.
-    pub sync_counter: i32,
-    /// Frames in the cycle (SYNC included).
-    pub frames: u32,
-    /// Bit i: DBC message i expected but missing / holding an old value.
-    pub missing_messages: u32,
-    pub stale_messages: u32,
-    /// SYNC (first frame) timestamp, ns since the Unix epoch.
-    pub t_first_frame_ns: u64,
-    /// When the cycle was closed, ns since the Unix epoch (wall clock).
-    pub t_close_ns: u64,
-    /// When the message was published, ns since the Unix epoch (wall clock).
-    pub t_publish_ns: u64,
+uhp_dyn::layout_record! {
+    /// Cycle metadata.
+    #[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+    pub struct CycleHeader {
+        /// [`LAYOUT_VERSION`].
+        pub layout_version: u32 => "",
+        /// Daemon cycle flags (`diag::cycle_flags`).
+        pub cycle_flags: u32 => "",
+        /// Cycle sequence number, from 0, no gaps.
+        pub sequence: u64 => "",
+        /// SYNC counter of the cycle, -1 without one.
+        pub sync_counter: i32 => "",
+        /// Frames in the cycle (SYNC included).
+        pub frames: u32 => "",
+        /// Bit i: DBC message i expected but missing / holding an old value.
+        pub missing_messages: u32 => "",
+        pub stale_messages: u32 => "",
+        /// SYNC (first frame) timestamp, ns since the Unix epoch.
+        pub t_first_frame_ns: u64 => "ns",
+        /// When the cycle was closed, ns since the Unix epoch (wall clock).
+        pub t_close_ns: u64 => "ns",
+        /// When the message was published, ns since the Unix epoch (wall clock).
+        pub t_publish_ns: u64 => "ns",
+    }
 }
 
 /// One cycle's output.
@@ -72,116 +74,50 @@ impl EstimateMessage {
     }
 }
 
-/// The f64 fields of an `Estimate`, in memory order: one table drives the
-/// MCAP schema, the CDR encoding and the layout description. `flags` and
-/// `reserved` (u32) follow them.
-pub fn estimate_f64_fields(e: &Estimate) -> [(&'static str, &[f64]); 20] {
-    [
-        ("t", core::slice::from_ref(&e.t)),
-        ("x_tr", &e.x_tr),
-        ("q", &e.q),
-        ("qd", &e.qd),
-        ("qdd", &e.qdd),
-        ("x_cn", &e.x_cn),
-        ("x_cn_dot", &e.x_cn_dot),
-        ("elongation", &e.elongation),
-        ("tension", &e.tension),
-        ("f_tr", &e.f_tr),
-        ("tau_s", &e.tau_s),
-        ("tau_c", &e.tau_c),
-        ("f_cn", &e.f_cn),
-        ("tau_c_observer", &e.tau_c_observer),
-        ("f_cn_observer", &e.f_cn_observer),
-        ("f_cn_unobservable", &e.f_cn_unobservable),
-        ("d_ab_from_torque", &e.d_ab_from_torque),
-        ("f_tr_tangent_from_f_cn", &e.f_tr_tangent_from_f_cn),
-        ("f_tr_tangent", &e.f_tr_tangent),
-        ("tilt", core::slice::from_ref(&e.tilt)),
-    ]
+/// The f64 fields of an `Estimate` with their values, in memory order (from
+/// `Estimate::FIELDS`; `flags` and `reserved`, u32, follow them).
+pub fn estimate_f64_fields(e: &Estimate) -> impl Iterator<Item = (&'static str, &[f64])> {
+    let fields: &'static [Field] = &Estimate::FIELDS;
+    fields.iter().zip(e.values()).filter_map(|(f, v)| match v {
+        Value::F64(x) => Some((f.name, x)),
+        _ => None,
+    })
 }
 
-/// One field of the layout: name, C type, element count, byte offset.
+/// One field of the message layout: name (`header.*` / `estimate.*`), C type
+/// (`Elem::c_name`), element count, byte offset, unit.
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub struct FieldLayout {
     pub name: String,
     pub ctype: &'static str,
     pub count: usize,
     pub offset: usize,
+    pub unit: &'static str,
 }
 
-/// The byte layout of [`EstimateMessage`], computed from the Rust type.
+/// The byte layout of [`EstimateMessage`], from the field tables of its parts.
 pub fn layout() -> Vec<FieldLayout> {
     use core::mem::offset_of;
-    let h = |name: &str, ctype, offset| FieldLayout {
-        name: format!("header.{name}"),
-        ctype,
-        count: 1,
-        offset,
+    let part = |prefix: &'static str, base: usize, fields: &'static [Field]| {
+        fields.iter().map(move |f| FieldLayout {
+            name: format!("{prefix}.{}", f.name),
+            ctype: f.elem.c_name(),
+            count: f.count,
+            offset: base + f.offset,
+            unit: f.unit,
+        })
     };
-    let mut v = vec![
-        h(
-            "layout_version",
-            "uint32",
-            offset_of!(CycleHeader, layout_version),
-        ),
-        h(
-            "cycle_flags",
-            "uint32",
-            offset_of!(CycleHeader, cycle_flags),
-        ),
-        h("sequence", "uint64", offset_of!(CycleHeader, sequence)),
-        h(
-            "sync_counter",
-            "int32",
-            offset_of!(CycleHeader, sync_counter),
-        ),
-        h("frames", "uint32", offset_of!(CycleHeader, frames)),
-        h(
-            "missing_messages",
-            "uint32",
-            offset_of!(CycleHeader, missing_messages),
-        ),
-        h(
-            "stale_messages",
-            "uint32",
-            offset_of!(CycleHeader, stale_messages),
-        ),
-        h(
-            "t_first_frame_ns",
-            "uint64",
-            offset_of!(CycleHeader, t_first_frame_ns),
-        ),
-        h("t_close_ns", "uint64", offset_of!(CycleHeader, t_close_ns)),
-        h(
-            "t_publish_ns",
-            "uint64",
-            offset_of!(CycleHeader, t_publish_ns),
-        ),
-    ];
-    let base = offset_of!(EstimateMessage, estimate);
-    let e = Estimate::invalid(0.0, uhp_dyn::Flags::empty());
-    let start = &e as *const Estimate as usize;
-    for (name, vals) in estimate_f64_fields(&e) {
-        v.push(FieldLayout {
-            name: format!("estimate.{name}"),
-            ctype: "float64",
-            count: vals.len(),
-            offset: base + (vals.as_ptr() as usize - start),
-        });
-    }
-    v.push(FieldLayout {
-        name: "estimate.flags".into(),
-        ctype: "uint32",
-        count: 1,
-        offset: base + offset_of!(Estimate, flags),
-    });
-    v.push(FieldLayout {
-        name: "estimate.reserved".into(),
-        ctype: "uint32",
-        count: 1,
-        offset: base + offset_of!(Estimate, reserved),
-    });
-    v
+    part(
+        "header",
+        offset_of!(EstimateMessage, header),
+        &CycleHeader::FIELDS,
+    )
+    .chain(part(
+        "estimate",
+        offset_of!(EstimateMessage, estimate),
+        &Estimate::FIELDS,
+    ))
+    .collect()
 }
 
 #[cfg(test)]
@@ -192,6 +128,26 @@ mod tests {
     fn layout_is_dense_and_covers_the_struct() {
         let l = layout();
         let size = |f: &FieldLayout| f.count * if f.ctype.ends_with("64") { 8 } else { 4 };
+        // The wire format: these offsets and sizes are what subscribers map.
+        assert_eq!(core::mem::size_of::<EstimateMessage>(), 472);
+        let at = |n: &str| l.iter().find(|f| f.name == n).expect(n).offset;
+        assert_eq!(
+            [
+                at("header.sync_counter"),
+                at("header.t_publish_ns"),
+                at("estimate.t")
+            ],
+            [16, 48, 56]
+        );
+        assert_eq!(
+            [
+                at("estimate.f_cn"),
+                at("estimate.tilt"),
+                at("estimate.flags"),
+                at("estimate.reserved")
+            ],
+            [304, 456, 464, 468]
+        );
         let mut end = 0;
         for f in &l {
             assert_eq!(f.offset, end, "gap before {}", f.name);
@@ -200,5 +156,80 @@ mod tests {
         assert_eq!(end, core::mem::size_of::<EstimateMessage>());
         assert_eq!(core::mem::size_of::<CycleHeader>(), 56);
         assert_eq!(core::mem::align_of::<EstimateMessage>(), 8);
+    }
+
+    /// The rows of the markdown table whose header line is `header`, as cells
+    /// (trimmed, backticks removed).
+    fn markdown_table(text: &str, header: &str) -> Vec<Vec<String>> {
+        let mut lines = text.lines().skip_while(|l| l.trim() != header);
+        assert!(lines.next().is_some(), "no table `{header}`");
+        lines
+            .skip(1) // |---|
+            .take_while(|l| l.starts_with('|'))
+            .map(|l| {
+                l.trim()
+                    .trim_matches('|')
+                    .split('|')
+                    .map(|c| c.trim().replace('`', ""))
+                    .collect()
+            })
+            .collect()
+    }
+
+    fn docs_type(f: &FieldLayout) -> String {
+        use uhp_dyn::record::Elem;
+        let e = [Elem::F64, Elem::U64, Elem::U32, Elem::I32]
+            .into_iter()
+            .find(|e| e.c_name() == f.ctype)
+            .expect("a known element type");
+        match f.count {
+            1 => e.rust_name().to_string(),
+            n => format!("{}[{n}]", e.rust_name()),
+        }
+    }
+
+    /// docs/daemon.md's payload table is written by hand: it must list the
+    /// fields of the tables, in order, with their offsets, types and units,
+    /// and state the message's size and alignment.
+    #[test]
+    fn the_docs_table_is_the_layout() {
+        let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../../docs/daemon.md");
+        let text = std::fs::read_to_string(path).expect("docs/daemon.md");
+        let rows = markdown_table(&text, "| offset | type | field | unit | meaning |");
+        let want: Vec<Vec<String>> = layout()
+            .iter()
+            .map(|f| {
+                vec![
+                    f.offset.to_string(),
+                    docs_type(f),
+                    f.name.clone(),
+                    f.unit.to_string(),
+                ]
+            })
+            .collect();
+        let got: Vec<Vec<String>> = rows.iter().map(|r| r[..4.min(r.len())].to_vec()).collect();
+        for (i, w) in want.iter().enumerate() {
+            assert_eq!(
+                got.get(i),
+                Some(w),
+                "docs/daemon.md payload table, row {}: expected | {} |",
+                i + 1,
+                w.join(" | ")
+            );
+        }
+        assert_eq!(
+            got.len(),
+            want.len(),
+            "docs/daemon.md payload table: extra rows"
+        );
+        let size = format!(
+            "size\n{} bytes, alignment {}",
+            core::mem::size_of::<EstimateMessage>(),
+            core::mem::align_of::<EstimateMessage>()
+        );
+        assert!(
+            text.contains(&size) || text.contains(&size.replace('\n', " ")),
+            "docs/daemon.md should state `{size}`"
+        );
     }
 }

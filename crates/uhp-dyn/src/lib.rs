@@ -27,6 +27,7 @@ pub mod filter;
 pub mod monitor;
 pub mod observer;
 pub mod pantograph;
+pub mod record;
 pub mod sea;
 pub mod types;
 
@@ -43,5 +44,5 @@ pub use sea::{
     elongation_from_motor_torque, motor_torque, spring_torque_from_motor, spring_torques, tensions,
     transmission_force, transmission_force_from_directions,
 };
-pub use types::{Estimate, Flags, InclinometerKind, Sample};
+pub use types::{Estimate, Flags, InclinometerKind, Sample, FLAG_NAMES};
 pub use uhp_kin;

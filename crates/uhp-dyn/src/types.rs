@@ -1,7 +1,9 @@
 //! The estimator's input sample, its output estimate and the status flags.
 //!
 //! `Estimate` is `#[repr(C)]` and all-f64 (plus flags) so that the daemon can
-//! publish it zero-copy and Python can map it with a `ctypes.Structure`.
+//! publish it zero-copy and Python can map it with a `ctypes.Structure`; its
+//! field table `Estimate::FIELDS` ([`crate::record`]) is the one description
+//! of that layout.
 
 /// One sensor sample, as a controller sees it every millisecond.
 ///
@@ -54,42 +56,64 @@ pub enum InclinometerKind {
 #[repr(transparent)]
 pub struct Flags(pub u32);
 
-impl Flags {
+/// Declares the single-bit flags as `Flags` constants and, from the same
+/// list, [`FLAG_NAMES`].
+macro_rules! flag_bits {
+    ($( $(#[$doc:meta])* $name:ident = $bit:expr ),* $(,)?) => {
+        impl Flags {
+            $( $(#[$doc])* pub const $name: Flags = Flags(1 << $bit); )*
+        }
+        /// Every single-bit flag with its name, lowest bit first (the names
+        /// the Python package and the docs use).
+        pub const FLAG_NAMES: [(&str, u32); [$(stringify!($name)),*].len()] =
+            [$((stringify!($name), 1 << $bit)),*];
+    };
+}
+
+flag_bits! {
     /// At least one cable is slack (its tension would be <= 0).
-    pub const SLACK: Flags = Flags(1 << 0);
+    SLACK = 0,
     /// The bar is within `near_singular_margin` of the workspace edge.
-    pub const NEAR_SINGULAR: Flags = Flags(1 << 1);
+    NEAR_SINGULAR = 1,
     /// The measured pose is at or beyond the workspace edge, or SEA forward
     /// kinematics has no solution. Before the filter has a pose the outputs
     /// are NaN; once it runs it predicts, and the outputs are finite but rest
     /// on the prediction (PREDICTED_ONLY is set too).
-    pub const OUT_OF_WORKSPACE: Flags = Flags(1 << 2);
+    OUT_OF_WORKSPACE = 2,
     /// A channel was absent or NaN in this sample.
-    pub const MISSING_INPUT: Flags = Flags(1 << 3);
+    MISSING_INPUT = 3,
     /// A channel was older than the stale limit (set by the caller that
     /// assembles samples, e.g. the daemon).
-    pub const STALE_INPUT: Flags = Flags(1 << 4);
+    STALE_INPUT = 4,
     /// The potentiometers disagree with the motor-torque prediction (docs/model.md
     /// Sec. 5, the test-2 virtual sensor) or with the inclinometer beyond the threshold.
-    pub const SENSOR_DISAGREEMENT: Flags = Flags(1 << 5);
+    SENSOR_DISAGREEMENT = 5,
     /// No pose measurement this sample: the filter only predicted.
-    pub const PREDICTED_ONLY: Flags = Flags(1 << 6);
+    PREDICTED_ONLY = 6,
     /// Time did not increase, or jumped: the filter was reset or held.
-    pub const TIME_JUMP: Flags = Flags(1 << 7);
+    TIME_JUMP = 7,
     /// The filter is still converging after a (re)start.
-    pub const WARMING_UP: Flags = Flags(1 << 8);
+    WARMING_UP = 8,
     /// A sensor value was outside its physical range and was rejected.
-    pub const OUT_OF_RANGE: Flags = Flags(1 << 9);
+    OUT_OF_RANGE = 9,
     /// The dynamic outputs (tau_c, F_Cn) could not be computed.
-    pub const DYNAMICS_INVALID: Flags = Flags(1 << 10);
+    DYNAMICS_INVALID = 10,
     /// Set by the daemon: the cycle is missing frames or closed by timeout.
-    pub const INCOMPLETE_CYCLE: Flags = Flags(1 << 11);
+    INCOMPLETE_CYCLE = 11,
     /// A sensor reading stayed bit-identical while the other sensors say it
     /// should have moved (see `monitor`; which one: `Estimator::stuck_channels`).
-    pub const SENSOR_STUCK: Flags = Flags(1 << 12);
-    /// Slack mask: bit 16 + i for spring i (A, B, C, D).
-    pub const SLACK_A: Flags = Flags(1 << 16);
+    SENSOR_STUCK = 12,
+    /// Spring A is slack (bit 16 + i for spring i = A..D, see [`Flags::slack`]).
+    SLACK_A = 16,
+    /// Spring B is slack.
+    SLACK_B = 17,
+    /// Spring C is slack.
+    SLACK_C = 18,
+    /// Spring D is slack.
+    SLACK_D = 19,
+}
 
+impl Flags {
     pub const fn empty() -> Self {
         Flags(0)
     }
@@ -135,58 +159,60 @@ impl core::ops::BitOr for Flags {
     }
 }
 
-/// One estimate per sample. Quantities that could not be computed are NaN and
-/// a flag says why (never a silent NaN).
-#[derive(Clone, Copy, Debug, PartialEq)]
-#[repr(C)]
-pub struct Estimate {
-    /// Sample time (s).
-    pub t: f64,
-    /// Transmission point x_Tr (m).
-    pub x_tr: [f64; 3],
-    /// Generalized coordinates q = (alpha, beta) (rad), filtered.
-    pub q: [f64; 2],
-    /// q' (rad/s).
-    pub qd: [f64; 2],
-    /// q'' (rad/s^2).
-    pub qdd: [f64; 2],
-    /// Contact point x_Cn (m), Eq. 14.
-    pub x_cn: [f64; 3],
-    /// Contact-point velocity x_Cn' = J_Cn q' (m/s).
-    pub x_cn_dot: [f64; 3],
-    /// Spring elongations dA..dD (m).
-    pub elongation: [f64; 4],
-    /// Cable tensions T_A..T_D (N), zero when slack.
-    pub tension: [f64; 4],
-    /// Force of the cables on the pantograph at P_Tr, Eq. 10 (N).
-    pub f_tr: [f64; 3],
-    /// Spring torques on the drums, corrected Eq. 12 (N m).
-    pub tau_s: [f64; 2],
-    /// Generalized contact force by inverse dynamics, tau_c = M q'' + c + g - J_Tr^T F_Tr.
-    pub tau_c: [f64; 2],
-    /// Minimum-norm F_Cn from tau_c (N): the observable part.
-    pub f_cn: [f64; 3],
-    /// Generalized contact force by the momentum observer.
-    pub tau_c_observer: [f64; 2],
-    /// Minimum-norm F_Cn from the observer (N).
-    pub f_cn_observer: [f64; 3],
-    /// Unit normal of the plane the handle moves in: the direction of F_Cn
-    /// that no model can see.
-    pub f_cn_unobservable: [f64; 3],
-    /// Spring elongations dA, dB predicted from motor torque through Eqs. 11-12
-    /// (the paper's test-2 virtual sensor); NaN without motor torques.
-    pub d_ab_from_torque: [f64; 2],
-    /// Tangential F_Tr from the pantograph model and a measured F_Cn (the
-    /// paper's test 3); NaN without a force sensor.
-    pub f_tr_tangent_from_f_cn: [f64; 3],
-    /// Tangential part of the SEA model's F_Tr, J_Tr (J_Tr^T J_Tr)^-1 J_Tr^T F_Tr.
-    pub f_tr_tangent: [f64; 3],
-    /// Tilt of the actuated bar (rad).
-    pub tilt: f64,
-    /// Status bits, see [`Flags`].
-    pub flags: u32,
-    /// Reserved, zero (keeps the struct 8-byte aligned without padding).
-    pub reserved: u32,
+crate::layout_record! {
+    /// One estimate per sample. Quantities that could not be computed are NaN
+    /// and a flag says why (never a silent NaN). `#[repr(C)]`, no padding; its
+    /// fields with offsets and units: `Estimate::FIELDS`.
+    #[derive(Clone, Copy, Debug, PartialEq)]
+    pub struct Estimate {
+        /// Sample time (s).
+        pub t: f64 => "s",
+        /// Transmission point x_Tr (m).
+        pub x_tr: [f64; 3] => "m",
+        /// Generalized coordinates q = (alpha, beta) (rad), filtered.
+        pub q: [f64; 2] => "rad",
+        /// q' (rad/s).
+        pub qd: [f64; 2] => "rad/s",
+        /// q'' (rad/s^2).
+        pub qdd: [f64; 2] => "rad/s^2",
+        /// Contact point x_Cn (m), Eq. 14.
+        pub x_cn: [f64; 3] => "m",
+        /// Contact-point velocity x_Cn' = J_Cn q' (m/s).
+        pub x_cn_dot: [f64; 3] => "m/s",
+        /// Spring elongations dA..dD (m).
+        pub elongation: [f64; 4] => "m",
+        /// Cable tensions T_A..T_D (N), zero when slack.
+        pub tension: [f64; 4] => "N",
+        /// Force of the cables on the pantograph at P_Tr, Eq. 10 (N).
+        pub f_tr: [f64; 3] => "N",
+        /// Spring torques on the drums, corrected Eq. 12 (N m).
+        pub tau_s: [f64; 2] => "N m",
+        /// Generalized contact force by inverse dynamics, tau_c = M q'' + c + g - J_Tr^T F_Tr.
+        pub tau_c: [f64; 2] => "N m",
+        /// Minimum-norm F_Cn from tau_c (N): the observable part.
+        pub f_cn: [f64; 3] => "N",
+        /// Generalized contact force by the momentum observer.
+        pub tau_c_observer: [f64; 2] => "N m",
+        /// Minimum-norm F_Cn from the observer (N).
+        pub f_cn_observer: [f64; 3] => "N",
+        /// Unit normal of the plane the handle moves in: the direction of F_Cn
+        /// that no model can see.
+        pub f_cn_unobservable: [f64; 3] => "",
+        /// Spring elongations dA, dB predicted from motor torque through Eqs. 11-12
+        /// (the paper's test-2 virtual sensor); NaN without motor torques.
+        pub d_ab_from_torque: [f64; 2] => "m",
+        /// Tangential F_Tr from the pantograph model and a measured F_Cn (the
+        /// paper's test 3); NaN without a force sensor.
+        pub f_tr_tangent_from_f_cn: [f64; 3] => "N",
+        /// Tangential part of the SEA model's F_Tr, J_Tr (J_Tr^T J_Tr)^-1 J_Tr^T F_Tr.
+        pub f_tr_tangent: [f64; 3] => "N",
+        /// Tilt of the actuated bar (rad).
+        pub tilt: f64 => "rad",
+        /// Status bits, see [`Flags`].
+        pub flags: u32 => "",
+        /// Reserved, zero (keeps the struct 8-byte aligned without padding).
+        pub reserved: u32 => "",
+    }
 }
 
 impl Estimate {
@@ -220,5 +246,41 @@ impl Estimate {
     }
     pub fn flags(&self) -> Flags {
         Flags(self.flags)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::record;
+
+    #[test]
+    fn flag_names_are_distinct_single_bits_and_the_constants() {
+        let mut seen = 0u32;
+        for (name, bit) in FLAG_NAMES {
+            assert_eq!(bit.count_ones(), 1, "{name}");
+            assert_eq!(seen & bit, 0, "{name} reuses a bit");
+            seen |= bit;
+        }
+        for i in 0..4 {
+            assert_eq!(
+                FLAG_NAMES[13 + i],
+                (
+                    ["SLACK_A", "SLACK_B", "SLACK_C", "SLACK_D"][i],
+                    Flags::slack(i).0
+                )
+            );
+        }
+        assert_eq!(seen & Flags::UNTRUSTED.0, Flags::UNTRUSTED.0);
+    }
+
+    #[test]
+    fn the_estimate_table_covers_the_struct() {
+        let f = Estimate::FIELDS;
+        assert_eq!(f[0].name, "t");
+        assert_eq!(f[f.len() - 1].name, "reserved");
+        let end = f[f.len() - 1].offset + f[f.len() - 1].size();
+        assert_eq!(end, core::mem::size_of::<Estimate>());
+        assert_eq!(f.iter().filter(|f| f.elem == record::Elem::F64).count(), 20);
     }
 }

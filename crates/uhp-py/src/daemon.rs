@@ -5,7 +5,8 @@
 use crate::convert::{from_py, merge_kwargs, to_py};
 use crate::params::PyParams;
 use crate::records::{
-    estimate_layout, samples_to_py, write_estimate, Field, Kind, Layout, Rows, Writer,
+    estimate_layout, samples_to_py, table_to_py, write_estimate, write_record, Field, Kind, Layout,
+    Rows, Writer,
 };
 use core::mem::{offset_of, size_of};
 use numpy::{PyArrayMethods, PyUntypedArrayMethods};
@@ -39,70 +40,9 @@ pub const DEFAULT_DBC: &str = include_str!("../../../config/uhp.dbc");
 
 // ---- record layouts -------------------------------------------------------------
 
-/// `CycleHeader` as laid out by rustc (`#[repr(C)]`).
+/// `CycleHeader` as laid out by rustc (`#[repr(C)]`), from its table.
 pub fn header_layout() -> Layout {
-    // Destructured so that a new header field is a compile error here.
-    let CycleHeader {
-        layout_version: _,
-        cycle_flags: _,
-        sequence: _,
-        sync_counter: _,
-        frames: _,
-        missing_messages: _,
-        stale_messages: _,
-        t_first_frame_ns: _,
-        t_close_ns: _,
-        t_publish_ns: _,
-    } = CycleHeader::default();
-    let f = |name, kind, offset| Field {
-        name,
-        kind,
-        count: 1,
-        offset,
-    };
-    Layout {
-        fields: vec![
-            f(
-                "layout_version",
-                Kind::U32,
-                offset_of!(CycleHeader, layout_version),
-            ),
-            f(
-                "cycle_flags",
-                Kind::U32,
-                offset_of!(CycleHeader, cycle_flags),
-            ),
-            f("sequence", Kind::U64, offset_of!(CycleHeader, sequence)),
-            f(
-                "sync_counter",
-                Kind::I32,
-                offset_of!(CycleHeader, sync_counter),
-            ),
-            f("frames", Kind::U32, offset_of!(CycleHeader, frames)),
-            f(
-                "missing_messages",
-                Kind::U32,
-                offset_of!(CycleHeader, missing_messages),
-            ),
-            f(
-                "stale_messages",
-                Kind::U32,
-                offset_of!(CycleHeader, stale_messages),
-            ),
-            f(
-                "t_first_frame_ns",
-                Kind::U64,
-                offset_of!(CycleHeader, t_first_frame_ns),
-            ),
-            f("t_close_ns", Kind::U64, offset_of!(CycleHeader, t_close_ns)),
-            f(
-                "t_publish_ns",
-                Kind::U64,
-                offset_of!(CycleHeader, t_publish_ns),
-            ),
-        ],
-        itemsize: size_of::<CycleHeader>(),
-    }
+    Layout::of_table(&CycleHeader::FIELDS, size_of::<CycleHeader>())
 }
 
 /// `EstimateMessage` (what the daemon publishes and logs): header, estimate.
@@ -151,24 +91,15 @@ pub fn frame_layout() -> Layout {
 }
 
 pub fn messages_to_py<'py>(py: Python<'py>, ms: &[EstimateMessage]) -> PyResult<Bound<'py, PyAny>> {
-    let hl = header_layout();
-    let h = Writer {
-        layout: &hl,
-        base: offset_of!(EstimateMessage, header),
-    };
     let mut rows = Rows::new(size_of::<EstimateMessage>(), ms.len());
     for (i, m) in ms.iter().enumerate() {
-        let c = &m.header;
-        h.u32(&mut rows, i, "layout_version", c.layout_version);
-        h.u32(&mut rows, i, "cycle_flags", c.cycle_flags);
-        h.u64(&mut rows, i, "sequence", c.sequence);
-        h.i32(&mut rows, i, "sync_counter", c.sync_counter);
-        h.u32(&mut rows, i, "frames", c.frames);
-        h.u32(&mut rows, i, "missing_messages", c.missing_messages);
-        h.u32(&mut rows, i, "stale_messages", c.stale_messages);
-        h.u64(&mut rows, i, "t_first_frame_ns", c.t_first_frame_ns);
-        h.u64(&mut rows, i, "t_close_ns", c.t_close_ns);
-        h.u64(&mut rows, i, "t_publish_ns", c.t_publish_ns);
+        write_record(
+            &mut rows,
+            i,
+            offset_of!(EstimateMessage, header),
+            &CycleHeader::FIELDS,
+            &m.header.values(),
+        );
         write_estimate(
             &mut rows,
             i,
@@ -981,6 +912,7 @@ pub fn add(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(identify, m)?)?;
     m.add_function(wrap_pyfunction!(message_layout, m)?)?;
     m.add("HEADER_DTYPE", header_layout().dtype(py)?)?;
+    m.add("HEADER_FIELDS", table_to_py(&CycleHeader::FIELDS))?;
     m.add("MESSAGE_DTYPE", message_dtype(py)?)?;
     m.add("CAN_FRAME_DTYPE", frame_layout().dtype(py)?)?;
     m.add("MESSAGE_TYPE_NAME", TYPE_NAME)?;

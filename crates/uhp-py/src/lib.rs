@@ -67,6 +67,10 @@ fn _uhp(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(array::get_num_threads, m)?)?;
     m.add("SAMPLE_DTYPE", records::sample_layout().dtype(py)?)?;
     m.add("ESTIMATE_DTYPE", records::estimate_layout().dtype(py)?)?;
+    m.add(
+        "ESTIMATE_FIELDS",
+        records::table_to_py(&uhp_dyn::Estimate::FIELDS),
+    )?;
     m.add("TRUTH_DTYPE", records::truth_layout().dtype(py)?)?;
     m.add("GRAVITY", uhp_kin::GRAVITY)?;
     flags(m)?;
@@ -74,31 +78,15 @@ fn _uhp(m: &Bound<'_, PyModule>) -> PyResult<()> {
     Ok(())
 }
 
-/// The Estimate flag bits (uhp_dyn::Flags) as module constants FLAG_*.
+/// The Estimate flag bits (uhp_dyn::FLAG_NAMES) as module constants FLAG_*
+/// and the dict FLAG_NAMES; FLAG_UNTRUSTED is the mask of the untrusted ones.
 fn flags(m: &Bound<'_, PyModule>) -> PyResult<()> {
-    use uhp_dyn::Flags as F;
-    let all = [
-        ("SLACK", F::SLACK),
-        ("NEAR_SINGULAR", F::NEAR_SINGULAR),
-        ("OUT_OF_WORKSPACE", F::OUT_OF_WORKSPACE),
-        ("MISSING_INPUT", F::MISSING_INPUT),
-        ("STALE_INPUT", F::STALE_INPUT),
-        ("SENSOR_DISAGREEMENT", F::SENSOR_DISAGREEMENT),
-        ("PREDICTED_ONLY", F::PREDICTED_ONLY),
-        ("TIME_JUMP", F::TIME_JUMP),
-        ("WARMING_UP", F::WARMING_UP),
-        ("OUT_OF_RANGE", F::OUT_OF_RANGE),
-        ("DYNAMICS_INVALID", F::DYNAMICS_INVALID),
-        ("INCOMPLETE_CYCLE", F::INCOMPLETE_CYCLE),
-        ("SENSOR_STUCK", F::SENSOR_STUCK),
-        ("SLACK_A", F::slack(0)),
-        ("SLACK_B", F::slack(1)),
-        ("SLACK_C", F::slack(2)),
-        ("SLACK_D", F::slack(3)),
-        ("UNTRUSTED", F::UNTRUSTED),
-    ];
-    for (name, f) in all {
-        m.add(format!("FLAG_{name}").as_str(), f.0)?;
+    let names = pyo3::types::PyDict::new(m.py());
+    for (name, bit) in uhp_dyn::FLAG_NAMES {
+        m.add(format!("FLAG_{name}").as_str(), bit)?;
+        names.set_item(name, bit)?;
     }
+    m.add("FLAG_NAMES", names)?;
+    m.add("FLAG_UNTRUSTED", uhp_dyn::Flags::UNTRUSTED.0)?;
     Ok(())
 }

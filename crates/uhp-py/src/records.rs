@@ -7,11 +7,12 @@
 //! packed into words) and handed to numpy as one f64 buffer viewed with the
 //! dtype: no copy, no unsafe.
 use crate::array::{arg_opts, common_n, Arg};
-use core::mem::{offset_of, size_of};
+use core::mem::size_of;
 use numpy::PyArray1;
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList, PyTuple};
+use uhp_dyn::record::{Elem, Field as TableField, Value};
 use uhp_dyn::{Estimate, Sample};
 use uhp_sim::Truth;
 
@@ -218,108 +219,80 @@ pub fn sample_layout() -> Layout {
     )
 }
 
-macro_rules! estimate_fields {
-    ($($f:ident : $k:expr),* $(,)?) => {
-        /// The f64 fields of `Estimate` with their element counts, in order.
-        const ESTIMATE_F64: &[(&str, usize, usize)] =
-            &[$((stringify!($f), $k, offset_of!(Estimate, $f))),*];
-        /// Write one Estimate at byte offset `base` (a multiple of 8) of each
-        /// row. The record is taken as one fixed-size array, so every offset
-        /// is a constant and nothing is bounds-checked per field (field by
-        /// field through `Rows` this was 9 % of `Estimator.run`).
-        pub fn write_estimate(rows: &mut Rows, row: usize, base: usize, e: &Estimate) {
-            const W: usize = size_of::<Estimate>() / 8;
-            debug_assert!(base.is_multiple_of(8));
-            let at = row * rows.words + base / 8;
-            let r: &mut [f64; W] = (&mut rows.buf[at..at + W])
-                .try_into()
-                .expect("a whole Estimate inside the row");
-            $( {
-                const O: usize = offset_of!(Estimate, $f) / 8;
-                r[O..O + $k].copy_from_slice(F64s::as_f64s(&e.$f));
-            } )*
-            // flags and reserved: the two u32 of the last word.
-            const _: () = assert!(
-                offset_of!(Estimate, flags) % 8 == 0
-                    && offset_of!(Estimate, reserved) == offset_of!(Estimate, flags) + 4
-            );
-            let mut word = [0u8; 8];
-            word[..4].copy_from_slice(&e.flags.to_ne_bytes());
-            word[4..].copy_from_slice(&e.reserved.to_ne_bytes());
-            r[offset_of!(Estimate, flags) / 8] = f64::from_ne_bytes(word);
+impl From<Elem> for Kind {
+    fn from(e: Elem) -> Kind {
+        match e {
+            Elem::F64 => Kind::F64,
+            Elem::U64 => Kind::U64,
+            Elem::U32 => Kind::U32,
+            Elem::I32 => Kind::I32,
         }
-        // Every byte of Estimate is covered: a field added to the Rust struct
-        // and not listed here fails to compile.
-        const _: () = assert!(
-            0 $(+ 8 * $k)* + 2 * size_of::<u32>() == size_of::<Estimate>()
-        );
-    };
-}
-
-trait F64s {
-    fn as_f64s(&self) -> &[f64];
-}
-impl F64s for f64 {
-    fn as_f64s(&self) -> &[f64] {
-        core::slice::from_ref(self)
-    }
-}
-impl<const N: usize> F64s for [f64; N] {
-    fn as_f64s(&self) -> &[f64] {
-        self
     }
 }
 
-estimate_fields!(
-    t: 1,
-    x_tr: 3,
-    q: 2,
-    qd: 2,
-    qdd: 2,
-    x_cn: 3,
-    x_cn_dot: 3,
-    elongation: 4,
-    tension: 4,
-    f_tr: 3,
-    tau_s: 2,
-    tau_c: 2,
-    f_cn: 3,
-    tau_c_observer: 2,
-    f_cn_observer: 3,
-    f_cn_unobservable: 3,
-    d_ab_from_torque: 2,
-    f_tr_tangent_from_f_cn: 3,
-    f_tr_tangent: 3,
-    tilt: 1,
-);
+impl Layout {
+    /// A `#[repr(C)]` record from its field table (`layout_record!`).
+    pub fn of_table(fields: &'static [TableField], itemsize: usize) -> Layout {
+        Layout {
+            fields: fields
+                .iter()
+                .map(|f| Field {
+                    name: f.name,
+                    kind: f.elem.into(),
+                    count: f.count,
+                    offset: f.offset,
+                })
+                .collect(),
+            itemsize,
+        }
+    }
+}
 
-/// `Estimate` exactly as laid out by rustc (`#[repr(C)]`).
-pub fn estimate_layout() -> Layout {
-    let mut fields: Vec<Field> = ESTIMATE_F64
+/// A field table as Python tuples `(name, offset, type, count, unit)`
+/// (`type`: "float64", "uint64", "uint32" or "int32", a numpy type name).
+pub fn table_to_py(
+    fields: &[TableField],
+) -> Vec<(&'static str, usize, &'static str, usize, &'static str)> {
+    fields
         .iter()
-        .map(|(name, count, offset)| Field {
-            name,
-            kind: Kind::F64,
-            count: *count,
-            offset: *offset,
-        })
-        .collect();
-    fields.push(Field {
-        name: "flags",
-        kind: Kind::U32,
-        count: 1,
-        offset: offset_of!(Estimate, flags),
-    });
-    fields.push(Field {
-        name: "reserved",
-        kind: Kind::U32,
-        count: 1,
-        offset: offset_of!(Estimate, reserved),
-    });
-    Layout {
-        fields,
-        itemsize: size_of::<Estimate>(),
+        .map(|f| (f.name, f.offset, f.elem.c_name(), f.count, f.unit))
+        .collect()
+}
+
+/// Write one `layout_record!` record (its table and `values()`) at byte
+/// offset `base` of a row: no lookup by name, no allocation.
+pub fn write_record(
+    rows: &mut Rows,
+    row: usize,
+    base: usize,
+    fields: &[TableField],
+    values: &[Value<'_>],
+) {
+    for (f, v) in fields.iter().zip(values) {
+        let at = base + f.offset;
+        match *v {
+            Value::F64(x) => rows.f64s(row, at, x),
+            Value::U64(x) => {
+                (0..x.len()).for_each(|k| rows.bytes(row, at + 8 * k, &x[k].to_ne_bytes()))
+            }
+            Value::U32(x) => {
+                (0..x.len()).for_each(|k| rows.bytes(row, at + 4 * k, &x[k].to_ne_bytes()))
+            }
+            Value::I32(x) => {
+                (0..x.len()).for_each(|k| rows.bytes(row, at + 4 * k, &x[k].to_ne_bytes()))
+            }
+        }
     }
+}
+
+/// Write one Estimate at byte offset `base` (a multiple of 8) of a row.
+pub fn write_estimate(rows: &mut Rows, row: usize, base: usize, e: &Estimate) {
+    write_record(rows, row, base, &Estimate::FIELDS, &e.values());
+}
+
+/// `Estimate` exactly as laid out by rustc (`#[repr(C)]`), from its table.
+pub fn estimate_layout() -> Layout {
+    Layout::of_table(&Estimate::FIELDS, size_of::<Estimate>())
 }
 
 pub fn estimates_to_py<'py>(py: Python<'py>, es: &[Estimate]) -> PyResult<Bound<'py, PyAny>> {

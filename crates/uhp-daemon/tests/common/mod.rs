@@ -147,10 +147,7 @@ pub fn reference(config: &Path, frames: &[CanFrame]) -> Vec<(Cycle, Estimate)> {
 
 /// Bit-for-bit equality of two estimates (NaN payloads included).
 pub fn same_bits(a: &Estimate, b: &Estimate) -> Result<(), String> {
-    for ((name, x), (_, y)) in estimate_f64_fields(a)
-        .iter()
-        .zip(estimate_f64_fields(b).iter())
-    {
+    for ((name, x), (_, y)) in estimate_f64_fields(a).zip(estimate_f64_fields(b)) {
         for (i, (u, v)) in x.iter().zip(y.iter()).enumerate() {
             if u.to_bits() != v.to_bits() {
                 return Err(format!("{name}[{i}]: {u:e} != {v:e}"));
