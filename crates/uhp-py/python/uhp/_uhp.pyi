@@ -8,16 +8,103 @@ Functions whose Rust version returns a Result also return an ``ok`` mask
 from __future__ import annotations
 
 import os
-from typing import Any, Dict, List, Mapping, Optional, Sequence, Tuple, Union
+from typing import Any, Dict, List, Mapping, Optional, Sequence, Tuple, Union, final
 
 import numpy as np
 import numpy.typing as npt
 
-ArrayLike = npt.ArrayLike
-F64 = npt.NDArray[np.float64]
-Mask = Union[bool, npt.NDArray[np.bool_]]
-Scalar = Union[float, F64]
-PathLike = Union[str, os.PathLike[str]]
+_ArrayLike = npt.ArrayLike
+_F64 = npt.NDArray[np.float64]
+_Mask = Union[bool, npt.NDArray[np.bool_]]
+_Scalar = Union[float, _F64]
+_PathLike = Union[str, os.PathLike[str]]
+
+__all__ = [
+    "__version__",
+    "Params",
+    "Estimator",
+    "MomentumObserver",
+    "Simulator",
+    "cable_lengths",
+    "cable_directions",
+    "spring_elongation",
+    "sea_forward_kinematics",
+    "sea_inverse_kinematics",
+    "x_tr_from_q",
+    "q_from_x_tr",
+    "slider_d1",
+    "x_cn_from_x_tr",
+    "x_cn_from_q",
+    "jacobian_x",
+    "pose",
+    "contact_velocity",
+    "inclinometer_from_q",
+    "q_from_inclinometer",
+    "tilt",
+    "tensions",
+    "transmission_force",
+    "spring_torques",
+    "motor_torque",
+    "spring_torque_from_motor",
+    "elongation_from_motor_torque",
+    "mass_matrix",
+    "mass_matrix_derivative",
+    "coriolis",
+    "coriolis_matrix",
+    "gravity",
+    "kinetic_energy",
+    "potential_energy",
+    "inverse_dynamics",
+    "forward_dynamics",
+    "contact_force_min_norm",
+    "f_tr_tangent",
+    "f_cn_observable",
+    "f_tr_tangent_from_contact",
+    "dynamics_terms",
+    "contact_force_estimate",
+    "set_num_threads",
+    "get_num_threads",
+    "SAMPLE_DTYPE",
+    "ESTIMATE_DTYPE",
+    "ESTIMATE_FIELDS",
+    "TRUTH_DTYPE",
+    "GRAVITY",
+    "FLAG_SLACK",
+    "FLAG_NEAR_SINGULAR",
+    "FLAG_OUT_OF_WORKSPACE",
+    "FLAG_MISSING_INPUT",
+    "FLAG_STALE_INPUT",
+    "FLAG_SENSOR_DISAGREEMENT",
+    "FLAG_PREDICTED_ONLY",
+    "FLAG_TIME_JUMP",
+    "FLAG_WARMING_UP",
+    "FLAG_OUT_OF_RANGE",
+    "FLAG_DYNAMICS_INVALID",
+    "FLAG_INCOMPLETE_CYCLE",
+    "FLAG_SENSOR_STUCK",
+    "FLAG_SLACK_A",
+    "FLAG_SLACK_B",
+    "FLAG_SLACK_C",
+    "FLAG_SLACK_D",
+    "FLAG_NAMES",
+    "FLAG_UNTRUSTED",
+    "Decoder",
+    "SimulatedRobot",
+    "Subscriber",
+    "read_mcap_arrays",
+    "read_log",
+    "load_config",
+    "identify",
+    "message_layout",
+    "HEADER_DTYPE",
+    "HEADER_FIELDS",
+    "MESSAGE_DTYPE",
+    "CAN_FRAME_DTYPE",
+    "MESSAGE_TYPE_NAME",
+    "LAYOUT_VERSION",
+    "DEFAULT_DBC",
+    "CYCLE_FLAGS",
+]
 
 __version__: str
 SAMPLE_DTYPE: np.dtype[np.void]
@@ -31,6 +118,11 @@ LAYOUT_VERSION: int
 DEFAULT_DBC: str
 CYCLE_FLAGS: Dict[str, int]
 GRAVITY: float
+# (name, byte offset, numpy type name, element count, unit) of each field, in memory order.
+ESTIMATE_FIELDS: List[Tuple[str, int, str, int, str]]
+HEADER_FIELDS: List[Tuple[str, int, str, int, str]]
+# Name -> bit of every single-bit Estimate flag, lowest first.
+FLAG_NAMES: Dict[str, int]
 FLAG_SLACK: int
 FLAG_NEAR_SINGULAR: int
 FLAG_OUT_OF_WORKSPACE: int
@@ -50,6 +142,7 @@ FLAG_SLACK_C: int
 FLAG_SLACK_D: int
 FLAG_UNTRUSTED: int
 
+@final
 class Params:
     """Every parameter of the UHP wrist-mode model (docs/model.md Sec. 2), SI units.
 
@@ -90,12 +183,12 @@ class Params:
     c_et: float
     gravity: float
     near_singular_margin: float
-    def __init__(self, **changes: Any) -> None: ...
+    def __new__(cls, **changes: Any) -> Params: ...
     @staticmethod
     def from_dict(d: Mapping[str, Any]) -> Params:
         """From a dict; missing keys take Table 1, unknown keys are a ValueError."""
     @staticmethod
-    def from_toml(path: PathLike) -> Params:
+    def from_toml(path: _PathLike) -> Params:
         """The ``[params]`` table of a daemon configuration file."""
     def to_dict(self) -> Dict[str, Any]:
         """Every parameter as a plain dict (a copy)."""
@@ -105,134 +198,134 @@ class Params:
         """The largest tilt of the actuated bar (rad): asin(l6 / l10)."""
     def max_z_tr(self) -> float:
         """The workspace edge as the height of P_Tr (m)."""
-    def __eq__(self, other: object) -> bool: ...
+    def __eq__(self, other: object, /) -> bool: ...
 
 # ---- SEA kinematics -----------------------------------------------------------
 
-def cable_lengths(params: Params, x_tr: ArrayLike) -> F64:
+def cable_lengths(params: Params, x_tr: _ArrayLike) -> _F64:
     """Cable lengths l_A..l_D (Eqs. 3, 7). (3,)|(N, 3) -> (4,)|(N, 4)."""
 
-def cable_directions(params: Params, x_tr: ArrayLike) -> F64:
+def cable_directions(params: Params, x_tr: _ArrayLike) -> _F64:
     """Unit vectors from P_Tr toward each anchor. (3,)|(N, 3) -> (4, 3)|(N, 4, 3)."""
 
-def spring_elongation(params: Params, x_tr: ArrayLike, q_m: ArrayLike) -> F64:
+def spring_elongation(params: Params, x_tr: _ArrayLike, q_m: _ArrayLike) -> _F64:
     """Spring elongations dA..dD (corrected lower-spring sign). -> (4,)|(N, 4)."""
 
-def sea_forward_kinematics(params: Params, q_m: ArrayLike, d_ab: ArrayLike) -> Tuple[F64, Mask]:
+def sea_forward_kinematics(params: Params, q_m: _ArrayLike, d_ab: _ArrayLike) -> Tuple[_F64, _Mask]:
     """Closed-form x_Tr from drum angles and dA, dB (Eqs. 5-6): (x_tr, ok)."""
 
-def sea_inverse_kinematics(params: Params, x_tr: ArrayLike, q_m: ArrayLike) -> F64:
+def sea_inverse_kinematics(params: Params, x_tr: _ArrayLike, q_m: _ArrayLike) -> _F64:
     """The (dA, dB) the potentiometers read at x_Tr and q_m. -> (2,)|(N, 2)."""
 
 # ---- pantograph kinematics ---------------------------------------------------------
 
-def x_tr_from_q(params: Params, q: ArrayLike) -> F64:
+def x_tr_from_q(params: Params, q: _ArrayLike) -> _F64:
     """x_Tr from q = (alpha, beta). (2,)|(N, 2) -> (3,)|(N, 3)."""
 
-def q_from_x_tr(params: Params, x_tr: ArrayLike) -> Tuple[F64, Mask]:
+def q_from_x_tr(params: Params, x_tr: _ArrayLike) -> Tuple[_F64, _Mask]:
     """q from x_Tr on the sphere: (q, ok)."""
 
-def slider_d1(params: Params, x_tr: ArrayLike) -> Tuple[Scalar, Mask]:
+def slider_d1(params: Params, x_tr: _ArrayLike) -> Tuple[_Scalar, _Mask]:
     """The slider extension d1 (Eq. 16, minus branch): (d1, ok)."""
 
-def x_cn_from_x_tr(params: Params, x_tr: ArrayLike) -> Tuple[F64, Mask]:
+def x_cn_from_x_tr(params: Params, x_tr: _ArrayLike) -> Tuple[_F64, _Mask]:
     """x_Cn from x_Tr (Eq. 14): (x_cn, ok)."""
 
-def jacobian_x(params: Params, x_tr: ArrayLike) -> Tuple[F64, Mask]:
+def jacobian_x(params: Params, x_tr: _ArrayLike) -> Tuple[_F64, _Mask]:
     """J_x = d x_Cn / d x_Tr, 3x3 (Eq. 17): (J (3, 3)|(N, 3, 3), ok)."""
 
-def x_cn_from_q(params: Params, q: ArrayLike) -> Tuple[F64, Mask]:
+def x_cn_from_q(params: Params, q: _ArrayLike) -> Tuple[_F64, _Mask]:
     """x_Cn for q: (x_cn, ok)."""
 
-def pose(params: Params, q: ArrayLike) -> Tuple[Dict[str, Any], Mask]:
+def pose(params: Params, q: _ArrayLike) -> Tuple[Dict[str, Any], _Mask]:
     """The pose with J_Tr and J_Cn: ({q, x_tr, d1, p_f, x_cn, gamma_delta, j_tr, j_cn, tilt, near_singular}, ok)."""
 
-def contact_velocity(params: Params, q: ArrayLike, qd: ArrayLike) -> Tuple[F64, Mask]:
+def contact_velocity(params: Params, q: _ArrayLike, qd: _ArrayLike) -> Tuple[_F64, _Mask]:
     """x_Cn' = J_Cn q': (x_cn_dot, ok)."""
 
-def inclinometer_from_q(q: ArrayLike) -> F64:
+def inclinometer_from_q(q: _ArrayLike) -> _F64:
     """What a gravity inclinometer on the bar reports: (roll, pitch)."""
 
-def q_from_inclinometer(roll_pitch: ArrayLike) -> Tuple[F64, Mask]:
+def q_from_inclinometer(roll_pitch: _ArrayLike) -> Tuple[_F64, _Mask]:
     """The exact inverse of inclinometer_from_q: (q, ok)."""
 
-def tilt(q: ArrayLike) -> Scalar:
+def tilt(q: _ArrayLike) -> _Scalar:
     """The tilt of the actuated bar from vertical (rad)."""
 
 # ---- SEA dynamics ---------------------------------------------------------------------
 
-def tensions(params: Params, elongation: ArrayLike) -> Tuple[F64, npt.NDArray[np.bool_]]:
+def tensions(params: Params, elongation: _ArrayLike) -> Tuple[_F64, npt.NDArray[np.bool_]]:
     """T_i = k_i (n0_i + d_i), zero when slack: (tension (4,), slack bool (4,))."""
 
-def transmission_force(params: Params, x_tr: ArrayLike, tension: ArrayLike) -> F64:
+def transmission_force(params: Params, x_tr: _ArrayLike, tension: _ArrayLike) -> _F64:
     """F_Tr = sum_i T_i u_i (Eqs. 9-10). -> (3,)|(N, 3)."""
 
-def spring_torques(params: Params, tension: ArrayLike) -> F64:
+def spring_torques(params: Params, tension: _ArrayLike) -> _F64:
     """tau_S1 = r_m1 (T_A - T_C), tau_S2 = r_m2 (T_B - T_D) (corrected Eq. 12)."""
 
-def motor_torque(params: Params, qd_m: ArrayLike, qdd_m: ArrayLike, tau_s: ArrayLike) -> F64:
+def motor_torque(params: Params, qd_m: _ArrayLike, qdd_m: _ArrayLike, tau_s: _ArrayLike) -> _F64:
     """Eq. 11 forward: tau_m = tau_S + I q'' + B q' + F_c tanh(beta q')."""
 
-def spring_torque_from_motor(params: Params, tau_m: ArrayLike, qd_m: ArrayLike, qdd_m: ArrayLike) -> F64:
+def spring_torque_from_motor(params: Params, tau_m: _ArrayLike, qd_m: _ArrayLike, qdd_m: _ArrayLike) -> _F64:
     """Eq. 11 backward: tau_S = tau_m - I q'' - B q' - F_c tanh(beta q')."""
 
 def elongation_from_motor_torque(
-    params: Params, x_tr: ArrayLike, tau_m: ArrayLike, qd_m: ArrayLike, qdd_m: ArrayLike
-) -> Tuple[F64, Mask]:
+    params: Params, x_tr: _ArrayLike, tau_m: _ArrayLike, qd_m: _ArrayLike, qdd_m: _ArrayLike
+) -> Tuple[_F64, _Mask]:
     """The paper's test-2 virtual sensor: (dA, dB) from motor torque: (d_ab, ok)."""
 
 # ---- pantograph dynamics -----------------------------------------------------------------
 
-def mass_matrix(params: Params, q: ArrayLike) -> Tuple[F64, Mask]:
+def mass_matrix(params: Params, q: _ArrayLike) -> Tuple[_F64, _Mask]:
     """M(q): (M (2, 2)|(N, 2, 2), ok)."""
 
-def mass_matrix_derivative(params: Params, q: ArrayLike) -> Tuple[F64, Mask]:
+def mass_matrix_derivative(params: Params, q: _ArrayLike) -> Tuple[_F64, _Mask]:
     """dM/dq_k: (dM (2, 2, 2)|(N, 2, 2, 2) indexed [k, i, j], ok)."""
 
-def coriolis(params: Params, q: ArrayLike, qd: ArrayLike) -> Tuple[F64, Mask]:
+def coriolis(params: Params, q: _ArrayLike, qd: _ArrayLike) -> Tuple[_F64, _Mask]:
     """c(q, q'): (c, ok)."""
 
-def coriolis_matrix(params: Params, q: ArrayLike, qd: ArrayLike) -> Tuple[F64, Mask]:
+def coriolis_matrix(params: Params, q: _ArrayLike, qd: _ArrayLike) -> Tuple[_F64, _Mask]:
     """Christoffel-form C(q, q'): (C (2, 2), ok)."""
 
-def gravity(params: Params, q: ArrayLike) -> Tuple[F64, Mask]:
+def gravity(params: Params, q: _ArrayLike) -> Tuple[_F64, _Mask]:
     """g(q) = dU/dq: (g, ok)."""
 
-def kinetic_energy(params: Params, q: ArrayLike, qd: ArrayLike) -> Tuple[Scalar, Mask]:
+def kinetic_energy(params: Params, q: _ArrayLike, qd: _ArrayLike) -> Tuple[_Scalar, _Mask]:
     """T(q, q') (J): (T, ok)."""
 
-def potential_energy(params: Params, q: ArrayLike) -> Tuple[Scalar, Mask]:
+def potential_energy(params: Params, q: _ArrayLike) -> Tuple[_Scalar, _Mask]:
     """U(q) (J): (U, ok)."""
 
 def inverse_dynamics(
-    params: Params, q: ArrayLike, qd: ArrayLike, qdd: ArrayLike, f_tr: ArrayLike
-) -> Tuple[F64, Mask]:
+    params: Params, q: _ArrayLike, qd: _ArrayLike, qdd: _ArrayLike, f_tr: _ArrayLike
+) -> Tuple[_F64, _Mask]:
     """tau_c = M q'' + c + g - J_Tr^T F_Tr: (tau_c, ok)."""
 
 def forward_dynamics(
-    params: Params, q: ArrayLike, qd: ArrayLike, f_tr: ArrayLike, f_cn: ArrayLike
-) -> Tuple[F64, Mask]:
+    params: Params, q: _ArrayLike, qd: _ArrayLike, f_tr: _ArrayLike, f_cn: _ArrayLike
+) -> Tuple[_F64, _Mask]:
     """q'' = M^-1 (J_Tr^T F_Tr + J_Cn^T F_Cn - c - g): (qdd, ok)."""
 
-def contact_force_min_norm(j_cn: ArrayLike, tau_c: ArrayLike) -> Tuple[F64, F64, Mask]:
+def contact_force_min_norm(j_cn: _ArrayLike, tau_c: _ArrayLike) -> Tuple[_F64, _F64, _Mask]:
     """Minimum-norm F_Cn for tau_c and the unobservable direction: (f_cn, normal, ok)."""
 
-def f_tr_tangent(j_tr: ArrayLike, f_tr: ArrayLike) -> Tuple[F64, Mask]:
+def f_tr_tangent(j_tr: _ArrayLike, f_tr: _ArrayLike) -> Tuple[_F64, _Mask]:
     """The part of F_Tr tangent to the sphere: (f_tr_tangent, ok)."""
 
-def f_cn_observable(j_cn: ArrayLike, f_cn: ArrayLike) -> Tuple[F64, Mask]:
+def f_cn_observable(j_cn: _ArrayLike, f_cn: _ArrayLike) -> Tuple[_F64, _Mask]:
     """The observable part of a contact force: (f_cn_observable, ok)."""
 
 def f_tr_tangent_from_contact(
-    params: Params, q: ArrayLike, qd: ArrayLike, qdd: ArrayLike, f_cn: ArrayLike
-) -> Tuple[F64, Mask]:
+    params: Params, q: _ArrayLike, qd: _ArrayLike, qdd: _ArrayLike, f_cn: _ArrayLike
+) -> Tuple[_F64, _Mask]:
     """Paper test 3, pantograph path: tangential F_Tr from motion and a measured F_Cn."""
 
-def dynamics_terms(params: Params, q: ArrayLike, qd: ArrayLike) -> Tuple[Dict[str, Any], Mask]:
+def dynamics_terms(params: Params, q: _ArrayLike, qd: _ArrayLike) -> Tuple[Dict[str, Any], _Mask]:
     """Every term of the dynamics at (q, q') (the Rust DynTerms, plus
     observer_beta and momentum): (dict, ok)."""
 
-def contact_force_estimate(params: Params, q_m: ArrayLike, d_ab: ArrayLike, qd: ArrayLike, qdd: ArrayLike) -> Tuple[Dict[str, Any], Mask]:
+def contact_force_estimate(params: Params, q_m: _ArrayLike, d_ab: _ArrayLike, qd: _ArrayLike, qdd: _ArrayLike) -> Tuple[Dict[str, Any], _Mask]:
     """The stateless core of one estimate in one call: x_tr, q, x_cn, j_tr, j_cn,
     elongation, tension, slack, f_tr, m, c, g, tau_c, f_cn, normal, near_singular: (dict, ok)."""
 
@@ -244,15 +337,16 @@ def get_num_threads() -> int:
 
 # ---- estimator, observer, simulator -----------------------------------------------------
 
-SampleLike = Union[Mapping[str, Any], np.void, np.ndarray]
+_SampleLike = Union[Mapping[str, Any], np.void, np.ndarray]
 
+@final
 class Estimator:
     """The streaming estimator: one sample in, one estimate out."""
 
-    def __init__(self, params: Optional[Params] = None, config: Optional[Mapping[str, Any]] = None, **settings: Any) -> None: ...
-    def step(self, sample: SampleLike) -> np.void:
+    def __new__(cls, params: Optional[Params] = None, config: Optional[Mapping[str, Any]] = None, **settings: Any) -> Estimator: ...
+    def step(self, sample: _SampleLike) -> np.void:
         """Estimate from one sample: an ESTIMATE_DTYPE record."""
-    def run(self, samples: SampleLike) -> np.ndarray:
+    def run(self, samples: _SampleLike) -> np.ndarray:
         """Estimate from N samples in order: an ESTIMATE_DTYPE array (N,)."""
     def reset(self) -> None:
         """Restart the filters and the observer."""
@@ -261,21 +355,23 @@ class Estimator:
     @property
     def config(self) -> Dict[str, Any]: ...
 
+@final
 class MomentumObserver:
     """The generalized-momentum observer (De Luca)."""
 
-    def __init__(self, gain: Union[float, Sequence[float], None] = None) -> None: ...
+    def __new__(cls, gain: Union[float, Sequence[float], None] = None) -> MomentumObserver: ...
     @property
     def gain(self) -> Tuple[float, float]: ...
     def reset(self) -> None: ...
-    def residual(self) -> F64: ...
-    def step(self, dt: ArrayLike, p: ArrayLike, tau_tr: ArrayLike, beta: ArrayLike) -> F64:
+    def residual(self) -> _F64: ...
+    def step(self, dt: _ArrayLike, p: _ArrayLike, tau_tr: _ArrayLike, beta: _ArrayLike) -> _F64:
         """One step (or N in order): r (2,)|(N, 2)."""
 
+@final
 class Simulator:
     """A deterministic simulator of the whole robot."""
 
-    def __init__(self, params: Optional[Params] = None, config: Optional[Mapping[str, Any]] = None, **settings: Any) -> None: ...
+    def __new__(cls, params: Optional[Params] = None, config: Optional[Mapping[str, Any]] = None, **settings: Any) -> Simulator: ...
     def step(self) -> Tuple[np.void, np.void]:
         """One sample period: (SAMPLE_DTYPE record, TRUTH_DTYPE record)."""
     def run(self, n: int) -> Tuple[np.ndarray, np.ndarray]:
@@ -289,14 +385,14 @@ class Simulator:
 
 # ---- the daemon's library ------------------------------------------------------------------
 
-def load_config(path: PathLike) -> Dict[str, Any]:
+def load_config(path: _PathLike) -> Dict[str, Any]:
     """{"params": Params, "estimator": dict, "sim": dict} of a daemon configuration file."""
 
 def identify(
-    log: PathLike,
-    config: PathLike,
-    out: Optional[PathLike] = ...,
-    plot: Optional[PathLike] = ...,
+    log: _PathLike,
+    config: _PathLike,
+    out: Optional[_PathLike] = ...,
+    plot: Optional[_PathLike] = ...,
     hold: Optional[List[str]] = ...,
     threshold: Optional[float] = ...,
     holdout: Optional[float] = ...,
@@ -308,10 +404,10 @@ def identify(
     `out` / `plot` given; writing is refused (ValueError) when the fit is worse than the prior on
     the held-out last `holdout` of the log, unless `write_anyway`."""
 
-def read_mcap_arrays(path: PathLike) -> Tuple[np.ndarray, np.ndarray, int, List[str]]:
+def read_mcap_arrays(path: _PathLike) -> Tuple[np.ndarray, np.ndarray, int, List[str]]:
     """(messages, frames, diagnostics count, problems) of daemon MCAP logs."""
 
-def read_log(path: PathLike) -> Dict[str, Any]:
+def read_log(path: _PathLike) -> Dict[str, Any]:
     """One daemon log file whole: messages, diagnostics columns, metadata
     records, channels, library, profile, frames, complete, problem, skipped,
     bytes. Damaged chunks are skipped and reading resumes after them."""
@@ -319,10 +415,11 @@ def read_log(path: PathLike) -> Dict[str, Any]:
 def message_layout() -> List[Tuple[str, str, int, int]]:
     """The daemon's payload layout: (name, C type, count, offset)."""
 
+@final
 class Decoder:
     """CAN frames -> cycles -> samples and estimates, exactly as uhp-daemon."""
 
-    def __init__(self, config: Optional[PathLike] = None) -> None: ...
+    def __new__(cls, config: Optional[_PathLike] = None) -> Decoder: ...
     def feed(self, frames: Any) -> Tuple[np.ndarray, np.ndarray]:
         """A can.Message, an iterable of them or a CAN_FRAME_DTYPE array: (samples, messages)."""
     def idle(self, now: Optional[float] = None) -> Tuple[np.ndarray, np.ndarray]:
@@ -336,10 +433,11 @@ class Decoder:
     @property
     def estimator_config(self) -> Dict[str, Any]: ...
 
+@final
 class SimulatedRobot:
     """The simulated robot's CAN frames (uhp-daemon's sim source)."""
 
-    def __init__(self, config: Optional[PathLike] = None, **sim: Any) -> None: ...
+    def __new__(cls, config: Optional[_PathLike] = None, **sim: Any) -> SimulatedRobot: ...
     def frames(self, cycles: int) -> np.ndarray:
         """The frames of the next ``cycles`` samples: a CAN_FRAME_DTYPE array."""
     @property
@@ -347,17 +445,18 @@ class SimulatedRobot:
     @property
     def encode_clamped(self) -> int: ...
 
+@final
 class Subscriber:
     """A subscriber to the daemon's iceoryx2 estimates (``root``: the daemon's
     ``outputs.iceoryx2_root``, e.g. ``/run/uhp-daemon/iceoryx2``; None: the shared /tmp root)."""
 
-    def __init__(
-        self,
-        service: str = "uhp/estimate",
+    def __new__(
+        cls,
+        service: str = ...,  # "uhp/estimate"
         subscriber_buffer: int = 1024,
         max_subscribers: int = 8,
-        root: Optional[PathLike] = None,
-    ) -> None: ...
+        root: Optional[_PathLike] = None,
+    ) -> Subscriber: ...
     def receive(self, timeout: float = 1.0, max: Optional[int] = None) -> np.ndarray:
         """Every message received so far (waiting up to ``timeout`` s): MESSAGE_DTYPE array."""
     @property
@@ -366,4 +465,4 @@ class Subscriber:
     def service(self) -> str: ...
     def close(self) -> None: ...
     def __enter__(self) -> Subscriber: ...
-    def __exit__(self, *exc: Any) -> None: ...
+    def __exit__(self, _a: Any, _b: Any, _c: Any) -> None: ...

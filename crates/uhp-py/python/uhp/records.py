@@ -7,14 +7,12 @@ import numpy as np
 
 from . import _uhp
 
-#: Flag name -> bit of ``Estimate.flags`` (uhp_dyn::Flags). SLACK_A..SLACK_D
-#: are the per-spring slack bits; UNTRUSTED is the mask of the flags that make
-#: an estimate unfit for control.
-FLAGS: Dict[str, int] = {
-    name[len("FLAG_"):]: getattr(_uhp, name) for name in dir(_uhp) if name.startswith("FLAG_")
-}
+#: Flag name -> bit of ``Estimate.flags`` (uhp_dyn::Flags): the single bits
+#: of ``FLAG_NAMES`` (SLACK_A..SLACK_D are the per-spring slack bits) and
+#: UNTRUSTED, the mask of the flags that make an estimate unfit for control.
+FLAGS: Dict[str, int] = {**_uhp.FLAG_NAMES, "UNTRUSTED": _uhp.FLAG_UNTRUSTED}
 
-_SINGLE_BITS = {k: v for k, v in FLAGS.items() if k != "UNTRUSTED"}
+_SINGLE_BITS = dict(_uhp.FLAG_NAMES)
 
 
 def flag_names(flags: int) -> List[str]:
