@@ -85,7 +85,7 @@ echo "== Python peers (venv $VENV)"
 # built in its own target dir so that a rerun is incremental.
 if [ "${UHP_BENCH_REINSTALL:-1}" = 1 ] || ! "$VENV/bin/python" -c "import uhp" 2>/dev/null; then
   CARGO_TARGET_DIR=$PORTABLE/py "$VENV/bin/pip" install -q --force-reinstall --no-deps ./crates/uhp-py \
-    || echo "!!! uhp-py did not install: its rows stay n/a"
+    || { echo "!!! uhp-py did not install: the peers read their parameters from uhp.Params()"; exit 1; }
 fi
 cd tools/peers
 "$VENV/bin/python" casadi_core.py "$OUT/ref" "$OUT/casadi" | tee "$RES/casadi.jsonl"

@@ -1,15 +1,21 @@
-"""Table 1 with the model's assumptions (uhp_kin::Params::TABLE1, docs/model.md Sec. 2), for the peers."""
+"""The model's parameters for the peers, read from uhp.Params() (paper Table 1
+with the model's assumptions: uhp_kin::Params::TABLE1, docs/model.md Sec. 2),
+so that a peer computes with the values the Rust model uses."""
 import math
 
-L1, L2, L3, L4, L6, L8, L10 = 0.575, 0.15, 0.18, 0.46, 0.202, 0.268, 0.662
-R_M = (0.047, 0.047)
-K_S = (4000.0, 4000.0, 4000.0, 4000.0)
-N0 = (0.03, 0.03, 0.03, 0.03)
-M_E = (0.882, 1.25, 1.23, 1.55)  # E1, E2, E3, ET
-# Table 1 inertias (x, y, z), y along the element; gimbal-frame diagonal = (x, z, y).
-I_E = ((13.5e-3, 0.49e-3, 13.4e-3), (9.7e-3, 0.59e-3, 9.51e-3), (4.9e-3, 1.96e-3, 3.61e-3), (40e-3, 13.5e-3, 28e-3))
-C_E1, C_E2, C_E3, C_ET = -0.09, 0.23, 0.235, 0.0
-GRAVITY = 9.81
+import uhp
+
+_P = uhp.Params()
+
+L1, L2, L3, L4, L6, L8, L10 = (_P.l1, _P.l2, _P.l3, _P.l4, _P.l6, _P.l8, _P.l10)
+R_M = tuple(_P.r_m)
+K_S = tuple(_P.k_s)
+N0 = tuple(_P.n0)
+M_E = (_P.m_e1, _P.m_e2, _P.m_e3, _P.m_et)  # E1, E2, E3, ET
+# Inertias (x, y, z), y along the element; gimbal-frame diagonal = (x, z, y).
+I_E = tuple((i["x"], i["y"], i["z"]) for i in (_P.i_e1, _P.i_e2, _P.i_e3, _P.i_et))
+C_E1, C_E2, C_E3, C_ET = _P.c_e1, _P.c_e2, _P.c_e3, _P.c_et
+GRAVITY = _P.gravity
 
 
 def gimbal_diag(i):
@@ -26,3 +32,4 @@ J_TRANS = _add(gimbal_diag(I_E[2]), gimbal_diag(I_E[3]))
 # Cable anchors P_A, P_B, P_C, P_D.
 ANCHORS = ((-L1, 0.0, 0.0), (0.0, L1, 0.0), (L2, 0.0, 0.0), (0.0, -L2, 0.0))
 MAX_TILT = math.asin(L6 / L10)
+assert math.isclose(MAX_TILT, _P.max_tilt(), rel_tol=1e-15)
