@@ -194,10 +194,6 @@ impl Writer<'_> {
         debug_assert!(self.layout.field(name).kind == Kind::U32);
         rows.bytes(row, self.off(name), &v.to_ne_bytes());
     }
-    pub fn i32(&self, rows: &mut Rows, row: usize, name: &str, v: i32) {
-        debug_assert!(self.layout.field(name).kind == Kind::I32);
-        rows.bytes(row, self.off(name), &v.to_ne_bytes());
-    }
     pub fn u64(&self, rows: &mut Rows, row: usize, name: &str, v: u64) {
         debug_assert!(self.layout.field(name).kind == Kind::U64);
         rows.bytes(row, self.off(name), &v.to_ne_bytes());
