@@ -4,6 +4,10 @@ Shapes: a "vector" argument is one sample ``(k,)`` or N samples ``(N, k)``;
 results follow (a single sample gives ``(k,)``, a scalar result a float).
 Functions whose Rust version returns a Result also return an ``ok`` mask
 (a bool for one sample, a bool array for N).
+
+tests/python/test_stubs.py checks these stubs against the compiled module
+(mypy's stubtest): pyo3 classes are final and built by ``__new__``; the
+helper aliases are private (underscore) because the module does not have them.
 """
 from __future__ import annotations
 
