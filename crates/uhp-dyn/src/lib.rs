@@ -11,6 +11,8 @@
 //! - [`observer`]: the generalized-momentum observer;
 //! - [`estimator`]: the streaming, fixed-size estimator;
 //! - [`monitor`]: the stuck-sensor test it runs on every sample;
+//! - [`regressor`]: the motor and pantograph dynamics as regressor rows,
+//!   linear in the parameters, for identification;
 //! - [`biquad`]: a 2nd-order low-pass section for offline filtering.
 //!
 //! The simulated robot is the `uhp-sim` crate: a controller never runs it.
@@ -27,6 +29,8 @@ pub mod filter;
 pub mod monitor;
 pub mod observer;
 pub mod pantograph;
+pub mod record;
+pub mod regressor;
 pub mod sea;
 pub mod types;
 
@@ -43,5 +47,5 @@ pub use sea::{
     elongation_from_motor_torque, motor_torque, spring_torque_from_motor, spring_torques, tensions,
     transmission_force, transmission_force_from_directions,
 };
-pub use types::{Estimate, Flags, InclinometerKind, Sample};
+pub use types::{Estimate, Flags, InclinometerKind, Sample, FLAG_NAMES};
 pub use uhp_kin;
