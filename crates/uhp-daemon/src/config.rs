@@ -550,12 +550,8 @@ impl Config {
                     .map_err(|m| format!("with `/diagnostics` (the diagnostics service): {m}"))
             })
             .and_then(|()| {
-                let losses = format!("{}{}", o.service, crate::losses::SERVICE_SUFFIX);
-                service_name_problem(&losses).map_err(|m| {
-                    format!(
-                        "with `{}` (the subscribers' loss reports): {m}",
-                        crate::losses::SERVICE_SUFFIX
-                    )
+                service_name_problem(&loss_report_service(&o.service)).map_err(|m| {
+                    format!("with `{LOSS_REPORT_SUFFIX}` (the subscribers' loss reports): {m}")
                 })
             })
             .map_err(|m| ("outputs.service".to_string(), m))?;
@@ -653,6 +649,15 @@ pub const MAX_SERVICE_NAME: usize = 255;
 /// The diagnostics service that goes with the estimate service `service`.
 pub fn diagnostics_service(service: &str) -> String {
     format!("{service}/diagnostics")
+}
+
+/// Appended to the estimate service's name for the subscribers' loss reports.
+pub const LOSS_REPORT_SUFFIX: &str = "/subscriber_losses";
+
+/// The service on which subscribers report their losses to the daemon
+/// publishing on `service`.
+pub fn loss_report_service(service: &str) -> String {
+    format!("{service}{LOSS_REPORT_SUFFIX}")
 }
 
 /// Why `name` cannot be an iceoryx2 service name (that of the event service too).

@@ -24,8 +24,7 @@ use iceoryx2::prelude::*;
 use std::cell::{Cell, RefCell};
 use std::time::{Duration, Instant};
 
-/// Appended to the estimate service's name.
-pub const SERVICE_SUFFIX: &str = "/subscriber_losses";
+pub use crate::config::{loss_report_service, LOSS_REPORT_SUFFIX};
 /// The iceoryx2 type name of [`LossReport`].
 pub const TYPE_NAME: &str = "uhp::LossReport.v1";
 
@@ -67,7 +66,7 @@ fn open_service(
     qos: Qos,
     create: bool,
 ) -> Result<Factory, String> {
-    let name = format!("{estimate_service}{SERVICE_SUFFIX}");
+    let name = loss_report_service(estimate_service);
     let name: ServiceName = name.as_str().try_into().map_err(|e| format!("{e:?}"))?;
     let b = node
         .service_builder(&name)
@@ -116,7 +115,7 @@ impl LossCounter {
         qos: Qos,
     ) -> Result<LossCounter, PublishError> {
         let err = |what: &'static str, detail: String| PublishError {
-            service: format!("{service}{SERVICE_SUFFIX}"),
+            service: loss_report_service(service),
             what,
             detail,
         };
