@@ -4,11 +4,19 @@ daemon beside it) with one Foxglove WebSocket client reading everything,
 at 100 Hz and at 1 kHz, and the daemon's CPU share with no viewer at all.
 
     python tools/view_cost.py [--seconds 15] [--daemon BIN] [--view BIN]
+    python tools/view_cost.py --bench PIPELINE_BENCH [--runs 4] [--cycles 10000]
 
 Needs the `websockets` package (tests/python/requirements-daemon.txt).
 Each row: a fresh daemon on the simulated robot in real time, the viewer and
 a client; CPU time (utime + stime of /proc/PID/stat) over a window after a
 2 s warm-up, divided by the window's wall time (100 % = one core).
+
+With `--bench` (the pipeline benchmark's binary, `cargo bench --bench
+pipeline --no-run` prints its path): the daemon's per-cycle path
+(`pipeline cycles N`, the daemon's code on the simulated robot), run
+alternately alone and with the viewer at 100 Hz on its service
+(`UHP_BENCH_SERVICE`) and one client reading every estimate; prints the
+benchmark's `cycle_path` line of each run with `"viewer": true|false`.
 """
 from __future__ import annotations
 
@@ -89,12 +97,47 @@ def row(args, rate: float | None) -> dict:
                 p.wait(timeout=30)
 
 
+def bench_row(args, viewer: bool) -> dict:
+    svc = f"uhp-view-bench/{os.getpid()}-{uuid.uuid4().hex}"
+    env = dict(os.environ, UHP_BENCH_SERVICE=svc)
+    bench = subprocess.Popen([args.bench, "cycles", str(args.cycles)], env=env, stdout=subprocess.PIPE, text=True)
+    view, got = None, None
+    try:
+        if viewer:
+            port = free_port()
+            view = subprocess.Popen([args.view, "--config", str(ROOT / "config" / "sim.toml"), "--service", svc,
+                                     "--bind", f"127.0.0.1:{port}", "--rate", "100", "--status", "0"],
+                                    stderr=subprocess.DEVNULL)
+            time.sleep(1.0)
+            got = asyncio.run(client(port, args.cycles / 1000.0 - 2.0))
+        out, _ = bench.communicate(timeout=120 + args.cycles / 500)
+    finally:
+        if view:
+            view.terminate()
+            view.wait(timeout=30)
+        if bench.poll() is None:
+            bench.kill()
+    line = next(json.loads(ln) for ln in out.splitlines() if '"cycle_path' in ln)
+    line["viewer"] = viewer
+    if viewer:
+        line["client_received"] = got
+    return line
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seconds", type=float, default=15.0)
     ap.add_argument("--daemon", default=os.environ.get("UHP_DAEMON_BIN", str(ROOT / "target/release/uhp-daemon")))
     ap.add_argument("--view", default=os.environ.get("UHP_VIEW_BIN", str(ROOT / "target/release/uhp-view")))
+    ap.add_argument("--bench", help="the pipeline benchmark's binary: per-cycle path with and without a viewer")
+    ap.add_argument("--runs", type=int, default=4)
+    ap.add_argument("--cycles", type=int, default=10_000)
     args = ap.parse_args()
+    if args.bench:
+        for _ in range(args.runs):
+            for viewer in (False, True):
+                print(json.dumps(bench_row(args, viewer)), flush=True)
+        return 0
     for rate in (None, 100.0, 1000.0):
         print(json.dumps(row(args, rate)), flush=True)
     return 0
