@@ -223,6 +223,8 @@ pub struct CycleOutputs<'a> {
     subscribers: u32,
     last_publish_error: Option<String>,
     diagnostics_publish_errors: u64,
+    /// Estimates the subscribers reported lost, at the last poll.
+    subscriber_lost: u64,
 }
 
 impl<'a> CycleOutputs<'a> {
@@ -254,6 +256,7 @@ impl<'a> CycleOutputs<'a> {
             subscribers: 0,
             last_publish_error: None,
             diagnostics_publish_errors: 0,
+            subscriber_lost: 0,
         }
     }
 
@@ -341,6 +344,7 @@ impl<'a> CycleOutputs<'a> {
         c.stuck_sensor = self.stuck;
         c.stderr_lost_lines = crate::diag::lost_lines();
         c.diagnostics_publish_errors = self.diagnostics_publish_errors;
+        c.subscriber_lost = self.subscriber_lost;
         c
     }
 }
@@ -467,7 +471,6 @@ pub fn run(
     let mut last_status_cycles = 0u64;
     let mut next_kick = wall_start;
     let mut malformed_reported = 0u64;
-    let mut subscriber_lost = 0u64;
     let max_idle = Duration::from_millis(100);
 
     let diag = |asm: &Assembler, out: &CycleOutputs, t_ns: u64, progress: Option<f64>| {
@@ -536,10 +539,9 @@ pub fn run(
         }
 
         if out.src_t >= next_diag {
+            out.subscriber_lost = losses.as_mut().map_or(0, |l| l.poll());
             let mut d = diag(&asm, &out, out.src_t, source.progress());
             d.counters.encode_clamped = source.encode_clamped();
-            subscriber_lost = losses.as_mut().map_or(0, |l| l.poll());
-            d.counters.subscriber_lost = subscriber_lost;
             out.on_diagnostics(d, &mut diagnostics);
             out.cycle_flags_seen = 0;
             out.estimate_flags_seen = 0;
@@ -553,8 +555,7 @@ pub fn run(
             }
         }
         if opts.status && !status_every.is_zero() && now >= next_status {
-            let mut c = out.merge(asm.counters);
-            c.subscriber_lost = subscriber_lost;
+            let c = out.merge(asm.counters);
             let rate = (c.cycles - last_status_cycles) as f64 / status_every.as_secs_f64();
             last_status_cycles = c.cycles;
             let line = status_line(
@@ -572,9 +573,9 @@ pub fn run(
     }
 
     asm.finish(&mut |c| out.on_cycle(c));
+    out.subscriber_lost = losses.as_mut().map_or(0, |l| l.poll());
     let mut d = diag(&asm, &out, out.src_t, source.progress());
     d.counters.encode_clamped = source.encode_clamped();
-    d.counters.subscriber_lost = losses.as_mut().map_or(0, |l| l.poll());
     out.on_diagnostics(d, &mut diagnostics);
     notifier.stopping();
     let counters = d.counters;
