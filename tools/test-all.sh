@@ -157,7 +157,7 @@ else
   rm -f "$ref"
   CARGO_TARGET_DIR="$ROOT/target" cargo run --release -q -p uhp-py --example reference_values -- "$ref" 2>&1 | tail -3
   if runnable "the wheel in a fresh venv" tests/packaging/wheel.sh; then
-    UHP_RUST_REFERENCE="$ref" AUDITWHEEL="$VENV/bin/auditwheel" tests/packaging/wheel.sh "$ROOT/target/wheels" 2>&1 | tee "$LOG_DIR/wheel.log" | grep -E "^wheel:|passed|failed|error"
+    UHP_RUST_REFERENCE="$ref" AUDITWHEEL="$VENV/bin/auditwheel" tests/packaging/wheel.sh "$ROOT/target/wheels" 2>&1 | tee "$LOG_DIR/wheel.log" | grep -iE "^wheel:|passed|failed|error"
     record "wheel: tags, auditwheel, fresh venv without Rust (tests/packaging/wheel.sh)" "${PIPESTATUS[0]}"
   fi
 

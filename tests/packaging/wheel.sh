@@ -18,6 +18,9 @@ DIR=${1:?usage: tests/packaging/wheel.sh WHEEL_DIR}
 PY=${PYTHON:-python3}
 AUDITWHEEL=${AUDITWHEEL:-auditwheel}
 fail() { echo "wheel: FAILED: $*" >&2; exit 1; }
+# A command that fails under `set -e` names itself (the caller shows only
+# this script's "wheel:" lines).
+trap 'echo "wheel: FAILED: line $LINENO exited $?: $BASH_COMMAND" >&2' ERR
 
 : "${UHP_DAEMON_BIN:?set UHP_DAEMON_BIN to a built uhp-daemon}"
 : "${UHP_RUST_REFERENCE:?set UHP_RUST_REFERENCE to the reference_values.json}"
@@ -79,7 +82,10 @@ echo "wheel: sdist holds pyproject.toml, Cargo.lock and the uhp-kin, uhp-dyn, uh
 work=$(mktemp -d /tmp/uhp-wheel-test.XXXXXX)
 trap 'rm -rf "$work"' EXIT
 "$PY" -m venv "$work/venv"
-"$work/venv/bin/python" -m pip install -q -r tests/python/requirements-py.txt
+# The same pip as the suite's venv, and patience with the index: a
+# download that times out is retried, not the end of the check.
+"$work/venv/bin/python" -m pip install -q --retries 10 --timeout 60 --upgrade pip
+"$work/venv/bin/python" -m pip install -q --retries 10 --timeout 60 -r tests/python/requirements-py.txt
 clean_path="$work/venv/bin:/usr/sbin:/usr/bin:/sbin:/bin"
 for tool in cargo rustc maturin; do
   if PATH=$clean_path command -v "$tool" >/dev/null; then fail "$tool is on the test's PATH ($(PATH=$clean_path command -v "$tool"))"; fi
