@@ -46,6 +46,10 @@ import scipy.signal as sg
 import uhp
 
 DT = 1e-3
+# The shipped force observer's pattern at its base bandwidth (held fixed):
+# (omega Hz, damping 1, damping 2, ratio, lambda ratio), as in
+# crates/uhp-dyn/src/disturbance.rs and EstimatorConfig::force_bandwidth_hz.
+SHIPPED = (5.5, 0.9, 0.5, 1.1, 0.0)
 
 
 def linear_model(params: uhp.Params) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -209,7 +213,7 @@ def pole_search(params: uhp.Params, q_sigma: float, samples: int, seed: int = 0)
             feasible += 1
             if best is None or noise < best[1]:
                 best = (pattern, noise, delay)
-    current = design_figures((12.0, 0.85, 0.5, 1.3, 1.0), kappa, noise_to_n)
+    current = design_figures(SHIPPED, kappa, noise_to_n)
     return feasible, best, current
 
 
@@ -228,7 +232,7 @@ def main() -> None:
     q_sigma = args.q_sigma if args.q_sigma is not None else uhp.Estimator(params).config["q_sea_sigma"]
     if args.pole_search:
         feasible, best, current = pole_search(params, q_sigma, args.samples)
-        print(f"the shipped pattern at 12 Hz: noise floor {current[1]:.3f} N, worst delay {current[2]:.0f} ms")
+        print(f"the shipped pattern at its base {SHIPPED[0]} Hz: noise floor {current[1]:.3f} N, worst delay {current[2]:.0f} ms")
         print(f"{feasible} of {args.samples} patterns meet every response target")
         if best is not None:
             (f_hz, z1, z2, ratio, lam), noise, delay = best

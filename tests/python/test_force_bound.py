@@ -73,15 +73,19 @@ def test_bound_lies_below_every_estimator_on_the_simulated_robot():
 
 
 def test_observer_noise_floor_matches_the_simulated_robot():
-    # The linear model's noise floor of the shipped force observer at 12 Hz
-    # against its estimate with no contact force on the simulated robot.
+    # The linear model's noise floor of the shipped force observer at its
+    # base bandwidth (held fixed) against its estimate with no contact force
+    # on the simulated robot.
     m, k, j_cn = fsb.linear_model(PARAMS)
     kappa = np.diag(np.linalg.inv(m) @ k)
     noise_to_n = np.linalg.pinv(j_cn.T) @ m * Q_SIGMA
-    _, predicted, _ = fsb.design_figures((12.0, 0.85, 0.5, 1.3, 1.0), kappa, noise_to_n)
+    _, predicted, _ = fsb.design_figures(fsb.SHIPPED, kappa, noise_to_n)
     sim = uhp.Simulator(PARAMS, seed=1, human={"enabled": False})
     samples, _ = sim.run(12_000)
     samples["f_cn"] = np.nan
-    est = uhp.Estimator(PARAMS, motion_filter="force_observer", force_bandwidth_hz=12.0).run(samples)
+    base = fsb.SHIPPED[0]
+    assert uhp.Estimator(PARAMS).config["force_bandwidth_hz"] == base
+    est = uhp.Estimator(PARAMS, motion_filter="force_observer", force_bandwidth_hz=base,
+                        force_bandwidth_max_hz=base).run(samples)
     measured = float(np.sqrt(np.mean(np.sum(est["f_cn"][2000:] ** 2, 1))))
     assert measured == pytest.approx(predicted, rel=0.25), (measured, predicted)

@@ -112,7 +112,7 @@ def test_estimate_dtype_is_the_repr_c_struct(uhp_rust_reference):
 def test_estimator_config():
     e = uhp.Estimator()
     cfg = e.config
-    assert cfg["pose_source"] == "fused" and cfg["motion_filter"] == "model_aided"
+    assert cfg["pose_source"] == "fused" and cfg["motion_filter"] == "force_observer"
     e2 = uhp.Estimator(config=cfg, observer_gain=[100.0, 90.0])
     assert e2.config["observer_gain"] == [100.0, 90.0] and e2.config["pose_source"] == "fused"
     assert uhp.Estimator(P.replace(m_e1=1.0)).params.m_e1 == 1.0

@@ -4,28 +4,67 @@
 //! model does not explain (`a = (M^-1 tau_c)_i`, the generalized contact
 //! force per unit inertia) and a's rate. The model gives the rest of the
 //! acceleration as a known input u with stiffness kappa = -du/dx:
-//! `x'' = u + a`, `a' = j`, `j' = -lambda j`. A constant force is followed
-//! without bias (a has no leak) and a changing one with little lag (j
-//! carries its rate); lambda keeps j from overshooting.
+//! `x'' = u + a`, `a' = j`, `j' = -lambda j`. With lambda = 0 a force that
+//! changes at a steady rate is followed without lag (j carries its rate).
 //!
 //! The gains are not a Kalman filter's: a Kalman filter's poles follow the
 //! plant's own lightly damped cable resonance (about 3 Hz) and the estimated
-//! force then peaks near it (measured: gain 2 at 4-8 Hz). Here the four poles
-//! of the estimation error are placed where the design asks, on two
-//! second-order sections of radius `omega` and `POLE_RATIO omega`
-//! ([`Design`]), for the cables' stiffness at this sample: the error
-//! dynamics, and so the force estimate's bandwidth, delay and noise, are the
-//! same at every pose. One number, `omega`, trades the noise against the
-//! delay. Fixed size, no allocation.
+//! force then peaks near it. Here the four poles of the estimation error are
+//! placed on two second-order sections of radius `omega` and `POLE_RATIO
+//! omega` ([`Design`]), for the cables' stiffness at this sample, so the
+//! error dynamics do not depend on the pose.
+//!
+//! **The radius follows the force** ([`Adaptation`]): it rests at the base
+//! radius, where the noise is least, while the pose innovations average to
+//! zero, and rises, up to `max_ratio` times the base, while their running
+//! mean stands out of its own noise, which is what a force the observer lags
+//! behind looks like. Fixed size, no allocation.
 use nalgebra::Vector4;
 
 /// The pole pattern, relative to the radius `omega`: damping of the first
 /// and second pole pair, the second pair's radius over the first, and
-/// lambda over omega. Chosen on the design scenarios of docs/validation.md
-/// (gain within 0.9-1.1 to 3 Hz, overshoot <= 10 %, least noise).
-pub const DAMPING: [f64; 2] = [0.85, 0.5];
-pub const POLE_RATIO: f64 = 1.3;
-pub const LAMBDA_RATIO: f64 = 1.0;
+/// lambda over omega. Chosen, with the adaptation's constants, on the tuning
+/// patients of docs/validation.md (uhp-validate's `tune` example).
+pub const DAMPING: [f64; 2] = [0.9, 0.5];
+pub const POLE_RATIO: f64 = 1.1;
+pub const LAMBDA_RATIO: f64 = 0.0;
+
+/// How fast the radius moves toward its target (s), and how steeply the
+/// target grows with the lag statistic.
+pub const RATE_TIME: f64 = 0.08;
+pub const EXPONENT: f64 = 1.5;
+
+/// The bandwidth's adaptation: `omega = base * min(max_ratio, max(1, |m| /
+/// (threshold sd_m))^EXPONENT)`, approached with time constant `RATE_TIME`,
+/// where m is the innovations' running mean over `window` seconds and sd_m
+/// its standard deviation from the measurement noise alone. `max_ratio = 1`
+/// keeps the base radius.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Adaptation {
+    pub max_ratio: f64,
+    /// Time constant of the innovations' running mean (s).
+    pub window: f64,
+    /// The running mean's level, in its standard deviations, above which
+    /// the radius rises.
+    pub threshold: f64,
+}
+
+impl Adaptation {
+    /// No adaptation: the radius stays at the base.
+    pub const FIXED: Adaptation = Adaptation {
+        max_ratio: 1.0,
+        window: 1.0,
+        threshold: 1.0,
+    };
+
+    /// The radius's target for a running mean `mean` of innovations whose
+    /// measurement sd is `sigma`, at sample interval dt.
+    fn target_ratio(&self, mean: f64, sigma: f64, dt: f64) -> f64 {
+        let sd = sigma * libm::sqrt(dt / (2.0 * self.window));
+        let excess = (libm::fabs(mean) / (self.threshold * sd)).max(1.0);
+        libm::pow(excess, EXPONENT).min(self.max_ratio)
+    }
+}
 
 /// The continuous-time characteristic polynomial s^4 + c3 s^3 + c2 s^2 +
 /// c1 s + c0 of the estimation error, and lambda, for a radius omega.
@@ -34,6 +73,8 @@ pub struct Design {
     /// (c3, c2, c1, c0).
     pub poly: [f64; 4],
     pub lambda: f64,
+    /// The radius it was made for (rad/s).
+    pub omega: f64,
 }
 
 impl Design {
@@ -45,6 +86,7 @@ impl Design {
         Self {
             poly: [b1 + b2, k1 + k2 + b1 * b2, b1 * k2 + b2 * k1, k1 * k2],
             lambda: LAMBDA_RATIO * omega,
+            omega,
         }
     }
 
@@ -68,14 +110,21 @@ pub struct DisturbanceObserver {
     design: Design,
     x: Vector4<f64>,
     initialized: bool,
-    /// Gains for the last stiffness (recomputed when it changes).
+    /// Gains for the last stiffness and radius (recomputed when either changes).
     gains: Vector4<f64>,
     kappa: f64,
+    base_omega: f64,
+    /// The radius now (rad/s), and the one `design` was made for.
+    omega: f64,
+    adaptation: Adaptation,
+    /// Running mean of the innovations.
+    mean_innovation: f64,
 }
 
 impl DisturbanceObserver {
-    /// An observer with its poles at radius `omega` (rad/s).
-    pub fn new(omega: f64) -> Self {
+    /// An observer with its poles at base radius `omega` (rad/s), adapted
+    /// as `adaptation` says.
+    pub fn new(omega: f64, adaptation: Adaptation) -> Self {
         let design = Design::new(omega);
         Self {
             design,
@@ -83,7 +132,16 @@ impl DisturbanceObserver {
             initialized: false,
             gains: design.gains(0.0),
             kappa: 0.0,
+            base_omega: omega,
+            omega,
+            adaptation,
+            mean_innovation: 0.0,
         }
+    }
+
+    /// The pole radius in use (rad/s).
+    pub fn omega(&self) -> f64 {
+        self.omega
     }
 
     pub fn design(&self) -> &Design {
@@ -95,8 +153,7 @@ impl DisturbanceObserver {
     }
 
     pub fn reset(&mut self) {
-        self.x = Vector4::zeros();
-        self.initialized = false;
+        *self = Self::new(self.base_omega, self.adaptation);
     }
 
     /// (x, x', a, j).
@@ -128,12 +185,30 @@ impl DisturbanceObserver {
         }
     }
 
-    /// Apply a position measurement z taken dt after the last one: the
-    /// continuous gains over dt (the poles move by O((omega dt)^2), a few
-    /// per cent at 1 kHz).
-    pub fn update(&mut self, z: f64, dt: f64) {
+    /// Apply a position measurement z (standard deviation sigma) taken dt
+    /// after the last one: adapt the radius, then apply the continuous gains
+    /// over dt (the poles move by O((omega dt)^2), a few per cent at 1 kHz).
+    pub fn update(&mut self, z: f64, sigma: f64, dt: f64) {
         let innovation = z - self.x[0];
+        self.adapt(innovation, sigma, dt);
         self.x += self.gains * (dt * innovation);
+    }
+
+    /// Move the radius toward the lag statistic's target; new gains once it
+    /// has moved by 1 %.
+    fn adapt(&mut self, innovation: f64, sigma: f64, dt: f64) {
+        let ad = self.adaptation;
+        if ad.max_ratio <= 1.0 {
+            return;
+        }
+        self.mean_innovation += (innovation - self.mean_innovation) * (dt / ad.window).min(1.0);
+        let target = self.base_omega * ad.target_ratio(self.mean_innovation, sigma, dt);
+        self.omega += (target - self.omega) * (dt / RATE_TIME).min(1.0);
+        let designed = self.design.omega;
+        if libm::fabs(self.omega - designed) > 0.01 * designed {
+            self.design = Design::new(self.omega);
+            self.gains = self.design.gains(self.kappa);
+        }
     }
 }
 
@@ -164,30 +239,82 @@ mod tests {
         }
         // Both pole pairs: the polynomial's roots have the designed radii.
         let [c3, c2, c1, c0] = d.poly;
-        assert!((c0 - (60.0f64 * 60.0 * 78.0 * 78.0)).abs() < 1e-6);
-        assert!((c3 - 2.0 * (0.85 * 60.0 + 0.5 * 78.0)).abs() < 1e-9);
+        let w2 = POLE_RATIO * 60.0;
+        assert!((c0 - 60.0f64 * 60.0 * w2 * w2).abs() < 1e-6 * c0);
+        assert!((c3 - 2.0 * (DAMPING[0] * 60.0 + DAMPING[1] * w2) - d.lambda).abs() < 1e-9);
         let _ = (c2, c1);
     }
 
-    /// A disturbance ramp is followed without bias once the observer settles.
+    /// A disturbance ramp is followed without lag once the observer
+    /// settles (lambda = 0: j holds the ramp's rate).
     #[test]
     fn a_ramp_disturbance_is_tracked() {
         let dt = 1e-3;
-        let mut f = DisturbanceObserver::new(60.0);
+        let mut f = DisturbanceObserver::new(60.0, Adaptation::FIXED);
         let x = |t: f64| t * t + t * t * t / 2.0;
         f.init(x(0.0));
         for k in 1..=3000 {
             f.predict(dt, 0.0, 0.0);
-            f.update(x(k as f64 * dt), dt);
+            f.update(x(k as f64 * dt), 1e-4, dt);
         }
         let s = f.state();
-        // a = 2 + 3 t: the decaying j leaves a lag of 3 / lambda per unit rate.
-        let lag = 3.0 / f.design().lambda;
+        // a = 2 + 3 t, j = 3.
+        assert!((s[2] - (2.0 + 3.0 * 3.0)).abs() < 0.05, "a {}", s[2]);
+        assert!((s[3] - 3.0).abs() < 0.05, "j {}", s[3]);
+    }
+
+    const ADAPT: Adaptation = Adaptation {
+        max_ratio: 2.5,
+        window: 0.025,
+        threshold: 2.0,
+    };
+
+    /// Measurement noise alone keeps the radius near its base; a jump of
+    /// the disturbance raises it, and it comes back once the jump is found.
+    #[test]
+    fn the_radius_rises_only_while_the_observer_lags() {
+        let (dt, sigma, base) = (1e-3, 3e-4, 2.0 * core::f64::consts::PI * 5.5);
+        let mut f = DisturbanceObserver::new(base, ADAPT);
+        f.init(0.0);
+        // Deterministic noise of sd sigma (a xorshift's uniform, scaled).
+        let mut r = 0x9E37_79B9_7F4A_7C15u64;
+        let mut noise = || {
+            r ^= r << 13;
+            r ^= r >> 7;
+            r ^= r << 17;
+            ((r >> 11) as f64 / (1u64 << 53) as f64 - 0.5) * sigma * libm::sqrt(12.0)
+        };
+        let mut mean_ratio = 0.0;
+        for _ in 0..5000 {
+            f.predict(dt, 0.0, 0.0);
+            f.update(noise(), sigma, dt);
+            mean_ratio += f.omega() / base / 5000.0;
+        }
         assert!(
-            (s[2] - (2.0 + 3.0 * 3.0 - lag * 3.0)).abs() < 0.3,
-            "a {}",
-            s[2]
+            mean_ratio < 1.1,
+            "noise alone: mean radius {mean_ratio} x base"
         );
+        // A step of the disturbance: x = d t^2 / 2 from now on.
+        let (d, mut peak) = (20.0, 0.0f64);
+        for k in 1..=3000 {
+            let t = k as f64 * dt;
+            f.predict(dt, 0.0, 0.0);
+            f.update(0.5 * d * t * t + noise(), sigma, dt);
+            peak = peak.max(f.omega() / base);
+        }
+        assert!(
+            peak > 1.5,
+            "the step raised the radius only to {peak} x base"
+        );
+        assert!(
+            f.omega() / base < 1.2,
+            "after settling: {} x base",
+            f.omega() / base
+        );
+        assert!((f.state()[2] - d).abs() < 1.0, "a {}", f.state()[2]);
+        // Whatever the radius did, the gains place the poles at it.
+        let g = Design::new(f.design().omega).gains(0.0);
+        assert_eq!(g, f.gains);
     }
 
     /// A constant disturbance is found exactly, and a known input is not
@@ -195,7 +322,7 @@ mod tests {
     #[test]
     fn a_known_input_is_not_taken_for_disturbance() {
         let dt = 1e-3;
-        let mut f = DisturbanceObserver::new(60.0);
+        let mut f = DisturbanceObserver::new(60.0, ADAPT);
         let (w, amp, d) = (5.0, 0.01, 0.7);
         // x'' = u + d with u = -amp w^2 sin(w t) - d... : x = amp sin + d t^2/2 - d t^2/2.
         let x = |t: f64| amp * libm::sin(w * t);
@@ -204,7 +331,7 @@ mod tests {
             let t = (k - 1) as f64 * dt;
             let u = -amp * w * w * libm::sin(w * (t + 0.5 * dt)) - d;
             f.predict(dt, u, 0.0);
-            f.update(x(k as f64 * dt), dt);
+            f.update(x(k as f64 * dt), 1e-4, dt);
         }
         assert!((f.state()[2] - d).abs() < 2e-3, "a {}", f.state()[2]);
     }

@@ -18,7 +18,7 @@
 //! 8. [`Estimator::torque_sensor`]: the paper's test-2 virtual sensor
 //!    (elongations from motor torque) and its check against the
 //!    potentiometers; test 3 and the stuck-sensor test.
-use crate::disturbance::DisturbanceObserver;
+use crate::disturbance::{Adaptation, DisturbanceObserver};
 use crate::filter::{KalmanCa, KalmanCaPair};
 use crate::monitor::{cable_offsets, Monitor, Predictions, StuckConfig};
 use crate::observer::MomentumObserver;
@@ -60,11 +60,11 @@ pub enum MotionFilter {
     ConstantAcceleration,
     /// The same filter driven by the model's acceleration
     /// M^-1 (J_Tr^T F_Tr - c - g); its third state is the unmodelled
-    /// acceleration, so M times it is tau_c (default).
+    /// acceleration, so M times it is tau_c.
     ModelAided,
-    /// The contact-force observer of [`crate::disturbance`]: the same model
-    /// input, its error poles placed at `force_bandwidth_hz`, so that the
-    /// force estimate has one designed, flat bandwidth and delay.
+    /// The contact-force observer of [`crate::disturbance`] (default): the
+    /// same model input, its error poles placed at `force_bandwidth_hz`,
+    /// raised toward `force_bandwidth_max_hz` while it lags the force.
     ForceObserver,
 }
 
@@ -79,10 +79,20 @@ pub struct EstimatorConfig {
     /// Spectral density of the q filter's third state rate ((rad/s^3)^2 s):
     /// the jerk (constant-acceleration) or the unmodelled acceleration's rate.
     pub q_jerk_psd: f64,
-    /// The contact-force observer's bandwidth (Hz), `MotionFilter::ForceObserver`
-    /// only: the radius of its poles (docs/model.md Sec. 8.1), which trades the
-    /// force estimate's noise against its delay (docs/validation.md).
+    /// The contact-force observer's base bandwidth (Hz), `MotionFilter::ForceObserver`
+    /// only: the radius of its poles while it does not lag the force
+    /// (docs/model.md Sec. 8.1), which trades the force estimate's noise
+    /// against its delay (docs/validation.md).
     pub force_bandwidth_hz: f64,
+    /// The highest bandwidth (Hz) the observer rises to while its pose
+    /// innovations show it lags a changing force; equal to
+    /// `force_bandwidth_hz`, the bandwidth is fixed.
+    pub force_bandwidth_max_hz: f64,
+    /// Averaging time of the innovations' running mean that detects the lag (s).
+    pub force_lag_window: f64,
+    /// The running mean's level, in its own standard deviations (from the
+    /// pose noise), above which the bandwidth rises.
+    pub force_lag_threshold: f64,
     /// Standard deviation of q from the SEA kinematics (rad).
     pub q_sea_sigma: f64,
     /// Standard deviation of q from the inclinometer (rad).
@@ -140,10 +150,13 @@ impl Default for EstimatorConfig {
     fn default() -> Self {
         Self {
             pose_source: PoseSource::Fused,
-            motion_filter: MotionFilter::ModelAided,
+            motion_filter: MotionFilter::ForceObserver,
             inclinometer_kind: InclinometerKind::RollPitch,
             q_jerk_psd: 0.7,
-            force_bandwidth_hz: 12.0,
+            force_bandwidth_hz: 5.5,
+            force_bandwidth_max_hz: 14.0,
+            force_lag_window: 0.025,
+            force_lag_threshold: 2.0,
             q_sea_sigma: 3.0e-4,
             q_inclinometer_sigma: 9.0e-4,
             q_m_jerk_psd: 1.0e2,
@@ -217,6 +230,9 @@ impl EstimatorConfig {
         let positive = [
             ("q_jerk_psd", self.q_jerk_psd),
             ("force_bandwidth_hz", self.force_bandwidth_hz),
+            ("force_bandwidth_max_hz", self.force_bandwidth_max_hz),
+            ("force_lag_window", self.force_lag_window),
+            ("force_lag_threshold", self.force_lag_threshold),
             ("q_sea_sigma", self.q_sea_sigma),
             ("q_inclinometer_sigma", self.q_inclinometer_sigma),
             ("q_m_jerk_psd", self.q_m_jerk_psd),
@@ -248,6 +264,18 @@ impl EstimatorConfig {
                 "at most a fifth of the sample rate (1 / nominal_dt)",
             ));
         }
+        if !(self.force_bandwidth_max_hz >= self.force_bandwidth_hz) {
+            return Err(config_error(
+                "force_bandwidth_max_hz",
+                "at least force_bandwidth_hz",
+            ));
+        }
+        if !(self.force_bandwidth_max_hz * self.nominal_dt <= 0.2) {
+            return Err(config_error(
+                "force_bandwidth_max_hz",
+                "at most a fifth of the sample rate (1 / nominal_dt)",
+            ));
+        }
         let [lo, hi] = self.elongation_range;
         if !(lo.is_finite() && hi.is_finite() && lo < hi) {
             return Err(config_error("elongation_range", "finite and increasing"));
@@ -271,9 +299,18 @@ impl EstimatorConfig {
         Ok(())
     }
 
-    /// The observer's pole radius (rad/s).
+    /// The observer's base pole radius (rad/s).
     pub fn force_omega(&self) -> f64 {
         2.0 * core::f64::consts::PI * self.force_bandwidth_hz
+    }
+
+    /// How the observer's radius follows the force.
+    pub fn force_adaptation(&self) -> Adaptation {
+        Adaptation {
+            max_ratio: self.force_bandwidth_max_hz / self.force_bandwidth_hz,
+            window: self.force_lag_window,
+            threshold: self.force_lag_threshold,
+        }
     }
 }
 
@@ -478,6 +515,18 @@ impl PoseMeasurements {
             (PoseSource::Fused, a, b) => a.or(b),
         }
     }
+
+    /// The standard deviation of [`Self::fused`] (rad).
+    pub fn fused_sigma(&self, cfg: &EstimatorConfig) -> f64 {
+        let (sa, sb) = (cfg.q_sea_sigma, cfg.q_inclinometer_sigma);
+        match (cfg.pose_source, self.q_sea, self.q_inclinometer) {
+            (PoseSource::Sea, ..) => sa,
+            (PoseSource::Inclinometer, ..) => sb,
+            (PoseSource::Fused, Some(_), Some(_)) => sa * sb / libm::sqrt(sa * sa + sb * sb),
+            (PoseSource::Fused, Some(_), None) => sa,
+            (PoseSource::Fused, None, _) => sb,
+        }
+    }
 }
 
 /// Stage 5: the cables at a pose x_Tr and drum angles q_m.
@@ -644,7 +693,10 @@ impl Estimator {
             model,
             config,
             q_filter: [KalmanCa::new(config.q_jerk_psd); 2],
-            force_observer: [DisturbanceObserver::new(config.force_omega()); 2],
+            force_observer: [DisturbanceObserver::new(
+                config.force_omega(),
+                config.force_adaptation(),
+            ); 2],
             q_m_filter: KalmanCaPair::new(config.q_m_jerk_psd),
             tau_m_filter: KalmanCaPair::new(config.tau_m_jerk_psd),
             encoder_tick: [(f64::NAN, f64::NAN, 0.0); 2],
@@ -723,12 +775,13 @@ impl Estimator {
         let measured = match cfg.motion_filter {
             MotionFilter::ForceObserver => {
                 let z = pose.fused(cfg);
+                let sigma = pose.fused_sigma(cfg);
                 for (i, f) in self.force_observer.iter_mut().enumerate() {
                     if f.is_initialized() {
                         f.predict(dt, self.accel_model.accel[i], self.accel_model.stiffness[i]);
                     }
                     match z {
-                        Some(q) if f.is_initialized() => f.update(q[i], dt),
+                        Some(q) if f.is_initialized() => f.update(q[i], sigma, dt),
                         Some(q) => f.init(q[i]),
                         None => {}
                     }

@@ -276,7 +276,7 @@ fn near_singular_and_slack_are_flagged() {
     let q_m = nalgebra::Vector2::new(-x[0] / p.r_m[0], x[1] / p.r_m[1]);
     let d = uhp_kin::sea_inverse_kinematics(&p, &x, &q_m);
     let mut last = Estimate::invalid(0.0, Flags::empty());
-    for k in 0..200 {
+    for k in 0..1000 {
         last = est.step(&Sample::new(
             k as f64 * 1e-3,
             [q_m[0], q_m[1]],
@@ -396,6 +396,7 @@ fn force_observer_bandwidth_trades_noise_for_delay() {
         let cfg = EstimatorConfig {
             motion_filter: MotionFilter::ForceObserver,
             force_bandwidth_hz: bw,
+            force_bandwidth_max_hz: bw,
             ..Default::default()
         };
         let mut est = Estimator::new(uhp_kin::Model::new(p).unwrap(), cfg).unwrap();

@@ -36,7 +36,7 @@ fn est(r: &ScenarioResult, v: Variant) -> &[Estimate] {
 }
 
 const SHOWN: [(Variant, usize); 3] = [
-    (Variant::ModelAided, 0),
+    (Variant::Default, 0),
     (Variant::Plain, 1),
     (Variant::ConstantAcceleration, 2),
 ];
@@ -131,7 +131,7 @@ pub fn write(r: &ScenarioResult, dir: &Path) -> Result<Vec<(String, String)>, St
                 .iter()
                 .map(|t| crate::metrics::true_f_tr_tangent(&r.scenario.true_params, t))
                 .collect();
-            let ours = est(r, Variant::ModelAided);
+            let ours = est(r, Variant::Default);
             let mut panels = Vec::new();
             for (axis, name) in [(0, "x"), (1, "y")] {
                 panels.push(Panel {
@@ -162,7 +162,7 @@ pub fn write(r: &ScenarioResult, dir: &Path) -> Result<Vec<(String, String)>, St
             save(format!("fig6_scenario{id}_f_tr.png"), format!("Scenario {id}, {}: transmission force", r.scenario.name), panels,
                 "tangential F_Tr from the SEA model and from the pantograph model with the measured F_Cn, vs the true cable force (paper Fig. 6)".into())?;
             let shown = [
-                (Variant::ModelAided, 0),
+                (Variant::Default, 0),
                 (Variant::Plain, 1),
                 (Variant::ConstantAcceleration, 2),
                 (Variant::Observer, 3),

@@ -48,7 +48,7 @@ pub fn model_error_floor(r: &ScenarioResult) -> f64 {
 /// minus what the nominal model gives at the true state (truth minus the
 /// model error), and that part's correlation with the model error.
 pub fn estimator_part(r: &ScenarioResult) -> (f64, f64) {
-    let est = &r.main(crate::run::Variant::ModelAided).est;
+    let est = &r.main(crate::run::Variant::Default).est;
     let (mut e2, mut f2, mut ef, mut n) = (0.0, 0.0, 0.0, 0usize);
     for ((t, f), e) in r.truth.iter().zip(model_error_at_truth(r)).zip(est) {
         let err = nalgebra::Vector3::from(e.f_cn) - nalgebra::Vector3::from(t.f_cn_observable);

@@ -14,7 +14,9 @@ use uhp_sim::{Simulator, Truth};
 /// The estimators compared.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Variant {
-    /// The default estimator: inverse dynamics on the model-aided filter.
+    /// The default estimator: the force observer (adaptive bandwidth).
+    Default,
+    /// Inverse dynamics on the model-aided Kalman filter.
     ModelAided,
     /// Inverse dynamics on the constant-acceleration filter.
     ConstantAcceleration,
@@ -25,7 +27,8 @@ pub enum Variant {
 }
 
 impl Variant {
-    pub const ALL: [Variant; 4] = [
+    pub const ALL: [Variant; 5] = [
+        Variant::Default,
         Variant::ModelAided,
         Variant::ConstantAcceleration,
         Variant::Observer,
@@ -34,7 +37,8 @@ impl Variant {
 
     pub fn label(self) -> &'static str {
         match self {
-            Variant::ModelAided => "model-aided (default)",
+            Variant::Default => "force observer (default)",
+            Variant::ModelAided => "model-aided",
             Variant::ConstantAcceleration => "constant-acceleration",
             Variant::Observer => "momentum observer",
             Variant::Plain => "plain baseline",
@@ -118,6 +122,7 @@ impl StreamEstimator for PlainEstimator {
 fn lineup(sc: &Scenario) -> Vec<(Variant, PoseSource)> {
     let default = EstimatorConfig::default().pose_source;
     let mut v = vec![
+        (Variant::Default, default),
         (Variant::ModelAided, default),
         (Variant::ConstantAcceleration, default),
         (Variant::Plain, default),
@@ -125,7 +130,7 @@ fn lineup(sc: &Scenario) -> Vec<(Variant, PoseSource)> {
     if sc.test == Test::Kinematics {
         for pose in [PoseSource::Sea, PoseSource::Inclinometer, PoseSource::Fused] {
             if pose != default {
-                v.push((Variant::ModelAided, pose));
+                v.push((Variant::Default, pose));
                 v.push((Variant::Plain, pose));
             }
         }
@@ -136,7 +141,7 @@ fn lineup(sc: &Scenario) -> Vec<(Variant, PoseSource)> {
 fn build(v: Variant, pose: PoseSource, p: Model) -> Box<dyn StreamEstimator + Send> {
     let d = EstimatorConfig::default();
     match v {
-        Variant::ModelAided | Variant::Observer => Box::new(
+        Variant::Default | Variant::Observer => Box::new(
             Estimator::new(
                 p,
                 EstimatorConfig {
@@ -145,6 +150,17 @@ fn build(v: Variant, pose: PoseSource, p: Model) -> Box<dyn StreamEstimator + Se
                 },
             )
             .expect("the default configuration is valid"),
+        ),
+        Variant::ModelAided => Box::new(
+            Estimator::new(
+                p,
+                EstimatorConfig {
+                    pose_source: pose,
+                    motion_filter: MotionFilter::ModelAided,
+                    ..d
+                },
+            )
+            .expect("the model-aided configuration is valid"),
         ),
         Variant::ConstantAcceleration => Box::new(
             Estimator::new(
@@ -198,7 +214,7 @@ pub fn run_scenario(sc: &Scenario, progress: &AtomicUsize) -> Result<ScenarioRes
     }
     let mut runs: Vec<Run> = Vec::new();
     for (&(variant, pose), est) in pairs.iter().zip(outputs) {
-        if variant == Variant::ModelAided && pose == EstimatorConfig::default().pose_source {
+        if variant == Variant::Default && pose == EstimatorConfig::default().pose_source {
             // The momentum observer's F_Cn, every other output shared.
             let obs: Vec<Estimate> = est
                 .iter()

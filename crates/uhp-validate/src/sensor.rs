@@ -15,39 +15,53 @@ use uhp_sim::{SimConfig, Simulator, Truth};
 
 /// The estimators characterized; the momentum observer is read from the
 /// default estimator's run.
+// Copy and small in number: the custom configuration's size does not matter.
+#[allow(clippy::large_enum_variant)]
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Sensor {
-    /// The default estimator (model-aided Kalman filter, inverse dynamics).
+    /// The default estimator (the force observer with its adaptive bandwidth).
     Default,
+    /// The model-aided Kalman filter and inverse dynamics.
+    ModelAided,
     /// The momentum observer inside the default estimator.
     Observer,
-    /// `MotionFilter::ForceObserver` at this bandwidth (Hz).
+    /// `MotionFilter::ForceObserver` at this fixed bandwidth (Hz).
     ForceObserver(f64),
+    /// Any configuration; `true` reads the momentum observer's output.
+    Custom(EstimatorConfig, bool),
 }
 
 impl Sensor {
     pub fn label(&self) -> String {
         match self {
-            Sensor::Default => "default (model-aided)".into(),
+            Sensor::Default => "default (force observer)".into(),
+            Sensor::ModelAided => "model-aided".into(),
             Sensor::Observer => "momentum observer".into(),
-            Sensor::ForceObserver(bw) => format!("force observer {bw} Hz"),
+            Sensor::ForceObserver(bw) => format!("force observer fixed at {bw} Hz"),
+            Sensor::Custom(..) => "custom".into(),
         }
     }
 
     fn config(&self) -> EstimatorConfig {
         match self {
             Sensor::Default | Sensor::Observer => EstimatorConfig::default(),
+            Sensor::ModelAided => EstimatorConfig {
+                motion_filter: MotionFilter::ModelAided,
+                ..Default::default()
+            },
             Sensor::ForceObserver(bw) => EstimatorConfig {
                 motion_filter: MotionFilter::ForceObserver,
                 force_bandwidth_hz: *bw,
+                force_bandwidth_max_hz: *bw,
                 ..Default::default()
             },
+            Sensor::Custom(c, _) => *c,
         }
     }
 
     fn f_cn(&self, e: &Estimate) -> [f64; 3] {
         match self {
-            Sensor::Observer => e.f_cn_observer,
+            Sensor::Observer | Sensor::Custom(_, true) => e.f_cn_observer,
             _ => e.f_cn,
         }
     }
@@ -58,7 +72,7 @@ const SETTLE: usize = 2000;
 
 /// Simulate `samples` after the settling time, estimating without a force
 /// sensor; the estimates and truth after settling.
-fn simulate(sim: SimConfig, sensor: Sensor, samples: usize) -> (Vec<Estimate>, Vec<Truth>) {
+pub fn simulate(sim: SimConfig, sensor: Sensor, samples: usize) -> (Vec<Estimate>, Vec<Truth>) {
     let p = uhp_kin::Model::default();
     let mut s = Simulator::new(p, sim).expect("characterization scenarios are valid");
     let mut e = Estimator::new(p, sensor.config()).expect("characterization configs are valid");
@@ -226,7 +240,7 @@ pub struct Accuracy {
     pub force_rms: f64,
 }
 
-fn accuracy(sensor: Sensor, est: &[Estimate], truth: &[Truth]) -> Accuracy {
+pub fn accuracy(sensor: Sensor, est: &[Estimate], truth: &[Truth]) -> Accuracy {
     let (mut e2, mut f2, mut xe, mut n) = (0.0, 0.0, 0.0, 0usize);
     for (e, t) in est.iter().zip(truth) {
         let f = sensor.f_cn(e);
@@ -352,6 +366,8 @@ pub fn characterize(seconds: f64) -> Characterization {
     let sensors = vec![
         Sensor::Default,
         Sensor::Observer,
+        Sensor::ModelAided,
+        // The default's pattern held at its base: what the adaptation adds.
         Sensor::ForceObserver(EstimatorConfig::default().force_bandwidth_hz),
     ];
     let samples = (seconds * 1000.0) as usize;
@@ -512,9 +528,11 @@ pub fn markdown(c: &Characterization, figure: &str) -> String {
     }
     let _ = writeln!(
         o,
-        "\n**Noise against bandwidth** of the force observer (`motion_filter = \
-        \"force_observer\"`, knob `force_bandwidth_hz`): noise floor as above, gain at 3 Hz and \
-        delay at 2 Hz from the x multisine (seed 14).\n"
+        "\n**Noise against bandwidth** of the force observer at a fixed bandwidth \
+        (`force_bandwidth_hz = force_bandwidth_max_hz`, no adaptation): noise floor as above, \
+        gain at 3 Hz and delay at 2 Hz from the x multisine (seed 14). The default rests at its \
+        base bandwidth and rises toward its maximum while it lags the force \
+        (docs/model.md Sec. 8.1).\n"
     );
     let _ = writeln!(
         o,

@@ -27,7 +27,7 @@ impl Check {
 /// Every validation target that applies to this scenario, for the default
 /// estimator (and the plain baseline beside it).
 pub fn checks(r: &ScenarioResult) -> Vec<Check> {
-    let ours = &r.main(Variant::ModelAided).metrics;
+    let ours = &r.main(Variant::Default).metrics;
     let plain = &r.main(Variant::Plain).metrics;
     let id = r.scenario.id;
     let c = |metric, unit, f: &dyn Fn(&Metrics) -> f64, target, paper, plain_issue| Check {
