@@ -441,3 +441,57 @@ fn force_observer_bandwidth_trades_noise_for_delay() {
     let (n4, n12) = (noise(4.0), noise(12.0));
     assert!(n4 < 0.5 * n12, "noise at 4 Hz {n4}, at 12 Hz {n12}");
 }
+
+/// The default's adaptive bandwidth: on a force that moves at 4 Hz it
+/// follows better than its pattern held at the base bandwidth, and with no
+/// contact force its noise stays within 15 % of the base's.
+#[test]
+fn the_adaptive_bandwidth_follows_a_fast_force_at_the_base_noise() {
+    use uhp_sim::{ForceKind, PatientForce};
+    let p = Params::default();
+    let rmse = |max_hz: Option<f64>, amplitude: f64| {
+        let mut force = PatientForce {
+            kind: ForceKind::Multisine,
+            amplitude: [amplitude, amplitude, 0.0],
+            ..Default::default()
+        };
+        force.components[0] = [4.0, 1.0, 0.0];
+        let c = SimConfig {
+            seed: 9,
+            start_ramp: 1.0,
+            patient_force: force,
+            ..Default::default()
+        };
+        let mut sim = Simulator::new(uhp_kin::Model::new(p).unwrap(), c).unwrap();
+        let d = EstimatorConfig::default();
+        let cfg = EstimatorConfig {
+            force_bandwidth_max_hz: max_hz.unwrap_or(d.force_bandwidth_max_hz),
+            ..d
+        };
+        let mut est = Estimator::new(uhp_kin::Model::new(p).unwrap(), cfg).unwrap();
+        let (mut e2, mut n) = (0.0, 0);
+        for k in 0..6000 {
+            let mut st = sim.step();
+            st.sample.f_cn = None;
+            let e = est.step(&st.sample);
+            if k >= 2000 {
+                e2 += (0..3)
+                    .map(|j| (e.f_cn[j] - st.truth.f_cn_observable[j]).powi(2))
+                    .sum::<f64>();
+                n += 1;
+            }
+        }
+        (e2 / n as f64).sqrt()
+    };
+    let base = Some(EstimatorConfig::default().force_bandwidth_hz);
+    let (adaptive, fixed) = (rmse(None, 10.0), rmse(base, 10.0));
+    assert!(
+        adaptive < 0.7 * fixed,
+        "4 Hz force: adaptive {adaptive} N, fixed at the base {fixed} N"
+    );
+    let (adaptive, fixed) = (rmse(None, 0.0), rmse(base, 0.0));
+    assert!(
+        adaptive < 1.15 * fixed,
+        "no force: adaptive {adaptive} N, fixed at the base {fixed} N"
+    );
+}
