@@ -49,22 +49,33 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
-async def client(port: int, seconds: float) -> int:
-    async with websockets.connect(f"ws://127.0.0.1:{port}", subprotocols=["foxglove.sdk.v1"], max_size=None) as ws:
+async def client(port: int, seconds: float, at_edges=lambda: None) -> tuple[int, float, list]:
+    """Messages of the estimate channel received in a window of `seconds`,
+    the window's measured length, and what `at_edges()` returned at its start
+    and end. The rate is taken over the window, not
+    the connection: once the client stops reading, the viewer stops sending
+    to it (its queue for the client is full), so the closing handshake waits
+    out the client's close timeout."""
+    async with websockets.connect(f"ws://127.0.0.1:{port}", subprotocols=["foxglove.sdk.v1"], max_size=None,
+                                  close_timeout=1) as ws:
         while True:
             msg = json.loads(await ws.recv())
             if msg["op"] == "advertise":
                 ch = next(c for c in msg["channels"] if c["topic"] == "/uhp/estimate")
                 break
         await ws.send(json.dumps({"op": "subscribe", "subscriptions": [{"id": 1, "channelId": ch["id"]}]}))
-        n, end = 0, time.time() + seconds
+        edges = [at_edges()]
+        n, start = 0, time.time()
+        end = start + seconds
         while time.time() < end:
             try:
                 if isinstance(await asyncio.wait_for(ws.recv(), 0.5), bytes):
                     n += 1
             except asyncio.TimeoutError:
                 pass
-        return n
+        window = time.time() - start
+        edges.append(at_edges())
+        return n, window, edges
 
 
 def row(args, rate: float | None) -> dict:
@@ -83,13 +94,20 @@ def row(args, rate: float | None) -> dict:
                                      "--rate", str(rate), "--status", "0"], stderr=subprocess.DEVNULL)
         time.sleep(2.0)
         pids = [daemon.pid] + ([view.pid] if view else [])
-        c0, t0 = [cpu_s(p) for p in pids], time.time()
-        got = asyncio.run(client(port, args.seconds)) if view else (time.sleep(args.seconds) or 0)
-        c1, t1 = [cpu_s(p) for p in pids], time.time()
+        def snapshot():
+            return [cpu_s(p) for p in pids], time.time()
+
+        if view:
+            got, window, [(c0, t0), (c1, t1)] = asyncio.run(client(port, args.seconds, snapshot))
+        else:
+            (c0, t0), got, window = snapshot(), 0, 1.0
+            time.sleep(args.seconds)
+            c1, t1 = snapshot()
+        # CPU shares over the receiving window only (not the connection's set-up and close).
         share = [100 * (b - a) / (t1 - t0) for a, b in zip(c0, c1)]
         return {"rate": rate, "daemon_cpu_pct": round(share[0], 2),
                 "view_cpu_pct": round(share[1], 2) if view else None,
-                "received_per_s": round(got / (t1 - t0), 1)}
+                "received_per_s": round(got / window, 1)}
     finally:
         for p in (view, daemon):
             if p:
@@ -109,7 +127,7 @@ def bench_row(args, viewer: bool) -> dict:
                                      "--bind", f"127.0.0.1:{port}", "--rate", "100", "--status", "0"],
                                     stderr=subprocess.DEVNULL)
             time.sleep(1.0)
-            got = asyncio.run(client(port, args.cycles / 1000.0 - 2.0))
+            got, _, _ = asyncio.run(client(port, args.cycles / 1000.0 - 2.0))
         out, _ = bench.communicate(timeout=120 + args.cycles / 500)
     finally:
         if view:
