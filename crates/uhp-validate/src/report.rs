@@ -341,13 +341,18 @@ pub fn markdown(
     }
 
     let _ = writeln!(o, "## What runs\n");
-    let _ = writeln!(o, "- **model-aided (default)**: `EstimatorConfig::default()` (pose source {:?}). A Kalman filter per \
-        coordinate with state (q, q', d) driven by the model's acceleration M^-1 (J_Tr^T F_Tr - c - g). While a \
+    let _ = writeln!(o, "- **force observer (default)**: `EstimatorConfig::default()` (pose source {:?}). The contact-force \
+        observer of docs/model.md Sec. 8.1 per coordinate, state (q, q', a, j), driven by the model's acceleration \
+        M^-1 (J_Tr^T F_Tr - c - g); tau_c = M a. Its poles rest at {} Hz and rise toward {} Hz while the running mean \
+        of its pose innovations (over {} s) stands more than {} standard deviations out of the pose noise.",
+        cfg.pose_source, cfg.force_bandwidth_hz, cfg.force_bandwidth_max_hz, cfg.force_lag_window, cfg.force_lag_threshold);
+    let _ = writeln!(o, "- **model-aided**: the same estimator with `motion_filter = \"model_aided\"`. A Kalman filter per \
+        coordinate with state (q, q', d) driven by the model's acceleration. While a \
         contact force is detected (RMS of the estimated F_Cn over {} s above {} N, fully above {} N), the part of \
         the model acceleration below {} Hz is taken as held by the contact force (a patient holding the handle \
         balances the cables quasi-statically) and only the rest drives the filter; tau_c = M (d - slow part). \
-        With a free handle the whole model acceleration drives it (the plain model-aided filter). q_jerk_psd = {}.",
-        cfg.pose_source, cfg.contact_window, cfg.contact_band[0], cfg.contact_band[1], cfg.quasi_static_hz, cfg.q_jerk_psd);
+        With a free handle the whole model acceleration drives it. q_jerk_psd = {}.",
+        cfg.contact_window, cfg.contact_band[0], cfg.contact_band[1], cfg.quasi_static_hz, cfg.q_jerk_psd);
     let _ = writeln!(o, "- **constant-acceleration**: the same estimator with the model-free constant-acceleration filter (jerk psd 0.3).");
     let _ = writeln!(o, "- **momentum observer**: the generalized-momentum observer inside the default estimator (K_O = {:?} /s).", cfg.observer_gain);
     let _ = writeln!(o, "- **plain baseline** (crates/uhp-validate/src/baseline.rs, not in the estimator): every channel through a \
