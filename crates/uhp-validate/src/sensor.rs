@@ -468,6 +468,109 @@ pub fn figure(c: &Characterization, dir: &Path) -> Result<String, String> {
 }
 
 /// The report section.
+/// One row of the sensor's targets: what, the target, the default's figure,
+/// and whether it meets it.
+pub struct TargetRow {
+    pub what: String,
+    pub target: &'static str,
+    pub value: String,
+    pub met: bool,
+}
+
+/// The virtual force sensor's targets for sensor `i` of the
+/// characterization: the response, step and noise runs (seeds no constant
+/// was chosen on) and the held-out patients.
+pub fn target_rows(c: &Characterization, i: usize) -> Vec<TargetRow> {
+    let band: Vec<FreqPoint> = (0..2)
+        .flat_map(|axis| c.response[axis][i].iter().copied())
+        .filter(|p| p.hz <= 3.0)
+        .collect();
+    let (g_lo, g_hi) = band.iter().fold((f64::MAX, f64::MIN), |(lo, hi), p| {
+        (lo.min(p.gain), hi.max(p.gain))
+    });
+    let delay = band.iter().map(|p| p.delay_ms).fold(f64::MIN, f64::max);
+    let g8 = (0..2)
+        .filter_map(|axis| c.response[axis][i].iter().find(|p| p.hz == 8.0))
+        .map(|p| p.gain)
+        .fold(f64::MAX, f64::min);
+    let step = c.steps[i];
+    let worst = |prefix: &str, f: fn(&Accuracy) -> f64| {
+        c.held_out
+            .iter()
+            .filter(|(label, _)| label.starts_with(prefix))
+            .map(|(label, acc)| (f(&acc[i]), label.clone()))
+            .fold(
+                (f64::MIN, String::new()),
+                |a, b| if b.0 > a.0 { b } else { a },
+            )
+    };
+    let (random, _) = worst("random", |a| a.f_cn_rmse);
+    let (osc, osc_at) = worst("target oscillating", |a| a.f_cn_rmse);
+    let (x_cn, x_at) = worst("target oscillating", |a| a.x_cn_mm);
+    vec![
+        TargetRow {
+            what: "gain, 0.1-3 Hz (x and y)".into(),
+            target: "0.9-1.1",
+            value: format!("{g_lo:.2}-{g_hi:.2}"),
+            met: g_lo >= 0.9 && g_hi <= 1.1,
+        },
+        TargetRow {
+            what: "delay, 0.1-3 Hz".into(),
+            target: "<= 20 ms",
+            value: format!("at most {delay:.0} ms"),
+            met: delay <= 20.0,
+        },
+        TargetRow {
+            what: "gain at 8 Hz".into(),
+            target: ">= 0.7",
+            value: format!("{g8:.2}"),
+            met: g8 >= 0.7,
+        },
+        TargetRow {
+            what: "10 N step: 90 % rise".into(),
+            target: "<= 50 ms",
+            value: format!("{:.0} ms", step.rise_90_ms),
+            met: step.rise_90_ms <= 50.0,
+        },
+        TargetRow {
+            what: "10 N step: overshoot".into(),
+            target: "<= 10 %",
+            value: format!("{:.0} %", 100.0 * step.overshoot),
+            met: step.overshoot <= 0.1,
+        },
+        TargetRow {
+            what: "noise floor".into(),
+            target: "<= 0.15 N",
+            value: format!("{:.3} N", c.noise[i]),
+            met: c.noise[i] <= 0.15,
+        },
+        TargetRow {
+            what: "held-out random patient force, worst".into(),
+            target: "<= 0.30 N",
+            value: format!("{random:.2} N"),
+            met: random <= 0.3,
+        },
+        TargetRow {
+            what: "held-out oscillating target, worst F_Cn".into(),
+            target: "<= 0.5 N",
+            value: format!(
+                "{osc:.2} N ({})",
+                osc_at.trim_start_matches("target oscillating at ")
+            ),
+            met: osc <= 0.5,
+        },
+        TargetRow {
+            what: "held-out oscillating target, worst x_Cn".into(),
+            target: "<= 0.10 mm",
+            value: format!(
+                "{x_cn:.3} mm ({})",
+                x_at.trim_start_matches("target oscillating at ")
+            ),
+            met: x_cn <= 0.1,
+        },
+    ]
+}
+
 pub fn markdown(c: &Characterization, figure: &str) -> String {
     let mut o = String::new();
     let _ = writeln!(o, "## The virtual force sensor\n");
@@ -478,6 +581,32 @@ pub fn markdown(c: &Characterization, figure: &str) -> String {
         their default sinusoids. Every run leaves out its first {} s.\n",
         SETTLE as f64 / 1000.0
     );
+    let _ = writeln!(
+        o,
+        "**Targets**, from the runs below (the response, step and noise runs use seeds no \
+        constant was chosen on; the patients are the held-out ones). docs/model.md Sec. 8.1 \
+        computes why some cannot be met together by any estimator that reads these sensors.\n"
+    );
+    let rows: Vec<Vec<TargetRow>> = (0..c.sensors.len()).map(|i| target_rows(c, i)).collect();
+    let _ = write!(o, "| what | target |");
+    for s in &c.sensors {
+        let _ = write!(o, " {} |", s.label());
+    }
+    let _ = writeln!(o, "\n|---|---|{}", "---|".repeat(c.sensors.len()));
+    for (k, first) in rows[0].iter().enumerate() {
+        let _ = write!(o, "| {} | {} |", first.what, first.target);
+        for r in &rows {
+            let r = &r[k];
+            let _ = write!(
+                o,
+                " {}{} |",
+                r.value,
+                if r.met { "" } else { " (**missed**)" }
+            );
+        }
+        let _ = writeln!(o);
+    }
+    let _ = writeln!(o);
     let _ = writeln!(
         o,
         "**Frequency response** (figure below): a multisine force of 3 N per component at the \
@@ -578,6 +707,70 @@ pub fn markdown(c: &Characterization, figure: &str) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The target rows read the right sensor's figures and judge them: a
+    /// flat, prompt sensor meets the response rows, a peaking one misses.
+    #[test]
+    fn target_rows_judge_each_sensor() {
+        let flat = |gain: f64| -> Vec<FreqPoint> {
+            FREQUENCIES
+                .iter()
+                .map(|&hz| FreqPoint {
+                    hz,
+                    gain: if hz == 3.0 { gain } else { 1.0 },
+                    delay_ms: 5.0,
+                })
+                .collect()
+        };
+        let response = || vec![flat(1.0), flat(1.5)];
+        let acc = |f: f64| Accuracy {
+            f_cn_rmse: f,
+            x_cn_mm: 0.05,
+            force_rms: 20.0,
+        };
+        let step = |overshoot: f64| StepStats {
+            rise_90_ms: 30.0,
+            overshoot,
+            settling_ms: 80.0,
+        };
+        let c = Characterization {
+            sensors: vec![Sensor::Default, Sensor::ModelAided],
+            response: [response(), response()],
+            steps: vec![step(0.05), step(0.5)],
+            noise: vec![0.1, 0.2],
+            curve: vec![],
+            held_out: vec![
+                ("random force 0-3 Hz".into(), vec![acc(0.2), acc(2.0)]),
+                (
+                    "target oscillating at 4 Hz".into(),
+                    vec![acc(0.4), acc(3.0)],
+                ),
+            ],
+            tuning: vec![],
+        };
+        let good = target_rows(&c, 0);
+        assert!(
+            good.iter().all(|r| r.met),
+            "{:?}",
+            good.iter().map(|r| (&r.what, &r.value)).collect::<Vec<_>>()
+        );
+        let bad = target_rows(&c, 1);
+        let missed: Vec<&str> = bad
+            .iter()
+            .filter(|r| !r.met)
+            .map(|r| r.what.as_str())
+            .collect();
+        assert_eq!(
+            missed,
+            [
+                "gain, 0.1-3 Hz (x and y)",
+                "10 N step: overshoot",
+                "noise floor",
+                "held-out random patient force, worst",
+                "held-out oscillating target, worst F_Cn",
+            ]
+        );
+    }
 
     /// The DFT ratio of a delayed, scaled sine is its gain and delay.
     #[test]
