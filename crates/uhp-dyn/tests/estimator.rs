@@ -375,24 +375,29 @@ fn the_motor_model_holds_through_drum_reversals() {
 /// The force observer's knob sets a bandwidth: at 12 Hz a 2 Hz force is
 /// followed with gain near 1 and a short delay, and a lower bandwidth has a
 /// lower noise floor (no contact force) but a longer delay.
+/// The simulated robot with a free handle and a patient force of one sine
+/// of `hz` per axis, of these amplitudes (N).
+fn sine_force_robot(p: Params, seed: u64, hz: f64, amplitude: [f64; 3]) -> Simulator {
+    let mut force = PatientForce {
+        kind: ForceKind::Multisine,
+        amplitude,
+        ..Default::default()
+    };
+    force.components[0] = [hz, 1.0, 0.0];
+    let c = SimConfig {
+        seed,
+        start_ramp: 1.0,
+        patient_force: force,
+        ..Default::default()
+    };
+    Simulator::new(uhp_kin::Model::new(p).unwrap(), c).unwrap()
+}
+
 #[test]
 fn force_observer_bandwidth_trades_noise_for_delay() {
-    use uhp_sim::{ForceKind, PatientForce};
     let p = Params::default();
     let run = |bw: f64, amplitude: f64| {
-        let mut force = PatientForce {
-            kind: ForceKind::Multisine,
-            amplitude: [amplitude, 0.0, 0.0],
-            ..Default::default()
-        };
-        force.components[0] = [2.0, 1.0, 0.0];
-        let c = SimConfig {
-            seed: 8,
-            start_ramp: 1.0,
-            patient_force: force,
-            ..Default::default()
-        };
-        let mut sim = Simulator::new(uhp_kin::Model::new(p).unwrap(), c).unwrap();
+        let mut sim = sine_force_robot(p, 8, 2.0, [amplitude, 0.0, 0.0]);
         let cfg = EstimatorConfig {
             motion_filter: MotionFilter::ForceObserver,
             force_bandwidth_hz: bw,
@@ -447,22 +452,9 @@ fn force_observer_bandwidth_trades_noise_for_delay() {
 /// contact force its noise stays within 15 % of the base's.
 #[test]
 fn the_adaptive_bandwidth_follows_a_fast_force_at_the_base_noise() {
-    use uhp_sim::{ForceKind, PatientForce};
     let p = Params::default();
     let rmse = |max_hz: Option<f64>, amplitude: f64| {
-        let mut force = PatientForce {
-            kind: ForceKind::Multisine,
-            amplitude: [amplitude, amplitude, 0.0],
-            ..Default::default()
-        };
-        force.components[0] = [4.0, 1.0, 0.0];
-        let c = SimConfig {
-            seed: 9,
-            start_ramp: 1.0,
-            patient_force: force,
-            ..Default::default()
-        };
-        let mut sim = Simulator::new(uhp_kin::Model::new(p).unwrap(), c).unwrap();
+        let mut sim = sine_force_robot(p, 9, 4.0, [amplitude, amplitude, 0.0]);
         let d = EstimatorConfig::default();
         let cfg = EstimatorConfig {
             force_bandwidth_max_hz: max_hz.unwrap_or(d.force_bandwidth_max_hz),
