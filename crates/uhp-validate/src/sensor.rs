@@ -261,6 +261,32 @@ pub fn accuracy(sensor: Sensor, est: &[Estimate], truth: &[Truth]) -> Accuracy {
     }
 }
 
+/// Mean x_Cn error (mm) of the plain SEA kinematics (Eqs. 5-6 on the
+/// measured drums and potentiometers, no filter) over the run that
+/// [`simulate`] makes of `sim`.
+pub fn plain_sea_x_cn_mm(sim: SimConfig, samples: usize) -> f64 {
+    let p = uhp_kin::Model::default();
+    let mut s = Simulator::new(p, sim).expect("characterization scenarios are valid");
+    let (mut sum, mut n) = (0.0, 0usize);
+    for k in 0..SETTLE + samples {
+        let st = s.step();
+        if k < SETTLE {
+            continue;
+        }
+        let (q_m, d_ab) = (st.sample.q_m.into(), st.sample.d_ab.into());
+        let x_cn = uhp_kin::sea_forward_kinematics(p.params(), &q_m, &d_ab)
+            .and_then(|x_tr| uhp_kin::x_cn_from_x_tr(p.params(), &x_tr));
+        if let Ok(x) = x_cn {
+            sum += (0..3)
+                .map(|j| (x[j] - st.truth.x_cn[j]).powi(2))
+                .sum::<f64>()
+                .sqrt();
+            n += 1;
+        }
+    }
+    sum / n.max(1) as f64 * 1e3
+}
+
 /// The noise floor: scenario 1's robot (drums moving, no contact force).
 pub fn noise_floor(sensor: Sensor, seed: u64, samples: usize) -> f64 {
     let (est, truth) = simulate(forced(seed, PatientForce::default()), sensor, samples);
@@ -355,6 +381,8 @@ pub struct Characterization {
     pub curve: Vec<(f64, f64, f64, f64)>,
     /// (patient label, per sensor accuracy), held-out patients.
     pub held_out: Vec<(String, Vec<Accuracy>)>,
+    /// The plain SEA kinematics' mean x_Cn error (mm) on each held-out patient.
+    pub held_out_sea_x_cn_mm: Vec<f64>,
     pub tuning: Vec<(String, Vec<Accuracy>)>,
 }
 
@@ -409,10 +437,17 @@ pub fn characterize(seconds: f64) -> Characterization {
             })
             .collect()
     };
-    let (held_out, tuning) = std::thread::scope(|sc| {
-        let h = sc.spawn(|| run_patients(false));
+    let (held_out, tuning, held_out_sea_x_cn_mm) = std::thread::scope(|sc| {
+        let h = sc.spawn(|| {
+            let sea: Vec<f64> = patients(false)
+                .into_iter()
+                .map(|p| plain_sea_x_cn_mm(p.sim, samples))
+                .collect();
+            (run_patients(false), sea)
+        });
         let t = run_patients(true);
-        (h.join().expect("the held-out runs do not panic"), t)
+        let (h, sea) = h.join().expect("the held-out runs do not panic");
+        (h, t, sea)
     });
     Characterization {
         response,
@@ -420,6 +455,7 @@ pub fn characterize(seconds: f64) -> Characterization {
         noise,
         curve,
         held_out,
+        held_out_sea_x_cn_mm,
         tuning,
         sensors,
     }
@@ -507,6 +543,12 @@ pub fn target_rows(c: &Characterization, i: usize) -> Vec<TargetRow> {
     let (random, _) = worst("random", |a| a.f_cn_rmse);
     let (osc, osc_at) = worst("target oscillating", |a| a.f_cn_rmse);
     let (x_cn, x_at) = worst("target oscillating", |a| a.x_cn_mm);
+    let sea_ratio = c
+        .held_out
+        .iter()
+        .zip(&c.held_out_sea_x_cn_mm)
+        .map(|((_, acc), sea)| acc[i].x_cn_mm / sea)
+        .fold(f64::MIN, f64::max);
     vec![
         TargetRow {
             what: "gain, 0.1-3 Hz (x and y)".into(),
@@ -567,6 +609,12 @@ pub fn target_rows(c: &Characterization, i: usize) -> Vec<TargetRow> {
                 x_at.trim_start_matches("target oscillating at ")
             ),
             met: x_cn <= 0.1,
+        },
+        TargetRow {
+            what: "held-out patients, x_Cn against the plain SEA kinematics".into(),
+            target: "below it in every one",
+            value: format!("at most {sea_ratio:.2} times it"),
+            met: sea_ratio < 1.0,
         },
     ]
 }
@@ -746,6 +794,7 @@ mod tests {
                     vec![acc(0.4), acc(3.0)],
                 ),
             ],
+            held_out_sea_x_cn_mm: vec![0.1, 0.1],
             tuning: vec![],
         };
         let good = target_rows(&c, 0);
