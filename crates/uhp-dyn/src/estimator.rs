@@ -156,7 +156,7 @@ impl Default for EstimatorConfig {
             force_bandwidth_hz: 5.5,
             force_bandwidth_max_hz: 14.0,
             force_lag_window: 0.025,
-            force_lag_threshold: 2.0,
+            force_lag_threshold: 1.5,
             q_sea_sigma: 3.0e-4,
             q_inclinometer_sigma: 9.0e-4,
             q_m_jerk_psd: 1.0e2,
