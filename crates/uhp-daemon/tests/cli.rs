@@ -245,17 +245,7 @@ fn a_diagnostics_service_another_process_publishes_on_is_refused() {
         .create()
         .unwrap();
     let squatter = factory.publisher_builder().create().unwrap();
-    let out = Command::new(bin())
-        .args([
-            "run",
-            "--config",
-            config.to_str().unwrap(),
-            "--duration",
-            "1",
-            "-q",
-        ])
-        .output()
-        .unwrap();
+    let out = run_a_second(&config);
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(!out.status.success(), "the daemon started: {err}");
     assert!(

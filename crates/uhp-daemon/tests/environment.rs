@@ -276,17 +276,7 @@ fn a_start_refused_by_the_system_settings_leaves_no_file() {
         "",
         "[system]\ncpus = [1000]\n",
     );
-    let out = Command::new(bin())
-        .args([
-            "run",
-            "--config",
-            config.to_str().unwrap(),
-            "--duration",
-            "1",
-            "-q",
-        ])
-        .output()
-        .unwrap();
+    let out = run_a_second(&config);
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(
         !out.status.success() && err.contains("system.cpus"),

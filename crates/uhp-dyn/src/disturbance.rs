@@ -114,7 +114,7 @@ pub struct DisturbanceObserver {
     gains: Vector4<f64>,
     kappa: f64,
     base_omega: f64,
-    /// The radius now (rad/s), and the one `design` was made for.
+    /// The radius now (rad/s); `design.omega` is the one the gains are for.
     omega: f64,
     adaptation: Adaptation,
     /// Running mean of the innovations.
@@ -276,14 +276,9 @@ mod tests {
         let (dt, sigma, base) = (1e-3, 3e-4, 2.0 * core::f64::consts::PI * 5.5);
         let mut f = DisturbanceObserver::new(base, ADAPT);
         f.init(0.0);
-        // Deterministic noise of sd sigma (a xorshift's uniform, scaled).
+        // Deterministic uniform noise of sd sigma.
         let mut r = 0x9E37_79B9_7F4A_7C15u64;
-        let mut noise = || {
-            r ^= r << 13;
-            r ^= r >> 7;
-            r ^= r << 17;
-            ((r >> 11) as f64 / (1u64 << 53) as f64 - 0.5) * sigma * libm::sqrt(12.0)
-        };
+        let mut noise = || crate::test_uniform(&mut r, -0.5, 0.5) * sigma * libm::sqrt(12.0);
         let mut mean_ratio = 0.0;
         for _ in 0..5000 {
             f.predict(dt, 0.0, 0.0);

@@ -502,29 +502,20 @@ impl PoseMeasurements {
         }
     }
 
-    /// The pose the source uses as one measurement: one of the two, or with both the mean
-    /// weighted by their inverse variances.
-    pub fn fused(&self, cfg: &EstimatorConfig) -> Option<Vector2<f64>> {
-        match (cfg.pose_source, self.q_sea, self.q_inclinometer) {
-            (PoseSource::Sea, q, _) | (PoseSource::Inclinometer, _, q) => q,
-            (PoseSource::Fused, Some(a), Some(b)) => {
-                let wa = 1.0 / (cfg.q_sea_sigma * cfg.q_sea_sigma);
-                let wb = 1.0 / (cfg.q_inclinometer_sigma * cfg.q_inclinometer_sigma);
-                Some((a * wa + b * wb) / (wa + wb))
+    /// The pose the source uses as one measurement, with its standard
+    /// deviation: one of [`Self::used`], or with both their mean weighted by
+    /// the inverse variances.
+    pub fn fused(&self, cfg: &EstimatorConfig) -> Option<(Vector2<f64>, f64)> {
+        match self.used(cfg) {
+            [Some((a, sa)), Some((b, sb))] => {
+                let (wa, wb) = (1.0 / (sa * sa), 1.0 / (sb * sb));
+                Some((
+                    (a * wa + b * wb) / (wa + wb),
+                    sa * sb / libm::sqrt(sa * sa + sb * sb),
+                ))
             }
-            (PoseSource::Fused, a, b) => a.or(b),
-        }
-    }
-
-    /// The standard deviation of [`Self::fused`] (rad).
-    pub fn fused_sigma(&self, cfg: &EstimatorConfig) -> f64 {
-        let (sa, sb) = (cfg.q_sea_sigma, cfg.q_inclinometer_sigma);
-        match (cfg.pose_source, self.q_sea, self.q_inclinometer) {
-            (PoseSource::Sea, ..) => sa,
-            (PoseSource::Inclinometer, ..) => sb,
-            (PoseSource::Fused, Some(_), Some(_)) => sa * sb / libm::sqrt(sa * sa + sb * sb),
-            (PoseSource::Fused, Some(_), None) => sa,
-            (PoseSource::Fused, None, _) => sb,
+            [Some(m), None] | [None, Some(m)] => Some(m),
+            [None, None] => None,
         }
     }
 }
@@ -775,14 +766,13 @@ impl Estimator {
         let measured = match cfg.motion_filter {
             MotionFilter::ForceObserver => {
                 let z = pose.fused(cfg);
-                let sigma = pose.fused_sigma(cfg);
                 for (i, f) in self.force_observer.iter_mut().enumerate() {
                     if f.is_initialized() {
                         f.predict(dt, self.accel_model.accel[i], self.accel_model.stiffness[i]);
                     }
                     match z {
-                        Some(q) if f.is_initialized() => f.update(q[i], sigma, dt),
-                        Some(q) => f.init(q[i]),
+                        Some((q, sigma)) if f.is_initialized() => f.update(q[i], sigma, dt),
+                        Some((q, _)) => f.init(q[i]),
                         None => {}
                     }
                 }
@@ -1146,7 +1136,7 @@ mod tests {
         assert!(pose.q_sea.unwrap().amax() < 1e-12);
         assert!(pose.q_inclinometer.unwrap().amax() < 1e-12);
         assert_eq!(pose.flags, Flags::empty());
-        assert!(pose.fused(&cfg).unwrap().amax() < 1e-12);
+        assert!(pose.fused(&cfg).unwrap().0.amax() < 1e-12);
         // One degree apart is SENSOR_DISAGREEMENT.
         s.inclinometer = Some([2.0_f64.to_radians(), 0.0]);
         let pose = PoseMeasurements::new(&p, &cfg, &Channels::check(&cfg, &s));

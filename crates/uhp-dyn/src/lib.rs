@@ -34,6 +34,15 @@ pub mod regressor;
 pub mod sea;
 pub mod types;
 
+/// A xorshift uniform number in [lo, hi), for the unit tests' inputs.
+#[cfg(test)]
+fn test_uniform(s: &mut u64, lo: f64, hi: f64) -> f64 {
+    *s ^= *s << 13;
+    *s ^= *s >> 7;
+    *s ^= *s << 17;
+    lo + (hi - lo) * (*s >> 11) as f64 / (1u64 << 53) as f64
+}
+
 pub use contact::{ContactForceEstimate, ContactForceInput, ContactForceModel, LANES};
 pub use estimator::{Estimator, EstimatorConfig, EstimatorError, MotionFilter, PoseSource};
 pub use observer::MomentumObserver;

@@ -145,13 +145,7 @@ mod tests {
     use super::*;
     use crate::sea::{motor_torque, spring_torques, tensions};
 
-    /// A uniform number in [lo, hi) from a xorshift state.
-    fn uniform(s: &mut u64, lo: f64, hi: f64) -> f64 {
-        *s ^= *s << 13;
-        *s ^= *s >> 7;
-        *s ^= *s << 17;
-        lo + (hi - lo) * (*s >> 11) as f64 / (1u64 << 53) as f64
-    }
+    use crate::test_uniform as uniform;
 
     /// Y . theta is Eq. 11 of `motor_torque` with the spring torques of
     /// `tensions` and `spring_torques`, for every taut state.

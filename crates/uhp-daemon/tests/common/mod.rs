@@ -80,6 +80,21 @@ pub fn spawn(args: &[&str]) -> Child {
         .expect("start uhp-daemon")
 }
 
+/// `uhp-daemon run --config CONFIG --duration 1 -q`, to its end.
+pub fn run_a_second(config: &Path) -> std::process::Output {
+    Command::new(bin())
+        .args([
+            "run",
+            "--config",
+            config.to_str().unwrap(),
+            "--duration",
+            "1",
+            "-q",
+        ])
+        .output()
+        .expect("run uhp-daemon")
+}
+
 pub fn run_ok(args: &[&str]) -> String {
     let out = Command::new(bin())
         .args(args)
