@@ -19,4 +19,4 @@ pub mod rng;
 pub mod sim;
 
 pub use patient::{ForceKind, PatientForce};
-pub use sim::{SimConfig, SimError, SimStep, Simulator, Truth};
+pub use sim::{HumanConfig, SimConfig, SimError, SimStep, Simulator, Truth};

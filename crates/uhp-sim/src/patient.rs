@@ -4,7 +4,8 @@
 //! can be measured against a known input: a multisine (frequency response),
 //! a chirp, force steps (grasping and letting go) and band-limited random
 //! force of a chosen band and rms (a patient whose force moves faster or
-//! slower than the default one). Every random part is drawn from `seed`.
+//! slower than the default one), and bursts of oscillation (clonus). Every
+//! random part is drawn from `seed`.
 use crate::rng::Rng;
 use core::f64::consts::PI;
 use nalgebra::Vector3;
@@ -34,6 +35,12 @@ pub enum ForceKind {
     /// [`RANDOM_FORCE_COMPONENTS`] sinusoids spread evenly (with jitter) over
     /// `band` (Hz), scaled so that each axis has `amplitude` as its rms (N).
     Random,
+    /// Bursts of oscillation (clonus): `amplitude ⊙ envelope(t) sin(2 pi f_k
+    /// t + phi_k)`, bursts of `step_on` s every `step_on + step_off` s from
+    /// `step_delay`, the envelope a smoothstep of `step_rise` s at each end;
+    /// burst k has its own frequency f_k drawn uniformly from `band` (Hz)
+    /// and its own phase, both from `seed`.
+    Bursts,
 }
 
 /// A patient-force model (`SimConfig::patient_force`; TOML
@@ -53,14 +60,15 @@ pub struct PatientForce {
     pub chirp_hz: [f64; 2],
     /// Chirp sweep time (s).
     pub chirp_duration: f64,
-    /// Steps: time on, time off, edge time (s); the first edge at `step_delay`.
+    /// Steps and bursts: time on, time off, edge time (s); the first edge at
+    /// `step_delay`.
     pub step_on: f64,
     pub step_off: f64,
     pub step_rise: f64,
     pub step_delay: f64,
-    /// Random force: frequency band (Hz), lower edge >= 0.
+    /// Random force and bursts: frequency band (Hz), lower edge >= 0.
     pub band: [f64; 2],
-    /// Seed of the random force's frequencies and phases.
+    /// Seed of the random force's and the bursts' frequencies and phases.
     pub seed: u64,
 }
 
@@ -110,7 +118,7 @@ impl PatientForce {
                     return Err("patient_force.chirp_duration");
                 }
             }
-            ForceKind::Steps => {
+            ForceKind::Steps | ForceKind::Bursts => {
                 let pos = [self.step_on, self.step_off, self.step_rise];
                 if !pos.iter().all(|v| v.is_finite() && *v > 0.0) {
                     return Err("patient_force.step_on, step_off, step_rise");
@@ -120,6 +128,10 @@ impl PatientForce {
                 }
                 if !(self.step_delay.is_finite() && self.step_delay >= 0.0) {
                     return Err("patient_force.step_delay");
+                }
+                let [lo, hi] = self.band;
+                if self.kind == ForceKind::Bursts && !(lo.is_finite() && hi.is_finite() && lo > 0.0 && hi >= lo) {
+                    return Err("patient_force.band");
                 }
             }
             ForceKind::Random => {
@@ -185,6 +197,7 @@ impl PatientForceSignal {
             }
             ForceKind::Chirp => a * libm::sin(chirp_phase(m.chirp_hz, m.chirp_duration, t)),
             ForceKind::Steps => a * steps(m, t),
+            ForceKind::Bursts => a * bursts(m, t),
             ForceKind::Random => {
                 // rms of a sum of n unit sinusoids is sqrt(n / 2).
                 let scale = libm::sqrt(2.0 / RANDOM_FORCE_COMPONENTS as f64);
@@ -214,14 +227,23 @@ pub fn chirp_phase(hz: [f64; 2], duration: f64, t: f64) -> f64 {
     }
 }
 
-/// The step train's level in [0, 1] at time t.
-fn steps(m: &PatientForce, t: f64) -> f64 {
+/// Which cycle of the on/off train t falls in, and the time into it; None
+/// before the first edge.
+fn train_cycle(m: &PatientForce, t: f64) -> Option<(f64, f64)> {
     let t = t - m.step_delay;
     if t < 0.0 {
-        return 0.0;
+        return None;
     }
     let period = m.step_on + m.step_off;
-    let tau = t - libm::floor(t / period) * period;
+    let k = libm::floor(t / period);
+    Some((k, t - k * period))
+}
+
+/// The step train's level in [0, 1] at time t.
+fn steps(m: &PatientForce, t: f64) -> f64 {
+    let Some((_, tau)) = train_cycle(m, t) else {
+        return 0.0;
+    };
     let edge = |x: f64| {
         let x = (x / m.step_rise).clamp(0.0, 1.0);
         x * x * (3.0 - 2.0 * x)
@@ -231,6 +253,27 @@ fn steps(m: &PatientForce, t: f64) -> f64 {
     } else {
         1.0 - edge(tau - m.step_on)
     }
+}
+
+/// The bursts' unit signal at time t: burst k's smoothstep envelope times
+/// its sinusoid, frequency and phase drawn from `seed` and k.
+fn bursts(m: &PatientForce, t: f64) -> f64 {
+    let Some((k, tau)) = train_cycle(m, t) else {
+        return 0.0;
+    };
+    if tau >= m.step_on {
+        return 0.0;
+    }
+    let edge = |x: f64| {
+        let x = (x / m.step_rise).clamp(0.0, 1.0);
+        x * x * (3.0 - 2.0 * x)
+    };
+    let envelope = edge(tau).min(edge(m.step_on - tau));
+    let mut rng = Rng::new(m.seed ^ (k as u64).wrapping_mul(0xD1B5_4A32_D192_ED03));
+    let [lo, hi] = m.band;
+    let f = lo + (hi - lo) * rng.uniform();
+    let phase = 2.0 * PI * rng.uniform();
+    envelope * libm::sin(2.0 * PI * f * tau + phase)
 }
 
 #[cfg(test)]
@@ -287,6 +330,48 @@ mod tests {
         assert_eq!(sig.force(1.2)[0], 10.0);
         assert_eq!(sig.force(1.6)[0], 0.0);
         assert_eq!(sig.force(1.85)[0], 10.0);
+    }
+
+    #[test]
+    fn bursts_oscillate_in_their_band_only_while_on() {
+        let m = PatientForce {
+            kind: ForceKind::Bursts,
+            amplitude: [5.0, 0.0, 0.0],
+            step_on: 1.0,
+            step_off: 1.5,
+            step_rise: 0.1,
+            step_delay: 1.0,
+            band: [5.0, 8.0],
+            seed: 4,
+            ..Default::default()
+        };
+        m.validate().unwrap();
+        let sig = PatientForceSignal::new(m);
+        assert_eq!(sig.force(0.5)[0], 0.0);
+        assert_eq!(sig.force(2.3)[0], 0.0);
+        // Inside a burst: zero crossings at 2 f per second, f in the band.
+        for start in [1.0, 3.5, 6.0] {
+            let (a, b) = (start + 0.2, start + 0.8);
+            let n = 6000;
+            let mut crossings = 0;
+            let mut prev = sig.force(a)[0];
+            let mut peak: f64 = 0.0;
+            for i in 1..=n {
+                let v = sig.force(a + (b - a) * i as f64 / n as f64)[0];
+                if (v > 0.0) != (prev > 0.0) {
+                    crossings += 1;
+                }
+                peak = peak.max(v.abs());
+                prev = v;
+            }
+            let hz = crossings as f64 / 2.0 / (b - a);
+            assert!((4.5..=8.5).contains(&hz), "burst at {start}: {hz} Hz");
+            assert!(peak > 4.5 && peak <= 5.0 + 1e-12, "peak {peak}");
+        }
+        assert_eq!(
+            PatientForce { band: [0.0, 8.0], ..m }.validate(),
+            Err("patient_force.band")
+        );
     }
 
     #[test]

@@ -6,6 +6,7 @@
 //! docs/validation.md; the regression tests (tests/validation.rs,
 //! tests/identification.rs) use the same library.
 pub mod baseline;
+pub mod classes;
 pub mod figures;
 pub mod metrics;
 pub mod report;
