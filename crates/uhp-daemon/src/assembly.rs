@@ -352,8 +352,18 @@ impl Assembler {
             self.close(0, emit);
         }
         self.pending_flags |= sync_flags;
-        let mut lost = 0u64;
-        match (counter, self.last_counter) {
+        // SYNCs lost by the time since the last one (whole periods, rounded;
+        // up to half a period of jitter is no loss).
+        let lost_by_time = self.last_sync_ns.map_or(0, |prev| {
+            let dt = f.t_ns.saturating_sub(prev);
+            if dt > self.period_ns + self.period_ns / 2 {
+                ((dt + self.period_ns / 2) / self.period_ns).saturating_sub(1)
+            } else {
+                0
+            }
+        });
+        let span = self.counter_max as u64;
+        let lost = match (counter, self.last_counter) {
             // A repeated counter half a period or more later is not a wrap
             // either: the lost SYNCs, if any, are counted from the time.
             (Some(c), Some(p)) if c != p => {
@@ -362,17 +372,21 @@ impl Assembler {
                 } else {
                     p as u32 + 1
                 };
-                lost = (c as i64 - expected as i64).rem_euclid(self.counter_max as i64) as u64;
-            }
-            _ => {
-                if let Some(prev) = self.last_sync_ns {
-                    let dt = f.t_ns.saturating_sub(prev);
-                    if dt > self.period_ns + self.period_ns / 2 {
-                        lost = ((dt + self.period_ns / 2) / self.period_ns).saturating_sub(1);
-                    }
+                let by_counter =
+                    (c as i64 - expected as i64).rem_euclid(self.counter_max as i64) as u64;
+                // The counter gives the loss modulo its span. When SYNCs were
+                // lost (by_counter > 0) and the time says the hole is longer
+                // than the span, add the whole spans the time base counts.
+                // A contiguous counter after such a time step stays 0 lost:
+                // a late batch or a clock step looks the same.
+                if by_counter > 0 && lost_by_time >= span {
+                    by_counter + (lost_by_time - by_counter + span / 2) / span * span
+                } else {
+                    by_counter
                 }
             }
-        }
+            _ => lost_by_time,
+        };
         if lost > 0 {
             self.counters.lost_sync = self.counters.lost_sync.saturating_add(lost);
             self.pending_flags |= cf::SYNC_GAP;
@@ -673,6 +687,33 @@ mod tests {
         assert_eq!(a.counters.lost_sync, 2); // 1 and 2 lost after the wrap 240 -> 1
         assert!(c[2].cycle_flags & cf::SYNC_GAP != 0);
         assert!(c[1].cycle_flags & cf::SYNC_GAP == 0);
+    }
+
+    #[test]
+    fn a_hole_longer_than_the_counter_span_is_counted_from_the_time() {
+        // 1,002 cycles lost between SYNC 10 and the next one (a skipped
+        // corrupt chunk of a log): the counter alone says 1002 mod 240 = 42.
+        let mut a = asm(BusConfig::default());
+        let mut fr = Vec::new();
+        for k in 1..=10u8 {
+            fr.extend(frames_of_cycle(&a, k, k as u64 * 1_000_000, None));
+        }
+        let next = (10 + 1002) % 240 + 1;
+        fr.extend(frames_of_cycle(&a, next as u8, 1013 * 1_000_000, None));
+        fr.push(CanFrame::data(1014 * 1_000_000, 0x080, &[next as u8 + 1]));
+        let c = run(&mut a, &fr);
+        assert_eq!(a.counters.lost_sync, 1002);
+        assert!(c[10].cycle_flags & cf::SYNC_GAP != 0);
+        // On the nominal time base the hole is whole periods, not a resync.
+        assert!((c[10].sample.t - 1.012).abs() < 1e-6, "{}", c[10].sample.t);
+        // A contiguous counter after a long time step (a late batch, a
+        // clock step) stays no loss.
+        let mut b = asm(BusConfig::default());
+        let mut fr = frames_of_cycle(&b, 1, 0, None);
+        fr.extend(frames_of_cycle(&b, 2, 500 * 1_000_000, None));
+        fr.push(CanFrame::data(501 * 1_000_000, 0x080, &[3]));
+        run(&mut b, &fr);
+        assert_eq!(b.counters.lost_sync, 0);
     }
 
     #[test]

@@ -591,11 +591,13 @@ impl Config {
         if o.flush_ms == 0 {
             return Err(("outputs.flush_ms".into(), "must be positive".into()));
         }
-        if o.rotate_mib == 0 || o.rotate_s == 0 {
-            return Err((
-                "outputs.rotate_mib".into(),
-                "rotation limits must be positive".into(),
-            ));
+        for (key, v) in [
+            ("outputs.rotate_mib", o.rotate_mib),
+            ("outputs.rotate_s", o.rotate_s),
+        ] {
+            if v == 0 {
+                return Err((key.into(), "must be positive (a rotation limit)".into()));
+            }
         }
         if !(0..=99).contains(&self.system.realtime_priority) {
             return Err((
@@ -795,6 +797,18 @@ mod tests {
             (Some(3), "estimator.max_gap"),
             "{e}"
         );
+    }
+
+    #[test]
+    fn each_zero_rotation_limit_names_its_own_line_and_key() {
+        for (text, line, key) in [
+            ("[outputs]\nrotate_mib = 0\n", 2, "outputs.rotate_mib"),
+            ("[outputs]\n\nrotate_s = 0\n", 3, "outputs.rotate_s"),
+            ("[outputs]\nflush_ms = 0\n", 2, "outputs.flush_ms"),
+        ] {
+            let e = Config::parse(text, "x.toml").unwrap_err();
+            assert_eq!((e.line, e.key.as_str()), (Some(line), key), "{text}: {e}");
+        }
     }
 
     #[test]

@@ -87,6 +87,28 @@ impl Pipeline {
         Ok(p)
     }
 
+    /// What `run` checks of its surroundings before it starts, leaving
+    /// nothing behind (`check-config` and the `run` command call it; the
+    /// offline users of a configuration, who only decode, do not): the
+    /// estimator, `robot_id`, the iceoryx2 root (`ipc_root::check_root`)
+    /// and a replay source's file. The log directory is not among them: a
+    /// log that cannot be written does not stop a start (see `run`).
+    pub fn check_run(&self) -> Result<(), DaemonError> {
+        let c = &self.config;
+        Estimator::new(c.model()?, c.estimator)
+            .map_err(|e| c.error_at("estimator", e.to_string()))?;
+        robot_id(c)?;
+        let root = Iceoryx2Root::from_setting(c.outputs.iceoryx2_root.as_deref());
+        crate::ipc_root::check_root(&root)
+            .map_err(|e| c.error_at("outputs.iceoryx2_root", e.to_string()))?;
+        if let (SourceKind::Candump | SourceKind::Mcap, Some(path)) = (c.source.kind, c.source_path()) {
+            std::fs::metadata(&path).map_err(|e| {
+                c.error_at("source.path", format!("{}: {e}", path.display()))
+            })?;
+        }
+        Ok(())
+    }
+
     /// The simulated robot's settings, located in the file.
     fn check_sim(&self) -> Result<(), DaemonError> {
         let c = &self.config;

@@ -77,15 +77,45 @@ fn random_prefix(root: &Path) -> Result<String, PublishError> {
 /// Create the private root if needed (mode 0750) and check that only this
 /// process's user can write it.
 fn check_private_dir(root: &Path) -> Result<(), PublishError> {
+    create_private_dir(root)?;
+    check_existing_dir(root)
+}
+
+/// Create the private root (mode 0750) unless it exists; true if created.
+fn create_private_dir(root: &Path) -> Result<bool, PublishError> {
     if !root.is_absolute() {
         return Err(error(root, "not an absolute path", String::new()));
     }
     match std::fs::create_dir(root) {
         Ok(()) => std::fs::set_permissions(root, std::fs::Permissions::from_mode(0o750))
-            .map_err(|e| error(root, "cannot set the mode", e.to_string()))?,
-        Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {}
-        Err(e) => return Err(error(root, "cannot create the directory", e.to_string())),
+            .map(|()| true)
+            .map_err(|e| {
+                let _ = std::fs::remove_dir(root);
+                error(root, "cannot set the mode", e.to_string())
+            }),
+        Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => Ok(false),
+        Err(e) => Err(error(root, "cannot create the directory", e.to_string())),
     }
+}
+
+/// What [`publisher_config`] checks of a private root, leaving nothing
+/// behind (`check-config`): an existing directory gets the same checks; a
+/// missing one is created as `run` would, checked and removed again.
+pub fn check_root(root: &Iceoryx2Root) -> Result<(), PublishError> {
+    let Iceoryx2Root::Private(root) = root else {
+        return Ok(());
+    };
+    let created = create_private_dir(root)?;
+    let checked = check_existing_dir(root);
+    if created {
+        let _ = std::fs::remove_dir(root);
+    }
+    checked
+}
+
+/// An existing private root: a directory (not a symlink) of this process's
+/// user, not writable by group or others, in which it may create files.
+fn check_existing_dir(root: &Path) -> Result<(), PublishError> {
     let md = std::fs::symlink_metadata(root)
         .map_err(|e| error(root, "cannot read the directory", e.to_string()))?;
     // SAFETY: geteuid has no preconditions.
@@ -111,7 +141,21 @@ fn check_private_dir(root: &Path) -> Result<(), PublishError> {
             format!("mode {:o}: make it 0750 or stricter", md.mode() & 0o7777),
         ));
     }
-    Ok(())
+    may_create_in(root).map_err(|e| error(root, "cannot create files in it", e.to_string()))
+}
+
+/// Whether this process may create files in `dir` (access(2): write and
+/// search permission, a read-only file system included).
+fn may_create_in(dir: &Path) -> std::io::Result<()> {
+    use std::os::unix::ffi::OsStrExt;
+    let c = std::ffi::CString::new(dir.as_os_str().as_bytes())
+        .map_err(|_| std::io::Error::other("a NUL byte in the path"))?;
+    // SAFETY: a valid NUL-terminated path.
+    if unsafe { libc::access(c.as_ptr(), libc::W_OK | libc::X_OK) } == 0 {
+        Ok(())
+    } else {
+        Err(std::io::Error::last_os_error())
+    }
 }
 
 /// The configuration a publisher (the daemon) uses: for a private root,
@@ -122,6 +166,7 @@ pub fn publisher_config(root: &Iceoryx2Root) -> Result<PublisherConfig, PublishE
         Iceoryx2Root::Shared => {
             return Ok(PublisherConfig {
                 config: Config::global_config().clone(),
+                _segment: None,
                 _lock: None,
             })
         }
@@ -132,11 +177,19 @@ pub fn publisher_config(root: &Iceoryx2Root) -> Result<PublisherConfig, PublishE
     let file = root.join(CONFIG_FILE);
     if let Ok(old) = std::fs::read_to_string(&file) {
         if let Ok(old) = parse(root, &old) {
+            // The previous start's prefix (its daemon is gone: this one holds
+            // the lock): what its dead processes left, then its management
+            // segment (left by a SIGKILL; claimed first, so the cleanup's
+            // own node does not create it world-writable).
+            let segment = ManagementSegment::claim(&old);
             crate::publish::cleanup_dead_nodes(&old);
+            drop(segment);
         }
     }
     let text = config_text(root, &random_prefix(root)?);
     let config = parse(root, &text)?;
+    let segment = ManagementSegment::create(&config)
+        .map_err(|e| error(root, "cannot create the management segment", e.to_string()))?;
     let tmp = root.join(format!("{CONFIG_FILE}.tmp"));
     let _ = std::fs::remove_file(&tmp);
     std::fs::OpenOptions::new()
@@ -149,6 +202,7 @@ pub fn publisher_config(root: &Iceoryx2Root) -> Result<PublisherConfig, PublishE
         .map_err(|e| error(root, "cannot write iceoryx2.toml", e.to_string()))?;
     Ok(PublisherConfig {
         config,
+        _segment: Some(segment),
         _lock: lock,
     })
 }
@@ -156,10 +210,90 @@ pub fn publisher_config(root: &Iceoryx2Root) -> Result<PublisherConfig, PublishE
 /// A publisher's configuration and its hold on a private root.
 pub struct PublisherConfig {
     pub config: Config,
+    /// This start's management segment (None in the shared root), removed
+    /// when the daemon stops.
+    _segment: Option<ManagementSegment>,
     /// The locked `<root>/daemon.lock` (None in the shared root): one
     /// daemon per private root, so a second one cannot replace the prefix
     /// the first one's subscribers read.
     _lock: Option<std::fs::File>,
+}
+
+/// iceoryx2's global management segment of a prefix: one shared-memory
+/// object (`/dev/shm/<prefix><sha1 of its type>_node.<version>.global_mgmt`,
+/// 16 bytes: a version word and a node counter) that every process opens to
+/// number its nodes. iceoryx2 0.10 creates it world-writable (0666) and
+/// never removes it, so with a fresh prefix per start one would be left per
+/// start. The daemon creates it itself, mode 0600 (like every other object
+/// of its private root), before its first node, and removes it when it
+/// stops; iceoryx2 then only opens it.
+pub struct ManagementSegment {
+    name: std::ffi::CString,
+}
+
+/// The iceoryx2 version in the segment's name and its first word.
+const ICEORYX2_VERSION: (u16, u16, u16) = (0, 10, 0);
+
+impl ManagementSegment {
+    /// The object's name (with its leading `/`) under `config`'s prefix.
+    pub fn name(config: &Config) -> String {
+        use iceoryx2_cal::hash::Hash;
+        let type_hash = iceoryx2_cal::hash::sha1::Sha1::new(
+            b"iceoryx2::node::global_management_segment::State",
+        )
+        .value();
+        let (major, minor, patch) = ICEORYX2_VERSION;
+        format!(
+            "/{}{}_node.{major}_{minor}_{patch}{}",
+            config.global.prefix,
+            String::from(&type_hash),
+            config.global.node.global_mgmt_suffix
+        )
+    }
+
+    /// Create it (exclusively: a fresh prefix's object that exists already
+    /// was made by someone else), mode 0600, initialised as iceoryx2 would.
+    fn create(config: &Config) -> std::io::Result<ManagementSegment> {
+        let name = std::ffi::CString::new(Self::name(config)).map_err(std::io::Error::other)?;
+        // SAFETY: a valid NUL-terminated name; the fd is closed below.
+        let fd = unsafe {
+            libc::shm_open(
+                name.as_ptr(),
+                libc::O_RDWR | libc::O_CREAT | libc::O_EXCL | libc::O_CLOEXEC,
+                0o600,
+            )
+        };
+        if fd < 0 {
+            return Err(std::io::Error::last_os_error());
+        }
+        // SAFETY: shm_open returned a new descriptor this function owns.
+        let file = unsafe { <std::fs::File as std::os::fd::FromRawFd>::from_raw_fd(fd) };
+        let segment = ManagementSegment { name };
+        // iceoryx2's layout: #[repr(C)] { version: AtomicU64, State { node_counter: AtomicU32 } }.
+        let (major, minor, patch) = ICEORYX2_VERSION;
+        let version = ((major as u64) << 32) | ((minor as u64) << 16) | patch as u64;
+        let mut bytes = [0u8; 16];
+        bytes[..8].copy_from_slice(&version.to_ne_bytes());
+        std::io::Write::write_all(&mut &file, &bytes)?;
+        // The mode whatever the umask.
+        file.set_permissions(std::fs::Permissions::from_mode(0o600))?;
+        Ok(segment)
+    }
+
+    /// The object of an old prefix, to remove: created if missing (so that
+    /// nobody else creates it while the old prefix is cleaned up).
+    fn claim(config: &Config) -> ManagementSegment {
+        Self::create(config).unwrap_or_else(|_| ManagementSegment {
+            name: std::ffi::CString::new(Self::name(config)).unwrap_or_default(),
+        })
+    }
+}
+
+impl Drop for ManagementSegment {
+    fn drop(&mut self) {
+        // SAFETY: a valid NUL-terminated name.
+        unsafe { libc::shm_unlink(self.name.as_ptr()) };
+    }
 }
 
 /// Take `<root>/daemon.lock` (flock, released when the process ends, even
@@ -217,7 +351,18 @@ pub fn subscriber_config(root: &Iceoryx2Root) -> Result<Config, PublishError> {
             ),
         )
     })?;
-    parse(root, &text)
+    let config = parse(root, &text)?;
+    // A stopped daemon removed its management segment: opening a node now
+    // would make iceoryx2 create it again, world-writable, and leave it.
+    let segment = ManagementSegment::name(&config);
+    if !Path::new("/dev/shm").join(&segment[1..]).exists() {
+        return Err(error(
+            root,
+            "no daemon runs in this root",
+            format!("the prefix of {} is gone (the daemon stopped)", file.display()),
+        ));
+    }
+    Ok(config)
 }
 
 /// Who a process is, for a log line: `pid 1234 (python3, user mallory)`.
@@ -293,6 +438,40 @@ mod tests {
         let e = check_private_dir(Path::new("relative/root")).unwrap_err();
         assert_eq!(e.what, "not an absolute path", "{e}");
         std::fs::remove_dir_all(&d).unwrap();
+    }
+
+    #[test]
+    fn the_management_segment_is_the_one_iceoryx2_opens_and_is_0600() {
+        // A fresh prefix: the daemon's object, then a node as iceoryx2 makes
+        // it. Same name and layout: iceoryx2 opens it (its node counter goes
+        // to 1) and creates no other one; after a change of iceoryx2 this
+        // test says so.
+        let d = std::env::temp_dir().join(format!("uhp-segment-test-{}", std::process::id()));
+        let prefix = random_prefix(&d).unwrap();
+        let config = parse(&d, &config_text(&d, &prefix)).unwrap();
+        let name = ManagementSegment::name(&config);
+        let path = Path::new("/dev/shm").join(&name[1..]);
+        let segment = ManagementSegment::create(&config).unwrap();
+        assert_eq!(
+            std::fs::metadata(&path).unwrap().mode() & 0o7777,
+            0o600,
+            "{}",
+            path.display()
+        );
+        assert!(ManagementSegment::create(&config).is_err(), "created twice");
+        crate::publish::cleanup_dead_nodes(&config);
+        let bytes = std::fs::read(&path).unwrap();
+        assert_eq!(u32::from_ne_bytes(bytes[8..12].try_into().unwrap()), 1);
+        let mgmt: Vec<_> = std::fs::read_dir("/dev/shm")
+            .unwrap()
+            .filter_map(|e| e.ok())
+            .map(|e| e.file_name().to_string_lossy().into_owned())
+            .filter(|n| n.starts_with(&prefix))
+            .collect();
+        assert_eq!(mgmt, vec![name[1..].to_string()]);
+        drop(segment);
+        assert!(!path.exists(), "not removed: {}", path.display());
+        let _ = std::fs::remove_dir_all(&d);
     }
 
     #[test]

@@ -123,6 +123,7 @@ fn real_main() -> Result<(), DaemonError> {
         Cmd::CheckConfig { config } => {
             let (cfg, _) = load(&config)?;
             let p = Pipeline::new(cfg)?;
+            p.check_run()?;
             out!(
                 "{}: OK ({} source, {} DBC messages, {} expected per cycle)",
                 config.display(),
@@ -194,6 +195,7 @@ fn start(c: Common, replay: Option<PathBuf>) -> Result<(), DaemonError> {
     }
     let duration = c.duration.map(|d| seconds("--duration", d)).transpose()?;
     let p = Pipeline::new(cfg)?;
+    p.check_run()?;
     let source = p.open_source()?;
     let mut opts = RunOptions::new();
     for sig in [signal_hook::consts::SIGTERM, signal_hook::consts::SIGINT] {

@@ -17,7 +17,6 @@ use mcap::records::{op, Channel, Header, MessageHeader, Metadata, Record, Schema
 use std::collections::BTreeMap;
 use std::collections::{HashMap, VecDeque};
 use std::fs::File;
-use std::fs::OpenOptions;
 use std::io::BufWriter;
 use std::io::{BufReader, Read, Seek, SeekFrom};
 use std::path::Path;
@@ -565,11 +564,7 @@ pub fn recover(input: &Path, output: &Path) -> Result<Recovered, LogError> {
         source,
     };
     let mut records = crate::mcap_read::Records::open(input).map_err(|e| io(e, input))?;
-    let out = OpenOptions::new()
-        .write(true)
-        .create_new(true)
-        .open(output)
-        .map_err(|e| io(e, output))?;
+    let out = crate::mcap_writer::create_log_file(output).map_err(|e| io(e, output))?;
     let mut w = mcap::WriteOptions::new()
         .profile("ros2")
         .library(concat!("uhp-daemon ", env!("CARGO_PKG_VERSION")))

@@ -129,7 +129,7 @@ pub struct McapLogger {
 impl McapLogger {
     /// Opens the first file here, so that a bad directory fails at start.
     pub fn start(opts: LogOptions) -> Result<McapLogger, LogError> {
-        std::fs::create_dir_all(&opts.dir).map_err(|source| LogError::Io {
+        create_log_dir(&opts.dir).map_err(|source| LogError::Io {
             path: opts.dir.clone(),
             source,
         })?;
@@ -482,7 +482,7 @@ fn new_file(dir: &Path, prefix: &str) -> Result<(PathBuf, File), LogError> {
     let stamp = utc_stamp(std::time::SystemTime::now());
     for n in 0..10_000 {
         let path = dir.join(format!("{prefix}-{stamp}-{n:03}.mcap"));
-        match OpenOptions::new().write(true).create_new(true).open(&path) {
+        match create_log_file(&path) {
             Ok(f) => return Ok((path, f)),
             Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => continue,
             Err(source) => return Err(LogError::Io { path, source }),
@@ -492,6 +492,52 @@ fn new_file(dir: &Path, prefix: &str) -> Result<(PathBuf, File), LogError> {
         path: dir.to_path_buf(),
         source: std::io::Error::other("no free log file name"),
     })
+}
+
+/// Mode of every log file: the daemon's user writes, its group reads
+/// (patient metadata: no one else).
+pub const LOG_FILE_MODE: u32 = 0o640;
+/// Mode of a log directory the daemon creates.
+pub const LOG_DIR_MODE: u32 = 0o750;
+
+/// A new log file (create_new), mode [`LOG_FILE_MODE`] whatever the umask
+/// (set on the open file: outside systemd the umask is often 022 or 0).
+pub fn create_log_file(path: &Path) -> std::io::Result<File> {
+    use std::os::unix::fs::{OpenOptionsExt, PermissionsExt};
+    let f = OpenOptions::new()
+        .write(true)
+        .create_new(true)
+        .mode(LOG_FILE_MODE)
+        .open(path)?;
+    if let Err(e) = f.set_permissions(std::fs::Permissions::from_mode(LOG_FILE_MODE)) {
+        let _ = std::fs::remove_file(path);
+        return Err(e);
+    }
+    Ok(f)
+}
+
+/// The log directory and its missing parents, mode [`LOG_DIR_MODE`]
+/// whatever the umask; an existing directory keeps its mode (the
+/// operator's choice).
+fn create_log_dir(dir: &Path) -> std::io::Result<()> {
+    use std::os::unix::fs::{DirBuilderExt, PermissionsExt};
+    if dir.is_dir() {
+        return Ok(());
+    }
+    let mut missing = Vec::new();
+    let mut d = Some(dir);
+    while let Some(p) = d.filter(|p| !p.as_os_str().is_empty() && !p.exists()) {
+        missing.push(p);
+        d = p.parent();
+    }
+    std::fs::DirBuilder::new()
+        .recursive(true)
+        .mode(LOG_DIR_MODE)
+        .create(dir)?;
+    for p in missing {
+        std::fs::set_permissions(p, std::fs::Permissions::from_mode(LOG_DIR_MODE))?;
+    }
+    Ok(())
 }
 
 /// `YYYYMMDDTHHMMSSZ` (civil-from-days, no date crate needed).

@@ -4,6 +4,7 @@
 mod common;
 use common::*;
 use std::process::Command;
+use std::os::unix::fs::PermissionsExt;
 
 fn check(text: &str) -> (bool, String) {
     let dir = scratch(&format!(
@@ -258,5 +259,109 @@ fn nonsense_settings_are_refused() {
             !ok && err.contains("broken.toml:2:") && err.contains(want),
             "{err}"
         );
+    }
+}
+
+/// `outputs.iceoryx2_root` values run through `check-config` and `run`:
+/// both refuse the same ones, with the same reason; a root that does not
+/// exist yet passes both, and `check-config` leaves it uncreated.
+#[test]
+fn check_config_and_run_refuse_the_same_iceoryx2_roots() {
+    // SAFETY: geteuid has no preconditions.
+    let root_user = unsafe { libc::geteuid() } == 0;
+    let dir = scratch("config-roots");
+    let group_writable = dir.join("group-writable");
+    std::fs::create_dir(&group_writable).unwrap();
+    std::fs::set_permissions(&group_writable, std::fs::Permissions::from_mode(0o770)).unwrap();
+    std::fs::write(dir.join("a-file"), "").unwrap();
+    let link = dir.join("link");
+    std::os::unix::fs::symlink(&dir, &link).unwrap();
+    let fresh = dir.join("fresh");
+    let p = |p: &std::path::Path| p.display().to_string();
+    // (root, the reason both must give; None: both accept)
+    let mut table: Vec<(String, Option<&str>)> = vec![
+        // Mode 1777, owned by root: for another user the owner is refused first.
+        (
+            "/tmp".into(),
+            Some(if root_user {
+                "is writable by group or others"
+            } else {
+                "is owned by another user"
+            }),
+        ),
+        (p(&group_writable), Some("is writable by group or others")),
+        (p(&link), Some("is not a directory")),
+        ("relative/iceoryx2".into(), Some("must be an absolute path")),
+        ("/nonexistent-uhp-parent/iceoryx2".into(), Some("cannot create the directory")),
+        (p(&dir.join("a-file/iceoryx2")), Some("cannot create the directory")),
+        ("/proc/uhp-iceoryx2".into(), Some("cannot create the directory")),
+        (p(&fresh), None),
+    ];
+    if root_user {
+        let other = dir.join("others");
+        std::fs::create_dir(&other).unwrap();
+        std::os::unix::fs::chown(&other, Some(65534), Some(65534)).unwrap();
+        std::fs::set_permissions(&other, std::fs::Permissions::from_mode(0o750)).unwrap();
+        table.push((p(&other), Some("is owned by another user")));
+    }
+    let mut wrong = Vec::new();
+    for (i, (root, reason)) in table.iter().enumerate() {
+        let case = dir.join(format!("case-{i}"));
+        std::fs::create_dir(&case).unwrap();
+        let cfg = write_config(
+            &case,
+            &service("config-roots"),
+            "kind = \"sim\"",
+            &format!("iceoryx2_root = \"{root}\""),
+            "",
+        );
+        let line = std::fs::read_to_string(&cfg)
+            .unwrap()
+            .lines()
+            .position(|l| l.starts_with("iceoryx2_root"))
+            .unwrap()
+            + 1;
+        let check = Command::new(bin())
+            .args(["check-config", cfg.to_str().unwrap()])
+            .output()
+            .unwrap();
+        if reason.is_none() && fresh.exists() {
+            wrong.push(format!("check-config created {}", fresh.display()));
+        }
+        let run = Command::new(bin())
+            .args(["run", "--config", cfg.to_str().unwrap(), "--duration", "0.2", "-q"])
+            .output()
+            .unwrap();
+        let check_err = String::from_utf8_lossy(&check.stderr).to_string();
+        let run_err = String::from_utf8_lossy(&run.stderr).to_string();
+        let at = format!("uhp.toml:{line}:");
+        let ok = match reason {
+            Some(r) => {
+                !check.status.success()
+                    && !run.status.success()
+                    && check_err.contains(r)
+                    && run_err.contains(r)
+                    && check_err.contains(&at)
+                    && run_err.contains(&at)
+                    && check_err.contains("outputs.iceoryx2_root")
+                    && !case.join("logs").exists()
+            }
+            None => check.status.success() && run.status.success() && fresh.is_dir(),
+        };
+        eprintln!(
+            "{root}: check-config {}, run {}",
+            check.status.code().unwrap_or(-1),
+            run.status.code().unwrap_or(-1)
+        );
+        if !ok {
+            wrong.push(format!(
+                "{root}: want {reason:?}; check-config {} {check_err:?}; run {} {run_err:?}",
+                check.status, run.status
+            ));
+        }
+    }
+    assert!(wrong.is_empty(), "{}", wrong.join("\n"));
+    if !root_user {
+        cannot_run("a root directory owned by another user (chown) needs root");
     }
 }

@@ -303,6 +303,24 @@ pub fn mount_tmpfs(dir: &Path, size: &str) -> Option<Tmpfs> {
         ),
         Err(e) => format!("no mount command: {e}"),
     };
+    cannot_run(&why);
+    None
+}
+
+/// Whether this test runs as root; if not, [`cannot_run`].
+pub fn is_root(what: &str) -> bool {
+    // SAFETY: geteuid has no preconditions.
+    if unsafe { libc::geteuid() } == 0 {
+        return true;
+    }
+    cannot_run(&format!("{what} needs root"));
+    false
+}
+
+/// A test that cannot run here fails, or with UHP_TEST_NO_ROOT=1 (a
+/// machine without root) prints NOT CHECKED, which tools/test-all.sh
+/// counts; the caller then returns at once.
+pub fn cannot_run(why: &str) {
     let test = std::thread::current().name().unwrap_or("test").to_string();
     if std::env::var("UHP_TEST_NO_ROOT").as_deref() == Ok("1") {
         // Straight to stderr: the harness captures eprintln! of a passing test.
@@ -311,7 +329,6 @@ pub fn mount_tmpfs(dir: &Path, size: &str) -> Option<Tmpfs> {
             std::io::stderr(),
             "NOT CHECKED: {test}: {why} (UHP_TEST_NO_ROOT=1)"
         );
-        None
     } else {
         panic!(
             "{test} did not run: {why}. Run it as root, or set UHP_TEST_NO_ROOT=1 to have it reported as NOT CHECKED"
