@@ -68,7 +68,14 @@ if ls /etc/systemd/system/*.wants/uhp-daemon.service >/dev/null 2>&1; then fail 
 echo "deb: installed: binary, conffiles /etc/uhp/uhp.toml and uhp.dbc, unit (not enabled), layout, docs; user uhp (uid $uid, nologin), /var/lib/uhp-daemon 750 uhp:uhp"
 got=$(uhp-daemon --version)
 [ "$got" = "uhp-daemon $version" ] || fail "uhp-daemon --version says '$got'"
+# check-config checks the iceoryx2 root as run would: the unit's
+# RuntimeDirectory (/run/uhp-daemon, uhp:uhp 0750) must exist, as systemd
+# makes it before ExecStartPre; made here if missing, removed after.
+made_runtime=0
+if [ ! -d /run/uhp-daemon ]; then install -d -o uhp -g uhp -m 750 /run/uhp-daemon; made_runtime=1; fi
 runuser -u uhp -- uhp-daemon check-config /etc/uhp/uhp.toml >/dev/null || fail "check-config /etc/uhp/uhp.toml (as uhp)"
+[ ! -e /run/uhp-daemon/iceoryx2 ] || fail "check-config left /run/uhp-daemon/iceoryx2"
+if [ "$made_runtime" -eq 1 ]; then rmdir /run/uhp-daemon; fi
 echo "deb: '$got'; check-config /etc/uhp/uhp.toml passes as the uhp user"
 
 # 3. The unit, offline (this machine's PID 1 is not systemd: the unit is

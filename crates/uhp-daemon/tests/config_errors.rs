@@ -26,14 +26,38 @@ fn check(text: &str) -> (bool, String) {
 #[test]
 fn shipped_configs_are_valid() {
     let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config");
-    for f in ["sim.toml", "socketcan.toml", "ident-excitation.toml"] {
+    // socketcan.toml's iceoryx2 root is in the unit's RuntimeDirectory
+    // (/run/uhp-daemon), which systemd creates before check-config runs;
+    // where it does not exist the same file is checked with only that
+    // root moved (its DBC made absolute).
+    let scratch_dir = scratch("config-shipped");
+    let socketcan = if std::path::Path::new("/run/uhp-daemon").is_dir() {
+        root.join("socketcan.toml")
+    } else {
+        let text = std::fs::read_to_string(root.join("socketcan.toml")).unwrap();
+        let moved = text
+            .replace(
+                "iceoryx2_root = \"/run/uhp-daemon/iceoryx2\"",
+                &format!("iceoryx2_root = \"{}\"", scratch_dir.join("iceoryx2").display()),
+            )
+            .replace(
+                "dbc = \"uhp.dbc\"",
+                &format!("dbc = \"{}\"", root.join("uhp.dbc").display()),
+            );
+        assert!(moved != text && moved.matches(&*scratch_dir.display().to_string()).count() == 1);
+        let p = scratch_dir.join("socketcan.toml");
+        std::fs::write(&p, moved).unwrap();
+        p
+    };
+    for f in [root.join("sim.toml"), socketcan, root.join("ident-excitation.toml")] {
         let out = Command::new(bin())
-            .args(["check-config", root.join(f).to_str().unwrap()])
+            .args(["check-config", f.to_str().unwrap()])
             .output()
             .unwrap();
         assert!(
             out.status.success(),
-            "{f}: {}",
+            "{}: {}",
+            f.display(),
             String::from_utf8_lossy(&out.stderr)
         );
     }

@@ -35,7 +35,10 @@ fn prefix_of(root: &Path) -> Option<String> {
 #[test]
 fn ten_starts_in_a_private_root_leave_no_shared_memory_and_none_is_open_to_others() {
     let dir = scratch("shm-starts");
-    let root = dir.join("iceoryx2");
+    // A short root: iceoryx2's event sockets live there, and a Unix socket
+    // path has at most 107 bytes.
+    let root = std::env::temp_dir().join(format!("uhp-shm-starts-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&root);
     let svc = service("shm-starts");
     let cfg = write_config(
         &dir,
@@ -107,6 +110,7 @@ fn ten_starts_in_a_private_root_leave_no_shared_memory_and_none_is_open_to_other
          {} under the daemon's 10 prefixes",
         left.len()
     );
+    let _ = std::fs::remove_dir_all(&root);
     assert!(left.is_empty(), "left in /dev/shm after 10 starts: {left:?}");
 }
 
@@ -146,7 +150,7 @@ fn another_user_can_open_none_of_the_daemons_shared_memory_nor_its_root() {
         &format!("iceoryx2_root = \"{}\"", root.display()),
         "",
     );
-    let mut child = Command::new(bin())
+    let child = Command::new(bin())
         .args(["run", "--config", cfg.to_str().unwrap(), "--duration", "3", "-q"])
         .stdout(Stdio::null())
         .stderr(Stdio::piped())
