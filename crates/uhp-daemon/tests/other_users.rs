@@ -189,19 +189,23 @@ fn another_user_can_open_none_of_the_daemons_shared_memory_nor_its_root() {
     assert!(by_nobody.is_empty(), "the user nobody could: {by_nobody:?}");
 }
 
-/// Run the daemon for a short while under `umask`, its logs in `logs`.
-fn run_under_umask(dir: &Path, umask: libc::mode_t) {
-    let cfg = write_config(dir, &service("log-mode"), "kind = \"sim\"", "", "");
-    let mut cmd = Command::new(bin());
-    cmd.args(["run", "--config", cfg.to_str().unwrap(), "--duration", "0.3", "-q"]);
+/// `cmd` to run under `umask`.
+fn under_umask(cmd: &mut Command, umask: libc::mode_t) -> &mut Command {
     // SAFETY: umask is async-signal-safe.
     unsafe {
         cmd.pre_exec(move || {
             libc::umask(umask);
             Ok(())
-        });
+        })
     }
-    let out = cmd.output().unwrap();
+}
+
+/// Run the daemon for a short while under `umask`, its logs in `logs`.
+fn run_under_umask(dir: &Path, umask: libc::mode_t) {
+    let cfg = write_config(dir, &service("log-mode"), "kind = \"sim\"", "", "");
+    let mut cmd = Command::new(bin());
+    cmd.args(["run", "--config", cfg.to_str().unwrap(), "--duration", "0.3", "-q"]);
+    let out = under_umask(&mut cmd, umask).output().unwrap();
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
 }
 
@@ -220,14 +224,7 @@ fn log_files_are_0640_and_their_directory_0750_whatever_the_umask() {
         let out = dir.join("recovered.mcap");
         let mut cmd = Command::new(bin());
         cmd.args(["recover", log.to_str().unwrap(), out.to_str().unwrap()]);
-        // SAFETY: umask is async-signal-safe.
-        unsafe {
-            cmd.pre_exec(move || {
-                libc::umask(umask);
-                Ok(())
-            });
-        }
-        let o = cmd.output().unwrap();
+        let o = under_umask(&mut cmd, umask).output().unwrap();
         assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
         let mode = std::fs::metadata(&out).unwrap().permissions().mode() & 0o7777;
         assert_eq!(mode, 0o640, "umask {umask:03o}: recovered {}", out.display());
