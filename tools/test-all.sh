@@ -108,13 +108,19 @@ else
     "$VENV/bin/python" -m pip install -q pytest || ok=1
   fi
   record "pip install test requirements" $ok
-  # The daemon, the viewer, uhp-fleet (the dataset tests' synthetic fleet)
-  # and uhp-py in one build: their dependencies are
-  # then compiled with the features of all (what building uhp-py alone, for
-  # the wheel, asks for), so the wheel's build below reuses them instead of
-  # compiling the stack a second time.
-  cargo build --release -p uhp-daemon -p uhp-view -p uhp-fleet -p uhp-py 2>&1 | tail -2
-  record "cargo build --release -p uhp-daemon -p uhp-view -p uhp-fleet -p uhp-py" "${PIPESTATUS[0]}"
+  # The daemon on its own, as the README's `cargo run --release -p
+  # uhp-daemon` builds it: built together with the others, its dependencies
+  # would get their features too (feature unification) and the README's
+  # command would compile the daemon again. Then the viewer, uhp-fleet (the
+  # dataset tests' synthetic fleet) and uhp-py in one build: their
+  # dependencies are compiled with the features of all (what building uhp-py
+  # alone, for the wheel, asks for), so the wheel's build below reuses them.
+  # The daemon binary is not part of that build and stays the first one.
+  cargo build --release -p uhp-daemon 2>&1 | tail -2
+  record "cargo build --release -p uhp-daemon" "${PIPESTATUS[0]}"
+  release_built=1
+  cargo build --release -p uhp-view -p uhp-fleet -p uhp-py 2>&1 | tail -2
+  record "cargo build --release -p uhp-view -p uhp-fleet -p uhp-py" "${PIPESTATUS[0]}"
   export UHP_DAEMON_BIN="$ROOT/target/release/uhp-daemon"
   export UHP_VIEW_BIN="$ROOT/target/release/uhp-view"
   export UHP_FLEET_BIN="$ROOT/target/release/uhp-fleet"
@@ -191,6 +197,26 @@ if runnable "SocketCAN VM tests" tests/vm/run-all.sh; then
   whys=$(grep '^NOT CHECKED: ' "$LOG_DIR/vm.log" | sed 's/^NOT CHECKED: socketcan-vm: //')
   [ "$rc" -ne 3 ] || [ -n "$whys" ] || whys="run-all.sh exited 3 (not checked) without saying why"
   while read -r why; do [ -z "$why" ] || not_checked "SocketCAN VM tests" "$why"; done <<<"$whys"
+fi
+
+# The README's run command right after this one: it must reuse the
+# release build above, not compile (checked last, after every other build
+# into target/).
+step "The README's run command reuses the test build (cargo run --release -p uhp-daemon -- --version)"
+if [ -z "${release_built:-}" ]; then
+  not_checked "no-rebuild check" "the release build did not run (no Python venv)"
+else
+  cargo run --release -p uhp-daemon -- --version >"$LOG_DIR/rerun.log" 2>&1
+  rc=$?
+  cat "$LOG_DIR/rerun.log"
+  if [ "$rc" -ne 0 ] || ! grep -q '^uhp-daemon [0-9]' "$LOG_DIR/rerun.log"; then
+    record "no-rebuild check: cargo run --release -p uhp-daemon -- --version" 1
+  elif grep -qE '^ *Compiling ' "$LOG_DIR/rerun.log"; then
+    echo "the README's run command compiled again: $(grep -cE '^ *Compiling ' "$LOG_DIR/rerun.log") crates"
+    record "no-rebuild check: cargo run --release -p uhp-daemon compiles nothing" 1
+  else
+    record "no-rebuild check: cargo run --release -p uhp-daemon compiles nothing" 0
+  fi
 fi
 
 step "Summary"

@@ -52,6 +52,8 @@ expect /usr/share/doc/uhp-daemon/realtime.conf "644 root:root"
 expect /usr/share/doc/uhp-daemon/copyright "644 root:root"
 expect /usr/share/doc/uhp-daemon/CHANGELOG.md "644 root:root"
 expect /usr/share/doc/uhp-daemon/changelog.Debian.gz "644 root:root"
+expect /usr/share/doc/uhp-daemon/examples/sim.toml "644 root:root"
+expect /usr/share/doc/uhp-daemon/examples/uhp.dbc "644 root:root"
 expect /var/lib/uhp-daemon "750 uhp:uhp"
 cmp -s /etc/uhp/uhp.toml config/socketcan.toml || fail "/etc/uhp/uhp.toml is not config/socketcan.toml"
 cmp -s /lib/systemd/system/uhp-daemon.service packaging/systemd/uhp-daemon.service || fail "the installed unit differs from packaging/systemd"
@@ -69,7 +71,9 @@ echo "deb: installed: binary, conffiles /etc/uhp/uhp.toml and uhp.dbc, unit (not
 got=$(uhp-daemon --version)
 [ "$got" = "uhp-daemon $version" ] || fail "uhp-daemon --version says '$got'"
 runuser -u uhp -- uhp-daemon check-config /etc/uhp/uhp.toml >/dev/null || fail "check-config /etc/uhp/uhp.toml (as uhp)"
-echo "deb: '$got'; check-config /etc/uhp/uhp.toml passes as the uhp user"
+runuser -u uhp -- uhp-daemon check-config /usr/share/doc/uhp-daemon/examples/sim.toml >/dev/null \
+  || fail "check-config of the example /usr/share/doc/uhp-daemon/examples/sim.toml (as uhp)"
+echo "deb: '$got'; check-config /etc/uhp/uhp.toml and the example sim.toml pass as the uhp user"
 
 # 3. The unit, offline (this machine's PID 1 is not systemd: the unit is
 # checked, not started).

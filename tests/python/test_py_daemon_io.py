@@ -186,3 +186,16 @@ def test_live_subscriber_errors():
         assert len(sub.receive(timeout=0.05)) == 0
         with pytest.raises(ValueError, match="timeout"):
             sub.receive(timeout=-1.0)
+
+
+def test_example_config_works_outside_a_checkout(tmp_path, monkeypatch):
+    """The package carries the example configuration: from a directory
+    without config/, Params.from_toml and load_config read it."""
+    monkeypatch.chdir(tmp_path)
+    path = uhp.example_config()
+    assert path.name == "sim.toml" and (path.parent / "uhp.dbc").is_file()
+    assert uhp.Params.from_toml(path).to_dict() == uhp.Params().to_dict()
+    cfg = uhp.load_config(path)
+    assert cfg["sim"]["human"]["enabled"] is True
+    here = uhp.example_config(tmp_path / "cfg")
+    assert here == tmp_path / "cfg" / "sim.toml" and here.is_file()

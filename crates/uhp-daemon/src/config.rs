@@ -23,10 +23,15 @@ pub struct ConfigError {
 
 impl std::fmt::Display for ConfigError {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        match self.line {
-            Some(l) => write!(f, "{}:{}: `{}`: {}", self.file, l, self.key, self.message),
-            None => write!(f, "{}: `{}`: {}", self.file, self.key, self.message),
+        write!(f, "{}", self.file)?;
+        if let Some(l) = self.line {
+            write!(f, ":{l}")?;
         }
+        // No key (the file itself cannot be read): no empty `` in the message.
+        if !self.key.is_empty() {
+            write!(f, ": `{}`", self.key)?;
+        }
+        write!(f, ": {}", self.message)
     }
 }
 impl std::error::Error for ConfigError {}
@@ -341,6 +346,11 @@ pub struct Config {
     pub text: String,
 }
 
+/// Where the example configurations are, for a file that is not there.
+pub const EXAMPLE_CONFIGS: &str = "an example configuration (the simulated robot) is \
+config/sim.toml in a checkout of uhp, /usr/share/doc/uhp-daemon/examples/sim.toml with the \
+Debian package (the robot's own: /etc/uhp/uhp.toml), and `uhp.example_config()` in Python";
+
 impl Config {
     pub fn load(path: &Path) -> Result<Config, ConfigError> {
         let file = path.display().to_string();
@@ -348,7 +358,10 @@ impl Config {
             file: file.clone(),
             line: None,
             key: String::new(),
-            message: format!("cannot read: {e}"),
+            message: match e.kind() {
+                std::io::ErrorKind::NotFound => format!("cannot read: {e}; {EXAMPLE_CONFIGS}"),
+                _ => format!("cannot read: {e}"),
+            },
         })?;
         let mut c = Config::parse(&text, &file)?;
         c.base_dir = path.parent().map(Path::to_path_buf).unwrap_or_default();

@@ -49,6 +49,17 @@ pub enum DaemonError {
     Realtime(#[from] crate::system::SystemError),
     #[error("system: {0}")]
     System(String),
+    /// A replay in which not one CAN frame could be read (a file in another
+    /// format); no log is kept.
+    #[error("{input}: no CAN frame could be read ({malformed} malformed item(s){first}){expected}")]
+    NoFrames {
+        input: String,
+        malformed: u64,
+        /// `; the first, at path:line: why`, when there was one.
+        first: String,
+        /// `; expected ...`, when the source knows its format.
+        expected: String,
+    },
 }
 
 /// The decoding side of a configuration, built once.
@@ -471,6 +482,9 @@ pub fn run(
     let mut last_status_cycles = 0u64;
     let mut next_kick = wall_start;
     let mut malformed_reported = 0u64;
+    let mut first_malformed: Option<String> = None;
+    let mut frames_read = 0u64;
+    let mut ended = false;
     let max_idle = Duration::from_millis(100);
 
     let diag = |asm: &Assembler, out: &CycleOutputs, t_ns: u64, progress: Option<f64>| {
@@ -511,6 +525,7 @@ pub fn run(
                 if duration_ns.is_some_and(|d| f.t_ns.saturating_sub(t0) >= d) {
                     break;
                 }
+                frames_read += 1;
                 out.on_frame(&mut asm, &f);
             }
             SourceEvent::Idle => {
@@ -527,15 +542,28 @@ pub fn run(
             SourceEvent::Malformed(why) => {
                 asm.counters.malformed_input += 1;
                 asm.flag_next(cf::MALFORMED_INPUT);
+                if first_malformed.is_none() {
+                    let at = source.position().map(|p| format!("at {p}: ")).unwrap_or_default();
+                    first_malformed = Some(format!("{at}{why}"));
+                }
                 if malformed_reported < 10 {
-                    crate::say!("uhp-daemon: malformed input: {why}");
+                    let at = source.position().map(|p| format!("{p}: ")).unwrap_or_default();
+                    // The first one also says what the input should be.
+                    let expected = match source.expected_format() {
+                        Some(e) if malformed_reported == 0 => format!(" ({e})"),
+                        _ => String::new(),
+                    };
+                    crate::say!("uhp-daemon: malformed input: {at}{why}{expected}");
                     malformed_reported += 1;
                     if malformed_reported == 10 {
                         crate::say!("uhp-daemon: further malformed input is only counted");
                     }
                 }
             }
-            SourceEvent::End => break,
+            SourceEvent::End => {
+                ended = true;
+                break;
+            }
         }
 
         if out.src_t >= next_diag {
@@ -580,6 +608,25 @@ pub fn run(
     notifier.stopping();
     let counters = d.counters;
     drop(out);
+    // A replay that ran to its end without one frame read (plain candump
+    // output, a CSV, random bytes): an error, and no empty log is kept.
+    let replay = matches!(cfg.source.kind, SourceKind::Candump | SourceKind::Mcap);
+    if replay && ended && frames_read == 0 {
+        if let Some(l) = logger {
+            l.discard();
+        }
+        return Err(DaemonError::NoFrames {
+            input: description,
+            malformed: counters.malformed_input,
+            first: first_malformed
+                .map(|m| format!("; the first {m}"))
+                .unwrap_or_default(),
+            expected: source
+                .expected_format()
+                .map(|e| format!("; {e}"))
+                .unwrap_or_default(),
+        });
+    }
     // The final status comes even when logging failed (then the error).
     let log = match log_failed {
         Some(e) => Err(e),

@@ -15,7 +15,8 @@
 //!   logs back with chunk CRCs checked, damage skipped, and recovery);
 //! - [`daemon`]: the estimation loop that ties them together;
 //! - [`system`]: real-time scheduling, locked memory, CPU affinity;
-//! - [`params_file`]: the parameter file the configuration may name.
+//! - [`params_file`]: the parameter file the configuration may name;
+//! - [`example`]: the example configuration, built in.
 //!
 //! [`publish`] and [`daemon`] need the `publish` feature (iceoryx2, default).
 
@@ -29,6 +30,7 @@ pub mod config;
 pub mod daemon;
 pub mod dbc;
 pub mod diag;
+pub mod example;
 pub mod frame;
 #[cfg(feature = "publish")]
 pub mod ipc_root;

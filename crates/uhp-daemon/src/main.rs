@@ -10,6 +10,7 @@ use uhp_daemon::config::{Config, Pacing, SourceKind};
 use uhp_daemon::daemon::{run, DaemonError, Pipeline, RunOptions};
 use uhp_daemon::ipc_root::Iceoryx2Root;
 use uhp_daemon::publish::{EstimateSubscriber, Qos};
+use uhp_daemon::source::SourceError;
 use uhp_daemon::say;
 
 #[derive(Parser)]
@@ -170,6 +171,7 @@ fn real_main() -> Result<(), DaemonError> {
 
 fn start(c: Common, replay: Option<PathBuf>) -> Result<(), DaemonError> {
     let (mut cfg, text) = load(&c.config)?;
+    let replaying = replay.is_some();
     if let Some(input) = replay {
         let mcap = input.is_dir() || input.extension().is_some_and(|e| e == "mcap");
         cfg.source.kind = if mcap {
@@ -194,7 +196,13 @@ fn start(c: Common, replay: Option<PathBuf>) -> Result<(), DaemonError> {
     }
     let duration = c.duration.map(|d| seconds("--duration", d)).transpose()?;
     let p = Pipeline::new(cfg)?;
-    let source = p.open_source()?;
+    let source = match p.open_source() {
+        // A log named in the file: its key and line too.
+        Err(DaemonError::Source(e @ SourceError::File { .. })) if !replaying => {
+            return Err(p.config.error_at("source.path", e.to_string()).into())
+        }
+        r => r?,
+    };
     let mut opts = RunOptions::new();
     for sig in [signal_hook::consts::SIGTERM, signal_hook::consts::SIGINT] {
         signal_hook::flag::register(sig, opts.stop.clone())

@@ -259,3 +259,76 @@ fn a_diagnostics_service_another_process_publishes_on_is_refused() {
     );
     drop((squatter, factory));
 }
+
+/// The 1-based number of the first line a `candump -L` reader rejects:
+/// not UTF-8, or neither blank nor a `#` comment.
+fn first_content_line(bytes: &[u8]) -> usize {
+    bytes
+        .split(|&b| b == b'\n')
+        .position(|l| match std::str::from_utf8(l) {
+            Ok(s) => !(s.trim().is_empty() || s.trim().starts_with('#')),
+            Err(_) => true,
+        })
+        .expect("a line with content")
+        + 1
+}
+
+#[test]
+fn a_replay_of_a_file_that_is_not_candump_l_fails_says_why_and_keeps_no_log() {
+    let dir = scratch("cli-not-candump");
+    let config = write_config(&dir, &service("cli-not-candump"), "kind = \"sim\"", "", "");
+    // Random bytes from a fixed xorshift.
+    let mut x = 0x2545_F491_4F6C_DD1Du64;
+    let random: Vec<u8> = (0..4096)
+        .map(|_| {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            (x >> 56) as u8
+        })
+        .collect();
+    let inputs: [(&str, Vec<u8>); 3] = [
+        // What `candump can0` prints without -L: no timestamps.
+        (
+            "plain.log",
+            b"  can0  080   [1]  01\n  can0  181   [8]  00 01 02 03 04 05 06 07\n".to_vec(),
+        ),
+        (
+            "frames.csv",
+            b"# exported\n\nt,id,data\n0.001,0x080,01\n".to_vec(),
+        ),
+        ("random.bin", random),
+    ];
+    for (name, bytes) in inputs {
+        let input = dir.join(name);
+        std::fs::write(&input, &bytes).unwrap();
+        let line = first_content_line(&bytes);
+        for pacing in [&["--fast"][..], &[][..]] {
+            let mut args = vec!["replay", "--config", config.to_str().unwrap(), "-q"];
+            args.extend_from_slice(pacing);
+            args.push(input.to_str().unwrap());
+            let out = bounded(&args);
+            let err = String::from_utf8_lossy(&out.stderr);
+            assert_eq!(out.status.code(), Some(1), "{name} {pacing:?}: {err}");
+            let at = format!("{}:{line}: ", input.display());
+            assert!(
+                err.contains("no CAN frame could be read") && err.contains(&at),
+                "{name}: the error names neither the failure nor {at}: {err}"
+            );
+            assert!(
+                err.contains("candump -L can0 > "),
+                "{name}: no command that writes the expected format: {err}"
+            );
+            let logs = dir.join("logs");
+            let left: Vec<_> = std::fs::read_dir(&logs)
+                .map(|d| d.flatten().map(|e| e.path()).collect())
+                .unwrap_or_default();
+            assert!(left.is_empty(), "{name}: files left in {}: {left:?}", logs.display());
+        }
+    }
+    assert_eq!(
+        first_content_line(b"# exported\n\nt,id,data\n"),
+        3,
+        "the CSV's first malformed line is its header"
+    );
+}

@@ -260,3 +260,57 @@ fn nonsense_settings_are_refused() {
         );
     }
 }
+
+/// A file that cannot be read is named with the key that names it, and a
+/// configuration file that cannot be read has no empty key in its message.
+#[test]
+fn a_path_that_cannot_be_read_names_its_key() {
+    let dir = scratch("config-paths");
+    let missing = dir.join("absent.toml");
+    let out = Command::new(bin())
+        .args(["check-config", missing.to_str().unwrap()])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        !out.status.success()
+            && err.contains(&format!("{}: cannot read", missing.display()))
+            && !err.contains("``")
+            && !err.contains(": :"),
+        "{err}"
+    );
+    assert!(err.contains("example configuration"), "no pointer to an example: {err}");
+
+    let dbc = dbc_path();
+    let (ok, err) = check(&format!(
+        "params_file = \"absent-params.toml\"\n[bus]\ndbc = \"{}\"\n",
+        dbc.display()
+    ));
+    assert!(
+        !ok && err.contains("`params_file`") && err.contains("absent-params.toml"),
+        "{err}"
+    );
+
+    // `run` opens the source: a replay file that is not there names
+    // source.path and its line.
+    let p = dir.join("replay.toml");
+    std::fs::write(
+        &p,
+        format!(
+            "[source]\nkind = \"candump\"\npath = \"absent.log\"\n[bus]\ndbc = \"{}\"\n[outputs]\nmcap = false\n",
+            dbc.display()
+        ),
+    )
+    .unwrap();
+    let out = Command::new(bin())
+        .args(["run", "--config", p.to_str().unwrap(), "-q"])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        out.status.code() == Some(1)
+            && err.contains("replay.toml:3: `source.path`")
+            && err.contains("absent.log"),
+        "{err}"
+    );
+}

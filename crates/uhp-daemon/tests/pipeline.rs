@@ -289,3 +289,57 @@ fn candump_replay_reproduces_the_estimates_bit_for_bit() {
     assert_eq!(replayed.frames.len(), r.log.frames.len());
     assert_same_estimates("candump replay", &replayed.estimates, &r.received);
 }
+
+/// The simulated robot stamps each frame when it makes it: a simulator built
+/// and then left waiting (the daemon opens its publishers and log in
+/// between) does not date its cycles back to when it was built, so
+/// `t_close_ns - t_first_frame_ns` is the cycle's own span and latency.
+#[test]
+fn simulated_frames_are_stamped_when_made_not_when_the_simulator_was_built() {
+    use uhp_daemon::daemon::{run as run_daemon, Pipeline, RunOptions};
+    let dir = scratch("pipeline-stamps");
+    let config = write_config(
+        &dir,
+        &service("pipeline-stamps"),
+        "kind = \"sim\"\npacing = \"realtime\"",
+        "",
+        "",
+    );
+    let p = Pipeline::new(Config::load(&config).unwrap()).unwrap();
+    let source = p.open_source().unwrap();
+    std::thread::sleep(Duration::from_millis(300));
+    let before = uhp_daemon::source::realtime_ns();
+    let mut opts = RunOptions::new();
+    opts.status = false;
+    opts.duration = Some(Duration::from_millis(300));
+    run_daemon(&p, source, opts).unwrap();
+    let log = read_log(&only_log(&dir));
+    assert!(log.estimates.len() > 100, "{} estimates", log.estimates.len());
+    // Stamps are whole microseconds: up to 1 us before the clock read.
+    let early = log
+        .estimates
+        .iter()
+        .filter(|m| m.header.t_first_frame_ns + 1_000 < before)
+        .count();
+    assert_eq!(
+        early,
+        0,
+        "cycles stamped before the run began (the first {:.1} ms early)",
+        (before - log.estimates[0].header.t_first_frame_ns) as f64 / 1e6
+    );
+    let mut span: Vec<u64> = log
+        .estimates
+        .iter()
+        .map(|m| {
+            (m.header.t_close_ns)
+                .checked_sub(m.header.t_first_frame_ns)
+                .expect("a cycle closed before its first frame")
+        })
+        .collect();
+    span.sort_unstable();
+    eprintln!(
+        "t_close_ns - t_first_frame_ns: median {:.3} ms over {} cycles",
+        span[span.len() / 2] as f64 / 1e6,
+        span.len()
+    );
+}

@@ -27,6 +27,11 @@ fn opening_an_absent_interface_names_it_and_the_cause() {
         assert!(err.contains("no such interface"), "unclear error: {err}");
     } else {
         assert!(err.contains("no CAN support"), "unclear error: {err}");
+        // The cause once: not the interface lookup's ENODEV as well.
+        assert!(
+            !err.contains("No such device") && !err.contains("no such interface"),
+            "two causes: {err}"
+        );
     }
 }
 

@@ -34,9 +34,11 @@ struct Cli {
     /// Output directory (one sub-directory of logs per robot, and manifest.jsonl).
     #[arg(long)]
     out: PathBuf,
-    /// Base daemon configuration (its [params] are the estimator's, its [sim] the start of each session's).
-    #[arg(long, default_value = "config/sim.toml")]
-    config: PathBuf,
+    /// Base daemon configuration (its [params] are the estimator's, its [sim] the start of each
+    /// session's). Default: the example configuration (config/sim.toml), built in and written to
+    /// OUT/config/.
+    #[arg(long)]
+    config: Option<PathBuf>,
     #[arg(long, default_value_t = 2)]
     robots: usize,
     #[arg(long, default_value_t = 3)]
@@ -73,7 +75,14 @@ fn main() -> ExitCode {
 }
 
 fn generate(cli: &Cli) -> Result<(), String> {
-    let base = Config::load(&cli.config).map_err(|e| e.to_string())?;
+    let config = match &cli.config {
+        Some(c) => c.clone(),
+        None => {
+            let dir = cli.out.join("config");
+            uhp_daemon::example::write(&dir).map_err(|e| format!("{}: {e}", dir.display()))?
+        }
+    };
+    let base = Config::load(&config).map_err(|e| e.to_string())?;
     let pipeline = Pipeline::new(base.clone()).map_err(|e| e.to_string())?;
     let spec = FleetSpec {
         robots: cli.robots,

@@ -173,6 +173,17 @@ fn pipeline(config: Option<&Path>) -> PyResult<Pipeline> {
     }
 }
 
+/// Write the example daemon configuration (the simulated robot: `sim.toml`
+/// and its DBC `uhp.dbc`) into `directory`; returns the path of `sim.toml`.
+#[pyfunction]
+pub fn write_example_config(directory: PathBuf) -> PyResult<String> {
+    uhp_daemon::example::write(&directory)
+        .map(|p| p.display().to_string())
+        .map_err(|e| {
+            pyo3::exceptions::PyOSError::new_err(format!("{}: {e}", directory.display()))
+        })
+}
+
 /// The `[params]`, `[estimator]` and `[sim]` tables of a daemon configuration
 /// file, validated exactly as the daemon validates the whole file:
 /// {"params": Params, "estimator": dict, "sim": dict}.
@@ -909,6 +920,7 @@ pub fn add(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(read_mcap_arrays, m)?)?;
     m.add_function(wrap_pyfunction!(read_log, m)?)?;
     m.add_function(wrap_pyfunction!(load_config, m)?)?;
+    m.add_function(wrap_pyfunction!(write_example_config, m)?)?;
     m.add_function(wrap_pyfunction!(identify, m)?)?;
     m.add_function(wrap_pyfunction!(message_layout, m)?)?;
     m.add("HEADER_DTYPE", header_layout().dtype(py)?)?;

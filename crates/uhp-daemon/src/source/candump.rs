@@ -126,6 +126,11 @@ pub fn format_line(f: &CanFrame, iface: &str) -> String {
     )
 }
 
+/// What a candump replay reads, and the command that writes it.
+pub const EXPECTED_FORMAT: &str = "expected `candump -L` lines such as \
+`(1436509052.249713) can0 123#DEADBEEF`, as `candump -L can0 > session.log` writes them \
+(plain `candump can0` output has no timestamps and cannot be replayed)";
+
 /// The longest line read as a line (a `candump -L` line of a classic frame
 /// is under 60 bytes): a longer one is malformed input, the reader goes on
 /// after its newline and never holds more than this.
@@ -144,6 +149,10 @@ pub struct CandumpFeed<R> {
     read: u64,
     total: u64,
     name: String,
+    /// The file's name for positions (`path:line`).
+    file: String,
+    /// 1-based number of the line read last.
+    line_no: u64,
 }
 
 impl CandumpFeed<std::fs::File> {
@@ -153,11 +162,9 @@ impl CandumpFeed<std::fs::File> {
             reason: e.to_string(),
         })?;
         let total = f.metadata().map(|m| m.len()).unwrap_or(0);
-        Ok(CandumpFeed::new(
-            f,
-            total,
-            format!("candump log {}", path.display()),
-        ))
+        let mut feed = CandumpFeed::new(f, total, format!("candump log {}", path.display()));
+        feed.file = path.display().to_string();
+        Ok(feed)
     }
 }
 
@@ -181,6 +188,8 @@ impl<R: Read> CandumpFeed<R> {
             read: 0,
             total,
             name,
+            file: "candump log".into(),
+            line_no: 0,
         }
     }
 
@@ -191,6 +200,9 @@ impl<R: Read> CandumpFeed<R> {
 
     fn next_line(&mut self) -> Line {
         self.line.clear();
+        if self.skipping.is_none() {
+            self.line_no += 1;
+        }
         loop {
             let buf = match self.reader.fill_buf() {
                 Ok(b) => b,
@@ -213,7 +225,9 @@ impl<R: Read> CandumpFeed<R> {
                 self.reader.consume(take);
                 self.read += take as u64;
                 if newline.is_some() {
+                    // The over-long line ends; the next one is read now.
                     self.skipping = None;
+                    self.line_no += 1;
                 } else if report {
                     self.skipping = Some(0);
                     return Line::TooLong;
@@ -267,6 +281,14 @@ impl<R: Read> FrameFeed for CandumpFeed<R> {
 
     fn progress(&self) -> Option<f64> {
         (self.total > 0).then(|| (self.read as f64 / self.total as f64).min(1.0))
+    }
+
+    fn position(&self) -> Option<String> {
+        Some(format!("{}:{}", self.file, self.line_no))
+    }
+
+    fn expected_format(&self) -> Option<&'static str> {
+        Some(EXPECTED_FORMAT)
     }
 
     fn describe(&self) -> String {

@@ -56,6 +56,15 @@ pub trait CanSource {
     fn is_fast(&self) -> bool {
         self.now_ns().is_none()
     }
+    /// Where the last item was read (a log's `path:line`), for messages.
+    fn position(&self) -> Option<String> {
+        None
+    }
+    /// The input format a replay expects and how to make it, for messages
+    /// about input that is not in it.
+    fn expected_format(&self) -> Option<&'static str> {
+        None
+    }
     fn describe(&self) -> String;
 }
 
@@ -68,6 +77,14 @@ pub trait FrameFeed {
     }
     fn encode_clamped(&self) -> u64 {
         0
+    }
+    /// See [`CanSource::position`].
+    fn position(&self) -> Option<String> {
+        None
+    }
+    /// See [`CanSource::expected_format`].
+    fn expected_format(&self) -> Option<&'static str> {
+        None
     }
     fn describe(&self) -> String;
 }
@@ -139,6 +156,14 @@ impl<F: FrameFeed> CanSource for Paced<F> {
 
     fn is_fast(&self) -> bool {
         self.pacing == Pacing::Fast
+    }
+
+    fn position(&self) -> Option<String> {
+        self.feed.position()
+    }
+
+    fn expected_format(&self) -> Option<&'static str> {
+        self.feed.expected_format()
     }
 
     fn describe(&self) -> String {

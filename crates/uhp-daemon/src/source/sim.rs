@@ -19,7 +19,9 @@ pub struct SimFeed {
     queue: [CanFrame; 16],
     len: usize,
     idx: usize,
-    t0_us: u64,
+    /// Wall clock (us) at sample time 0, set at the first frame: frames are
+    /// stamped when they are made, not when the simulator was built.
+    t0_us: Option<u64>,
     counter: u32,
     counter_max: u32,
     sync: Option<usize>,
@@ -67,7 +69,7 @@ impl SimFeed {
             queue: [CanFrame::default(); 16],
             len: 0,
             idx: 0,
-            t0_us: realtime_ns() / 1000,
+            t0_us: None,
             counter: 0,
             counter_max: bus.sync_counter_max,
             sync,
@@ -106,7 +108,11 @@ impl SimFeed {
             self.set(Channel::Fy, y);
             self.set(Channel::Fz, z);
         }
-        let mut t_ns = (self.t0_us + (s.t * 1e6).round() as u64) * 1000;
+        let t_us = (s.t * 1e6).round() as u64;
+        let t0_us = *self
+            .t0_us
+            .get_or_insert_with(|| (realtime_ns() / 1000).saturating_sub(t_us));
+        let mut t_ns = (t0_us + t_us) * 1000;
         self.len = 0;
         self.idx = 0;
         if let Some(mi) = self.sync {
@@ -154,5 +160,31 @@ impl FrameFeed for SimFeed {
 
     fn describe(&self) -> String {
         format!("simulated robot (seed {})", self.sim.config().seed)
+    }
+}
+
+#[cfg(all(test, feature = "publish"))]
+mod tests {
+    use super::*;
+    use crate::config::Config;
+
+    /// The first frame is stamped when it is made: a simulator built and
+    /// left waiting (the daemon opens its outputs in between) does not
+    /// stamp its frames in the past.
+    #[test]
+    fn the_frame_clock_starts_at_the_first_frame() {
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config/sim.toml");
+        let p = crate::daemon::Pipeline::new(Config::load(&path).unwrap()).unwrap();
+        let mut feed = p.sim_feed().unwrap();
+        std::thread::sleep(std::time::Duration::from_millis(200));
+        let before = realtime_ns();
+        let f = feed.next_frame().unwrap().unwrap();
+        let after = realtime_ns();
+        // Whole microseconds: up to 1 us before `before`.
+        assert!(
+            f.t_ns + 1_000 >= before && f.t_ns <= after,
+            "first frame stamped {} ms from when it was made",
+            (f.t_ns as f64 - before as f64) / 1e6
+        );
     }
 }

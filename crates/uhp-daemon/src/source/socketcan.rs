@@ -15,22 +15,16 @@ pub struct SocketCanSource {
 
 impl SocketCanSource {
     pub fn open(iface: &str, rx_buffer_bytes: u32) -> Result<SocketCanSource, SourceError> {
-        let open_err = |e: std::io::Error| {
-            SourceError::Open {
+        // The cause once: without AF_CAN the interface lookup fails first
+        // (ENODEV), which would hide that no interface can ever open.
+        let open_err = |e: std::io::Error| SourceError::Open {
             iface: iface.to_string(),
             reason: match e.raw_os_error() {
-                // The name lookup fails before the socket is made: say why.
-                _ if !kernel_has_can() => format!(
-                    "{e}: this kernel has no CAN support (AF_CAN unavailable, errno {}; load the `can` and `can-raw` modules)",
-                    libc::EAFNOSUPPORT
-                ),
-                Some(libc::EAFNOSUPPORT) => format!(
-                    "{e}: this kernel has no CAN support (AF_CAN unavailable; load the `can` and `can-raw` modules)"
-                ),
+                _ if !kernel_has_can() => NO_CAN_SUPPORT.to_string(),
+                Some(libc::EAFNOSUPPORT) => NO_CAN_SUPPORT.to_string(),
                 Some(libc::ENODEV) => format!("{e}: no such interface"),
                 _ => e.to_string(),
             },
-        }
         };
         let sock = CanSocket::open(iface).map_err(open_err)?;
         sock.set_recv_timestamp(true).map_err(open_err)?;
@@ -80,6 +74,10 @@ impl SocketCanSource {
         Ok(r > 0)
     }
 }
+
+/// Why nothing opens on a kernel without AF_CAN.
+const NO_CAN_SUPPORT: &str =
+    "this kernel has no CAN support (AF_CAN sockets unavailable): load the `can` and `can-raw` modules";
 
 /// Whether AF_CAN raw sockets can be made at all.
 pub fn kernel_has_can() -> bool {

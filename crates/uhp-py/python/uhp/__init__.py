@@ -102,6 +102,7 @@ __all__ = [
     "identify",
     "live",
     "load_config",
+    "example_config",
     "logs",
     "play",
     "read_mcap",
@@ -159,3 +160,17 @@ __all__ = [
     "x_cn_from_x_tr",
     "x_tr_from_q",
 ]
+
+
+def example_config(directory=None):
+    """The example daemon configuration the package carries (the simulated
+    robot with a patient: ``sim.toml`` and its DBC ``uhp.dbc``, the
+    repository's ``config/`` files), written into ``directory`` (default: a
+    new temporary directory); returns the path of ``sim.toml``, e.g. for
+    ``Params.from_toml`` or ``load_config``."""
+    import pathlib
+    import tempfile
+
+    if directory is None:
+        directory = tempfile.mkdtemp(prefix="uhp-example-config-")
+    return pathlib.Path(_uhp.write_example_config(directory))

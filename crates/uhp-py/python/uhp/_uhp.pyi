@@ -98,6 +98,7 @@ __all__ = [
     "read_mcap_arrays",
     "read_log",
     "load_config",
+    "write_example_config",
     "identify",
     "message_layout",
     "HEADER_DTYPE",
@@ -391,6 +392,9 @@ class Simulator:
 
 def load_config(path: _PathLike) -> Dict[str, Any]:
     """{"params": Params, "estimator": dict, "sim": dict} of a daemon configuration file."""
+
+def write_example_config(directory: _PathLike) -> str:
+    """Write the example configuration (sim.toml, uhp.dbc) into directory; the path of sim.toml."""
 
 def identify(
     log: _PathLike,
