@@ -152,6 +152,28 @@ else
     not_checked "pytest tests/python" "no tests/python/test_*.py"
   fi
 
+  step "Zenoh bridge: uhp-bridge across two network namespaces (tests/bridge/netns.py)"
+  # uhp-bridge is a workspace of its own, so that the zenoh crate's long
+  # build stays out of `cargo test --workspace`: built once, in release, here
+  # (the Debian package below ships this binary).
+  cargo build --release --locked --manifest-path crates/uhp-bridge/Cargo.toml \
+    --target-dir "$ROOT/crates/uhp-bridge/target" 2>&1 | tail -2
+  record "cargo build --release (crates/uhp-bridge, its own workspace)" "${PIPESTATUS[0]}"
+  export UHP_BRIDGE_BIN="$ROOT/crates/uhp-bridge/target/release/uhp-bridge"
+  "$VENV/bin/python" -m pip install -q -r tests/bridge/requirements.txt
+  record "pip install tests/bridge/requirements.txt" $?
+  if [ ! -x "$UHP_BRIDGE_BIN" ]; then
+    not_checked "uhp-bridge across network namespaces" "uhp-bridge was not built"
+  elif runnable "uhp-bridge across network namespaces" tests/bridge/netns.py; then
+    "$VENV/bin/python" tests/bridge/netns.py --python "$VENV/bin/python" 2>&1 | tee "$LOG_DIR/bridge-netns.log"
+    rc=${PIPESTATUS[0]}
+    if [ "$rc" -eq 3 ]; then
+      not_checked "uhp-bridge across network namespaces" "$(grep -m1 'NOT CHECKED: ' "$LOG_DIR/bridge-netns.log" | sed 's/^.*NOT CHECKED: //')"
+    else
+      record "uhp-bridge across network namespaces (tests/bridge/netns.py)" "$rc"
+    fi
+  fi
+
   step "Packaging: the wheel in a fresh venv without Rust on PATH (tests/packaging/wheel.sh)"
   ref="$LOG_DIR/reference_values.json"
   rm -f "$ref"

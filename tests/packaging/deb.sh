@@ -7,8 +7,9 @@
 # 2. dpkg -i: files, owners, modes, conffiles, the `uhp` user and
 #    /var/lib/uhp-daemon, nothing enabled; `uhp-daemon --version` and
 #    `check-config /etc/uhp/uhp.toml`;
-# 3. the shipped unit: `systemd-analyze verify` accepts it and
-#    `systemd-analyze security --offline=yes` rates it 2.0 or below;
+# 3. the shipped units (uhp-daemon, uhp-bridge): `systemd-analyze verify`
+#    accepts them and `systemd-analyze security --offline=yes` rates each
+#    2.0 or below;
 # 4. an edited conffile survives a reinstall;
 # 5. dpkg -r leaves the configuration and the logs; dpkg --purge removes the
 #    configuration and keeps the logs; UHP_PURGE_LOGS=yes removes them too.
@@ -46,6 +47,9 @@ expect /usr/bin/uhp-daemon "755 root:root"
 expect /etc/uhp/uhp.toml "644 root:root"
 expect /etc/uhp/uhp.dbc "644 root:root"
 expect /lib/systemd/system/uhp-daemon.service "644 root:root"
+expect /usr/bin/uhp-bridge "755 root:root"
+expect /lib/systemd/system/uhp-bridge.service "644 root:root"
+expect /usr/share/doc/uhp-daemon/ros2/uhp_msgs/msg/Estimate.msg "644 root:root"
 expect /usr/share/uhp-daemon/foxglove/uhp-layout.json "644 root:root"
 expect /usr/share/doc/uhp-daemon/daemon.md "644 root:root"
 expect /usr/share/doc/uhp-daemon/realtime.conf "644 root:root"
@@ -55,6 +59,7 @@ expect /usr/share/doc/uhp-daemon/changelog.Debian.gz "644 root:root"
 expect /var/lib/uhp-daemon "750 uhp:uhp"
 cmp -s /etc/uhp/uhp.toml config/socketcan.toml || fail "/etc/uhp/uhp.toml is not config/socketcan.toml"
 cmp -s /lib/systemd/system/uhp-daemon.service packaging/systemd/uhp-daemon.service || fail "the installed unit differs from packaging/systemd"
+cmp -s /lib/systemd/system/uhp-bridge.service packaging/systemd/uhp-bridge.service || fail "the installed bridge unit differs from packaging/systemd"
 conffiles=$(dpkg-query -W -f='${Conffiles}\n' uhp-daemon | awk 'NF {print $1}' | sort | tr '\n' ' ')
 [ "$conffiles" = "/etc/uhp/uhp.dbc /etc/uhp/uhp.toml " ] || fail "conffiles are '$conffiles'"
 IFS=: read -r _ _ uid gid _ home shell < <(getent passwd uhp) || fail "no user uhp"
@@ -65,6 +70,7 @@ IFS=: read -r _ _ uid gid _ home shell < <(getent passwd uhp) || fail "no user u
 # Debian policy for a daemon that needs its configuration first: installed,
 # not enabled, not started.
 if ls /etc/systemd/system/*.wants/uhp-daemon.service >/dev/null 2>&1; then fail "the package enabled the service"; fi
+if ls /etc/systemd/system/*.wants/uhp-bridge.service >/dev/null 2>&1; then fail "the package enabled the bridge"; fi
 echo "deb: installed: binary, conffiles /etc/uhp/uhp.toml and uhp.dbc, unit (not enabled), layout, docs; user uhp (uid $uid, nologin), /var/lib/uhp-daemon 750 uhp:uhp"
 got=$(uhp-daemon --version)
 [ "$got" = "uhp-daemon $version" ] || fail "uhp-daemon --version says '$got'"
@@ -78,6 +84,11 @@ verify=$(systemd-analyze verify /lib/systemd/system/uhp-daemon.service 2>&1) || 
 security=$(systemd-analyze security --offline=yes --threshold=20 /lib/systemd/system/uhp-daemon.service 2>&1) \
   || fail "systemd-analyze security: exposure above 2.0:\n$(tail -20 <<<"$security")"
 echo "deb: systemd-analyze verify: clean; security --offline=yes: $(grep -o 'exposure level.*' <<<"$security")"
+verify=$(systemd-analyze verify /lib/systemd/system/uhp-bridge.service 2>&1) || fail "systemd-analyze verify (bridge):\n$verify"
+[ -z "$verify" ] || fail "systemd-analyze verify warns (bridge):\n$verify"
+security=$(systemd-analyze security --offline=yes --threshold=20 /lib/systemd/system/uhp-bridge.service 2>&1) \
+  || fail "systemd-analyze security (bridge): exposure above 2.0:\n$(tail -20 <<<"$security")"
+echo "deb: uhp-bridge unit: verify clean; security --offline=yes: $(grep -o 'exposure level.*' <<<"$security")"
 mkdir -p /tmp/uhp-deb-dropin.$$/uhp-daemon.service.d
 cp /lib/systemd/system/uhp-daemon.service /tmp/uhp-deb-dropin.$$/
 cp /usr/share/doc/uhp-daemon/realtime.conf /tmp/uhp-deb-dropin.$$/uhp-daemon.service.d/

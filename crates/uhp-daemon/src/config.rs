@@ -325,6 +325,8 @@ pub struct Config {
     pub mapping: MappingConfig,
     pub outputs: OutputsConfig,
     pub system: SystemConfig,
+    /// `uhp-bridge`: the estimates over Zenoh and ROS 2 (not read by the daemon).
+    pub bridge: crate::bridge_config::BridgeConfig,
     /// This robot's name in every MCAP file's metadata record (datasets
     /// partition by it): letters, digits, `.`, `_`, `-`. Empty: the host name.
     pub robot_id: String,
@@ -625,6 +627,7 @@ impl Config {
         if self.source.bitrate == 0 {
             return Err(("source.bitrate".into(), "must be positive".into()));
         }
+        self.bridge.validate(1e6 / b.period_us as f64)?;
         Ok(())
     }
 }

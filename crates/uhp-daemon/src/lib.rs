@@ -1,7 +1,7 @@
 //! # uhp-daemon: CAN in, estimates out over iceoryx2, everything logged to MCAP
 //!
 //! Small modules behind narrow seams:
-//! - [`config`]: the one TOML file;
+//! - [`config`]: the one TOML file ([`bridge_config`]: its `[bridge]` table);
 //! - [`frame`], [`source`]: the [`source::CanSource`] trait and its SocketCAN,
 //!   candump, MCAP-replay and simulated-robot implementations;
 //! - [`dbc`], [`mapping`]: decoding by the DBC, signals to estimator inputs;
@@ -23,6 +23,7 @@
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
 
 pub mod assembly;
+pub mod bridge_config;
 pub mod cdr;
 pub mod config;
 #[cfg(feature = "publish")]
@@ -46,4 +47,5 @@ pub mod pooled_ipc;
 #[cfg(feature = "publish")]
 pub mod publish;
 pub mod source;
+pub mod stream;
 pub mod system;

@@ -10,7 +10,8 @@
 //!
 //! Stages, each with its own small type: [`Decimation`] (which estimates to
 //! forward), [`SequenceWatch`] (losses and daemon restarts seen in the
-//! sequence numbers), [`Viewer`] (iceoryx2 in, WebSocket out).
+//! sequence numbers), both shared with uhp-bridge ([`uhp_daemon::stream`]),
+//! and [`Viewer`] (iceoryx2 in, WebSocket out).
 
 use std::net::SocketAddr;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -32,8 +33,8 @@ pub const DEFAULT_RATE_HZ: f64 = 100.0;
 
 #[derive(Debug, thiserror::Error)]
 pub enum ViewError {
-    #[error("rate {rate} Hz: must be finite, positive and at most the cycle rate {cycle_hz} Hz")]
-    Rate { rate: f64, cycle_hz: f64 },
+    #[error("{0}")]
+    Rate(#[from] uhp_daemon::stream::RateError),
     #[error("client queue of 0 messages: every message would be dropped")]
     ClientQueue,
     #[error("{0}")]
@@ -42,55 +43,7 @@ pub enum ViewError {
     Server { bind: SocketAddr, detail: String },
 }
 
-/// Which estimates go to the clients: every `every`-th cycle by sequence
-/// number, so a client sees a fixed stride it can check for gaps.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub struct Decimation {
-    pub every: u64,
-}
-
-impl Decimation {
-    /// `rate_hz` out of `cycle_hz` (both per second of the frame clock),
-    /// rounded to the nearest whole stride.
-    pub fn new(cycle_hz: f64, rate_hz: f64) -> Result<Decimation, ViewError> {
-        if !(rate_hz.is_finite() && rate_hz > 0.0 && rate_hz <= cycle_hz * (1.0 + 1e-9)) {
-            return Err(ViewError::Rate {
-                rate: rate_hz,
-                cycle_hz,
-            });
-        }
-        Ok(Decimation {
-            every: ((cycle_hz / rate_hz).round() as u64).max(1),
-        })
-    }
-
-    pub fn keep(&self, sequence: u64) -> bool {
-        sequence.is_multiple_of(self.every)
-    }
-}
-
-/// What the estimate sequence numbers tell: estimates the viewer did not get
-/// (its iceoryx2 buffer overflowed: the oldest were dropped) and daemon
-/// restarts (the sequence starts again from 0).
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
-pub struct SequenceWatch {
-    last: Option<u64>,
-    pub received: u64,
-    pub lost: u64,
-    pub restarts: u64,
-}
-
-impl SequenceWatch {
-    pub fn on(&mut self, sequence: u64) {
-        match self.last {
-            Some(l) if sequence > l => self.lost += sequence - l - 1,
-            Some(_) => self.restarts += 1,
-            None => {}
-        }
-        self.last = Some(sequence);
-        self.received += 1;
-    }
-}
+pub use uhp_daemon::stream::{Decimation, SequenceWatch};
 
 /// How the viewer runs.
 #[derive(Clone, Debug)]
@@ -362,22 +315,6 @@ mod tests {
     use super::*;
 
     #[test]
-    fn decimation_is_a_whole_stride_of_the_cycle_rate() {
-        assert_eq!(Decimation::new(1000.0, 100.0).unwrap().every, 10);
-        assert_eq!(Decimation::new(1000.0, 1000.0).unwrap().every, 1);
-        assert_eq!(Decimation::new(1000.0, 300.0).unwrap().every, 3);
-        let d = Decimation::new(1000.0, 100.0).unwrap();
-        let kept: Vec<u64> = (0..35).filter(|s| d.keep(*s)).collect();
-        assert_eq!(kept, [0, 10, 20, 30]);
-        for bad in [0.0, -5.0, f64::NAN, f64::INFINITY, 2000.0] {
-            assert!(matches!(
-                Decimation::new(1000.0, bad),
-                Err(ViewError::Rate { .. })
-            ));
-        }
-    }
-
-    #[test]
     fn a_missing_diagnostics_service_is_opened_when_it_appears() {
         use std::os::unix::fs::PermissionsExt;
         use uhp_daemon::ipc_root::Iceoryx2Root;
@@ -433,14 +370,5 @@ mod tests {
         assert_eq!(got[0].counters[cycles], 1234);
         drop((d, dp, publisher));
         let _ = std::fs::remove_dir_all(&dir);
-    }
-
-    #[test]
-    fn sequence_watch_counts_losses_and_restarts() {
-        let mut w = SequenceWatch::default();
-        for s in [0, 1, 2, 5, 6, 0, 1] {
-            w.on(s);
-        }
-        assert_eq!((w.received, w.lost, w.restarts), (7, 2, 1));
     }
 }
