@@ -4,12 +4,13 @@
 "lab": the clients of tests/bridge/clients.py), joined by a veth pair.
 
 Runs:
-- 100 Hz and 1 kHz: every estimate the clients received is byte for byte
+- 100 Hz and 1 kHz, reliable and best effort: every estimate the clients received is byte for byte
   the MCAP log's (plain key and ROS 2 uhp_msgs/msg/Estimate), the
   geometry topics carry the log's F_Cn and x_Cn at its cycle-close time,
   the diagnostics are the log's records; the topics are in the ROS 2 graph
-  with their types; losses and latency (daemon publish to client arrival,
-  one clock: namespaces share it) are printed;
+  with their types; reliable delivery loses none, best effort's drops are
+  counted; losses and latency (daemon publish to client arrival, one
+  clock: namespaces share it) are printed;
 - restarts, with the daemon in a private iceoryx2 root: the bridge, then
   the router, are stopped and started again during a run, then the daemon
   is: only estimates published during each outage are missing, and they are
@@ -103,7 +104,7 @@ class Proc:
         return self.p.returncode
 
 
-def write_config(tmp: pathlib.Path, rate: float, private_root: bool) -> pathlib.Path:
+def write_config(tmp: pathlib.Path, rate: float, private_root: bool, reliability: str) -> pathlib.Path:
     root = ""
     if private_root:
         ipc = tmp / "ipc"
@@ -116,9 +117,9 @@ def write_config(tmp: pathlib.Path, rate: float, private_root: bool) -> pathlib.
         f'[bus]\ndbc = "{ROOT / "config" / "uhp.dbc"}"\n'
         f'[outputs]\nservice = "uhp-netns/{os.getpid()}-{uuid.uuid4().hex}"\n{root}'
         f'mcap_dir = "{tmp / "logs"}"\nflush_ms = 200\nstatus_ms = 0\n'
-        f'[bridge.plain]\nrate_hz = {rate}\n'
-        f'[bridge.ros2.estimate]\nrate_hz = {rate}\n'
-        f'[bridge.ros2.geometry]\nrate_hz = {rate}\n'
+        f'[bridge.plain]\nrate_hz = {rate}\nreliability = "{reliability}"\n'
+        f'[bridge.ros2.estimate]\nrate_hz = {rate}\nreliability = "{reliability}"\n'
+        f'[bridge.ros2.geometry]\nrate_hz = {rate}\nreliability = "{reliability}"\n'
     )
     return cfg
 
@@ -156,9 +157,11 @@ class Checks:
             print(f"FAILED: {what}", flush=True)
 
 
-def analyse(c: Checks, label: str, tmp: pathlib.Path, got: dict, every: int, outages=()):
+def analyse(c: Checks, label: str, tmp: pathlib.Path, got: dict, every: int, outages, lossless: bool):
     """Compare what the clients got with the log; `outages`: (name, t0_ns)
-    of each interruption, whose gap is counted. Returns the figures."""
+    of each interruption, whose gap is counted; `lossless`: no other
+    estimate may be missing (else the others are counted as dropped).
+    Returns the figures."""
     est, diag = logged(tmp)
     c.check(len(est) > 0, f"{label}: the daemon logged estimates")
     expected = {b: v for b, v in est.items() if v[1] % every == 0}
@@ -197,8 +200,8 @@ def analyse(c: Checks, label: str, tmp: pathlib.Path, got: dict, every: int, out
     for name, ds in (("plain", [p[2] for p in pdiag]), ("ROS 2", [r[3] for r in ros.get("/uhp/diagnostics", [])])):
         c.check(len(ds) > 0 and all(d in diag for d in ds) and [diag.index(d) for d in ds] == sorted(diag.index(d) for d in ds),
                 f"{label}: {name} diagnostics are the log's records in order ({len(ds)} of {len(diag)})")
-    # Losses: expected estimates not received, each inside an outage or
-    # before the first one received (subscribed after the daemon started).
+    # Losses: expected estimates not received, each inside an outage's
+    # window or before the first one received of its daemon run.
     figures = {}
     for name, samples, key in (("plain", plain, 2), ("ROS 2", rest, 3)):
         got_b = {s[key] for s in samples}
@@ -208,23 +211,30 @@ def analyse(c: Checks, label: str, tmp: pathlib.Path, got: dict, every: int, out
             r = expected.get(s[key])
             if r is not None:
                 first[r[0]] = min(first.get(r[0], 1 << 62), r[1])
-        windows = [(o, t0) for o, t0 in outages]
-        counted = {"start": 0, **{o: 0 for o, _ in windows}}
+        published = sorted(expected[s[key]][2].t_publish_ns for s in samples if s[key] in expected)
+        # Each outage's window: from its start to the first estimate received
+        # that was published after it.
+        windows = []
+        for o, t0 in outages:
+            resume = next((t for t in published if t > t0), 1 << 62)
+            windows.append((o, t0 - 50_000_000, resume))
+        counted = {"start": 0, **{o: 0 for o, _ in outages}}
         outside = []
         for run, seq, m in missing:
-            if seq < first.get(run, 1 << 62):
+            inside = [o for o, a0, a1 in windows if a0 <= m.t_publish_ns < a1]
+            if inside:
+                counted[inside[-1]] += 1
+            elif seq < first.get(run, 1 << 62):
                 counted["start"] += 1
-                continue
-            # The last outage that began before this estimate was published.
-            before = [o for o, t0 in windows if t0 <= m.t_publish_ns + 50_000_000]
-            if before:
-                counted[before[-1]] += 1
             else:
                 outside.append(seq)
-        c.check(not outside, f"{label}: {name}: no estimate lost outside the counted gaps (lost elsewhere: {outside[:10]})")
+        if lossless:
+            c.check(not outside, f"{label}: {name}: no estimate lost outside the counted gaps (lost elsewhere: {outside[:10]})")
+        else:
+            counted["dropped"] = len(outside)
         lat = [(s[0] - expected[s[key]][2].t_publish_ns) / 1e6 for s in samples if s[key] in expected]
         resumed = {o: sum(1 for s in samples if s[key] in expected and expected[s[key]][2].t_publish_ns > t0)
-                   for o, t0 in windows}
+                   for o, t0 in outages}
         c.check(all(n > 0 for n in resumed.values()), f"{label}: {name}: estimates arrive again after each outage: {resumed}")
         figures[name] = dict(expected=len(expected), received=len(got_b & set(expected)), gaps=counted,
                              median_ms=statistics.median(lat) if lat else float("nan"),
@@ -234,11 +244,12 @@ def analyse(c: Checks, label: str, tmp: pathlib.Path, got: dict, every: int, out
     return figures
 
 
-def run(c: Checks, ns: Namespaces, a, label: str, rate: float, private_root: bool, scenario):
+def run(c: Checks, ns: Namespaces, a, label: str, rate: float, private_root: bool, scenario,
+        reliability="best_effort", lossless=True):
     tmp = pathlib.Path(a.tmp) / label.replace(" ", "-")
     shutil.rmtree(tmp, ignore_errors=True)
     tmp.mkdir(parents=True)
-    cfg = write_config(tmp, rate, private_root)
+    cfg = write_config(tmp, rate, private_root, reliability)
     router_cmd = [sys.executable, str(HERE / "router.py"), f"tcp/{NET}.1:{PORT}", f"tcp/127.0.0.1:{PORT}"]
     bridge_cmd = [a.bridge, "--config", str(cfg), "--status", "0"]
     procs = {}
@@ -266,8 +277,9 @@ def run(c: Checks, ns: Namespaces, a, label: str, rate: float, private_root: boo
     schema = got["schemas"].get(f"uhp/{ROBOT_ID}/schema/estimate")
     c.check(schema is not None and schema[0] == (MSG_DIR / "Estimate.msg").read_text(), f"{label}: the plain estimate's schema is the shipped .msg")
     every = round(1000 / rate)
-    figures = analyse(c, label, tmp, got, every, outages)
+    figures = analyse(c, label, tmp, got, every, outages, lossless)
     bridge_said = "\n".join(procs["bridge"].lines)
+    print(f"{label}: {next((l for l in reversed(procs['bridge'].lines) if 'stopped;' in l), 'uhp-bridge: no exit line')}", flush=True)
     return figures, bridge_said
 
 
@@ -328,13 +340,18 @@ def main() -> int:
         return 3
     c = Checks()
     try:
-        for label, rate in (("100 Hz", 100.0), ("1 kHz", 1000.0)):
-            run(c, ns, a, label, rate, False, steady(6))
-        figures, said = run(c, ns, a, "restarts", 100.0, True, restarts)
+        # Reliable loses nothing; best effort drops what a busy link or
+        # client cannot take at once (counted and printed).
+        for rate in (100.0, 1000.0):
+            hz = "100 Hz" if rate == 100.0 else "1 kHz"
+            run(c, ns, a, f"{hz} reliable", rate, False, steady(6), reliability="reliable")
+            run(c, ns, a, f"{hz} best effort", rate, False, steady(6), lossless=False)
+        figures, said = run(c, ns, a, "restarts", 100.0, True, restarts, reliability="reliable")
         for name, f in figures.items():
             c.check(all(f["gaps"].get(k, 0) < f["expected"] / 4 for k in ("bridge restart", "router restart", "daemon restart")),
                     f"{name}: each restart loses a part of the run only: {f['gaps']}")
         c.check("a daemon is publishing" in said, "the restarted bridge followed the second daemon in the private root")
+        c.check(" 1 daemon restarts" in said, "the restarted bridge counted the daemon restart")
     finally:
         ns.close()
     print(f"bridge across network namespaces: {c.passed} passed, {len(c.failed)} failed", flush=True)
