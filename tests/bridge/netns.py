@@ -8,7 +8,7 @@ Runs:
   the MCAP log's (plain key and ROS 2 uhp_msgs/msg/Estimate), the
   geometry topics carry the log's F_Cn and x_Cn at its cycle-close time,
   the diagnostics are the log's records; the topics are in the ROS 2 graph
-  with their types; reliable delivery loses none, best effort's drops are
+  with their types; the bridge listens on no port; reliable delivery loses none, best effort's drops are
   counted; losses and latency (daemon publish to client arrival, one
   clock: namespaces share it) are printed;
 - restarts, with the daemon in a private iceoryx2 root: the bridge, then
@@ -258,6 +258,10 @@ def run(c: Checks, ns: Namespaces, a, label: str, rate: float, private_root: boo
         procs["router"].wait_for("router: up")
         procs["bridge"] = Proc(ns.robot, "uhp-bridge", bridge_cmd)
         procs["bridge"].wait_for("connected to 1 Zenoh router")
+        # The default (client mode, no `listen`): no listening socket, TCP or UDP.
+        listening = sh("ip", "netns", "exec", ns.robot, "ss", "-Hltunp").stdout
+        c.check(f"pid={procs['bridge'].p.pid}," not in listening and "pid=" in listening,
+                f"{label}: the bridge listens on no port (the router does): {listening.strip()}")
         out = tmp / "clients.pickle"
         procs["clients"] = Proc(ns.lab, "clients", [a.python, str(HERE / "clients.py"), "--router", f"{NET}.1:{PORT}",
                                                     "--robot-id", ROBOT_ID, "--msg-dir", str(MSG_DIR), "--out", str(out)])
