@@ -148,15 +148,21 @@ mod tests {
     fn geometry_cdr_has_the_header_then_the_values() {
         let mut b = Vec::new();
         encode_point_stamped(&mut b, 1_700_000_000_123_456_789, "uhp_base", [1.0, 2.0, 3.0]);
-        // header(4) + sec(4) + nanosec(4) + len(4) + "uhp_base\0"(9), pad to 8, 3 x 8
+        // Encapsulation header (4), then the payload, aligned from its own
+        // start: sec(4) + nanosec(4) + len(4) + "uhp_base\0"(9) = 21,
+        // padded to 24 for the doubles, 3 x 8.
         assert_eq!(&b[4..8], &1_700_000_000i32.to_le_bytes());
         assert_eq!(&b[8..12], &123_456_789u32.to_le_bytes());
         assert_eq!(&b[12..16], &9u32.to_le_bytes());
         assert_eq!(&b[16..25], b"uhp_base\0");
-        assert_eq!(b.len(), 4 + 32 + 24);
-        assert_eq!(&b[36..44], &1.0f64.to_le_bytes());
+        assert_eq!(&b[25..28], &[0, 0, 0]);
+        assert_eq!(b.len(), 4 + 24 + 24);
+        assert_eq!(&b[28..36], &1.0f64.to_le_bytes());
+        assert_eq!(&b[44..52], &3.0f64.to_le_bytes());
         let mut w = Vec::new();
         encode_wrench_stamped(&mut w, 5, "f", [1.0, 2.0, 3.0], [0.0; 3]);
-        assert_eq!(w.len(), 4 + 4 + 4 + 4 + 2 + 6 + 48);
+        // 12 + "f\0"(2) = 14, padded to 16, 6 x 8.
+        assert_eq!(w.len(), 4 + 16 + 48);
+        assert_eq!(&w[20..28], &1.0f64.to_le_bytes());
     }
 }
