@@ -74,8 +74,11 @@ def main() -> int:
     conf.insert_json5("scouting/multicast/enabled", "false")
     plain = zenoh.open(conf)
 
+    last = [time.time()]
+
     def on_plain(s):
         t = time.time_ns()
+        last[0] = time.time()
         with lock:
             got["plain"].append((t, str(s.key_expr), s.payload.to_bytes(), str(s.encoding)))
 
@@ -102,6 +105,7 @@ def main() -> int:
 
         def _process_sample(self, sample):
             t = time.time_ns()
+            last[0] = time.time()
             att = sample.attachment.to_bytes() if sample.attachment is not None else b""
             raw = sample.payload.to_bytes()
             with lock:
@@ -132,6 +136,11 @@ def main() -> int:
                 listed = True
                 print(f"clients: topics {mine}", flush=True)
         time.sleep(0.2)
+    # Stopped: take what is still on its way (a busy client lags behind)
+    # until nothing arrived for a second, at most 60 s.
+    drain_end = time.time() + 60
+    while time.time() - last[0] < 1.0 and time.time() < drain_end:
+        time.sleep(0.1)
     for s in subs:
         s.close()
     sub.undeclare()

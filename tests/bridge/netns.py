@@ -212,12 +212,13 @@ def analyse(c: Checks, label: str, tmp: pathlib.Path, got: dict, every: int, out
             if r is not None:
                 first[r[0]] = min(first.get(r[0], 1 << 62), r[1])
         published = sorted(expected[s[key]][2].t_publish_ns for s in samples if s[key] in expected)
-        # Each outage's window: from its start to the first estimate received
-        # that was published after it.
+        # Each outage's gap: between the last estimate received that was
+        # published before it and the first one published after it.
         windows = []
         for o, t0 in outages:
             resume = next((t for t in published if t > t0), 1 << 62)
-            windows.append((o, t0 - 50_000_000, resume))
+            before = max((t for t in published if t <= t0), default=0)
+            windows.append((o, before + 1, resume))
         counted = {"start": 0, **{o: 0 for o, _ in outages}}
         outside = []
         for run, seq, m in missing:
@@ -268,7 +269,7 @@ def run(c: Checks, ns: Namespaces, a, label: str, rate: float, private_root: boo
         procs["clients"].wait_for("clients: topics", timeout=90)
         outages = scenario(ns, a, cfg, procs, router_cmd, bridge_cmd)
         time.sleep(1.5)
-        procs["clients"].stop()
+        procs["clients"].stop(timeout=120)
         with open(out, "rb") as f:
             got = pickle.load(f)
     finally:

@@ -47,7 +47,8 @@ pub struct Output {
     /// Estimates: every `every`-th cycle by sequence number. Diagnostics:
     /// every record (one a second).
     pub every: u64,
-    /// Reliable: block the bridge on a slow link rather than drop.
+    /// Reliable: block the bridge on a slow link rather than drop (always
+    /// for the diagnostics).
     pub reliable: bool,
     /// Present for the ROS 2 topics.
     pub ros2: Option<Ros2Publisher>,
@@ -110,7 +111,7 @@ pub fn plan(cfg: &BridgeConfig, robot_id: &str, cycle_hz: f64, zid: &str) -> Res
                 key: plain_key(robot_id, what),
                 type_name: type_name.into(),
                 every: if content == Content::Diagnostics { 1 } else { e },
-                reliable: reliable(&cfg.plain),
+                reliable: content == Content::Diagnostics || reliable(&cfg.plain),
                 ros2: None,
             });
             schemas.push(SchemaKey { key: schema_key(robot_id, what), type_name: type_name.into(), text });
@@ -134,7 +135,8 @@ pub fn plan(cfg: &BridgeConfig, robot_id: &str, cycle_hz: f64, zid: &str) -> Res
             type_name: type_name.into(),
             type_hash: lib.type_hash(type_name)?,
         };
-        let qos = Qos { reliable: reliable(class), depth: class.depth };
+        // The diagnostics (one record a second) always reliably.
+        let qos = Qos { reliable: content == Content::Diagnostics || reliable(class), depth: class.depth };
         let token = node.publisher_token(entity, &topic, qos);
         Ok(Output {
             content,
@@ -187,7 +189,11 @@ mod tests {
         let tokens: Vec<&str> = p.outputs.iter().filter_map(|o| o.ros2.as_ref()).map(|r| r.token.as_str()).collect();
         assert_eq!(tokens.len(), 4);
         assert!(tokens[2].starts_with("@ros2_lv/0/f00d/0/3/MP/%/%/uhp_bridge/%uhp%f_cn/geometry_msgs::msg::dds_::WrenchStamped_/RIHS01_"));
-        assert!(tokens.iter().all(|t| t.ends_with("/2::,10:,:,:,,")), "{tokens:?}");
+        // Best effort, depth 10; the diagnostics reliable.
+        assert!([0, 2, 3].iter().all(|&i| tokens[i].ends_with("/2::,10:,:,:,,")), "{tokens:?}");
+        assert!(tokens[1].ends_with("/::,10:,:,:,,"), "{}", tokens[1]);
+        let reliable: Vec<bool> = p.outputs.iter().map(|o| o.reliable).collect();
+        assert_eq!(reliable, [false, true, false, true, false, false]);
         assert_eq!(p.schemas[0].key, "uhp/uhp-7/schema/estimate");
         assert_eq!(p.schemas[0].text, uhp_daemon::mcap_schema::estimate_msg());
     }
