@@ -69,7 +69,7 @@ pub fn sim_frames(p: &Pipeline, cycles: usize) -> Vec<CanFrame> {
 /// The MCAP logger with the configured options, at lower priority as for a
 /// live source (what the daemon's `run` starts).
 pub fn logger(p: &Pipeline) -> McapLogger {
-    McapLogger::start(LogOptions::of(&p.config.outputs, true, BTreeMap::new())).expect("logger")
+    McapLogger::start(LogOptions::of(&p.config.outputs, BTreeMap::new())).expect("logger")
 }
 
 /// The daemon's own per-frame and per-cycle path ([`CycleOutputs`]), live

@@ -1,9 +1,11 @@
 """uhp-view against a real Foxglove WebSocket client (the `websockets`
-package speaking the Foxglove WebSocket protocol, messages decoded by
-mcap-ros2-support from the schema the server advertises), checked against
-the daemon's MCAP log of the same run (estimates and diagnostics); a client
-that never reads; a daemon that stops and starts again under a running
-viewer."""
+package speaking the Foxglove WebSocket protocol under its current and its
+legacy subprotocol name, messages decoded by mcap-ros2-support from the
+schema the server advertises), checked against the daemon's MCAP log of
+the same run (estimates and diagnostics); clients that never read; a daemon
+that stops and starts again under a running viewer, in the shared and in a
+private iceoryx2 root; idle connections past the connection limit and the
+open-file limit; a local connection flood beside the daemon's log."""
 
 import asyncio
 import fcntl
@@ -18,6 +20,9 @@ import threading
 import time
 import uuid
 
+import resource
+import signal
+
 import pytest
 import websockets
 from mcap.reader import make_reader
@@ -25,7 +30,10 @@ from mcap.records import Schema
 from mcap_ros2.decoder import DecoderFactory
 
 ROOT = pathlib.Path(__file__).resolve().parents[2]
-SUBPROTOCOL = "foxglove.sdk.v1"  # what the foxglove crate's server negotiates
+SUBPROTOCOL = "foxglove.sdk.v1"
+# The protocol's first name, still the only one Lichtblick, older Foxglove
+# Studio releases and the ROS bridges offer.
+LEGACY_SUBPROTOCOL = "foxglove.websocket.v1"
 
 
 def binary(name: str) -> str:
@@ -41,13 +49,21 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
-def write_config(tmp: pathlib.Path) -> pathlib.Path:
+def write_config(tmp: pathlib.Path, root: str = "shared") -> pathlib.Path:
+    """A daemon configuration on the simulated robot in real time; `root`
+    "private": its iceoryx2 files in a directory of its own (the shipped
+    setup: a fresh shared-memory prefix at every start)."""
+    private = ""
+    if root == "private":
+        d = tmp / "iceoryx2"
+        d.mkdir(mode=0o700)
+        private = f'iceoryx2_root = "{d}"\n'
     cfg = tmp / "uhp.toml"
     cfg.write_text(
         '[source]\nkind = "sim"\npacing = "realtime"\n'
         f'[bus]\ndbc = "{ROOT / "config" / "uhp.dbc"}"\n'
         f'[outputs]\nservice = "uhp-pytest/view/{os.getpid()}-{uuid.uuid4().hex}"\n'
-        f'mcap_dir = "{tmp / "logs"}"\nflush_ms = 200\nstatus_ms = 0\n'
+        f'{private}mcap_dir = "{tmp / "logs"}"\nflush_ms = 200\nstatus_ms = 0\n'
     )
     return cfg
 
@@ -55,11 +71,11 @@ def write_config(tmp: pathlib.Path) -> pathlib.Path:
 class Viewer:
     """uhp-view in the background, its stderr collected line by line."""
 
-    def __init__(self, cfg, *args):
+    def __init__(self, cfg, *args, status: float = 0):
         self.port = free_port()
         self.lines: list[str] = []
         self.p = subprocess.Popen(
-            [binary("uhp-view"), "--config", str(cfg), "--bind", f"127.0.0.1:{self.port}", "--status", "0", *args],
+            [binary("uhp-view"), "--config", str(cfg), "--bind", f"127.0.0.1:{self.port}", "--status", str(status), *args],
             stderr=subprocess.PIPE, text=True,
         )
         threading.Thread(target=self._read, daemon=True).start()
@@ -85,11 +101,12 @@ def run_daemon(cfg, seconds: float) -> None:
                    check=True, timeout=300)
 
 
-async def subscribe_all(url: str, topics: list):
-    """Connect, read serverInfo and the advertisements, subscribe to each of
-    `topics` (subscription ids 7, 8, ...); the channel of each."""
-    ws = await websockets.connect(url, subprotocols=[SUBPROTOCOL], max_size=None, open_timeout=30)
-    assert ws.subprotocol == SUBPROTOCOL
+async def subscribe_all(url: str, topics: list, subprotocol: str = SUBPROTOCOL):
+    """Connect offering only `subprotocol`, read serverInfo and the
+    advertisements, subscribe to each of `topics` (subscription ids 7, 8,
+    ...); the channel of each."""
+    ws = await websockets.connect(url, subprotocols=[subprotocol], max_size=None, open_timeout=30)
+    assert ws.subprotocol == subprotocol
     channels = {}
     deadline = time.time() + 30
     while not all(t in channels for t in topics):
@@ -151,7 +168,7 @@ def unread_bytes(s: socket.socket) -> int:
     return struct.unpack("i", fcntl.ioctl(s.fileno(), termios.FIONREAD, b"\0\0\0\0"))[0]
 
 
-def never_reading_client(port: int, channel_id: int) -> socket.socket:
+def never_reading_client(port: int, channel_id: int, subprotocol: str = SUBPROTOCOL) -> socket.socket:
     """A client with a tiny receive buffer that upgrades, subscribes and then
     never reads again (raw socket: nothing reads behind its back)."""
     s = socket.socket()
@@ -160,7 +177,7 @@ def never_reading_client(port: int, channel_id: int) -> socket.socket:
     s.sendall(
         (f"GET / HTTP/1.1\r\nHost: 127.0.0.1:{port}\r\nUpgrade: websocket\r\nConnection: Upgrade\r\n"
          f"Sec-WebSocket-Key: dGhlIHNhbXBsZSBub25jZQ==\r\nSec-WebSocket-Version: 13\r\n"
-         f"Sec-WebSocket-Protocol: {SUBPROTOCOL}\r\n\r\n").encode()
+         f"Sec-WebSocket-Protocol: {subprotocol}\r\n\r\n").encode()
     )
     head = b""
     while b"\r\n\r\n" not in head:
@@ -195,7 +212,8 @@ def logged_diagnostics(tmp: pathlib.Path) -> list:
     return out
 
 
-def test_a_foxglove_client_gets_every_tenth_estimate_of_the_log(tmp_path):
+@pytest.mark.parametrize("subprotocol", [SUBPROTOCOL, LEGACY_SUBPROTOCOL])
+def test_a_foxglove_client_gets_every_tenth_estimate_of_the_log(tmp_path, subprotocol):
     cfg = write_config(tmp_path)
     view = Viewer(cfg)  # before the daemon
     try:
@@ -203,8 +221,8 @@ def test_a_foxglove_client_gets_every_tenth_estimate_of_the_log(tmp_path):
         url = f"ws://127.0.0.1:{view.port}"
 
         async def scenario():
-            ws, (ch, dch) = await subscribe_all(url, ["/uhp/estimate", "/uhp/diagnostics"])
-            stuck = never_reading_client(view.port, ch["id"])
+            ws, (ch, dch) = await subscribe_all(url, ["/uhp/estimate", "/uhp/diagnostics"], subprotocol)
+            stuck = never_reading_client(view.port, ch["id"], subprotocol)
             got = await during_run(ws, cfg, 6)
             await ws.close()
             stuck.close()
@@ -264,7 +282,7 @@ def check_diagnostics(ch, got: list, logged: list) -> None:
 
 def test_a_client_that_never_reads_does_not_stop_the_stream_at_1_khz(tmp_path):
     cfg = write_config(tmp_path)
-    view = Viewer(cfg, "--rate", "1000", "--client-queue", "64")
+    view = Viewer(cfg, "--rate", "1000", "--client-queue", "64", status=1)
     try:
         view.wait_for("no daemon is publishing")
 
@@ -284,6 +302,12 @@ def test_a_client_that_never_reads_does_not_stop_the_stream_at_1_khz(tmp_path):
     finally:
         view.stop()
     assert all(n > 1000 for n in full), full  # a window full of unread messages
+    # Each stuck client's overflowing queue is said once, and counted.
+    said = [l for l in view.lines if "reads slower than the stream" in l]
+    assert len(said) == 2 and len({l.split()[2] for l in said}) == 2, said
+    status = [l for l in view.lines if "dropped for slow clients" in l]
+    dropped = [int(l.split("dropped for slow clients ")[1].split()[0]) for l in status]
+    assert dropped[-1] > 1000 and "(2 clients)" in status[-1], status
     log = next(iter(logged_estimates(tmp_path).values()))
     seqs = [struct.unpack_from("<Q", payload, 4 + 8)[0] for _, _, payload in got]  # header.sequence
     assert seqs == list(range(seqs[0], 5000)), "every cycle, in order, while two clients never read"
@@ -291,9 +315,10 @@ def test_a_client_that_never_reads_does_not_stop_the_stream_at_1_khz(tmp_path):
     assert all(payload == log[s][0] for (_, _, payload), s in zip(got, seqs))
 
 
-def test_the_viewer_survives_a_daemon_restart(tmp_path):
-    cfg = write_config(tmp_path)
-    view = Viewer(cfg)
+@pytest.mark.parametrize("root", ["shared", "private"])
+def test_the_viewer_survives_a_daemon_restart(tmp_path, root):
+    cfg = write_config(tmp_path, root)
+    view = Viewer(cfg)  # before the daemon: it waits for one
     try:
         view.wait_for("no daemon is publishing")
 
@@ -325,3 +350,247 @@ def test_the_viewer_survives_a_daemon_restart(tmp_path):
     assert len(first) >= 250 and len(second) >= 250, (len(first), len(second))
     said = "\n".join(view.lines)
     assert said.count("a daemon is publishing") == 2 and said.count("no daemon is publishing") >= 2, said
+
+
+class Daemon:
+    """uhp-daemon on the simulated robot in the background, stopped by SIGTERM."""
+
+    def __init__(self, cfg, seconds: float):
+        self.p = subprocess.Popen([binary("uhp-daemon"), "run", "--config", str(cfg), "--duration", str(seconds), "-q"])
+
+    def stop(self) -> int:
+        if self.p.poll() is None:
+            self.p.send_signal(signal.SIGINT)
+        return self.p.wait(timeout=60)
+
+
+def open_fds(pid: int) -> int:
+    return len(os.listdir(f"/proc/{pid}/fd"))
+
+
+def rss_kib(pid: int) -> int:
+    with open(f"/proc/{pid}/status") as f:
+        return next(int(l.split()[1]) for l in f if l.startswith("VmRSS:"))
+
+
+def idle_connections(port: int, n: int) -> list:
+    """`n` TCP connections that never send a byte (connected, or waiting in
+    the listener's backlog)."""
+    out = []
+    for _ in range(n):
+        s = socket.socket()
+        s.setsockopt(socket.SOL_SOCKET, socket.SO_LINGER, struct.pack("ii", 1, 0))
+        s.settimeout(10)
+        s.connect(("127.0.0.1", port))
+        out.append(s)
+    return out
+
+
+def answer(s: socket.socket, timeout: float) -> bytes:
+    """What the server sends before it closes the connection (b"" when it
+    closes without a word), or None if it keeps it open past `timeout`."""
+    s.settimeout(timeout)
+    got = b""
+    try:
+        while True:
+            b = s.recv(4096)
+            if not b:
+                return got
+            got += b
+    except socket.timeout:
+        return None
+    except ConnectionResetError:
+        return got
+
+
+async def estimates_arrive(port: int, n: int, subprotocol: str = SUBPROTOCOL) -> int:
+    """Connect as a real client, subscribe to the estimates; how many of `n`
+    arrived within 30 s."""
+    ws, _ = await subscribe_all(f"ws://127.0.0.1:{port}", ["/uhp/estimate"], subprotocol)
+    got = []
+    deadline = time.time() + 30
+    while len(got) < n and time.time() < deadline:
+        try:
+            frame = await asyncio.wait_for(ws.recv(), 1)
+        except asyncio.TimeoutError:
+            continue
+        if isinstance(frame, bytes):
+            got.append(message_data(frame))
+    await ws.close()
+    return len(got)
+
+
+LIMIT = 32  # uhp-view's default --max-clients
+
+
+def test_idle_connections_past_the_limits_never_stop_the_viewer(tmp_path):
+    """Twice the connection limit of idle connections, first under an
+    open-file limit they exhaust (accept fails with EMFILE), then under the
+    connection limit: the listener stays, each idle one is refused with a
+    503 or dropped at the handshake timeout, a real client then gets data,
+    and rounds of them leave the RSS where the first round left it."""
+    cfg = write_config(tmp_path)
+    daemon = Daemon(cfg, 120)
+    view = Viewer(cfg, "--handshake-timeout", "1", status=1)
+    try:
+        view.wait_for("a daemon is publishing")
+        assert asyncio.run(estimates_arrive(view.port, 50)) == 50
+        pid = view.p.pid
+        # Open files: what the viewer holds now, plus room for a third of
+        # the idle connections (the accepts after that fail with EMFILE).
+        soft, hard = resource.prlimit(pid, resource.RLIMIT_NOFILE)
+        base = open_fds(pid)
+        resource.prlimit(pid, resource.RLIMIT_NOFILE, (base + LIMIT * 2 // 3, hard))
+        conns = idle_connections(view.port, 2 * LIMIT)
+        view.wait_for("cannot accept a connection", 30)
+        # Each is dropped at its handshake timeout; the ones waiting in the
+        # backlog are accepted as files come free, and dropped in turn.
+        answers = [answer(s, 30) for s in conns]
+        assert all(a is not None for a in answers), "a connection was kept open past its handshake timeout"
+        for s in conns:
+            s.close()
+        view.wait_for("accepting connections again", 30)
+        assert asyncio.run(estimates_arrive(view.port, 50)) == 50, "the listener survived EMFILE"
+        resource.prlimit(pid, resource.RLIMIT_NOFILE, (soft, hard))
+
+        def round_of_idle_connections():
+            conns = idle_connections(view.port, 2 * LIMIT)
+            got = [answer(s, 30) for s in conns]
+            for s in conns:
+                s.close()
+            assert all(a is not None for a in got), "a connection was kept open past its handshake timeout"
+            refused = [a for a in got if a.startswith(b"HTTP/1.1 503 ")]
+            assert len(refused) >= LIMIT - 1, (len(refused), got[:3])
+            assert b"--max-clients" in refused[0], refused[0]
+            time.sleep(0.5)  # the threads of the dropped ones end
+            assert asyncio.run(estimates_arrive(view.port, 20)) == 20
+
+        round_of_idle_connections()
+        after_first = rss_kib(pid)
+        for _ in range(9):
+            round_of_idle_connections()
+        after_ten = rss_kib(pid)
+        print(f"uhp-view VmRSS after the first round of {2 * LIMIT} idle connections {after_first} KiB, "
+              f"after ten {after_ten} KiB ({10 * 2 * LIMIT} connections)")
+        # Bounded, not per connection: 9 rounds at the old server's ~9 KiB
+        # per connection would be +5 MiB.
+        assert after_ten - after_first < 1024, (after_first, after_ten)
+        assert view.p.poll() is None
+    finally:
+        view.stop()
+        daemon.stop()
+    said = "\n".join(view.lines)
+    assert "refusing new ones with HTTP 503" in said, said
+    status = [l for l in view.lines if "refused " in l and "failed handshakes" in l]
+    refused = int(status[-1].split("refused ")[1].split(",")[0])
+    assert refused >= 10 * (LIMIT - 1), status[-1]
+
+
+# A local user flooding the viewer: connections opened as fast as the
+# server takes them, up to 16 held idle at a time, each reset when dropped;
+# with "upgrade", each completes the WebSocket handshake and subscribes
+# before it is dropped. Bounded by time and by count.
+FLOOD = r"""
+import collections, socket, struct, sys, time
+port, seconds, mode = int(sys.argv[1]), float(sys.argv[2]), sys.argv[3]
+held, n, t_end = collections.deque(), 0, time.time() + seconds
+req = (f"GET / HTTP/1.1\r\nHost: 127.0.0.1:{port}\r\nUpgrade: websocket\r\nConnection: Upgrade\r\n"
+       "Sec-WebSocket-Key: dGhlIHNhbXBsZSBub25jZQ==\r\nSec-WebSocket-Version: 13\r\n"
+       "Sec-WebSocket-Protocol: foxglove.sdk.v1\r\n\r\n").encode()
+sub = b'{"op":"subscribe","subscriptions":[{"id":1,"channelId":1}]}'
+frame = bytes([0x81, 0x80 | len(sub)]) + b"\0\0\0\0" + sub
+while time.time() < t_end and n < 200000:
+    s = socket.socket()
+    s.setsockopt(socket.SOL_SOCKET, socket.SO_LINGER, struct.pack("ii", 1, 0))
+    s.settimeout(1)
+    try:
+        s.connect(("127.0.0.1", port))
+        if mode == "upgrade":
+            s.sendall(req + frame)
+        n += 1
+    except OSError:
+        s.close()
+        continue
+    held.append(s)
+    if len(held) > 16:
+        held.popleft().close()
+print(n)
+"""
+
+
+def cpu_seconds(pid: int) -> float:
+    with open(f"/proc/{pid}/stat") as f:
+        fields = f.read().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def test_a_connection_flood_on_the_viewer_loses_no_record_of_the_log(tmp_path):
+    """Five local processes flood uhp-view with connections while the daemon
+    logs 10 s in real time (on this 2-core machine, beside whatever else
+    runs): every estimate is in the log, none dropped."""
+    cfg = write_config(tmp_path)
+    view = Viewer(cfg, status=1)
+    floods = []
+    try:
+        view.wait_for("no daemon is publishing")
+        daemon = Daemon(cfg, 10)
+        view.wait_for("a daemon is publishing", 30)
+        cpu0, t0 = cpu_seconds(view.p.pid), time.time()
+        floods = [subprocess.Popen([os.sys.executable, "-c", FLOOD, str(view.port), "8", mode],
+                                   stdout=subprocess.PIPE, text=True)
+                  for mode in ("idle", "idle", "idle", "upgrade", "upgrade")]
+        opened = [int(f.communicate(timeout=60)[0]) for f in floods]
+        view_cpu = (cpu_seconds(view.p.pid) - cpu0) / (time.time() - t0)
+        assert daemon.stop() == 0
+        assert asyncio.run(estimates_arrive(view.port, 0)) == 0  # still serving
+    finally:
+        for f in floods:
+            if f.poll() is None:
+                f.kill()
+        view.stop()
+    logs = logged_estimates(tmp_path)
+    log = next(iter(logs.values()))
+    diags = logged_diagnostics(tmp_path)
+    status = [l for l in view.lines if "refused " in l and "failed handshakes" in l]
+    print(f"flood: {sum(opened)} connections by 5 processes in 8 s ({opened}); viewer CPU {100 * view_cpu:.0f} % "
+          f"of a core; its last status: {status[-1] if status else None}; "
+          f"estimates logged {len(log)}, log_dropped {diags[-1][2].log_dropped}")
+    assert sum(opened) > 1000, opened
+    assert sorted(log) == list(range(10000)), f"{10000 - len(log)} estimates missing from the log"
+    assert diags[-1][2].log_dropped == 0 and diags[-1][2].cycles == 10000
+
+
+def test_a_client_over_its_cpu_budget_is_disconnected(tmp_path):
+    """A client that keeps the server parsing (64 KiB subscribe requests,
+    as fast as it can send them) is disconnected at its CPU budget; a
+    client beside it keeps its stream."""
+    cfg = write_config(tmp_path)
+    daemon = Daemon(cfg, 60)
+    view = Viewer(cfg, status=1)
+    try:
+        view.wait_for("a daemon is publishing")
+        s = never_reading_client(view.port, 1)
+        subs = ",".join(f'{{"id":{i},"channelId":1}}' for i in range(1, 2500))
+        body = f'{{"op":"subscribe","subscriptions":[{subs}]}}'.encode()
+        assert 60_000 < len(body) < 64 * 1024, len(body)
+        # A masked text frame; a zero mask leaves the bytes as they are.
+        frame = bytes([0x81, 0x80 | 126]) + struct.pack(">H", len(body)) + b"\0\0\0\0" + body
+        s.settimeout(1)
+        sent, t_end, closed = 0, time.time() + 20, False
+        while time.time() < t_end and not closed:
+            try:
+                s.sendall(frame)
+                sent += 1
+            except socket.timeout:
+                continue
+            except OSError:
+                closed = True
+        s.close()
+        assert closed, f"still connected after {sent} requests in 20 s"
+        assert asyncio.run(estimates_arrive(view.port, 50)) == 50
+    finally:
+        view.stop()
+        daemon.stop()
+    said = [l for l in view.lines if "over" in l and "budget 10 %" in l]
+    assert len(said) == 1, view.lines
+    print(f"{sent} requests of {len(body)} bytes; {said[0]}")

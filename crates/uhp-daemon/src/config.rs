@@ -265,9 +265,10 @@ pub struct OutputsConfig {
     pub flush_ms: u64,
     /// Also fsync on each flush (survives power loss, costs disk writes).
     pub fsync: bool,
-    /// Records queued for the writer thread before new ones are dropped
-    /// (about 1 s of a 1 kHz bus; each slot holds a record once cycled, so
-    /// this sets most of the daemon's RSS).
+    /// Records queued for the writer thread before new ones are dropped:
+    /// the longest writer stall that loses nothing, at ~8,000 records/s of a
+    /// 1 kHz bus (default [`LOG_QUEUE_STALL_S`] s; each slot holds a record
+    /// once cycled, so this sets most of the daemon's RSS).
     pub log_queue: usize,
     /// Status line on stderr every this many ms; 0 disables it.
     pub status_ms: u64,
@@ -290,7 +291,7 @@ impl Default for OutputsConfig {
             rotate_s: 3600,
             flush_ms: 1000,
             fsync: false,
-            log_queue: 8192,
+            log_queue: LOG_QUEUE_STALL_S * 8192,
             status_ms: 1000,
         }
     }
@@ -635,6 +636,9 @@ const CPU_SETSIZE: usize = 1024;
 /// Records the MCAP queue may hold (about 8 s at 1 kHz; each slot is a
 /// `LogRecord` of about 600 bytes once cycled: at most ~40 MiB of RSS).
 pub const MAX_LOG_QUEUE: usize = 65_536;
+/// Seconds of writer stall the default `outputs.log_queue` covers without a
+/// lost record (8,192 records a second: a 1 kHz bus's ~8,000).
+pub const LOG_QUEUE_STALL_S: usize = 3;
 /// Samples a subscriber may queue.
 pub const MAX_SUBSCRIBER_BUFFER: usize = 65_536;
 pub const MAX_SUBSCRIBERS: usize = 64;

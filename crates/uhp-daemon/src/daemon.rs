@@ -412,7 +412,7 @@ pub fn run(
             "dbc".into(),
             std::fs::read_to_string(cfg.dbc_path()).unwrap_or_default(),
         );
-        let started = McapLogger::start(LogOptions::of(&cfg.outputs, !fast, metadata));
+        let started = McapLogger::start(LogOptions::of(&cfg.outputs, metadata));
         // One policy for the log, at start and while running: estimation and
         // publishing matter more. A log that cannot be written (a full disk)
         // is said at once, every record is counted as dropped, and the run

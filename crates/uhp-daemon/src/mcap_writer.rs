@@ -74,24 +74,19 @@ pub struct LogOptions {
     pub rotate_after: Duration,
     pub flush_every: Duration,
     pub fsync: bool,
+    /// Records queued for the writer. The writer runs at the daemon's own
+    /// priority (never below other local processes, such as a viewer or
+    /// its clients: a starved writer loses the clinical record); the queue
+    /// covers a writer stall of `queue` / ~8,000 records per second.
     pub queue: usize,
-    /// Run the writer at nice +10, so the estimation loop of a live source
-    /// wins the CPU; off for a fast replay, where nothing is live and the
-    /// loop waits on the writer's queue.
-    pub yield_to_loop: bool,
     /// Written as a metadata record at the start of every file.
     pub metadata: BTreeMap<String, String>,
 }
 
 impl LogOptions {
-    /// The options of the configuration's `[outputs]`. `yield_to_loop`: the
-    /// writer runs at lower priority (live sources); `metadata`: the record
-    /// every file starts with.
-    pub fn of(
-        o: &crate::config::OutputsConfig,
-        yield_to_loop: bool,
-        metadata: BTreeMap<String, String>,
-    ) -> LogOptions {
+    /// The options of the configuration's `[outputs]`; `metadata`: the
+    /// record every file starts with.
+    pub fn of(o: &crate::config::OutputsConfig, metadata: BTreeMap<String, String>) -> LogOptions {
         LogOptions {
             dir: o.mcap_dir.clone(),
             prefix: o.mcap_prefix.clone(),
@@ -102,7 +97,6 @@ impl LogOptions {
             flush_every: Duration::from_millis(o.flush_ms),
             fsync: o.fsync,
             queue: o.log_queue,
-            yield_to_loop,
             metadata,
         }
     }
@@ -403,19 +397,9 @@ impl LogFile {
 
 /// How long the writer sleeps between drains of the queue. At 1 kHz that
 /// is 40 records per wake-up; fast replay fills a tick's worth (~2,500
-/// records at 500,000 frames/s) well below the queue's default 8,192.
+/// records at 500,000 frames/s) well below the queue's default 24,576.
 pub const WRITER_TICK: Duration = Duration::from_millis(5);
 const DRAIN_BATCH: usize = 1024;
-
-/// The writer yields to a live estimation loop: nice +10 for this thread only
-/// (Linux `setpriority` on a thread id; raising niceness needs no privilege).
-fn lower_priority() {
-    // SAFETY: plain syscalls; gettid has no arguments, setpriority takes ints.
-    unsafe {
-        let tid = libc::syscall(libc::SYS_gettid) as libc::id_t;
-        libc::setpriority(libc::PRIO_PROCESS, tid, 10);
-    }
-}
 
 fn writer_thread(
     o: LogOptions,
@@ -426,9 +410,6 @@ fn writer_thread(
     let mut sum = LogSummary::default();
     let mut file = first;
     let mut buf = Vec::with_capacity(1024);
-    if o.yield_to_loop {
-        lower_priority();
-    }
     let mut next_flush = Instant::now() + o.flush_every;
     loop {
         // Drain what is queued, then sleep a tick: the writer never parks on

@@ -32,6 +32,17 @@ struct Args {
     /// Messages queued per client; when a client reads slower, the oldest are dropped.
     #[arg(long, default_value_t = 1024)]
     client_queue: usize,
+    /// Connections open at once (handshaking or served); more are refused
+    /// with HTTP 503. Each costs a thread and a file descriptor.
+    #[arg(long, default_value_t = 32)]
+    max_clients: usize,
+    /// Seconds a connection has to complete its WebSocket upgrade.
+    #[arg(long, default_value_t = 5.0)]
+    handshake_timeout: f64,
+    /// Percent of one core a client may cost (its thread, over 2 s); a
+    /// client above it is disconnected.
+    #[arg(long, default_value_t = 10.0)]
+    client_cpu: f64,
     /// Status line period in seconds (0: none).
     #[arg(long, default_value_t = 5.0)]
     status: f64,
@@ -56,7 +67,12 @@ fn real_main() -> Result<(), String> {
         cycle_hz: 1e6 / cfg.bus.period_us as f64,
         rate_hz: a.rate,
         bind: a.bind,
-        client_queue: a.client_queue,
+        limits: uhp_view::Limits {
+            max_clients: a.max_clients,
+            handshake_timeout: seconds(a.handshake_timeout, "handshake-timeout")?,
+            client_queue: a.client_queue,
+            client_cpu: a.client_cpu / 100.0,
+        },
         status_every: seconds(a.status, "status")?,
         duration: a.duration.map(|d| seconds(d, "duration")).transpose()?,
     };
