@@ -141,9 +141,10 @@ def message_data(frame: bytes):
     return sub, t, frame[13:]
 
 
-async def collect(ws, until) -> list:
+async def collect(ws, until, limit: int = None) -> list:
+    """The MessageData frames received until `until()` (or `limit` of them)."""
     got = []
-    while not until():
+    while not until() and (limit is None or len(got) < limit):
         try:
             frame = await asyncio.wait_for(ws.recv(), 0.2)
         except asyncio.TimeoutError:
@@ -407,15 +408,7 @@ async def estimates_arrive(port: int, n: int, subprotocol: str = SUBPROTOCOL) ->
     """Connect as a real client, subscribe to the estimates; how many of `n`
     arrived within 30 s."""
     ws, _ = await subscribe_all(f"ws://127.0.0.1:{port}", ["/uhp/estimate"], subprotocol)
-    got = []
-    deadline = time.time() + 30
-    while len(got) < n and time.time() < deadline:
-        try:
-            frame = await asyncio.wait_for(ws.recv(), 1)
-        except asyncio.TimeoutError:
-            continue
-        if isinstance(frame, bytes):
-            got.append(message_data(frame))
+    got = await collect(ws, lambda t0=time.time(): time.time() - t0 > 30, limit=n)
     await ws.close()
     return len(got)
 
