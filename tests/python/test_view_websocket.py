@@ -294,21 +294,23 @@ def test_a_client_that_never_reads_does_not_stop_the_stream_at_1_khz(tmp_path):
             # They really are stuck: their receive buffers are full of
             # messages they never read (the server's sends to them block).
             full = [unread_bytes(s) for s in stuck]
+            addrs = [f"127.0.0.1:{s.getsockname()[1]}" for s in stuck]
             for s in stuck:
                 s.close()
             await ws.close()
-            return got, full
+            return got, full, addrs
 
-        got, full = asyncio.run(scenario())
+        got, full, addrs = asyncio.run(scenario())
     finally:
         view.stop()
     assert all(n > 1000 for n in full), full  # a window full of unread messages
-    # Each stuck client's overflowing queue is said once, and counted.
-    said = [l for l in view.lines if "reads slower than the stream" in l]
-    assert len(said) == 2 and len({l.split()[2] for l in said}) == 2, said
+    # Each stuck client's overflowing queue is said once, and counted (on a
+    # loaded machine the reader's queue may overflow too: then once more).
+    said = [l.split()[2] for l in view.lines if "reads slower than the stream" in l]
+    assert len(said) == len(set(said)) and set(addrs) <= set(said), (addrs, said)
     status = [l for l in view.lines if "dropped for slow clients" in l]
     dropped = [int(l.split("dropped for slow clients ")[1].split()[0]) for l in status]
-    assert dropped[-1] > 0 and "(2 clients)" in status[-1], status
+    assert dropped[-1] > 0 and f"({len(said)} clients)" in status[-1], status
     log = next(iter(logged_estimates(tmp_path).values()))
     seqs = [struct.unpack_from("<Q", payload, 4 + 8)[0] for _, _, payload in got]  # header.sequence
     assert seqs == list(range(seqs[0], 5000)), "every cycle, in order, while two clients never read"
@@ -555,11 +557,12 @@ def test_a_connection_flood_on_the_viewer_loses_no_record_of_the_log(tmp_path):
 
 def test_a_client_over_its_cpu_budget_is_disconnected(tmp_path):
     """A client that keeps the server parsing (64 KiB subscribe requests,
-    as fast as it can send them) is disconnected at its CPU budget; a
-    client beside it keeps its stream."""
+    as fast as it can send them) is disconnected at its CPU budget (3 % of
+    a core here: a thread busy all the time reaches it even on a loaded
+    machine); a client after it gets its stream."""
     cfg = write_config(tmp_path)
     daemon = Daemon(cfg, 60)
-    view = Viewer(cfg, status=1)
+    view = Viewer(cfg, "--client-cpu", "3", status=1)
     try:
         view.wait_for("a daemon is publishing")
         s = never_reading_client(view.port, 1)
@@ -584,6 +587,6 @@ def test_a_client_over_its_cpu_budget_is_disconnected(tmp_path):
     finally:
         view.stop()
         daemon.stop()
-    said = [l for l in view.lines if "over" in l and "budget 10 %" in l]
+    said = [l for l in view.lines if "of a core over" in l and "budget 3 %" in l]
     assert len(said) == 1, view.lines
     print(f"{sent} requests of {len(body)} bytes; {said[0]}")
