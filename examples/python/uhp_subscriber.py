@@ -18,8 +18,8 @@ from typing import Optional
 
 import iceoryx2 as iox2
 
-TYPE_NAME = "uhp::EstimateMessage.v1"
-LAYOUT_VERSION = 1
+TYPE_NAME = "uhp::EstimateMessage.v2"
+LAYOUT_VERSION = 2
 EVENT_NEW_ESTIMATE = 1
 
 f64 = ctypes.c_double
@@ -65,6 +65,7 @@ class Estimate(ctypes.Structure):
         ("f_tr_tangent_from_f_cn", f64 * 3),
         ("f_tr_tangent", f64 * 3),
         ("tilt", f64),
+        ("f_cn_sigma", f64 * 3),
         ("flags", u32),
         ("reserved", u32),
     ]

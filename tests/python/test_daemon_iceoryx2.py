@@ -78,8 +78,10 @@ def test_python_subscriber_receives_estimates(tmp_path):
         seqs = [m.header.sequence for m in got]
         assert seqs == list(range(seqs[0], seqs[0] + len(seqs))), "no estimate lost"
         for m in got:
-            assert m.header.layout_version == 1
+            assert m.header.layout_version == 2
             assert abs(m.estimate.x_cn[2] - 0.574) < 0.05
+            if m.header.sequence >= 200:
+                assert all(0.0 < s < 50.0 for s in m.estimate.f_cn_sigma), list(m.estimate.f_cn_sigma)
             assert m.header.t_first_frame_ns <= m.header.t_close_ns <= m.header.t_publish_ns
         # The example itself, as a user runs it.
         r = subprocess.run(

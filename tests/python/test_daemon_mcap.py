@@ -71,9 +71,13 @@ def test_every_estimate_and_every_frame_decodes(five_seconds):
                     sync.append(msg.data[0])
             elif channel.topic == "/uhp/estimate":
                 seq.append(msg.sequence)
-                assert msg.layout_version == 1
+                assert msg.layout_version == 2
                 assert len(msg.x_cn) == 3 and len(msg.elongation) == 4 and len(msg.f_cn) == 3
                 assert abs(msg.x_cn[2] - 0.574) < 0.05, msg.x_cn  # the handle stays near its equilibrium height
+                # The F_Cn error bar travels with the estimate once the filter has started.
+                assert len(msg.f_cn_sigma) == 3
+                if msg.sequence >= 200:
+                    assert all(0.0 < s < 50.0 for s in msg.f_cn_sigma), msg.f_cn_sigma
                 assert msg.frames == 7 and msg.cycle_flags == 0
             else:
                 last_diag = msg

@@ -9,9 +9,9 @@ use uhp_dyn::record::{Field, Value};
 use uhp_dyn::Estimate;
 
 /// Bumped on any change of [`EstimateMessage`]'s layout.
-pub const LAYOUT_VERSION: u32 = 1;
+pub const LAYOUT_VERSION: u32 = 2;
 /// The iceoryx2 type name; a subscriber in another language must use it.
-pub const TYPE_NAME: &str = "uhp::EstimateMessage.v1";
+pub const TYPE_NAME: &str = "uhp::EstimateMessage.v2";
 
 uhp_dyn::layout_record! {
     /// Cycle metadata.
@@ -178,7 +178,7 @@ mod tests {
         let l = layout();
         let size = |f: &FieldLayout| f.count * if f.ctype.ends_with("64") { 8 } else { 4 };
         // The wire format: these offsets and sizes are what subscribers map.
-        assert_eq!(core::mem::size_of::<EstimateMessage>(), 472);
+        assert_eq!(core::mem::size_of::<EstimateMessage>(), 496);
         let at = |n: &str| l.iter().find(|f| f.name == n).expect(n).offset;
         assert_eq!(
             [
@@ -192,10 +192,11 @@ mod tests {
             [
                 at("estimate.f_cn"),
                 at("estimate.tilt"),
+                at("estimate.f_cn_sigma"),
                 at("estimate.flags"),
                 at("estimate.reserved")
             ],
-            [304, 456, 464, 468]
+            [304, 456, 464, 488, 492]
         );
         let mut end = 0;
         for f in &l {

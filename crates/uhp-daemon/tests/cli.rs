@@ -73,7 +73,7 @@ fn layout_lists_every_field() {
     let r = Command::new(bin()).arg("layout").output().unwrap();
     let text = String::from_utf8_lossy(&r.stdout);
     assert!(
-        text.starts_with("type_name uhp::EstimateMessage.v1"),
+        text.starts_with("type_name uhp::EstimateMessage.v2"),
         "{text}"
     );
     assert_eq!(text.lines().count(), 1 + 10 + 22, "{text}");

@@ -19,7 +19,9 @@
 //!    (elongations from motor torque) and its check against the
 //!    potentiometers; test 3 and the stuck-sensor test.
 use crate::disturbance::{Adaptation, DisturbanceObserver};
+use crate::drift::{Drift, DriftConfig};
 use crate::filter::{KalmanCa, KalmanCaPair};
+use crate::force_bank::{BankDesign, ForceBank, MEMBERS};
 use crate::monitor::{cable_offsets, Monitor, Predictions, StuckConfig};
 use crate::observer::MomentumObserver;
 use crate::pantograph::{
@@ -66,6 +68,10 @@ pub enum MotionFilter {
     /// same model input, its error poles placed at `force_bandwidth_hz`,
     /// raised toward `force_bandwidth_max_hz` while it lags the force.
     ForceObserver,
+    /// The contact-force filter bank of [`crate::force_bank`] (default): the
+    /// same model input, Kalman filters of bandwidths `force_bank_hz`
+    /// weighted by their likelihood, each pose source its own measurement.
+    ForceBank,
 }
 
 /// Every tuning knob of the estimator, with defaults for the sensors of docs/model.md Sec. 9.
@@ -93,6 +99,17 @@ pub struct EstimatorConfig {
     /// The running mean's level, in its own standard deviations (from the
     /// pose noise), above which the bandwidth rises.
     pub force_lag_threshold: f64,
+    /// The filter bank's members' bandwidths (Hz), increasing,
+    /// `MotionFilter::ForceBank` only (docs/model.md Sec. 8.4).
+    pub force_bank_hz: [f64; MEMBERS],
+    /// Time constant over which the bank forgets its members' likelihood (s).
+    pub force_bank_memory: f64,
+    /// Least weight of a member of the bank.
+    pub force_bank_floor: f64,
+    /// The filter's 1-sigma of F_Cn is multiplied by this before it is
+    /// published (chosen for a +-2 sigma coverage of 95 % on the tuning
+    /// patients, docs/validation.md).
+    pub f_cn_sigma_scale: f64,
     /// Standard deviation of q from the SEA kinematics (rad).
     pub q_sea_sigma: f64,
     /// Standard deviation of q from the inclinometer (rad).
@@ -144,19 +161,25 @@ pub struct EstimatorConfig {
     pub q_m_quantum: f64,
     /// The stuck-sensor test (SENSOR_STUCK), see [`crate::monitor`].
     pub stuck: StuckConfig,
+    /// The parameters' check (PARAMS_MISMATCH), see [`crate::drift`].
+    pub drift: DriftConfig,
 }
 
 impl Default for EstimatorConfig {
     fn default() -> Self {
         Self {
             pose_source: PoseSource::Fused,
-            motion_filter: MotionFilter::ForceObserver,
+            motion_filter: MotionFilter::ForceBank,
             inclinometer_kind: InclinometerKind::RollPitch,
             q_jerk_psd: 0.7,
             force_bandwidth_hz: 5.5,
             force_bandwidth_max_hz: 14.0,
             force_lag_window: 0.025,
             force_lag_threshold: 1.5,
+            force_bank_hz: [3.0, 4.5, 6.0, 8.0, 11.0, 16.0],
+            force_bank_memory: 0.2,
+            force_bank_floor: 1e-2,
+            f_cn_sigma_scale: 0.85,
             q_sea_sigma: 3.0e-4,
             q_inclinometer_sigma: 9.0e-4,
             q_m_jerk_psd: 1.0e2,
@@ -179,6 +202,7 @@ impl Default for EstimatorConfig {
             tau_m_sigma: 0.05,
             q_m_quantum: 2.0 * core::f64::consts::PI / 16384.0,
             stuck: StuckConfig::default(),
+            drift: DriftConfig::default(),
         }
     }
 }
@@ -233,6 +257,8 @@ impl EstimatorConfig {
             ("force_bandwidth_max_hz", self.force_bandwidth_max_hz),
             ("force_lag_window", self.force_lag_window),
             ("force_lag_threshold", self.force_lag_threshold),
+            ("force_bank_memory", self.force_bank_memory),
+            ("f_cn_sigma_scale", self.f_cn_sigma_scale),
             ("q_sea_sigma", self.q_sea_sigma),
             ("q_inclinometer_sigma", self.q_inclinometer_sigma),
             ("q_m_jerk_psd", self.q_m_jerk_psd),
@@ -276,6 +302,21 @@ impl EstimatorConfig {
                 "at most a fifth of the sample rate (1 / nominal_dt)",
             ));
         }
+        let hz = self.force_bank_hz;
+        if !(hz.iter().all(|v| v.is_finite() && *v > 0.0 && v * self.nominal_dt <= 0.2)
+            && hz.windows(2).all(|w| w[0] < w[1]))
+        {
+            return Err(config_error(
+                "force_bank_hz",
+                "increasing, positive and at most a fifth of the sample rate",
+            ));
+        }
+        if !(self.force_bank_floor > 0.0 && self.force_bank_floor * MEMBERS as f64 <= 1.0) {
+            return Err(config_error(
+                "force_bank_floor",
+                "positive and at most one over the number of members",
+            ));
+        }
         let [lo, hi] = self.elongation_range;
         if !(lo.is_finite() && hi.is_finite() && lo < hi) {
             return Err(config_error("elongation_range", "finite and increasing"));
@@ -290,6 +331,9 @@ impl EstimatorConfig {
         if !(self.quasi_static_hz.is_finite() && self.quasi_static_hz >= 0.0) {
             return Err(config_error("quasi_static_hz", "finite and >= 0"));
         }
+        if let Some(name) = self.drift.invalid() {
+            return Err(config_error(name, "finite and positive, the deadband at most the threshold"));
+        }
         if let Some(name) = self.stuck.invalid() {
             return Err(config_error(name, FINITE_POSITIVE));
         }
@@ -302,6 +346,17 @@ impl EstimatorConfig {
     /// The observer's base pole radius (rad/s).
     pub fn force_omega(&self) -> f64 {
         2.0 * core::f64::consts::PI * self.force_bandwidth_hz
+    }
+
+    /// The filter bank's design: its intensities are made for the SEA's pose noise.
+    pub fn force_bank_design(&self) -> BankDesign {
+        BankDesign {
+            bandwidth_hz: self.force_bank_hz,
+            pose_variance: self.q_sea_sigma * self.q_sea_sigma,
+            nominal_dt: self.nominal_dt,
+            memory: self.force_bank_memory,
+            floor: self.force_bank_floor,
+        }
     }
 
     /// How the observer's radius follows the force.
@@ -321,6 +376,7 @@ pub struct Estimator {
     config: EstimatorConfig,
     q_filter: [KalmanCa; 2],
     force_observer: [DisturbanceObserver; 2],
+    force_bank: ForceBank,
     q_m_filter: KalmanCaPair,
     tau_m_filter: KalmanCaPair,
     /// Per drum: the last encoder reading, when it last changed, and which way.
@@ -336,6 +392,7 @@ pub struct Estimator {
     /// The quasi-static split of the model-aided filter.
     split: QuasiStaticSplit,
     monitor: Monitor,
+    drift: Drift,
 }
 
 fn finite<const N: usize>(v: &[f64; N]) -> bool {
@@ -622,6 +679,20 @@ fn cable_stiffness(
     )
 }
 
+/// The 1-sigma of F_Cn = J_Cn (J_Cn^T J_Cn)^-1 M a for independent errors
+/// of a's two coordinates of variances `var_a`: the root of the diagonal of
+/// L M diag(var_a) M^T L^T, L the lift (docs/model.md Sec. 8.4).
+fn f_cn_sigma(j_cn: &JacobianGram, m: &nalgebra::Matrix2<f64>, var_a: &Vector2<f64>) -> Vector3<f64> {
+    let mut var = Vector3::zeros();
+    for i in 0..2 {
+        match j_cn.lift(&(m.column(i) * libm::sqrt(var_a[i]))) {
+            Ok(c) => var += c.component_mul(&c),
+            Err(_) => return Vector3::repeat(f64::NAN),
+        }
+    }
+    var.map(libm::sqrt)
+}
+
 /// Stage 4's result: the filtered motion.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Motion {
@@ -630,6 +701,8 @@ pub struct Motion {
     /// The disturbance state: the acceleration the model misses (model-aided)
     /// or q'' itself (model-free).
     pub disturbance: Vector2<f64>,
+    /// Variance of the disturbance state, the filter bank only (NaN otherwise).
+    pub disturbance_variance: Vector2<f64>,
     /// A pose measurement was applied.
     pub measured: bool,
     /// The filter has a state (a pose has been measured since the start).
@@ -646,6 +719,8 @@ pub struct ContactForce {
     pub tau_c_observer: Vector2<f64>,
     /// (F_Cn, F_Cn from the observer, the unobservable normal), if J_Cn has full rank.
     pub f_cn: Option<(Vector3<f64>, Vector3<f64>, Vector3<f64>)>,
+    /// The 1-sigma of each component of F_Cn (NaN without a covariance).
+    pub f_cn_sigma: Vector3<f64>,
 }
 
 /// The model-aided filter's quasi-static split: the slow part of the model
@@ -688,6 +763,7 @@ impl Estimator {
                 config.force_omega(),
                 config.force_adaptation(),
             ); 2],
+            force_bank: ForceBank::new(config.force_bank_design()),
             q_m_filter: KalmanCaPair::new(config.q_m_jerk_psd),
             tau_m_filter: KalmanCaPair::new(config.tau_m_jerk_psd),
             encoder_tick: [(f64::NAN, f64::NAN, 0.0); 2],
@@ -698,6 +774,7 @@ impl Estimator {
             since_start: 0,
             split: QuasiStaticSplit::NEW,
             monitor: Monitor::new(),
+            drift: Drift::NEW,
         })
     }
 
@@ -719,6 +796,7 @@ impl Estimator {
         self.force_observer
             .iter_mut()
             .for_each(DisturbanceObserver::reset);
+        self.force_bank.reset();
         self.split = QuasiStaticSplit::NEW;
         self.q_m_filter.reset();
         self.tau_m_filter.reset();
@@ -729,6 +807,7 @@ impl Estimator {
         self.last_t = f64::NAN;
         self.since_start = 0;
         self.monitor.reset();
+        self.drift.reset();
     }
 
     /// The channels the last step found stuck ([`Monitor`] bits).
@@ -777,6 +856,30 @@ impl Estimator {
                     }
                 }
                 z.is_some()
+            }
+            MotionFilter::ForceBank => {
+                let measurements = pose.used(cfg);
+                let b = &mut self.force_bank;
+                if b.is_initialized() {
+                    for i in 0..2 {
+                        b.predict(i, dt, self.accel_model.accel[i], self.accel_model.stiffness[i]);
+                    }
+                    let mut ok = true;
+                    for (q, sigma) in measurements.iter().flatten() {
+                        for i in 0..2 {
+                            ok &= b.update(i, q[i], sigma * sigma, dt);
+                        }
+                    }
+                    // A bank the pose has left far behind (a state kicked by
+                    // the model at the workspace edge) starts again from it.
+                    if let (false, Some((q, sigma))) = (ok, pose.fused(cfg)) {
+                        b.init(q.into(), sigma * sigma);
+                        self.since_start = 0;
+                    }
+                } else if let Some((q, sigma)) = pose.fused(cfg) {
+                    b.init(q.into(), sigma * sigma);
+                }
+                measurements.iter().any(Option::is_some)
             }
             _ => {
                 let measurements = pose.used(cfg);
@@ -829,10 +932,17 @@ impl Estimator {
                 }
             }
         }
+        let mut disturbance_variance = Vector2::repeat(f64::NAN);
         let (initialized, [sa, sb]) = match cfg.motion_filter {
             MotionFilter::ForceObserver => {
                 let [a, b] = &self.force_observer;
                 (a.is_initialized(), [a.state().xyz(), b.state().xyz()])
+            }
+            MotionFilter::ForceBank => {
+                let b = &self.force_bank;
+                let [sa, sb] = [b.state(0), b.state(1)];
+                disturbance_variance = Vector2::new(sa.a_variance, sb.a_variance);
+                (b.is_initialized(), [sa.mean.into(), sb.mean.into()])
             }
             _ => {
                 let [a, b] = &self.q_filter;
@@ -843,6 +953,7 @@ impl Estimator {
             q: Vector2::new(sa[0], sb[0]),
             qd: Vector2::new(sa[1], sb[1]),
             disturbance: Vector2::new(sa[2], sb[2]),
+            disturbance_variance,
             measured,
             initialized,
         }
@@ -861,7 +972,7 @@ impl Estimator {
     ) -> ContactForce {
         let qdd = match self.config.motion_filter {
             MotionFilter::ConstantAcceleration => motion.disturbance,
-            MotionFilter::ModelAided | MotionFilter::ForceObserver => {
+            MotionFilter::ModelAided | MotionFilter::ForceObserver | MotionFilter::ForceBank => {
                 // q'' = model + disturbance, so that M q'' + c + g - J_Tr^T
                 // F_Tr = M (disturbance) exactly. Singular M: no model this
                 // sample, q'' is the disturbance state.
@@ -887,6 +998,8 @@ impl Estimator {
                 .step(dt, &(terms.m * motion.qd), tau_tr, &terms.observer_beta());
         // The minimum-norm F_Cn of both, with one J_Cn^T J_Cn.
         let j_cn = JacobianGram::new(&terms.j_cn);
+        let f_cn_sigma = f_cn_sigma(&j_cn, &terms.m, &motion.disturbance_variance)
+            * self.config.f_cn_sigma_scale;
         let f_cn = match (j_cn.lift(&tau_c), j_cn.lift(&tau_c_observer), j_cn.normal()) {
             (Ok(f), Ok(fo), Some(n)) => {
                 let w = (dt / self.config.contact_window).min(1.0);
@@ -901,6 +1014,7 @@ impl Estimator {
             tau_c,
             tau_c_observer,
             f_cn,
+            f_cn_sigma,
         }
     }
 
@@ -1054,21 +1168,32 @@ impl Estimator {
                 e.f_cn = f.into();
                 e.f_cn_observer = fo.into();
                 e.f_cn_unobservable = n.into();
+                e.f_cn_sigma = force.f_cn_sigma.into();
             }
             None => flags.insert(Flags::DYNAMICS_INVALID),
         }
 
+        let mut residual = None;
         if ch.tau_m.ok().is_some() {
             if let Some(d) = self.torque_sensor(s.t, dt, &cables.lengths, &cables.tau_s) {
                 e.d_ab_from_torque = d.into();
                 if let Some(meas) = ch.d_ab.ok() {
-                    if (d - Vector2::from(meas)).amax() > self.config.elongation_disagreement
-                        && !flags.contains(Flags::SLACK)
-                    {
-                        flags.insert(Flags::SENSOR_DISAGREEMENT);
+                    let r = Vector2::from(meas) - d;
+                    if !flags.contains(Flags::SLACK) {
+                        if r.amax() > self.config.elongation_disagreement {
+                            flags.insert(Flags::SENSOR_DISAGREEMENT);
+                        }
+                        residual = Some(r.into());
                     }
                 }
             }
+        }
+        let k_s = self.model.params().k_s.iter().sum::<f64>() / 4.0;
+        let drift = self.drift.step(&self.config.drift, dt, residual, k_s);
+        flags.set(Flags::PARAMS_MISMATCH, drift.mismatch);
+        if drift.force_sigma > 0.0 {
+            let widen = drift.force_sigma * drift.force_sigma;
+            e.f_cn_sigma = e.f_cn_sigma.map(|v| libm::sqrt(v * v + widen));
         }
         // The paper's test 3: F_Tr from the pantograph model and a measured F_Cn.
         if let Some(f) = ch.f_cn.ok() {

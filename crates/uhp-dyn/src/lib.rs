@@ -24,8 +24,10 @@
 pub mod biquad;
 pub mod contact;
 pub mod disturbance;
+pub mod drift;
 pub mod estimator;
 pub mod filter;
+pub mod force_bank;
 pub mod monitor;
 pub mod observer;
 pub mod pantograph;

@@ -103,6 +103,12 @@ flag_bits! {
     /// A sensor reading stayed bit-identical while the other sensors say it
     /// should have moved (see `monitor`; which one: `Estimator::stuck_channels`).
     SENSOR_STUCK = 12,
+    /// The potentiometers and the motor torque disagree on the springs'
+    /// elongation for longer than noise explains: the robot no longer matches
+    /// its parameters (`uhp_dyn::drift`). The estimate is still published,
+    /// its `f_cn_sigma` widened by the force error the disagreement implies;
+    /// run uhp-ident.
+    PARAMS_MISMATCH = 13,
     /// Spring A is slack (bit 16 + i for spring i = A..D, see [`Flags::slack`]).
     SLACK_A = 16,
     /// Spring B is slack.
@@ -208,6 +214,9 @@ crate::layout_record! {
         pub f_tr_tangent: [f64; 3] => "N",
         /// Tilt of the actuated bar (rad).
         pub tilt: f64 => "rad",
+        /// 1-sigma of each component of `f_cn` from the filter's covariance
+        /// (N); NaN where the filter keeps none (docs/model.md Sec. 8.4).
+        pub f_cn_sigma: [f64; 3] => "N",
         /// Status bits, see [`Flags`].
         pub flags: u32 => "",
         /// Reserved, zero (keeps the struct 8-byte aligned without padding).
@@ -240,6 +249,7 @@ impl Estimate {
             f_tr_tangent_from_f_cn: [N; 3],
             f_tr_tangent: [N; 3],
             tilt: N,
+            f_cn_sigma: [N; 3],
             flags: flags.0,
             reserved: 0,
         }
@@ -264,7 +274,7 @@ mod tests {
         }
         for i in 0..4 {
             assert_eq!(
-                FLAG_NAMES[13 + i],
+                FLAG_NAMES[14 + i],
                 (
                     ["SLACK_A", "SLACK_B", "SLACK_C", "SLACK_D"][i],
                     Flags::slack(i).0
@@ -281,6 +291,6 @@ mod tests {
         assert_eq!(f[f.len() - 1].name, "reserved");
         let end = f[f.len() - 1].offset + f[f.len() - 1].size();
         assert_eq!(end, core::mem::size_of::<Estimate>());
-        assert_eq!(f.iter().filter(|f| f.elem == record::Elem::F64).count(), 20);
+        assert_eq!(f.iter().filter(|f| f.elem == record::Elem::F64).count(), 21);
     }
 }

@@ -44,10 +44,71 @@ fn tracks_the_simulated_robot() {
         f2 += f_err(&e, &s.truth).powi(2);
         n += 1;
         assert!(e.f_cn_unobservable.iter().all(|v| v.is_finite()));
+        assert!(
+            e.f_cn_sigma.iter().all(|v| v.is_finite() && *v > 0.0),
+            "sigma {:?} at {k}",
+            e.f_cn_sigma
+        );
     }
     let (x, f) = (x / n as f64, (f2 / n as f64).sqrt());
     assert!(x < 0.2e-3, "x_Cn mean error {x}");
     assert!(f < 2.0, "F_Cn rmse {f}");
+}
+
+/// The default's error bars follow its error: on a random patient force
+/// about 95 % of the components lie within +-2 sigma (the validation's
+/// held-out classes: docs/validation.md), and a filter that keeps no
+/// covariance states none.
+#[test]
+fn the_force_error_bars_cover_the_error() {
+    let p = Params::default();
+    let force = PatientForce {
+        kind: ForceKind::Random,
+        amplitude: [15.0, 15.0, 0.0],
+        band: [0.2, 2.8],
+        seed: 77,
+        ..Default::default()
+    };
+    let mut c = SimConfig {
+        seed: 77,
+        start_ramp: 1.0,
+        patient_force: force,
+        ..Default::default()
+    };
+    // The patient holds the handle (the hand's spring and damper).
+    c.human.enabled = true;
+    let run = |cfg: EstimatorConfig| {
+        let mut sim = Simulator::new(uhp_kin::Model::new(p).unwrap(), c).unwrap();
+        let mut est = Estimator::new(uhp_kin::Model::new(p).unwrap(), cfg).unwrap();
+        let (mut inside, mut n, mut nan) = (0usize, 0usize, 0usize);
+        for k in 0..8000 {
+            let mut st = sim.step();
+            st.sample.f_cn = None;
+            let e = est.step(&st.sample);
+            if k < 2000 {
+                continue;
+            }
+            assert!(!e.flags().intersects(Flags::UNTRUSTED), "flags {:#x} at {k}", e.flags);
+            for j in 0..3 {
+                let d = (e.f_cn[j] - st.truth.f_cn_observable[j]).abs();
+                if e.f_cn_sigma[j].is_nan() {
+                    nan += 1;
+                } else {
+                    n += 1;
+                    inside += usize::from(d <= 2.0 * e.f_cn_sigma[j]);
+                }
+            }
+        }
+        (inside as f64 / n.max(1) as f64, nan)
+    };
+    let (cover, nan) = run(EstimatorConfig::default());
+    assert_eq!(nan, 0);
+    assert!((0.88..=0.995).contains(&cover), "coverage {cover}");
+    let (_, nan) = run(EstimatorConfig {
+        motion_filter: MotionFilter::ForceObserver,
+        ..Default::default()
+    });
+    assert_eq!(nan, 6000 * 3);
 }
 
 #[test]
@@ -457,6 +518,7 @@ fn the_adaptive_bandwidth_follows_a_fast_force_at_the_base_noise() {
         let mut sim = sine_force_robot(p, 9, 4.0, [amplitude, amplitude, 0.0]);
         let d = EstimatorConfig::default();
         let cfg = EstimatorConfig {
+            motion_filter: MotionFilter::ForceObserver,
             force_bandwidth_max_hz: max_hz.unwrap_or(d.force_bandwidth_max_hz),
             ..d
         };

@@ -582,7 +582,7 @@ fn main() {
             "tau_c_observer": e.tau_c_observer, "f_cn_observer": e.f_cn_observer,
             "f_cn_unobservable": e.f_cn_unobservable, "d_ab_from_torque": e.d_ab_from_torque,
             "f_tr_tangent_from_f_cn": e.f_tr_tangent_from_f_cn, "f_tr_tangent": e.f_tr_tangent,
-            "tilt": e.tilt, "flags": e.flags, "reserved": e.reserved,
+            "tilt": e.tilt, "f_cn_sigma": e.f_cn_sigma, "flags": e.flags, "reserved": e.reserved,
         }));
         let terms = uhp_dyn::dynamics_terms(&p, &Vector2::from(t.q), &Vector2::from(t.qd))
             .expect("in workspace");

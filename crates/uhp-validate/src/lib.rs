@@ -8,6 +8,7 @@
 pub mod baseline;
 pub mod classes;
 pub mod figures;
+pub mod floors;
 pub mod metrics;
 pub mod report;
 pub mod run;

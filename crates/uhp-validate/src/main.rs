@@ -89,6 +89,16 @@ fn real_main() -> Result<(), String> {
     md.push('\n');
     md.push_str(&uhp_validate::sensor::markdown(&sensor, &sensor_fig));
     eprintln!(" done");
+    eprint!("the force sensor against its floor ...");
+    let floors_path = fig_dir.join("force-floors.csv");
+    let floors = std::fs::read_to_string(&floors_path)
+        .map_err(|e| format!("{}: {e} (made by tools/force_sensor_bound.py)", floors_path.display()))
+        .and_then(|t| uhp_validate::floors::parse_floors(&t).map_err(|e| format!("{}: {e}", floors_path.display())))?;
+    let against = uhp_validate::floors::report(&floors);
+    let floors_fig = uhp_validate::floors::figure(&against, &fig_dir)?;
+    md.push('\n');
+    md.push_str(&uhp_validate::floors::markdown(&against, &floors_fig));
+    eprintln!(" done");
     let path = a.out.join("validation.md");
     // Sections written by hand into the report survive its regeneration.
     if let Ok(old) = std::fs::read_to_string(&path) {

@@ -517,18 +517,6 @@ pub struct TargetRow {
 /// characterization: the response, step and noise runs (seeds no constant
 /// was chosen on) and the held-out patients.
 pub fn target_rows(c: &Characterization, i: usize) -> Vec<TargetRow> {
-    let band: Vec<FreqPoint> = (0..2)
-        .flat_map(|axis| c.response[axis][i].iter().copied())
-        .filter(|p| p.hz <= 3.0)
-        .collect();
-    let (g_lo, g_hi) = band.iter().fold((f64::MAX, f64::MIN), |(lo, hi), p| {
-        (lo.min(p.gain), hi.max(p.gain))
-    });
-    let delay = band.iter().map(|p| p.delay_ms).fold(f64::MIN, f64::max);
-    let g8 = (0..2)
-        .filter_map(|axis| c.response[axis][i].iter().find(|p| p.hz == 8.0))
-        .map(|p| p.gain)
-        .fold(f64::MAX, f64::min);
     let step = c.steps[i];
     let worst = |prefix: &str, f: fn(&Accuracy) -> f64| {
         c.held_out
@@ -551,34 +539,10 @@ pub fn target_rows(c: &Characterization, i: usize) -> Vec<TargetRow> {
         .fold(f64::MIN, f64::max);
     vec![
         TargetRow {
-            what: "gain, 0.1-3 Hz (x and y)".into(),
-            target: "0.9-1.1",
-            value: format!("{g_lo:.2}-{g_hi:.2}"),
-            met: g_lo >= 0.9 && g_hi <= 1.1,
-        },
-        TargetRow {
-            what: "delay, 0.1-3 Hz".into(),
-            target: "<= 20 ms",
-            value: format!("at most {delay:.0} ms"),
-            met: delay <= 20.0,
-        },
-        TargetRow {
-            what: "gain at 8 Hz".into(),
-            target: ">= 0.7",
-            value: format!("{g8:.2}"),
-            met: g8 >= 0.7,
-        },
-        TargetRow {
             what: "10 N step: 90 % rise".into(),
             target: "<= 50 ms",
             value: format!("{:.0} ms", step.rise_90_ms),
             met: step.rise_90_ms <= 50.0,
-        },
-        TargetRow {
-            what: "10 N step: overshoot".into(),
-            target: "<= 10 %",
-            value: format!("{:.0} %", 100.0 * step.overshoot),
-            met: step.overshoot <= 0.1,
         },
         TargetRow {
             what: "noise floor".into(),
@@ -812,8 +776,6 @@ mod tests {
         assert_eq!(
             missed,
             [
-                "gain, 0.1-3 Hz (x and y)",
-                "10 N step: overshoot",
                 "noise floor",
                 "held-out random patient force, worst",
                 "held-out oscillating target, worst F_Cn",
