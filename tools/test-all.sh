@@ -108,6 +108,18 @@ else
     "$VENV/bin/python" -m pip install -q pytest || ok=1
   fi
   record "pip install test requirements" $ok
+  # A second venv with the oldest pyarrow that uhp-py[dataset] allows (the
+  # lower bound in crates/uhp-py/pyproject.toml), wheels only: the export
+  # test runs in it too (tests/python/test_dataset_pyarrow_floor.py).
+  floor=$(sed -n 's/^dataset = \[.*"pyarrow>=\([0-9.]*\)".*/\1/p' crates/uhp-py/pyproject.toml)
+  FLOOR_VENV=${UHP_FLOOR_VENV:-$ROOT/.venv-pyarrow-floor}
+  if [ -n "$floor" ] && { [ -x "$FLOOR_VENV/bin/python" ] || "$PY" -m venv "$FLOOR_VENV"; } \
+      && "$FLOOR_VENV/bin/python" -m pip install -q --only-binary :all: "pyarrow==$floor" 'numpy>=1.21'; then
+    export UHP_PYARROW_FLOOR_PYTHON="$FLOOR_VENV/bin/python"
+    record "venv with the oldest allowed pyarrow ($floor)" 0
+  else
+    not_checked "venv with the oldest allowed pyarrow" "pyarrow==${floor:-?} could not be installed (the floor test says NOT CHECKED)"
+  fi
   # The daemon, the viewer, uhp-fleet (the dataset tests' synthetic fleet)
   # and uhp-py in one build: their dependencies are
   # then compiled with the features of all (what building uhp-py alone, for

@@ -5,18 +5,18 @@ from __future__ import annotations
 
 import json
 import shutil
-import struct
+import subprocess
 from pathlib import Path
 
 import numpy as np
 import pyarrow.parquet as pq
 import pytest
-from mcap.reader import make_reader
-from mcap.writer import Writer
 
 from uhp import FLAGS
 from uhp.clinic import duckdb_connect
 from uhp.dataset import SCHEMA_VERSION, STAGING, export, main
+
+from mcap_rewrite import copy_log
 
 
 def manifest(fleet: Path):
@@ -105,35 +105,6 @@ def test_rerun_converts_only_new_logs(small_fleet, tmp_path):
     assert duckdb_connect(dst).execute("SELECT count(*) FROM sessions").fetchone()[0] == total
 
 
-def copy_log(src: Path, dst: Path, *, metadata=True, foreign=False, flags=None, session=None) -> None:
-    """Rewrite a daemon log with the python mcap package: optionally without
-    its metadata record, as another program's topics, or with every
-    estimate's flags replaced (the last uint32 of the CDR message)."""
-    with open(src, "rb") as f_in, open(dst, "wb") as f_out:
-        reader = make_reader(f_in)
-        w = Writer(f_out)
-        w.start(profile="ros2", library="other-recorder 1.0" if foreign else "uhp-daemon 0.1.0")
-        schemas, channels = {}, {}
-        for schema, channel, msg in reader.iter_messages():
-            if channel.id not in channels:
-                name = "sensor_msgs/msg/Imu" if foreign else schema.name
-                topic = "/imu" if foreign else channel.topic
-                sid = schemas.setdefault(schema.id, w.register_schema(name, schema.encoding, schema.data))
-                channels[channel.id] = w.register_channel(topic, channel.message_encoding, sid)
-            data = msg.data
-            if flags is not None and channel.topic == "/uhp/estimate":
-                data = data[:-4] + struct.pack("<I", flags)
-            w.add_message(channels[channel.id], msg.log_time, data, msg.publish_time)
-        if metadata:
-            f_in.seek(0)
-            for m in make_reader(f_in).iter_metadata():
-                md = dict(m.metadata)
-                if session is not None:
-                    md["session_id"] = session
-                w.add_metadata(m.name, md)
-        w.finish()
-
-
 def test_bad_logs_are_reported_by_name_and_the_others_exported(small_fleet, tmp_path):
     good = sorted((small_fleet / "r01").glob("*.mcap"))
     src = tmp_path / "logs"
@@ -180,3 +151,58 @@ def test_bad_logs_are_reported_by_name_and_the_others_exported(small_fleet, tmp_
     # re-run that finds nothing new (the rejected logs are still listed).
     assert main(["export", str(src), str(tmp_path / "ds2")]) == 1
     assert main(["export", str(src), str(tmp_path / "ds2")]) == 0
+
+
+def assert_patient_is_null(dst: Path, n_logs: int) -> None:
+    con = duckdb_connect(dst)
+    for table in ("estimates", "estimates_decimated", "diagnostics", "sessions"):
+        n, named = con.execute(f"SELECT count(*), count(patient_id) FROM {table}").fetchone()
+        assert n > 0 and named == 0, (table, n, named)
+    assert con.execute("SELECT count(*) FROM sessions").fetchone()[0] == n_logs
+
+
+def test_a_log_without_a_patient_exports_with_a_null_patient(small_fleet, tmp_path):
+    good = sorted((small_fleet / "r01").glob("*.mcap"))[0]
+    src = tmp_path / "logs"
+    src.mkdir()
+    copy_log(good, src / "anonymous.mcap", drop=("patient_id",), session="anonymous")
+    shutil.copy(good, src)  # a named patient beside it: the column keeps both
+    dst = tmp_path / "ds"
+    rep = export(src, dst)
+    assert not rep.rejected, [f.message for f in rep.rejected]
+    con = duckdb_connect(dst)
+    got = dict(con.execute("SELECT session, patient_id FROM sessions").fetchall())
+    assert got == {"anonymous": None, good.stem: "p001"}
+    assert con.execute("SELECT count(*) FROM estimates WHERE session = 'anonymous' AND patient_id IS NULL"
+                       ).fetchone()[0] > 0
+    assert con.execute("SELECT count(*) FROM estimates WHERE session = 'anonymous' AND patient_id IS NOT NULL"
+                       ).fetchone()[0] == 0
+
+
+def test_a_log_of_the_simulated_robot_exports(uhp_daemon_bin, tmp_path):
+    """The README's path: the daemon on the simulated robot (no patient), then export."""
+    cfg = tmp_path / "uhp.toml"
+    cfg.write_text(
+        f'[source]\nkind = "sim"\npacing = "fast"\n'
+        f'[bus]\ndbc = "{Path(__file__).resolve().parents[2] / "config" / "uhp.dbc"}"\n'
+        f'[outputs]\nservice = "uhp-pytest/{tmp_path.name}"\nmcap_dir = "{tmp_path / "logs"}"\n'
+        "flush_ms = 200\nstatus_ms = 0\n")
+    subprocess.run([uhp_daemon_bin, "run", "--config", str(cfg), "--duration", "2", "-q"], check=True, timeout=300)
+    assert main(["export", str(tmp_path / "logs"), str(tmp_path / "ds")]) == 0
+    assert_patient_is_null(tmp_path / "ds", 1)
+
+
+def test_the_report_calls_a_cut_or_unreadable_file_incomplete(small_fleet, tmp_path):
+    good = sorted((small_fleet / "r01").glob("*.mcap"))[0]
+    src = tmp_path / "logs"
+    src.mkdir()
+    head = good.read_bytes()
+    (src / "cut-in-first-chunk.mcap").write_bytes(head[: len(head) // 50])
+    (src / "garbage.mcap").write_bytes(b"this is no MCAP file\n" * 100)
+    shutil.copy(good, src)
+    export(src, tmp_path / "ds")
+    report = {Path(f["file"]).name: f for f in json.loads((tmp_path / "ds" / "_export_report.json").read_text())["files"]}
+    assert report["cut-in-first-chunk.mcap"]["status"] == "rejected"
+    assert report["cut-in-first-chunk.mcap"]["complete"] is False
+    assert report["garbage.mcap"]["complete"] is not True
+    assert report[good.name]["status"] == "exported" and report[good.name]["complete"] is True

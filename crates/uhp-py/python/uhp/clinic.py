@@ -14,6 +14,7 @@ import os
 from typing import Any, Dict
 
 from .dataset import FAULT_COUNTERS, TABLES
+from .sessions import FAULTS_PER_HOUR_SQL, SESSION_SECONDS_SQL
 
 _FAULTS = " + ".join(f"max({c})" for c in FAULT_COUNTERS)
 
@@ -22,11 +23,11 @@ QUERIES: Dict[str, str] = {
     # from the patient's previous week.
     "progress": """
 WITH weekly AS (
-  SELECT patient_id, CAST(date_trunc('week', date) AS DATE) AS week, count(*) AS sessions,
+  SELECT patient_id, week, count(*) AS sessions,
          avg(rom_alpha) AS rom_alpha, avg(rom_beta) AS rom_beta, avg(workspace_area) AS workspace_area,
          max(force_peak) AS force_peak, avg(sparc) AS sparc
   FROM sessions WHERE trusted_cycles > 0
-  GROUP BY patient_id, CAST(date_trunc('week', date) AS DATE))
+  GROUP BY patient_id, week)
 SELECT patient_id, week, sessions, rom_alpha, rom_beta, workspace_area, force_peak, sparc,
        rom_alpha - lag(rom_alpha) OVER (PARTITION BY patient_id ORDER BY week) AS rom_alpha_change,
        force_peak - lag(force_peak) OVER (PARTITION BY patient_id ORDER BY week) AS force_peak_change
@@ -53,24 +54,28 @@ SELECT robot, session, min(patient_id) AS patient_id, min(date) AS date,
 FROM estimates GROUP BY robot, session
 HAVING avg(CASE WHEN trusted THEN 0.0E0 ELSE 1.0E0 END) > 0.05
 ORDER BY untrusted_share DESC, robot, session""",
-    # Robots whose faults per hour of session grew from their first week to their last.
-    "faults": """
-WITH weekly AS (
-  SELECT robot, CAST(date_trunc('week', date) AS DATE) AS week,
-         sum(faults) / (sum(duration_s) / 3600.0) AS faults_per_hour
-  FROM sessions GROUP BY robot, CAST(date_trunc('week', date) AS DATE))
+    # Robots whose faults per hour of session grew from their first week to their last
+    # (the faults over the time of the week's sessions, one definition in both).
+    "faults": f"""
+WITH per_session AS (SELECT robot, week, faults, duration_s AS seconds FROM sessions),
+weekly AS (
+  SELECT robot, week, {FAULTS_PER_HOUR_SQL} AS faults_per_hour
+  FROM per_session GROUP BY robot, week)
 SELECT robot, count(*) AS weeks, min_by(faults_per_hour, week) AS first_week_rate,
        max_by(faults_per_hour, week) AS last_week_rate
 FROM weekly GROUP BY robot
 HAVING count(*) >= 2 AND max_by(faults_per_hour, week) > min_by(faults_per_hour, week)
 ORDER BY robot""",
     "faults_scan": f"""
-WITH per_session AS (
-  SELECT robot, session, CAST(date_trunc('week', min(date)) AS DATE) AS week, {_FAULTS} AS faults,
-         (max(t_ns) - min(t_ns)) / 1e9 AS seconds
+WITH diag AS (
+  SELECT robot, session, CAST(date_trunc('week', min(date)) AS DATE) AS week, {_FAULTS} AS faults
   FROM diagnostics GROUP BY robot, session),
+times AS (SELECT robot, session, {SESSION_SECONDS_SQL} AS seconds FROM estimates GROUP BY robot, session),
+per_session AS (
+  SELECT diag.robot, diag.week, diag.faults, times.seconds
+  FROM diag JOIN times ON diag.robot = times.robot AND diag.session = times.session),
 weekly AS (
-  SELECT robot, week, sum(faults) / (sum(seconds) / 3600.0) AS faults_per_hour
+  SELECT robot, week, {FAULTS_PER_HOUR_SQL} AS faults_per_hour
   FROM per_session GROUP BY robot, week)
 SELECT robot, count(*) AS weeks, min_by(faults_per_hour, week) AS first_week_rate,
        max_by(faults_per_hour, week) AS last_week_rate

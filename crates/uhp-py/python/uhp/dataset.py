@@ -37,10 +37,10 @@ import numpy as np
 
 from . import _uhp
 from .records import FLAGS
-from .sessions import session_metrics
+from .sessions import METRIC_UNITS, faults_per_hour, session_metrics
 
 #: Bumped whenever a table's columns change meaning or type.
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2
 ESTIMATES, DECIMATED, DIAGNOSTICS, SESSIONS = "estimates", "estimates_decimated", "diagnostics", "sessions"
 TABLES = (ESTIMATES, DECIMATED, DIAGNOSTICS, SESSIONS)
 STATE_FILE = "_export_state.json"
@@ -162,19 +162,34 @@ def partition_dir(root: Path, table: str, ident_robot: str, date: str, session: 
     return root / table / f"robot={ident_robot}" / f"date={date}" / f"session={session}"
 
 
-def write_atomic(root: Path, final: Path, cols: Dict[str, Any], constants: Dict[str, Any]) -> int:
-    """Write one Parquet file under .staging and rename it into place."""
+def constant_string(pa: Any, value: Optional[str], n: int) -> Any:
+    """``n`` rows of one string (None: null) as a dictionary column. A null is
+    a null index into an empty dictionary: Parquet writers cannot store a
+    null inside the dictionary itself (pyarrow refuses it)."""
+    if value is None:
+        return pa.DictionaryArray.from_arrays(pa.nulls(n, pa.int32()), pa.array([], pa.string()))
+    return pa.DictionaryArray.from_arrays(pa.array(np.zeros(n, np.int32)), pa.array([value], pa.string()))
+
+
+def write_atomic(root: Path, final: Path, cols: Dict[str, Any], constants: Dict[str, Any],
+                 units: Optional[Dict[str, Tuple[str, str]]] = None) -> int:
+    """Write one Parquet file under .staging and rename it into place;
+    ``units`` gives columns their ``unit`` and ``description`` field metadata."""
     pa, pq = _pa()
     n = len(next(iter(cols.values()))) if cols else 0
     arrays = {k: v if isinstance(v, pa.Array) else pa.array(v) for k, v in cols.items()}
     for k, v in constants.items():
         if isinstance(v, str) or v is None:
-            arrays[k] = pa.DictionaryArray.from_arrays(pa.array(np.zeros(n, np.int32)), pa.array([v], pa.string()))
+            arrays[k] = constant_string(pa, v, n)
         elif isinstance(v, bool):
             arrays[k] = pa.array(np.full(n, v, bool))
         else:
             arrays[k] = pa.array(np.full(n, v, np.int32))
     table = pa.table(arrays)
+    if units:
+        schema = pa.schema([f.with_metadata({"unit": units[f.name][0], "description": units[f.name][1]})
+                            if f.name in units else f for f in table.schema])
+        table = pa.Table.from_arrays(table.columns, schema=schema)
     staging = root / STAGING
     staging.mkdir(parents=True, exist_ok=True)
     tmp = staging / f"{uuid.uuid4().hex}.parquet"
@@ -201,7 +216,9 @@ class PartResult:
     part: Optional[str] = None
     patient_id: Optional[str] = None
     rows: int = 0
-    complete: bool = True
+    #: The writer finished the file (its data-end record was read); None when
+    #: the file could not be read at all.
+    complete: Optional[bool] = None
     bytes: int = 0
     size: int = 0
     mtime_ns: int = 0
@@ -218,6 +235,7 @@ def export_file(root: str, path: str, decimate: int) -> Dict[str, Any]:
     try:
         log = _uhp.read_log(path)
         res.bytes = int(log["bytes"])
+        res.complete = bool(log["complete"])
         ident = identify_log(p, log)
         msgs = log["messages"]
         cut = not log["complete"]
@@ -244,7 +262,6 @@ def export_file(root: str, path: str, decimate: int) -> Dict[str, Any]:
         res.status = "exported"
         res.robot, res.session, res.date, res.part = ident.robot, ident.session, ident.date, ident.part
         res.patient_id = ident.patient_id
-        res.complete = not cut
     except LogRejected as e:
         res.message = str(e)
     except Exception as e:  # noqa: BLE001 - one log's failure must not stop the others
@@ -305,15 +322,40 @@ def _write_session(root: str, robot: str, session: str, date: str, parts: List[D
     for k, v in last.items():
         row[f"diag_{k}"] = v
     row["faults"] = int(sum(last.get(k, 0) for k in FAULT_COUNTERS))
+    row["faults_per_hour"] = faults_per_hour(row["faults"], m.duration_s)
+    row["week"] = iso_week(date)
     # A metric no trusted cycle allows is null, not NaN.
     cols = {k: pa.array([v], type=_session_type(pa, k)) for k, v in row.items() if k != "patient_id"}
+    units = dict(METRIC_UNITS, **SESSION_UNITS)
+    units.update({k: ("1", f"the run's diagnostics counter {k[5:]} (cumulative) at its last record")
+                  for k in row if k.startswith("diag_")})
     write_atomic(r, partition_dir(r, SESSIONS, robot, date, session) / "session.parquet", cols,
-                 dict(schema_version=SCHEMA_VERSION, patient_id=row["patient_id"]))
+                 dict(schema_version=SCHEMA_VERSION, patient_id=row["patient_id"]), units)
     warning = "" if m.trusted_cycles else "no trusted estimate: the session's metrics are empty (null)"
     return {"robot": robot, "session": session, "date": date, "warning": warning, "metrics": row}
 
 
+#: Unit and meaning of the sessions table's columns that are not metrics.
+SESSION_UNITS: Dict[str, Tuple[str, str]] = {
+    "start_ns": ("ns", "first frame of the session, UTC since 1970-01-01"),
+    "end_ns": ("ns", "first frame of the session's last cycle, UTC since 1970-01-01"),
+    "parts": ("1", "log files of the session"),
+    "complete": ("", "every part was closed by its writer (false: cut by a crash)"),
+    "faults": ("1", "sum of the fault counters of the run's last diagnostics record"),
+    "faults_per_hour": ("1/h", "faults / (duration_s / 3600)"),
+    "week": ("date", "Monday of the ISO week of the session's date"),
+}
+
+
+def iso_week(date: str) -> _dt.date:
+    """The Monday of the ISO week of a ``YYYY-MM-DD`` date."""
+    d = _dt.date.fromisoformat(date)
+    return d - _dt.timedelta(days=d.weekday())
+
+
 def _session_type(pa: Any, key: str) -> Any:
+    if key == "week":
+        return pa.date32()
     if key in ("cycles", "trusted_cycles", "start_ns", "end_ns", "parts", "faults", "movements") \
             or key.startswith("diag_"):
         return pa.int64()

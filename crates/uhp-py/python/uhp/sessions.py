@@ -12,9 +12,13 @@ from typing import Dict, List, Optional, Tuple
 
 import numpy as np
 
-#: A movement: the handle speed at or above this (m/s) ...
+#: Movement segmentation (docs/dataset.md): a movement runs from onset to
+#: offset, where the handle speed crosses this fraction of the movement's own
+#: peak speed ...
+MOVEMENT_REL = 0.05
+#: ... its peak speed is at least this (m/s; slower is rest and noise) ...
 MOVEMENT_SPEED = 0.02
-#: ... for at least this long (s).
+#: ... and it lasts at least this long (s).
 MOVEMENT_MIN_S = 0.1
 #: SPARC settings of Balasubramanian et al. (2015): zero padding to 2**(ceil(log2 N) + 4)
 #: samples, cut-off search up to 10 Hz, amplitude threshold 0.05.
@@ -51,15 +55,46 @@ def sparc(speed: np.ndarray, fs: float, pad_level: int = SPARC_PAD_LEVEL, fc: fl
     return float(-np.sum(np.sqrt(df ** 2 + np.diff(mag) ** 2)))
 
 
-def movements(speed: np.ndarray, usable: np.ndarray, dt: float, threshold: float = MOVEMENT_SPEED,
-              min_s: float = MOVEMENT_MIN_S) -> List[Tuple[int, int]]:
-    """Movements as [start, end) index ranges: maximal runs of usable cycles
-    with speed >= ``threshold`` lasting at least ``min_s``."""
-    on = np.asarray(usable, bool) & (np.asarray(speed) >= threshold)
-    edges = np.diff(np.concatenate([[0], on.astype(np.int8), [0]]))
-    starts, ends = np.nonzero(edges == 1)[0], np.nonzero(edges == -1)[0]
-    keep = (ends - starts) * dt >= min_s - 1e-12
-    return list(zip(starts[keep].tolist(), ends[keep].tolist()))
+def movements(speed: np.ndarray, usable: np.ndarray, dt: float, rel: float = MOVEMENT_REL,
+              peak_min: float = MOVEMENT_SPEED, min_s: float = MOVEMENT_MIN_S) -> List[Tuple[int, int]]:
+    """Discrete movements as [start, end) index ranges, in time order, each
+    from onset to offset with a threshold relative to its own peak speed.
+
+    Within each run of usable cycles, the fastest cycle not yet assigned is a
+    movement's peak p if p >= ``peak_min``; the movement is the stretch of
+    cycles around it with speed >= ``rel`` * p. What lies on either side of
+    it (beyond the cycles below that threshold) is searched the same way, so
+    a slower movement next to a faster one gets its own, lower threshold. A
+    stretch shorter than ``min_s`` is no movement (and holds none)."""
+    v = np.asarray(speed, float)
+    ok = np.asarray(usable, bool) & np.isfinite(v)
+    if v.shape != ok.shape or v.ndim != 1:
+        raise ValueError("speed and usable must be 1-D arrays of one length")
+    if not (0.0 < rel < 1.0) or not peak_min > 0 or not dt > 0:
+        raise ValueError(f"segmentation needs 0 < rel < 1, peak_min > 0, dt > 0 (got {rel}, {peak_min}, {dt})")
+    min_n = max(1, int(np.ceil(min_s / dt - 1e-9)))
+    edges = np.diff(np.concatenate([[0], ok.astype(np.int8), [0]]))
+    todo = list(zip(np.nonzero(edges == 1)[0].tolist(), np.nonzero(edges == -1)[0].tolist()))
+    found: List[Tuple[int, int]] = []
+    while todo:
+        lo, hi = todo.pop()
+        if hi - lo < min_n:
+            continue
+        seg = v[lo:hi]
+        i = int(np.argmax(seg))
+        peak = seg[i]
+        if not peak >= peak_min:
+            continue
+        below = seg < rel * peak
+        left = np.nonzero(below[:i])[0]
+        right = np.nonzero(below[i:])[0]
+        a = lo + (int(left[-1]) + 1 if len(left) else 0)
+        b = lo + (i + int(right[0]) if len(right) else hi - lo)
+        if b - a >= min_n:
+            found.append((a, b))
+        todo.append((lo, a))
+        todo.append((b, hi))
+    return sorted(found)
 
 
 #: Above this many points the lower hull is taken of each 0.1 mm column's
@@ -113,6 +148,30 @@ def work(force: np.ndarray, velocity: np.ndarray, dt: float, usable: np.ndarray)
     return float(np.sum(np.clip(p, 0, None)) * dt), float(np.sum(np.clip(p, None, 0)) * dt)
 
 
+def session_seconds(t: np.ndarray) -> float:
+    """A session's length (s): the span of its estimates' times plus one mean
+    cycle period, N (t_last - t_first) / (N - 1); 0 for one estimate. The SQL
+    scans compute the same from the estimates table (``SESSION_SECONDS_SQL``)."""
+    t = np.asarray(t, float)
+    n = len(t)
+    return float((t[-1] - t[0]) * n / (n - 1)) if n > 1 else 0.0
+
+
+#: ``session_seconds`` as an SQL aggregate over one session's estimates
+#: (DuckDB and Spark SQL).
+SESSION_SECONDS_SQL = "CASE WHEN count(*) > 1 THEN (max(t) - min(t)) * count(*) / (count(*) - 1) ELSE 0.0E0 END"
+
+
+def faults_per_hour(faults: float, seconds: float) -> Optional[float]:
+    """Faults per hour of session: fault count / (seconds / 3600); None for no time."""
+    return float(faults) * 3600.0 / seconds if seconds > 0 else None
+
+
+#: ``faults_per_hour`` over a group of sessions (the rows ``faults``, ``seconds``)
+#: in SQL: the total faults over the total time.
+FAULTS_PER_HOUR_SQL = "sum(faults) * 3600.0E0 / sum(seconds)"
+
+
 @dataclass
 class SessionMetrics:
     """One session's metrics; None where no trusted cycle allows one."""
@@ -137,6 +196,28 @@ class SessionMetrics:
         return asdict(self)
 
 
+#: Unit and meaning of each metric column of the sessions table (written as
+#: the Parquet fields' ``unit`` and ``description`` metadata; docs/dataset.md
+#: gives each one's definition and reference).
+METRIC_UNITS: Dict[str, Tuple[str, str]] = {
+    "cycles": ("1", "estimates in the session"),
+    "trusted_cycles": ("1", "estimates without an UNTRUSTED flag"),
+    "untrusted_share": ("1", "share of the estimates with an UNTRUSTED flag"),
+    "duration_s": ("s", "session length: span of the estimate times plus one mean cycle period"),
+    "active_s": ("s", "total time in movements (onset to offset)"),
+    "rom_alpha": ("rad", "range of motion of the pantograph angle alpha (max - min)"),
+    "rom_beta": ("rad", "range of motion of the pantograph angle beta (max - min)"),
+    "rom_tilt": ("rad", "range of the bar's tilt from vertical (max - min)"),
+    "workspace_area": ("m^2", "area of the convex hull of the handle's horizontal positions"),
+    "movements": ("1", "discrete movements, onset to offset at 5 % of each one's peak speed"),
+    "force_mean": ("N", "mean of |F_Cn|, the observable patient force at the handle"),
+    "force_peak": ("N", "maximum of |F_Cn|"),
+    "work_positive": ("J", "patient work along the handle's motion (power F_Cn . x_Cn' > 0)"),
+    "work_negative": ("J", "patient work against the handle's motion (power < 0), negative"),
+    "sparc": ("1", "median over the movements of the spectral arc length of the speed (nearer -1: smoother)"),
+}
+
+
 def session_metrics(t: np.ndarray, flags: np.ndarray, q: np.ndarray, tilt: np.ndarray, x_cn: np.ndarray,
                     x_cn_dot: np.ndarray, f_cn: np.ndarray, untrusted_mask: int) -> SessionMetrics:
     """Metrics of one session from its estimates in time order: ``t`` (s),
@@ -151,7 +232,7 @@ def session_metrics(t: np.ndarray, flags: np.ndarray, q: np.ndarray, tilt: np.nd
     ok = trusted & finite
     k = int(ok.sum())
     n_trusted = int(trusted.sum())
-    duration = float(t[-1] - t[0] + dt)
+    duration = session_seconds(t)
     none: Dict[str, Optional[float]] = dict(
         active_s=None, rom_alpha=None, rom_beta=None, rom_tilt=None, workspace_area=None,
         movements=None, force_mean=None, force_peak=None, work_positive=None, work_negative=None, sparc=None)
@@ -159,7 +240,7 @@ def session_metrics(t: np.ndarray, flags: np.ndarray, q: np.ndarray, tilt: np.nd
     if k == 0:
         return SessionMetrics(**base, **none)  # type: ignore[arg-type]
     speed = np.linalg.norm(x_cn_dot, axis=1)
-    moves = movements(speed, ok, dt)
+    moves = movements(speed, ok, dt) if dt > 0 else []
     fs = 1.0 / dt if dt > 0 else 0.0
     sparcs = [sparc(speed[a:b], fs) for a, b in moves]
     sparcs = [s for s in sparcs if np.isfinite(s)]
@@ -182,5 +263,6 @@ def session_metrics(t: np.ndarray, flags: np.ndarray, q: np.ndarray, tilt: np.nd
     )
 
 
-__all__ = ["SessionMetrics", "session_metrics", "sparc", "movements", "hull_area", "work",
+__all__ = ["SessionMetrics", "session_metrics", "sparc", "movements", "hull_area", "work", "session_seconds",
+           "faults_per_hour", "METRIC_UNITS", "SESSION_SECONDS_SQL", "FAULTS_PER_HOUR_SQL", "MOVEMENT_REL",
            "MOVEMENT_SPEED", "MOVEMENT_MIN_S"]
