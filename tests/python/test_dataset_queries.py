@@ -3,10 +3,12 @@ DuckDB: the answers match what the fleet was made with, the sessions table
 matches a scan of every estimate, and the documented examples run."""
 from __future__ import annotations
 
+import datetime as dt
 import json
 import subprocess
 import sys
 
+import pyarrow.parquet as pq
 import pytest
 
 from uhp.clinic import QUERIES, duckdb_connect
@@ -54,6 +56,52 @@ def test_the_aging_robot_is_found_by_its_growing_faults(fleet_dataset):
     assert [r[0] for r in got] == ["r02"], got
     assert got[0][3] > got[0][2] >= 0
     assert [r[0] for r in rows(con, "faults_scan")] == ["r02"]
+
+
+def test_faults_per_hour_is_one_figure_in_the_sessions_table_and_the_scan(fleet_dataset):
+    con = duckdb_connect(fleet_dataset)
+    table, scan = rows(con, "faults"), rows(con, "faults_scan")
+    assert [r[:2] for r in table] == [r[:2] for r in scan] == [("r02", 3)]
+    for a, b in zip(table, scan):
+        assert a[2] == pytest.approx(b[2], rel=1e-9) and a[3] == pytest.approx(b[3], rel=1e-9)
+    for faults, seconds, per_hour in con.execute("SELECT faults, duration_s, faults_per_hour FROM sessions").fetchall():
+        assert per_hour == pytest.approx(faults * 3600.0 / seconds, rel=1e-12)
+
+
+def test_every_sessions_column_has_a_unit_and_a_week(small_fleet, fleet_dataset):
+    files = sorted((fleet_dataset / "sessions").rglob("session.parquet"))
+    assert len(files) == len(plan(small_fleet))
+    schema = pq.read_schema(files[0])
+    unitless = {"schema_version", "patient_id"}
+    for f in schema:
+        if f.name not in unitless:
+            assert f.metadata and b"unit" in f.metadata and f.metadata[b"description"], f.name
+    assert schema.field("sparc").metadata[b"unit"] == b"1"
+    assert schema.field("duration_s").metadata[b"unit"] == b"s"
+    assert schema.field("workspace_area").metadata[b"unit"] == b"m^2"
+    assert schema.field("faults_per_hour").metadata[b"unit"] == b"1/h"
+    con = duckdb_connect(fleet_dataset)
+    weeks = {}
+    for patient, date, week in con.execute("SELECT patient_id, date, week FROM sessions ORDER BY date").fetchall():
+        assert week == date - dt.timedelta(days=date.weekday()) and week.weekday() == 0
+        weeks.setdefault(patient, []).append(week)
+    # One session a week in the small fleet: the patient's weeks follow each other.
+    for w in weeks.values():
+        assert [(b - a).days for a, b in zip(w, w[1:])] == [7] * (len(w) - 1)
+
+
+def test_a_patient_whose_tremor_fades_gets_a_rising_sparc(small_fleet, fleet_dataset):
+    """The fleet's patients tremble less every week (uhp-fleet: a 4-7 Hz
+    force fading to a fifth): their movements' SPARC rises toward -1.4."""
+    sessions = plan(small_fleet)
+    con = duckdb_connect(fleet_dataset)
+    got = {(r[0], r[1]): r[7] for r in rows(con, "progress")}
+    for p in sorted({s["patient_id"] for s in sessions}):
+        tremor = [s["tremor_rms"] for s in sorted(sessions, key=lambda s: s["week"]) if s["patient_id"] == p]
+        assert tremor == sorted(tremor, reverse=True) and tremor[-1] < tremor[0]
+        sparc = [v for (q, _), v in sorted(got.items()) if q == p]
+        assert len(sparc) == len(tremor) and all(v is not None for v in sparc), sparc
+        assert sparc[-1] > sparc[0], (p, sparc)
 
 
 def test_the_sessions_table_agrees_with_a_scan_of_every_estimate(fleet_dataset):
