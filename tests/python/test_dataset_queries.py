@@ -90,20 +90,6 @@ def test_every_sessions_column_has_a_unit_and_a_week(small_fleet, fleet_dataset)
         assert [(b - a).days for a, b in zip(w, w[1:])] == [7] * (len(w) - 1)
 
 
-def test_a_patient_whose_tremor_fades_gets_a_rising_sparc(small_fleet, fleet_dataset):
-    """The fleet's patients tremble less every week (uhp-fleet: a 4-7 Hz
-    force fading to a fifth): their movements' SPARC rises toward -1.4."""
-    sessions = plan(small_fleet)
-    con = duckdb_connect(fleet_dataset)
-    got = {(r[0], r[1]): r[7] for r in rows(con, "progress")}
-    for p in sorted({s["patient_id"] for s in sessions}):
-        tremor = [s["tremor_rms"] for s in sorted(sessions, key=lambda s: s["week"]) if s["patient_id"] == p]
-        assert tremor == sorted(tremor, reverse=True) and tremor[-1] < tremor[0]
-        sparc = [v for (q, _), v in sorted(got.items()) if q == p]
-        assert len(sparc) == len(tremor) and all(v is not None for v in sparc), sparc
-        assert sparc[-1] > sparc[0], (p, sparc)
-
-
 def test_the_sessions_table_agrees_with_a_scan_of_every_estimate(fleet_dataset):
     con = duckdb_connect(fleet_dataset)
     scan = {(r[0], r[1]): r for r in rows(con, "progress_scan")}

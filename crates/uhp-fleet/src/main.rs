@@ -233,7 +233,6 @@ fn run_session(base: &Pipeline, p: &SessionPlan, out: &Path) -> Result<String, S
             "period": p.sim.human.period,
             "variation": p.sim.human.variation,
         },
-        "tremor_rms": p.sim.patient_force.amplitude[0],
         "k_s_true": p.true_params.k_s,
         "faults": faults,
         "cut_at_bytes": cut_at,

@@ -4,7 +4,6 @@
 
 use uhp_kin::Params;
 use uhp_sim::sim::SimConfig;
-use uhp_sim::{ForceKind, PatientForce};
 
 pub struct FleetSpec {
     pub robots: usize,
@@ -77,21 +76,6 @@ fn patient(base: &SimConfig, k: usize, w: usize, weeks: usize) -> uhp_sim::sim::
     h
 }
 
-/// Patient `k`'s tremor in week `w`: a band-limited random force at the
-/// handle, 4-7 Hz, its rms on each horizontal axis fading from (1.5 + 0.5 kind) N
-/// in the first week to a fifth of that in the last, as the patient's control
-/// of the movement improves (what the sessions' SPARC should show).
-fn tremor(k: usize, w: usize, weeks: usize, seed: u64) -> PatientForce {
-    let rms = (1.5 + 0.5 * (k % 3) as f64) * (1.0 - 0.8 * progress(w, weeks));
-    PatientForce {
-        kind: ForceKind::Random,
-        amplitude: [rms, rms, 0.0],
-        band: [4.0, 7.0],
-        seed,
-        ..PatientForce::default()
-    }
-}
-
 /// The exercise the robot guides patient `k` through in week `w`: the
 /// therapist widens the drums' strokes (x0.5 -> x1) and quickens them as the
 /// patient improves.
@@ -136,7 +120,6 @@ pub fn plan(spec: &FleetSpec, base: &SimConfig) -> Result<Vec<SessionPlan>, Stri
                 let mut sim = *base;
                 sim.seed = spec.seed * 1_000_003 + out.len() as u64;
                 sim.human = patient(base, k, w, spec.weeks);
-                sim.patient_force = tremor(k, w, spec.weeks, sim.seed);
                 sim.motors = exercise(base, k, w, spec.weeks);
                 let mut faults = Vec::new();
                 if k == 0 && w == 0 && j == 0 {
@@ -248,13 +231,6 @@ mod tests {
             .map(|s| s.sim.human.amplitude[0])
             .collect();
         assert!(reach.windows(2).all(|w| w[1] >= w[0]) && reach[0] < reach[reach.len() - 1]);
-        // ... and their tremor fades.
-        let tremor: Vec<f64> = p
-            .iter()
-            .filter(|s| s.patient_id == "p001")
-            .map(|s| s.sim.patient_force.amplitude[0])
-            .collect();
-        assert!(tremor.windows(2).all(|w| w[1] <= w[0]) && tremor[tremor.len() - 1] < 0.5 * tremor[0]);
         // The aging robot loses more frames each week.
         let lost: Vec<f64> = p
             .iter()
