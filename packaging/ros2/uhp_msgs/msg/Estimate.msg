@@ -29,4 +29,5 @@ float64[2] d_ab_from_torque
 float64[3] f_tr_tangent_from_f_cn
 float64[3] f_tr_tangent
 float64 tilt
+float64[3] f_cn_sigma
 uint32 flags
