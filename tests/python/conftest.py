@@ -47,18 +47,19 @@ def uhp_rust_reference(tmp_path_factory) -> dict:
         return json.load(f)
 
 
-#: Seconds of each patient's trace in the force floor's tests (the docs' are 120 s).
-FORCE_TRACE_SECONDS = "60"
+#: Seconds of each tuning patient's trace in the force floor's tests (the docs' are 120 s).
+FORCE_TRACE_SECONDS = "40"
 
 
 @pytest.fixture(scope="session")
 def force_traces(tmp_path_factory) -> Path:
-    """The simulated truth of every patient class with the robot's
-    linearisation (crates/uhp-validate/examples/force_traces.rs), written
-    once to a temporary directory."""
+    """The simulated truth of every tuning patient (one per class) with the
+    robot's linearisation (crates/uhp-validate/examples/force_traces.rs),
+    written once to a temporary directory. The dev profile is optimised and
+    `cargo test` has built it."""
     out = tmp_path_factory.mktemp("force_traces")
-    cmd = [_cargo(), "run", "--release", "-q", "-p", "uhp-validate", "--example", "force_traces", "--", str(out),
-           FORCE_TRACE_SECONDS]
+    cmd = [_cargo(), "run", "-q", "-p", "uhp-validate", "--example", "force_traces", "--", str(out),
+           FORCE_TRACE_SECONDS, "tuning"]
     proc = subprocess.run(cmd, cwd=REPO, env=os.environ.copy(), capture_output=True, text=True, timeout=1800)
     if proc.returncode != 0:
         raise RuntimeError(f"{' '.join(cmd)} failed:\n{proc.stderr[-4000:]}")

@@ -1,11 +1,12 @@
 //! The simulated truth of every patient class, for the floor of the virtual
 //! force sensor (tools/force_sensor_bound.py, docs/model.md Sec. 8.1):
-//!   cargo run --release -p uhp-validate --example force_traces -- DIR [SECONDS]
+//!   cargo run --release -p uhp-validate --example force_traces -- DIR [SECONDS [SPLIT]]
 //! writes DIR/index.json (columns, the default sensor models, the robot's
 //! linearisation at rest, and per patient its label, class, split, seed,
 //! file and linearisation at its operating point) and one
 //! DIR/<split>-<n>.npy per patient (float64, samples x columns at 1 kHz,
-//! SECONDS long, 120 by default), from `uhp_validate::classes::patients`,
+//! SECONDS long, 120 by default; SPLIT `tuning` or `held-out` for one
+//! split, both by default), from `uhp_validate::classes::patients`,
 //! the one copy of their setups.
 use std::fmt::Write as _;
 use std::io::Write as _;
@@ -23,8 +24,22 @@ use uhp_sim::{Simulator, Truth};
 use uhp_validate::classes::patients;
 
 const COLUMNS: [&str; NC] = [
-    "t", "q0", "q1", "tau_c0", "tau_c1", "f_cn_obs0", "f_cn_obs1", "f_cn_obs2", "f_cn0", "f_cn1",
-    "f_cn2", "end_stop", "q_m0", "q_m1", "tau_m0", "tau_m1",
+    "t",
+    "q0",
+    "q1",
+    "tau_c0",
+    "tau_c1",
+    "f_cn_obs0",
+    "f_cn_obs1",
+    "f_cn_obs2",
+    "f_cn0",
+    "f_cn1",
+    "f_cn2",
+    "end_stop",
+    "q_m0",
+    "q_m1",
+    "tau_m0",
+    "tau_m1",
 ];
 const NC: usize = 16;
 
@@ -84,7 +99,11 @@ const SKIP_S: f64 = 2.0;
 /// SEA forward kinematics, d q / d (roll, pitch) through the inclinometer's
 /// inverse, d (dA, dB) / d tau_S of Eq. 11's virtual sensor (the motor
 /// torque's channel).
-fn linearisation(model: &Model, q0: [f64; 2], q_m0: [f64; 2]) -> Result<String, Box<dyn std::error::Error>> {
+fn linearisation(
+    model: &Model,
+    q0: [f64; 2],
+    q_m0: [f64; 2],
+) -> Result<String, Box<dyn std::error::Error>> {
     let p = model;
     let (q0, q_m0) = (Vector2::from(q0), Vector2::from(q_m0));
     let m = mass_matrix(p, &q0)?;
@@ -92,7 +111,13 @@ fn linearisation(model: &Model, q0: [f64; 2], q_m0: [f64; 2]) -> Result<String, 
         let x_tr = x_tr_from_q(p, q);
         let (t, _) = tensions(p, &spring_elongation(p, &x_tr, &q_m0));
         let f_tr = transmission_force(p, &x_tr, &t);
-        Ok(inverse_dynamics(p, q, &Vector2::zeros(), &Vector2::zeros(), &f_tr)?)
+        Ok(inverse_dynamics(
+            p,
+            q,
+            &Vector2::zeros(),
+            &Vector2::zeros(),
+            &f_tr,
+        )?)
     };
     let h = 1e-6;
     let mut k = Matrix2::zeros();
@@ -141,8 +166,24 @@ fn linearisation(model: &Model, q0: [f64; 2], q_m0: [f64; 2]) -> Result<String, 
             / 2e-4;
         dab_dtau.set_column(j, &c);
     }
-    let m2 = |a: &Matrix2<f64>| format!("[[{:e}, {:e}], [{:e}, {:e}]]", a[(0, 0)], a[(0, 1)], a[(1, 0)], a[(1, 1)]);
-    let row = |r: &[f64]| format!("[{}]", r.iter().map(|v| format!("{v:e}")).collect::<Vec<_>>().join(", "));
+    let m2 = |a: &Matrix2<f64>| {
+        format!(
+            "[[{:e}, {:e}], [{:e}, {:e}]]",
+            a[(0, 0)],
+            a[(0, 1)],
+            a[(1, 0)],
+            a[(1, 1)]
+        )
+    };
+    let row = |r: &[f64]| {
+        format!(
+            "[{}]",
+            r.iter()
+                .map(|v| format!("{v:e}"))
+                .collect::<Vec<_>>()
+                .join(", ")
+        )
+    };
     let j3: Vec<String> = (0..3).map(|i| row(&[j_cn[(i, 0)], j_cn[(i, 1)]])).collect();
     Ok(format!(
         "{{\"q0\": {}, \"q_m0\": {}, \"m\": {}, \"k\": {}, \"j_cn\": [{}], \"dq_du\": [{}, {}], \"dq_drp\": {}, \"dab_dtau_s\": {}}}",
@@ -182,9 +223,11 @@ fn json_str(s: &str) -> String {
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut args = std::env::args().skip(1);
-    let dir = PathBuf::from(args.next().ok_or("usage: force_traces DIR [SECONDS]")?);
+    let dir = PathBuf::from(args.next().ok_or("usage: force_traces DIR [SECONDS [SPLIT]]")?);
     let seconds: f64 = match args.next() {
-        Some(s) => s.parse().map_err(|_| format!("SECONDS: not a number: {s}"))?,
+        Some(s) => s
+            .parse()
+            .map_err(|_| format!("SECONDS: not a number: {s}"))?,
         None => 120.0,
     };
     if !(seconds.is_finite() && seconds > 0.0) {
@@ -202,7 +245,15 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     index += &linearisation(&model, [0.0; 2], [0.0; 2])?;
     index += ", \"patients\": [";
     let mut first = true;
-    for (split, tuning) in [("tuning", true), ("held-out", false)] {
+    let only = args.next();
+    let splits: Vec<(&str, bool)> = [("tuning", true), ("held-out", false)]
+        .into_iter()
+        .filter(|(name, _)| only.as_deref().is_none_or(|o| o == *name))
+        .collect();
+    if splits.is_empty() {
+        return Err(format!("SPLIT must be tuning or held-out, got {only:?}").into());
+    }
+    for (split, tuning) in splits {
         for (n, p) in patients(tuning).into_iter().enumerate() {
             if p.sim.sensors != SensorConfig::default() {
                 return Err(format!("{}: not the default sensors", p.label).into());
@@ -210,7 +261,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             let mut sim = Simulator::new(model, p.sim)?;
             let rows: Vec<[f64; NC]> = (0..samples).map(|_| row(&sim.step().truth)).collect();
             let skip = ((SKIP_S * 1000.0) as usize).min(samples / 2);
-            let mean = |c: usize| rows[skip..].iter().map(|r| r[c]).sum::<f64>() / (samples - skip) as f64;
+            let mean =
+                |c: usize| rows[skip..].iter().map(|r| r[c]).sum::<f64>() / (samples - skip) as f64;
             let lin = linearisation(&model, [mean(1), mean(2)], [mean(12), mean(13)])?;
             let file = format!("{split}-{n}.npy");
             write_npy(&dir.join(&file), &rows)?;
