@@ -47,7 +47,10 @@ then computes per patient:
       Riccati equation solved by doubling (no eigenvectors of the
       symplectic pencil, what scipy's solve_discrete_are fails on).
   Both know the spectrum exactly, which no sensor does: a floor, not a
-  target.
+  target. They agree on a closed form and on spectra the resonators can
+  follow; on the simulated patients' steep band edges and lines (b)'s
+  one-section fit under-fits the force and reports less error (`SECTIONS`),
+  so the floor written is (a)'s.
 
 For the classes that are not stationary (force steps, clonus bursts, the
 handle held still, whose force is the hand's reaction to the drums'
@@ -75,6 +78,7 @@ import numpy as np
 import scipy.linalg as la
 import scipy.optimize as opt
 import scipy.signal as sg
+from scipy.ndimage import maximum_filter1d
 
 DT = 1e-3
 FS = 1.0 / DT
@@ -91,9 +95,16 @@ ZETA = 0.02
 SKIP_S = 2.0
 # Welch segment (s): 0.05 Hz resolution.
 SEGMENT_S = 20.0
+# Second-order sections in a chain per resonator of method (b). One
+# section's tails fall as f^-4, less steep than the simulated patients' band
+# edges and lines: (b) then under-fits the force near the edges and reports
+# a lower error than (a). Three sections follow them, but the doubling does
+# not converge on that realisation yet.
+SECTIONS = 1
 # Highest frequency of method (b)'s force model (Hz).
 F_MAX = 100.0
-# Frequency grid of method (a): 2^18 points over 1 kHz (0.004 Hz).
+# Frequency grid of method (a): 2^18 points over 1 kHz (0.004 Hz; 262 s of
+# lags, against the 20 s of a Welch segment and the plant's 2.3 s).
 GRID = 2**18
 
 
@@ -157,11 +168,15 @@ def pose_noise(lin: Linear, sensors: dict, tau_m_rms: np.ndarray) -> dict[str, n
 
 # ------------------------------------------------------------- the spectrum
 
-def force_spectrum(tau_c: np.ndarray, segment_s: float = SEGMENT_S) -> tuple[np.ndarray, np.ndarray]:
+def force_spectrum(tau_c: np.ndarray, segment_s: float = SEGMENT_S, nfft: int | None = None
+                   ) -> tuple[np.ndarray, np.ndarray]:
     """(f, S): one-sided frequencies (Hz) and the two-sided cross-spectral
     density S[f, i, j] = S_ij(f) per Hz (the variance of coordinate i is
     the integral of S_ii over -fs/2..fs/2) of a trace (n x 2) at 1 kHz, mean
-    removed; S_ij(-f) = conj(S_ij(f))."""
+    removed; S_ij(-f) = conj(S_ij(f)). With `nfft` (at least twice the
+    segment) the segments are zero-padded: the density is then the exact
+    transform of the windowed correlation on that finer grid, with no
+    interpolation between Welch's bins."""
     x = np.asarray(tau_c, float)
     if x.ndim != 2 or x.shape[1] != 2:
         raise ValueError(f"a trace of tau_c has 2 columns, got shape {x.shape}")
@@ -169,13 +184,15 @@ def force_spectrum(tau_c: np.ndarray, segment_s: float = SEGMENT_S) -> tuple[np.
         raise ValueError("the trace of tau_c is not finite (NaN or inf)")
     x = x - x.mean(0)
     nper = min(len(x), int(round(segment_s * FS)))
-    s = np.empty((nper // 2 + 1, 2, 2), complex)
     for i in range(2):
         for j in range(2):
             # csd(a, b) estimates E[a b*] with conj on the first argument's
             # transform: S_ij = E[X_i X_j^*] is csd(x_j, x_i).
-            f, s[:, i, j] = sg.csd(x[:, j], x[:, i], fs=FS, window="hann", nperseg=nper,
-                                   detrend="constant", return_onesided=True)
+            f, sij = sg.csd(x[:, j], x[:, i], fs=FS, window="hann", nperseg=nper, nfft=nfft,
+                            detrend="constant", return_onesided=True)
+            if i == 0 and j == 0:
+                s = np.empty((len(f), 2, 2), complex)
+            s[:, i, j] = sij
     # The one-sided density doubles every bin but 0 and Nyquist.
     s[1:-1] /= 2
     return f, s
@@ -219,7 +236,7 @@ def causal_part(x: np.ndarray) -> np.ndarray:
     return np.fft.fft(c, axis=0)
 
 
-def wilson_factor(phi: np.ndarray, tol: float = 1e-10, max_iter: int = 200) -> np.ndarray:
+def wilson_factor(phi: np.ndarray, tol: float = 1e-8, max_iter: int = 200) -> np.ndarray:
     """Psi (grid x n x n), causal and minimum phase with phi = Psi Psi^H on
     the grid, by Wilson's Newton iteration (G. T. Wilson, SIAM J. Appl.
     Math. 23, 1972): g = Psi^-1 phi Psi^-H + I, Psi <- Psi [g]_+, from the
@@ -293,8 +310,10 @@ class ModalSpectrum:
     """A spectrum as a sum of independent resonators per coordinate:
     component j of coordinate i has natural frequency `freq[j]` (Hz),
     damping `zeta[j]` and intensity `gain[i, j]`, the two-sided density
-    gain / |w0^2 - w^2 + 2 j zeta w0 w|^2 per Hz (w in rad/s) of a resonator
-    driven by white noise of unit intensity."""
+    gain |H|^2 per Hz (w in rad/s), H = w0^(2 S - 2) / (w0^2 - w^2 + 2 j zeta
+    w0 w)^S, of a chain of S = SECTIONS identical second-order sections
+    driven by white noise of unit intensity: its tails fall as f^-4S, steep
+    enough for the band edges (one section's f^-4 is not)."""
     freq: np.ndarray
     zeta: np.ndarray
     gain: np.ndarray  # (coordinates, components)
@@ -302,7 +321,7 @@ class ModalSpectrum:
     def basis(self, f: np.ndarray) -> np.ndarray:
         w = 2 * np.pi * np.asarray(f)[:, None]
         w0 = 2 * np.pi * self.freq[None, :]
-        return 1.0 / np.abs(w0**2 - w**2 + 2j * self.zeta[None, :] * w0 * w) ** 2
+        return (w0**2 / np.abs(w0**2 - w**2 + 2j * self.zeta[None, :] * w0 * w)) ** (2 * SECTIONS) / w0**4
 
     def psd(self, f: np.ndarray) -> np.ndarray:
         """(len(f), coordinates) two-sided density of each coordinate."""
@@ -319,7 +338,7 @@ def resonator_bank(f_max: float, spacing: float = 0.05, relative: float = 0.04) 
         freq.append(freq[-1] + max(spacing, relative * freq[-1]))
     freq = np.array(freq)
     step = np.maximum(spacing, relative * freq)
-    return freq, np.minimum(step / freq, 0.7)
+    return freq, np.minimum(SECTIONS * step / freq, 0.7)
 
 
 def fit_modal(f_one: np.ndarray, s_one: np.ndarray, noise_psd: np.ndarray, f_max: float = F_MAX) -> ModalSpectrum:
@@ -329,17 +348,24 @@ def fit_modal(f_one: np.ndarray, s_one: np.ndarray, noise_psd: np.ndarray, f_max
     the relative error, where it moves the floor."""
     freq, zeta = resonator_bank(f_max)
     proto = ModalSpectrum(freq, zeta, np.zeros((1, len(freq))))
-    sel = (f_one > 0) & (f_one <= 1.5 * f_max)
+    # Welch's lowest bins hold the removed mean's notch, which no resonator
+    # follows: they are left out.
+    sel = (f_one >= 2.0 / SEGMENT_S) & (f_one <= 1.5 * f_max)
     b = proto.basis(f_one[sel])
     n = s_one.shape[1]
     gain = np.zeros((n, len(freq)))
+    df = f_one[1] - f_one[0]
     for i in range(n):
         target = s_one[sel, i, i].real
-        wgt = 1.0 / (target + noise_psd[sel, i])
+        # The weight follows the density's local maximum (over a
+        # resonator's bandwidth): a dip between two lines, which no
+        # resonator can follow, costs by its neighbours' level.
+        env = maximum_filter1d(target, size=max(1, int(round(4 * 0.05 / df))) | 1)
+        wgt = 1.0 / (env + noise_psd[sel, i])
         a = b * wgt[:, None]
         scale = np.sqrt(np.mean(a**2, 0))
         sol, _ = opt.nnls(a / scale, target * wgt, maxiter=50 * len(freq))
-        gain[i] = sol / scale
+        gain[i] = np.maximum(sol, 0.0) / scale
     keep = gain.max(0) > 1e-12 * gain.max()
     return ModalSpectrum(freq[keep], zeta[keep], gain[:, keep])
 
@@ -409,19 +435,25 @@ class RobotWithForce:
         n_tau = spectrum.gain.shape[0]
         nc = len(spectrum.freq)
         nr = 0 if lin is None else 2 * n_tau
-        n = nr + 2 * n_tau * nc
+        per = 2 * SECTIONS
+        n = nr + per * n_tau * nc
         a = np.zeros((n, n))
         b = np.zeros((n, n_tau * nc))
         self.tau_of_x = np.zeros((n_tau, n))
         for i in range(n_tau):
             for j in range(nc):
-                s = nr + 2 * (i * nc + j)
                 w0 = 2 * np.pi * spectrum.freq[j]
-                a[s, s + 1] = 1.0
-                a[s + 1, s] = -w0 * w0
-                a[s + 1, s + 1] = -2 * spectrum.zeta[j] * w0
-                b[s + 1, i * nc + j] = np.sqrt(spectrum.gain[i, j])
-                self.tau_of_x[i, s] = 1.0
+                base = nr + per * (i * nc + j)
+                for k in range(SECTIONS):
+                    s = base + 2 * k
+                    a[s, s + 1] = 1.0
+                    a[s + 1, s] = -w0 * w0
+                    a[s + 1, s + 1] = -2 * spectrum.zeta[j] * w0
+                    if k == 0:
+                        b[s + 1, i * nc + j] = np.sqrt(spectrum.gain[i, j])
+                    else:
+                        a[s + 1, s - 2] = w0 * w0
+                self.tau_of_x[i, base + per - 2] = 1.0
         self.c = np.zeros((n_tau, n))
         if lin is None:
             self.c = self.tau_of_x.copy()
@@ -475,11 +507,12 @@ class Floor:
 
     @property
     def floor_pose(self) -> float:
-        return min(self.wiener_pose, self.kalman_pose)
+        """Method (a)'s: (b)'s fit cannot follow steep spectra (SECTIONS)."""
+        return self.wiener_pose
 
     @property
     def floor_all(self) -> float:
-        return min(self.wiener_all, self.kalman_all)
+        return self.wiener_all
 
 
 def coherence(s: np.ndarray) -> np.ndarray:
@@ -491,10 +524,13 @@ def patient_floor(lin: Linear, noise: dict[str, np.ndarray], tau_c: np.ndarray, 
                   label="", cls="", split="", seed=0) -> Floor:
     """Both floors of one patient by both methods from its truth trace
     (tau_c and the observable F_Cn, after SKIP_S)."""
-    f, s = force_spectrum(tau_c)
+    f, s = force_spectrum(tau_c, nfft=GRID)
+    # Method (b) fits on Welch's own bins.
+    step = max(1, GRID // int(round(SEGMENT_S * FS)))
+    fb, sb = f[::step], s[::step]
     out = {}
     for ch in ("pose", "all"):
-        spec = fit_modal(f, s, noise_in_force(lin, noise[ch], f))
+        spec = fit_modal(fb, sb, noise_in_force(lin, noise[ch], fb))
         out[ch] = (wiener_floor(lin, noise[ch], f, s), kalman_floor(lin, noise[ch], spec, spectrum_tail(f, s)))
     prod = s[:, 0, 0].real * s[:, 1, 1].real
     strong = prod > 1e-4 * prod.max()
@@ -533,7 +569,12 @@ def floors(directory: Path, split: str | None = None, jobs: int = 1) -> list[Flo
         return [_patient_job(w) for w in work]
     import multiprocessing
     with multiprocessing.Pool(jobs) as pool:
-        return pool.map(_patient_job, work)
+        out = []
+        for f in pool.imap(_patient_job, work):
+            print(f"  {f.split} {f.cls}: all-sensor floor (a) {f.wiener_all:.3f} N, (b) {f.kalman_all:.3f} N",
+                  flush=True)
+            out.append(f)
+        return out
 
 
 CSV_COLUMNS = "class,label,split,seed,floor_pose_N,floor_all_N,method_a_N,method_b_N"
@@ -541,7 +582,7 @@ CSV_COLUMNS = "class,label,split,seed,floor_pose_N,floor_all_N,method_a_N,method
 
 def write_csv(path: Path, rows: list[Floor]) -> None:
     """The floors per patient; method_a_N and method_b_N are the all-sensor
-    floor by each method, floor_* the lesser of the two."""
+    floor by each method, floor_* method (a)'s."""
     with open(path, "w") as fh:
         fh.write(CSV_COLUMNS + "\n")
         for f in rows:
