@@ -92,6 +92,23 @@ fn write_npy(path: &Path, rows: &[[f64; NC]]) -> std::io::Result<()> {
 /// Seconds at the start of a trace that the operating point leaves out.
 const SKIP_S: f64 = 2.0;
 
+type Res<T> = Result<T, Box<dyn std::error::Error>>;
+
+/// The central-difference Jacobian of f at x0 with step h.
+fn jacobian2(
+    f: impl Fn(&Vector2<f64>) -> Res<Vector2<f64>>,
+    x0: &Vector2<f64>,
+    h: f64,
+) -> Res<Matrix2<f64>> {
+    let mut jac = Matrix2::zeros();
+    for j in 0..2 {
+        let mut e = Vector2::zeros();
+        e[j] = h;
+        jac.set_column(j, &((f(&(x0 + e))? - f(&(x0 - e))?) / (2.0 * h)));
+    }
+    Ok(jac)
+}
+
 /// The robot seen by the sensors, linearised at the operating point (q0,
 /// q_m0) (docs/model.md Sec. 6): M, the stiffness K = d tau_c / d q of the
 /// static contact torque at fixed drum angles (springs and gravity), J_Cn;
@@ -119,14 +136,7 @@ fn linearisation(
             &f_tr,
         )?)
     };
-    let h = 1e-6;
-    let mut k = Matrix2::zeros();
-    for j in 0..2 {
-        let mut e = Vector2::zeros();
-        e[j] = h;
-        let col = (static_tau(&(q0 + e))? - static_tau(&(q0 - e))?) / (2.0 * h);
-        k.set_column(j, &col);
-    }
+    let k = jacobian2(static_tau, &q0, 1e-6)?;
     let k = (k + k.transpose()) * 0.5;
     let j_cn = pose(p, &q0)?.j_cn;
     let x_tr0 = x_tr_from_q(p, &q0);
@@ -148,24 +158,14 @@ fn linearisation(
         dq_du[1][j] = c[1];
     }
     let rp0 = inclinometer_from_q(&q0);
-    let mut dq_drp = Matrix2::zeros();
-    for j in 0..2 {
-        let mut e = Vector2::zeros();
-        e[j] = hu;
-        let c = (q_from_inclinometer(&(rp0 + e))? - q_from_inclinometer(&(rp0 - e))?) / (2.0 * hu);
-        dq_drp.set_column(j, &c);
-    }
+    let dq_drp = jacobian2(|rp| Ok(q_from_inclinometer(rp)?), &rp0, hu)?;
     let (t0, _) = tensions(p, &el0);
     let tau_s0 = spring_torques(p, &t0);
-    let mut dab_dtau = Matrix2::zeros();
-    for j in 0..2 {
-        let mut e = Vector2::zeros();
-        e[j] = 1e-4;
-        let c = (elongation_from_spring_torque(p, &x_tr0, &(tau_s0 + e))?
-            - elongation_from_spring_torque(p, &x_tr0, &(tau_s0 - e))?)
-            / 2e-4;
-        dab_dtau.set_column(j, &c);
-    }
+    let dab_dtau = jacobian2(
+        |t| Ok(elongation_from_spring_torque(p, &x_tr0, t)?),
+        &tau_s0,
+        1e-4,
+    )?;
     let m2 = |a: &Matrix2<f64>| {
         format!(
             "[[{:e}, {:e}], [{:e}, {:e}]]",
@@ -223,7 +223,10 @@ fn json_str(s: &str) -> String {
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut args = std::env::args().skip(1);
-    let dir = PathBuf::from(args.next().ok_or("usage: force_traces DIR [SECONDS [SPLIT]]")?);
+    let dir = PathBuf::from(
+        args.next()
+            .ok_or("usage: force_traces DIR [SECONDS [SPLIT]]")?,
+    );
     let seconds: f64 = match args.next() {
         Some(s) => s
             .parse()
