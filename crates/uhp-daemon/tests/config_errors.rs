@@ -388,6 +388,7 @@ fn check_config_and_run_refuse_the_same_iceoryx2_roots() {
     if !root_user {
         cannot_run("a root directory owned by another user (chown) needs root");
     }
+}
 
 /// A file that cannot be read is named with the key that names it, and a
 /// configuration file that cannot be read has no empty key in its message.
