@@ -76,7 +76,7 @@ fn layout_lists_every_field() {
         text.starts_with("type_name uhp::EstimateMessage.v2"),
         "{text}"
     );
-    assert_eq!(text.lines().count(), 1 + 10 + 22, "{text}");
+    assert_eq!(text.lines().count(), 1 + 10 + 23, "{text}");
 }
 
 #[test]

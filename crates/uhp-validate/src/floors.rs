@@ -122,40 +122,46 @@ fn within(f: &[f64; 3], sigma: &[f64; 3], truth: &[f64; 3], k: f64) -> (usize, u
 pub struct Row {
     pub class: Class,
     pub label: String,
-    pub floor: Floor,
+    /// None where the bound tool has given no floor for the patient.
+    pub floor: Option<Floor>,
     pub rmse: f64,
     /// Within +-2 sigma; None where the estimator states no sigma.
     pub coverage: Option<f64>,
 }
 
 impl Row {
-    pub fn ratio(&self) -> f64 {
-        self.rmse / self.floor.all
+    /// RMSE over the all-sensor floor, if there is one.
+    pub fn ratio(&self) -> Option<f64> {
+        self.floor.map(|f| self.rmse / f.all)
     }
 }
 
-/// Run `sensor` on the patients that have a floor.
+/// Run `sensor` on the patients, each with its floor where there is one.
 pub fn evaluate(sensor: Sensor, pts: &[ClassPatient], floors: &HashMap<String, Floor>) -> Vec<Row> {
     pts.iter()
-        .filter_map(|pt| {
-            let floor = *floors.get(&pt.label)?;
+        .map(|pt| {
             let (e, t) = simulate(pt.sim, sensor, SAMPLES);
             let (cov, n) = coverage(&e, &t, 2.0);
-            Some(Row {
+            Row {
                 class: pt.class,
                 label: pt.label.clone(),
-                floor,
+                floor: floors.get(&pt.label).copied(),
                 rmse: accuracy(sensor, &e, &t).f_cn_rmse,
                 coverage: (n > 0).then_some(cov),
-            })
+            }
         })
         .collect()
 }
 
-/// The geometric mean of the ratios.
-pub fn geomean_ratio(rows: &[Row]) -> f64 {
-    let n = rows.len().max(1) as f64;
-    (rows.iter().map(|r| r.ratio().ln()).sum::<f64>() / n).exp()
+/// The geometric mean of the ratios and the largest, over the rows with a
+/// floor (None without any).
+pub fn ratios(rows: &[Row]) -> Option<(f64, f64)> {
+    let r: Vec<f64> = rows.iter().filter_map(Row::ratio).collect();
+    if r.is_empty() {
+        return None;
+    }
+    let geo = (r.iter().map(|v| v.ln()).sum::<f64>() / r.len() as f64).exp();
+    Some((geo, r.iter().copied().fold(0.0, f64::max)))
 }
 
 /// The estimators of the report: the default and the shipped variants.
@@ -198,30 +204,32 @@ pub fn report(floors: &HashMap<String, Floor>) -> Report {
 
 fn table(md: &mut String, rows: &[Row]) {
     md.push_str("| class | patient | floor, all sensors (N) | floor, pose only (N) | RMSE (N) | ratio to the floor | +-2 sigma coverage |\n|---|---|---|---|---|---|---|\n");
+    let or_dash = |v: Option<f64>, digits: usize| v.map_or("-".into(), |v| format!("{v:.digits$}"));
     for r in rows {
         let _ = writeln!(
             md,
-            "| {} | {} | {:.3} | {:.3} | {:.3} | {:.2} | {} |",
+            "| {} | {} | {} | {} | {:.3} | {} | {} |",
             r.class.name(),
             r.label,
-            r.floor.all,
-            r.floor.pose,
+            or_dash(r.floor.map(|f| f.all), 3),
+            or_dash(r.floor.map(|f| f.pose), 3),
             r.rmse,
-            r.ratio(),
+            or_dash(r.ratio(), 2),
             r.coverage.map_or("-".into(), |c| format!("{:.1} %", 100.0 * c))
         );
     }
-    let worst = rows.iter().map(Row::ratio).fold(0.0, f64::max);
-    let _ = writeln!(
-        md,
-        "\nGeometric mean of the ratios {:.2}, largest {:.2} (targets: 1.3 and 1.5).\n",
-        geomean_ratio(rows),
-        worst
-    );
+    let _ = match ratios(rows) {
+        Some((geo, worst)) => writeln!(
+            md,
+            "\nGeometric mean of the ratios {geo:.2}, largest {worst:.2} (targets: 1.3 and 1.5).\n"
+        ),
+        None => writeln!(md, "\nNo floor for these patients (-): no ratio.\n"),
+    };
 }
 
-/// The report section in markdown.
-pub fn markdown(r: &Report, figure: &str) -> String {
+/// The report section in markdown; `floors_note` says where the floors come
+/// from, or why there are none.
+pub fn markdown(r: &Report, figure: Option<&str>, floors_note: &str) -> String {
     let mut md = String::from("## The force sensor against its floor\n\n");
     md.push_str(
         "The floor of a patient is the least RMSE of the observable F_Cn that any causal estimator \
@@ -230,20 +238,28 @@ pub fn markdown(r: &Report, figure: &str) -> String {
          methods, docs/model.md. The ratio is judged against the floor with every sensor. \
          Held-out patients (seeds 202 and 203, other band edges, amplitudes and impedances) for \
          every estimator; the constants were chosen on the tuning patients (seed 101), whose \
-         figures for the default follow. 12 s at 1 kHz per patient after 2 s of settling.\n\n",
+         figures for the default follow. 12 s at 1 kHz per patient after 2 s of settling. \
+         Coverage: the share of the components of F_Cn whose error lies within +-2 f_cn_sigma.\n\n",
     );
+    let _ = writeln!(md, "Floors: {floors_note}\n");
     for (name, rows) in &r.held_out {
         let _ = writeln!(md, "### {name}, held-out patients\n");
         table(&mut md, rows);
     }
     md.push_str("### default, tuning patients\n\n");
     table(&mut md, &r.tuning_default);
-    let _ = writeln!(md, "![floor against error]({figure})\n");
+    if let Some(figure) = figure {
+        let _ = writeln!(md, "![floor against error]({figure})\n");
+    }
     md
 }
 
-/// Floor against error for each held-out patient and estimator (log axes as ratios).
-pub fn figure(r: &Report, dir: &Path) -> Result<String, String> {
+/// RMSE over the floor for each held-out patient and estimator; None
+/// without floors.
+pub fn figure(r: &Report, dir: &Path) -> Result<Option<String>, String> {
+    if r.held_out.iter().all(|(_, rows)| ratios(rows).is_none()) {
+        return Ok(None);
+    }
     let name = "force-sensor-floors.png";
     let series: Vec<Series> = r
         .held_out
@@ -255,7 +271,7 @@ pub fn figure(r: &Report, dir: &Path) -> Result<String, String> {
             points: rows
                 .iter()
                 .enumerate()
-                .map(|(k, row)| (k as f64, row.ratio()))
+                .filter_map(|(k, row)| Some((k as f64, row.ratio()?)))
                 .collect(),
         })
         .collect();
@@ -279,7 +295,7 @@ pub fn figure(r: &Report, dir: &Path) -> Result<String, String> {
         1100,
         "held-out patient (table order)",
     )?;
-    Ok(name.into())
+    Ok(Some(name.into()))
 }
 
 #[cfg(test)]

@@ -91,13 +91,27 @@ fn real_main() -> Result<(), String> {
     eprintln!(" done");
     eprint!("the force sensor against its floor ...");
     let floors_path = fig_dir.join("force-floors.csv");
-    let floors = std::fs::read_to_string(&floors_path)
-        .map_err(|e| format!("{}: {e} (made by tools/force_sensor_bound.py)", floors_path.display()))
-        .and_then(|t| uhp_validate::floors::parse_floors(&t).map_err(|e| format!("{}: {e}", floors_path.display())))?;
+    // The bound tool's floors (tools/force_sensor_bound.py); without them the
+    // section gives the errors and the coverage, and says why.
+    let (floors, floors_note) = match std::fs::read_to_string(&floors_path) {
+        Ok(t) => (
+            uhp_validate::floors::parse_floors(&t).map_err(|e| format!("{}: {e}", floors_path.display()))?,
+            format!("`{}`, made by tools/force_sensor_bound.py.", floors_path.display()),
+        ),
+        Err(e) if e.kind() != std::io::ErrorKind::NotFound => {
+            return Err(format!("{}: {e}", floors_path.display()))
+        }
+        Err(_) => (
+            Default::default(),
+            "none yet: tools/force_sensor_bound.py's two methods do not agree on these patients \
+             (docs/model.md Sec. 8.6), so no floor is given and no ratio."
+                .to_string(),
+        ),
+    };
     let against = uhp_validate::floors::report(&floors);
     let floors_fig = uhp_validate::floors::figure(&against, &fig_dir)?;
     md.push('\n');
-    md.push_str(&uhp_validate::floors::markdown(&against, &floors_fig));
+    md.push_str(&uhp_validate::floors::markdown(&against, floors_fig.as_deref(), &floors_note));
     eprintln!(" done");
     let path = a.out.join("validation.md");
     // Sections written by hand into the report survive its regeneration.
