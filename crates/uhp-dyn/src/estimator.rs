@@ -939,8 +939,8 @@ impl Estimator {
                 (a.is_initialized(), [a.state().xyz(), b.state().xyz()])
             }
             MotionFilter::ForceBank => {
-                let b = &self.force_bank;
-                let [sa, sb] = [b.state(0), b.state(1)];
+                let b = &mut self.force_bank;
+                let [sa, sb] = [b.mixed(0), b.mixed(1)];
                 disturbance_variance = Vector2::new(sa.a_variance, sb.a_variance);
                 (b.is_initialized(), [sa.mean.into(), sb.mean.into()])
             }

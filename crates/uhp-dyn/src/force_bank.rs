@@ -110,12 +110,64 @@ fn chain_noise(h: f64, dt: f64) -> Mat5 {
     q
 }
 
+/// F P F^T + q_c Q for F = T + f00 e0 e0^T + f10 e1 e0^T, T the chain's
+/// upper-triangular transition: the triangle written out and only the upper
+/// half of the symmetric result computed (about a third of the dense
+/// products' work; the tests check it against them).
+#[inline]
+fn propagate_covariance(t: &Mat5, f00: f64, f10: f64, p: &Mat5, q: &Mat5, q_c: f64) -> Mat5 {
+    // Column-major arrays: [c][r] is entry (r, c); fixed bounds, no checks.
+    let (t, p, q) = (&t.data.0, &p.data.0, &q.data.0);
+    // A = F P: row i of T P, plus the stiffness in rows 0 and 1.
+    let mut a = [[0.0; DIM]; DIM];
+    for (c, col) in a.iter_mut().enumerate() {
+        for (i, v) in col.iter_mut().enumerate() {
+            let mut s = 0.0;
+            for j in i..DIM {
+                s += t[j][i] * p[c][j];
+            }
+            *v = s;
+        }
+        col[0] += f00 * p[c][0];
+        col[1] += f10 * p[c][0];
+    }
+    // P' = A F^T, upper half: P'_ik = sum_j A_ij F_kj.
+    let mut out = [[0.0; DIM]; DIM];
+    for i in 0..DIM {
+        for k in i..DIM {
+            let mut v = q_c * q[k][i];
+            for j in k..DIM {
+                v += a[j][i] * t[j][k];
+            }
+            if k == 0 {
+                v += a[0][i] * f00;
+            } else if k == 1 {
+                v += a[0][i] * f10;
+            }
+            out[k][i] = v;
+            out[i][k] = v;
+        }
+    }
+    Mat5::from_data(nalgebra::ArrayStorage(out))
+}
+
+/// Weights from the members' relative likelihoods, each at least `floor`.
+fn normalised(l: &[f64; MEMBERS], floor: f64) -> [f64; MEMBERS] {
+    let mut w = l.map(|v| v.max(floor));
+    let sum: f64 = w.iter().sum();
+    w.iter_mut().for_each(|v| *v /= sum);
+    w
+}
+
 /// Both coordinates' banks.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct ForceBank {
     design: BankDesign,
     members: [[Member; MEMBERS]; 2],
     initialized: bool,
+    /// The mixed position of the last [`ForceBank::mixed`] (or the start):
+    /// where the model's input u was evaluated.
+    mixed_x0: [f64; 2],
 }
 
 /// One coordinate's mixed estimate.
@@ -161,6 +213,7 @@ impl ForceBank {
             design,
             members: [c, c],
             initialized: false,
+            mixed_x0: [0.0; 2],
         }
     }
 
@@ -187,6 +240,7 @@ impl ForceBank {
                 m.log_l = 0.0;
             }
         }
+        self.mixed_x0 = q;
         self.initialized = true;
     }
 
@@ -200,7 +254,7 @@ impl ForceBank {
         // small: near the workspace edge M^-1 makes the stiffness unbounded.
         let kappa = kappa.clamp(-KAPPA_DT2_MAX / (dt * dt), KAPPA_DT2_MAX / (dt * dt));
         let h2 = 0.5 * dt * dt;
-        let x_mixed = self.state(i).mean[0];
+        let x_mixed = self.mixed_x0[i];
         for m in self.members[i].iter_mut() {
             let u = u - kappa * (m.x[0] - x_mixed);
             let w = m.omega;
@@ -212,15 +266,12 @@ impl ForceBank {
             // The mean takes u as input; the covariance's transition also
             // has the stiffness (first order in kappa dt^2, as the mean's
             // input does), scaled.
-            let mut f = m.transition;
-            f[(0, 0)] -= h2 * kappa;
-            f[(1, 0)] -= kappa * dt / w;
+            let (f00, f10) = (-h2 * kappa, -kappa * dt / w);
             let mut x = m.transition * m.x;
             x[0] += h2 * u;
             x[1] += dt * u / w;
             m.x = x;
-            let p = f * m.p * f.transpose() + m.noise * m.q_c;
-            m.p = (p + p.transpose()) * 0.5;
+            m.p = propagate_covariance(&m.transition, f00, f10, &m.p, &m.noise, m.q_c);
         }
     }
 
@@ -240,8 +291,8 @@ impl ForceBank {
             }
             let k: Vec5 = m.p.column(0) / s;
             m.x += k * nu;
+            // P - k P[0, :] = P - P[:, 0] P[0, :] / s: symmetric as P is.
             m.p -= k * m.p.row(0);
-            m.p = (m.p + m.p.transpose()) * 0.5;
             m.log_l = keep * m.log_l - 0.5 * (nu * nu / s + libm::log(s));
         }
         ok
@@ -249,27 +300,30 @@ impl ForceBank {
 
     /// The members' weights of coordinate `i`, normalised, each at least the floor.
     pub fn weights(&self, i: usize) -> [f64; MEMBERS] {
-        self.weights_floored(i, self.design.floor)
+        normalised(&self.likelihoods(i), self.design.floor)
     }
 
-    fn weights_floored(&self, i: usize, floor: f64) -> [f64; MEMBERS] {
+    /// e^(L_j - max L) of coordinate `i`'s members.
+    fn likelihoods(&self, i: usize) -> [f64; MEMBERS] {
         let c = &self.members[i];
         let best = c.iter().map(|m| m.log_l).fold(f64::NEG_INFINITY, f64::max);
-        let mut w = [0.0; MEMBERS];
-        let mut sum = 0.0;
-        for (wj, m) in w.iter_mut().zip(c) {
-            *wj = libm::exp(m.log_l - best).max(floor);
-            sum += *wj;
-        }
-        w.iter_mut().for_each(|v| *v /= sum);
-        w
+        core::array::from_fn(|j| libm::exp(c[j].log_l - best))
+    }
+
+    /// [`ForceBank::state`], kept as the position the next prediction's
+    /// input is taken at (the caller evaluates the model there).
+    pub fn mixed(&mut self, i: usize) -> BankState {
+        let s = self.state(i);
+        self.mixed_x0[i] = s.mean[0];
+        s
     }
 
     /// Coordinate `i`'s mixed estimate. Its variance weighs the members by
     /// their likelihood alone: the floor keeps a member ready to take over,
     /// it does not make the estimate that uncertain.
     pub fn state(&self, i: usize) -> BankState {
-        let w = self.weights(i);
+        let l = self.likelihoods(i);
+        let w = normalised(&l, self.design.floor);
         let c = &self.members[i];
         let mut mean = [0.0; 3];
         for (wj, m) in w.iter().zip(c) {
@@ -278,7 +332,7 @@ impl ForceBank {
             }
         }
         let mut var = 0.0;
-        for (wj, m) in self.weights_floored(i, 0.0).iter().zip(c) {
+        for (wj, m) in normalised(&l, 0.0).iter().zip(c) {
             let d = m.motion()[2] - mean[2];
             var += wj * (m.a_variance() + d * d);
         }
@@ -319,6 +373,27 @@ mod tests {
         let exact = chain_noise(dt, dt);
         for (a, b) in q.iter().zip(exact.iter()) {
             assert!((a - b).abs() <= 1e-6 * b.abs().max(1e-30), "{a} against {b}");
+        }
+    }
+
+    #[test]
+    fn the_structured_covariance_step_is_the_dense_one() {
+        let t = chain_transition(0.3);
+        let mut s = 3u64;
+        let mut l = Mat5::zeros();
+        for v in l.iter_mut() {
+            *v = crate::test_uniform(&mut s, -1.0, 1.0);
+        }
+        let p = l * l.transpose();
+        let q = chain_noise(0.3, 1e-3);
+        let (f00, f10) = (-0.01, -0.2);
+        let mut f = t;
+        f[(0, 0)] += f00;
+        f[(1, 0)] += f10;
+        let dense = f * p * f.transpose() + q * 2.5;
+        let fast = propagate_covariance(&t, f00, f10, &p, &q, 2.5);
+        for (a, b) in fast.iter().zip(dense.iter()) {
+            assert!((a - b).abs() <= 1e-12 * (1.0 + b.abs()), "{a} against {b}");
         }
     }
 

@@ -141,7 +141,9 @@ pub fn evaluate(sensor: Sensor, pts: &[ClassPatient], floors: &HashMap<String, F
     pts.iter()
         .map(|pt| {
             let (e, t) = simulate(pt.sim, sensor, SAMPLES);
-            let (cov, n) = coverage(&e, &t, 2.0);
+            // f_cn_sigma is the error bar of f_cn, not of the observer's output.
+            let reads_f_cn = !matches!(sensor, Sensor::Observer | Sensor::Custom(_, true));
+            let (cov, n) = if reads_f_cn { coverage(&e, &t, 2.0) } else { (0.0, 0) };
             Row {
                 class: pt.class,
                 label: pt.label.clone(),
