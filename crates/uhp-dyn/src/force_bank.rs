@@ -98,13 +98,17 @@ fn chain_transition(h: f64) -> Mat5 {
 /// h = omega dt and over omega^(i+j) for the scaled states, in units of
 /// dt / omega^(2D-2) (the caller multiplies by the scaled intensity).
 fn chain_noise(h: f64, dt: f64) -> Mat5 {
-    let fact = [1.0, 1.0, 2.0, 6.0, 24.0, 120.0, 720.0, 5040.0];
+    let fact = [1.0, 1.0, 2.0, 6.0, 24.0];
+    // h^0 .. h^(2D-2) by products: dt jitters, so this runs every sample.
+    let mut pow = [1.0; 2 * DIM - 1];
+    for k in 1..pow.len() {
+        pow[k] = pow[k - 1] * h;
+    }
     let mut q = Mat5::zeros();
     for i in 0..DIM {
         for j in 0..DIM {
             let n = 2 * DIM - 1 - i - j;
-            q[(i, j)] = dt * libm::pow(h, (n - 1) as f64)
-                / (n as f64 * fact[DIM - 1 - i] * fact[DIM - 1 - j]);
+            q[(i, j)] = dt * pow[n - 1] / (n as f64 * fact[DIM - 1 - i] * fact[DIM - 1 - j]);
         }
     }
     q
