@@ -26,6 +26,9 @@ pub const DIM: usize = 5;
 /// Members of the bank.
 pub const MEMBERS: usize = 6;
 
+/// Variances of q' .. a'' at a (re)start ((rad/s^i)^2; the first entry,
+/// q's, is the measurement's).
+const INIT_VARIANCE: [f64; DIM] = [0.0, 1.0, 1e2, 1e4, 1e6];
 /// Largest |kappa| dt^2 the transition takes.
 const KAPPA_DT2_MAX: f64 = 0.1;
 /// An innovation of this many standard deviations is a diverged member.
@@ -233,14 +236,23 @@ impl ForceBank {
         *self = Self::new(self.design);
     }
 
-    /// Start at a measured pose, at rest, with no force; the derivatives
-    /// uncertain as the member's bandwidth allows (scaled variance r each).
+    /// Start at a measured pose with the rates, the force and its
+    /// derivatives unknown (`INIT_VARIANCE`, rad/s^i squared): a (re)start
+    /// may come while the handle moves, and a filter sure of rest would put
+    /// the motion into the force.
     pub fn init(&mut self, q: [f64; 2], r: f64) {
         for (c, z) in self.members.iter_mut().zip(q) {
             for m in c.iter_mut() {
                 m.x = Vec5::zeros();
                 m.x[0] = z;
-                m.p = Mat5::identity() * r;
+                // Scaled: state i's variance over omega^(2 i).
+                let w2 = m.omega * m.omega;
+                let mut scale = 1.0;
+                m.p = Mat5::zeros();
+                for (i, v) in INIT_VARIANCE.iter().enumerate() {
+                    m.p[(i, i)] = if i == 0 { r } else { v / scale };
+                    scale *= w2;
+                }
                 m.log_l = 0.0;
             }
         }
