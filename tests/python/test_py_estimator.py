@@ -99,7 +99,7 @@ def test_estimator_inputs_dict_and_missing_channels(sim_run):
 
 def test_estimate_dtype_is_the_repr_c_struct(uhp_rust_reference):
     dt = uhp.ESTIMATE_DTYPE
-    assert dt.itemsize == uhp_rust_reference["size_of_estimate"] == 416
+    assert dt.itemsize == uhp_rust_reference["size_of_estimate"] == 440
     end = 0
     for name in dt.names:
         sub, off = dt.fields[name][:2]
@@ -112,7 +112,7 @@ def test_estimate_dtype_is_the_repr_c_struct(uhp_rust_reference):
 def test_estimator_config():
     e = uhp.Estimator()
     cfg = e.config
-    assert cfg["pose_source"] == "fused" and cfg["motion_filter"] == "force_observer"
+    assert cfg["pose_source"] == "fused" and cfg["motion_filter"] == "force_bank"
     e2 = uhp.Estimator(config=cfg, observer_gain=[100.0, 90.0])
     assert e2.config["observer_gain"] == [100.0, 90.0] and e2.config["pose_source"] == "fused"
     assert uhp.Estimator(P.replace(m_e1=1.0)).params.m_e1 == 1.0

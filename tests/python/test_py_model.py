@@ -80,7 +80,7 @@ def test_every_binding_has_a_reference(uhp_rust_reference):
     names = set(_function_names(uhp_rust_reference))
     public = {n for n in uhp.__all__ if callable(getattr(uhp, n)) and n[0].islower()}
     helpers = {"flag_names", "to_dataframe", "decode", "run", "play", "read_mcap", "load_config", "identify",
-               "set_num_threads", "get_num_threads"}
+               "set_num_threads", "get_num_threads", "example_config"}
     assert public - helpers == names
 
 
