@@ -870,8 +870,9 @@ impl Estimator {
                             ok &= b.update(i, q[i], sigma * sigma, dt);
                         }
                     }
-                    // A bank the pose has left far behind (a state kicked by
-                    // the model at the workspace edge) starts again from it.
+                    // A bank the pose has left far behind (a pose that jumped
+                    // when a stuck sensor let go, a state kicked by the model
+                    // at the workspace edge) starts again from it.
                     if let (false, Some((q, sigma))) = (ok, pose.fused(cfg)) {
                         b.init(q.into(), sigma * sigma);
                         self.since_start = 0;

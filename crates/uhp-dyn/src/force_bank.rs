@@ -31,8 +31,9 @@ pub const MEMBERS: usize = 6;
 const INIT_VARIANCE: [f64; DIM] = [0.0, 1.0, 1e2, 1e4, 1e6];
 /// Largest |kappa| dt^2 the transition takes.
 const KAPPA_DT2_MAX: f64 = 0.1;
-/// An innovation of this many standard deviations is a diverged member.
-const DIVERGED: f64 = 1e3;
+/// An innovation of this many standard deviations is no noise: the pose
+/// jumped (a sensor that stuck and let go) or the member diverged.
+const DIVERGED: f64 = 30.0;
 
 type Vec5 = SVector<f64, DIM>;
 type Mat5 = SMatrix<f64, DIM, DIM>;
@@ -293,25 +294,28 @@ impl ForceBank {
 
     /// Apply a position measurement z of variance r to coordinate `i`, dt
     /// after the last one; each member's log-likelihood is forgotten over
-    /// the design's memory. False if a member's innovation is beyond any
-    /// noise (`DIVERGED` sd) or not finite: the caller restarts the bank.
+    /// the design's memory. False, and nothing applied, if every member's
+    /// innovation is beyond any noise (`DIVERGED` sd: the pose jumped) or one
+    /// is not finite: the caller restarts the bank.
     pub fn update(&mut self, i: usize, z: f64, r: f64, dt: f64) -> bool {
         let keep = libm::exp(-dt / self.design.memory);
-        let mut ok = true;
+        let jumped = self.members[i].iter().all(|m| {
+            let nu = z - m.x[0];
+            !(nu * nu <= DIVERGED * DIVERGED * (m.p[(0, 0)] + r))
+        });
+        if jumped {
+            return false;
+        }
         for m in self.members[i].iter_mut() {
             let s = m.p[(0, 0)] + r;
             let nu = z - m.x[0];
-            if !(nu * nu <= DIVERGED * DIVERGED * s) {
-                ok = false;
-                continue;
-            }
             let k: Vec5 = m.p.column(0) / s;
             m.x += k * nu;
             // P - k P[0, :] = P - P[:, 0] P[0, :] / s: symmetric as P is.
             m.p -= k * m.p.row(0);
             m.log_l = keep * m.log_l - 0.5 * (nu * nu / s + libm::log(s));
         }
-        ok
+        true
     }
 
     /// The members' weights of coordinate `i`, normalised, each at least the floor.
