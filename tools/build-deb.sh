@@ -19,5 +19,9 @@ else
   # uhp-bridge is a workspace of its own (crates/uhp-bridge/target).
   cargo build --release --locked --manifest-path crates/uhp-bridge/Cargo.toml --target-dir crates/uhp-bridge/target
 fi
+# cargo-deb's --strip covers the binaries of its own target dir; the
+# bridge's is another one, so its copy for the package is stripped here.
+mkdir -p crates/uhp-bridge/target/deb
+strip --strip-unneeded -o crates/uhp-bridge/target/deb/uhp-bridge crates/uhp-bridge/target/release/uhp-bridge
 $CARGO_DEB "${args[@]}"
 ls -l "$OUT"/uhp-daemon_*.deb

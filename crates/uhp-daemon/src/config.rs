@@ -643,7 +643,14 @@ impl Config {
         if self.source.bitrate == 0 {
             return Err(("source.bitrate".into(), "must be positive".into()));
         }
-        self.bridge.validate(1e6 / b.period_us as f64)?;
+        // The bridge's defaults (full rate at 1 kHz) need not fit a bus of
+        // another rate the file never meant for the bridge: only a written
+        // [bridge] table is checked against the cycle rate.
+        let has_bridge = toml::from_str::<toml::Table>(&self.text)
+            .map_or(true, |t| t.contains_key("bridge"));
+        if has_bridge {
+            self.bridge.validate(1e6 / b.period_us as f64)?;
+        }
         Ok(())
     }
 }
