@@ -55,11 +55,14 @@ struct Args {
 }
 
 fn seconds(s: f64, what: &str) -> Result<Duration, String> {
-    Duration::try_from_secs_f64(s).map_err(|_| format!("--{what} {s}: must be a finite number of seconds >= 0"))
+    Duration::try_from_secs_f64(s)
+        .map_err(|_| format!("--{what} {s}: must be a finite number of seconds >= 0"))
 }
 
 fn now_ns() -> i64 {
-    SystemTime::now().duration_since(UNIX_EPOCH).map_or(0, |d| d.as_nanos() as i64)
+    SystemTime::now()
+        .duration_since(UNIX_EPOCH)
+        .map_or(0, |d| d.as_nanos() as i64)
 }
 
 /// A JSON list of endpoint strings (validated by check-config: printable ASCII).
@@ -74,7 +77,8 @@ fn json_list(v: &[String]) -> String {
 /// would listen on a UDP port, is off.
 fn zenoh_config(b: &BridgeConfig) -> Result<zenoh::Config, String> {
     let mut c = match &b.zenoh_config {
-        Some(p) => zenoh::Config::from_file(p).map_err(|e| format!("bridge.zenoh_config {}: {e}", p.display()))?,
+        Some(p) => zenoh::Config::from_file(p)
+            .map_err(|e| format!("bridge.zenoh_config {}: {e}", p.display()))?,
         None => zenoh::Config::default(),
     };
     let mode = match b.mode {
@@ -87,7 +91,8 @@ fn zenoh_config(b: &BridgeConfig) -> Result<zenoh::Config, String> {
         ("listen/endpoints", json_list(&b.listen)),
         ("scouting/multicast/enabled", "false".into()),
     ] {
-        c.insert_json5(key, &value).map_err(|e| format!("Zenoh configuration {key} = {value}: {e}"))?;
+        c.insert_json5(key, &value)
+            .map_err(|e| format!("Zenoh configuration {key} = {value}: {e}"))?;
     }
     Ok(c)
 }
@@ -105,7 +110,14 @@ struct Follow<T: Payload> {
 
 impl<T: Payload> Follow<T> {
     fn new(service: String, qos: Qos, root: Iceoryx2Root) -> Follow<T> {
-        Follow { service, qos, root, sub: None, fed: false, said: None }
+        Follow {
+            service,
+            qos,
+            root,
+            sub: None,
+            fed: false,
+            said: None,
+        }
     }
 
     fn say(&mut self, what: String) {
@@ -125,7 +137,10 @@ impl<T: Payload> Follow<T> {
                 self.say(format!("a daemon is publishing on `{}`", self.service));
             } else if !publishing && self.fed {
                 self.fed = false;
-                self.say(format!("no daemon is publishing on `{}` (waiting for one)", self.service));
+                self.say(format!(
+                    "no daemon is publishing on `{}` (waiting for one)",
+                    self.service
+                ));
                 if matches!(self.root, Iceoryx2Root::Private(_)) {
                     self.sub = None;
                 }
@@ -139,7 +154,10 @@ impl<T: Payload> Follow<T> {
                 self.fed = false;
                 self.check();
             }
-            Err(e) => self.say(format!("`{}` not open yet ({e}); trying again", self.service)),
+            Err(e) => self.say(format!(
+                "`{}` not open yet ({e}); trying again",
+                self.service
+            )),
         }
     }
 
@@ -181,7 +199,11 @@ impl Pub {
     }
 }
 
-fn open_session(cfg: zenoh::Config, b: &BridgeConfig, stop: &AtomicBool) -> Result<Option<zenoh::Session>, String> {
+fn open_session(
+    cfg: zenoh::Config,
+    b: &BridgeConfig,
+    stop: &AtomicBool,
+) -> Result<Option<zenoh::Session>, String> {
     let mut said = None;
     while !stop.load(Ordering::Relaxed) {
         match zenoh::open(cfg.clone()).wait() {
@@ -189,7 +211,10 @@ fn open_session(cfg: zenoh::Config, b: &BridgeConfig, stop: &AtomicBool) -> Resu
             Err(e) => {
                 let e = e.to_string();
                 if said.as_ref() != Some(&e) {
-                    eprintln!("uhp-bridge: no Zenoh session yet (connect {:?}): {e}; trying again", b.connect);
+                    eprintln!(
+                        "uhp-bridge: no Zenoh session yet (connect {:?}): {e}; trying again",
+                        b.connect
+                    );
                     said = Some(e);
                 }
                 std::thread::sleep(Duration::from_millis(500));
@@ -222,17 +247,36 @@ fn real_main() -> Result<(), String> {
     for o in &p.outputs {
         let mut builder = session
             .declare_publisher(o.key.clone())
-            .congestion_control(if o.reliable { CongestionControl::Block } else { CongestionControl::Drop })
+            .congestion_control(if o.reliable {
+                CongestionControl::Block
+            } else {
+                CongestionControl::Drop
+            })
             .express(true);
         if o.ros2.is_none() {
             builder = builder.encoding(Encoding::APPLICATION_CDR.with_schema(o.type_name.clone()));
         }
         let publisher = builder.wait().map_err(|e| zerr("publisher", &o.key, e))?;
-        pubs.push(Pub { out: o.clone(), publisher, sequence: 0, sent: 0 });
+        pubs.push(Pub {
+            out: o.clone(),
+            publisher,
+            sequence: 0,
+            sent: 0,
+        });
     }
     let mut tokens = Vec::new();
-    for t in p.node_token.iter().chain(p.outputs.iter().filter_map(|o| o.ros2.as_ref().map(|r| &r.token))) {
-        tokens.push(session.liveliness().declare_token(t.clone()).wait().map_err(|e| zerr("liveliness token", t, e))?);
+    for t in p.node_token.iter().chain(
+        p.outputs
+            .iter()
+            .filter_map(|o| o.ros2.as_ref().map(|r| &r.token)),
+    ) {
+        tokens.push(
+            session
+                .liveliness()
+                .declare_token(t.clone())
+                .wait()
+                .map_err(|e| zerr("liveliness token", t, e))?,
+        );
     }
     let mut queryables = Vec::new();
     for s in &p.schemas {
@@ -240,7 +284,10 @@ fn real_main() -> Result<(), String> {
         let q = session
             .declare_queryable(s.key.clone())
             .callback(move |q| {
-                let _ = q.reply(key.clone(), text.clone()).encoding(Encoding::TEXT_PLAIN.with_schema("ros2msg")).wait();
+                let _ = q
+                    .reply(key.clone(), text.clone())
+                    .encoding(Encoding::TEXT_PLAIN.with_schema("ros2msg"))
+                    .wait();
             })
             .wait()
             .map_err(|e| zerr("queryable", &s.key, e))?;
@@ -248,15 +295,26 @@ fn real_main() -> Result<(), String> {
     }
     eprintln!(
         "uhp-bridge: Zenoh session {zid} ({:?}, connect {:?}, listen {:?}); {} outputs:",
-        b.mode, b.connect, b.listen, pubs.len()
+        b.mode,
+        b.connect,
+        b.listen,
+        pubs.len()
     );
     for p in &pubs {
         eprintln!(
             "uhp-bridge:   {} ({}, {:.1} Hz, {})",
             p.out.key,
             p.out.type_name,
-            if p.out.content == Content::Diagnostics { 1.0 } else { cycle_hz / p.out.every as f64 },
-            if p.out.reliable { "reliable" } else { "best effort" }
+            if p.out.content == Content::Diagnostics {
+                1.0
+            } else {
+                cycle_hz / p.out.every as f64
+            },
+            if p.out.reliable {
+                "reliable"
+            } else {
+                "best effort"
+            }
         );
     }
 
@@ -264,7 +322,8 @@ fn real_main() -> Result<(), String> {
     let root = Iceoryx2Root::from_setting(o.iceoryx2_root.as_deref());
     let qos = Qos::of(o);
     let mut estimates = Follow::<EstimateMessage>::new(o.service.clone(), qos, root.clone());
-    let mut diagnostics = Follow::<DiagnosticsMessage>::new(diagnostics_service(&o.service), qos.diagnostics(), root);
+    let mut diagnostics =
+        Follow::<DiagnosticsMessage>::new(diagnostics_service(&o.service), qos.diagnostics(), root);
     let mut totals = Totals::default();
     let mut buf = Vec::with_capacity(1024);
     let start = Instant::now();
@@ -293,11 +352,22 @@ fn real_main() -> Result<(), String> {
                     }
                     Content::Wrench => {
                         encoded = false;
-                        encode_wrench_stamped(&mut buf, m.header.t_close_ns, &b.ros2.frame_id, m.estimate.f_cn, [0.0; 3]);
+                        encode_wrench_stamped(
+                            &mut buf,
+                            m.header.t_close_ns,
+                            &b.ros2.frame_id,
+                            m.estimate.f_cn,
+                            [0.0; 3],
+                        );
                     }
                     Content::Point => {
                         encoded = false;
-                        encode_point_stamped(&mut buf, m.header.t_close_ns, &b.ros2.frame_id, m.estimate.x_cn);
+                        encode_point_stamped(
+                            &mut buf,
+                            m.header.t_close_ns,
+                            &b.ros2.frame_id,
+                            m.estimate.x_cn,
+                        );
                     }
                     Content::Diagnostics => unreachable!("skipped above"),
                 }
@@ -305,10 +375,16 @@ fn real_main() -> Result<(), String> {
             }
         })?;
         window += n as u64;
-        diagnostics.poll(&mut |m: &DiagnosticsMessage| match m.bytes().filter(|b| decode_diagnostics(b).is_ok()) {
+        diagnostics.poll(&mut |m: &DiagnosticsMessage| match m
+            .bytes()
+            .filter(|b| decode_diagnostics(b).is_ok())
+        {
             Some(bytes) => {
                 totals.diagnostics += 1;
-                for p in pubs.iter_mut().filter(|p| p.out.content == Content::Diagnostics) {
+                for p in pubs
+                    .iter_mut()
+                    .filter(|p| p.out.content == Content::Diagnostics)
+                {
                     p.put(bytes, &mut totals);
                 }
             }

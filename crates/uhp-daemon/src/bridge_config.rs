@@ -130,11 +130,13 @@ pub const MAX_DEPTH: u32 = 10_000;
 /// without its `?metadata` / `#config` suffixes).
 fn endpoint_addr(e: &str) -> Result<(&str, &str), String> {
     let e = e.split(['?', '#']).next().unwrap_or(e);
-    let (proto, addr) = e
-        .split_once('/')
-        .ok_or_else(|| format!("`{e}`: an endpoint is PROTOCOL/HOST:PORT, e.g. tcp/127.0.0.1:7447"))?;
+    let (proto, addr) = e.split_once('/').ok_or_else(|| {
+        format!("`{e}`: an endpoint is PROTOCOL/HOST:PORT, e.g. tcp/127.0.0.1:7447")
+    })?;
     if !["tcp", "tls", "udp", "quic"].contains(&proto) {
-        return Err(format!("`{e}`: protocol `{proto}` is not tcp, tls, udp or quic"));
+        return Err(format!(
+            "`{e}`: protocol `{proto}` is not tcp, tls, udp or quic"
+        ));
     }
     let (host, port) = addr
         .rsplit_once(':')
@@ -154,7 +156,11 @@ fn ros_token_problem(t: &str) -> Option<String> {
         && !t.starts_with(|c: char| c.is_ascii_digit())
         && t.chars().all(|c| c.is_ascii_alphanumeric() || c == '_')
         && !t.contains("__");
-    (!ok).then(|| format!("`{t}` is not a ROS 2 name (letters, digits, single `_`, not starting with a digit)"))
+    (!ok).then(|| {
+        format!(
+            "`{t}` is not a ROS 2 name (letters, digits, single `_`, not starting with a digit)"
+        )
+    })
 }
 
 impl ClassConfig {
@@ -162,7 +168,10 @@ impl ClassConfig {
         crate::stream::Decimation::new(cycle_hz, self.rate_hz)
             .map_err(|e| (format!("{key}.rate_hz"), e.to_string()))?;
         if !(1..=MAX_DEPTH).contains(&self.depth) {
-            return Err((format!("{key}.depth"), format!("must be in 1..={MAX_DEPTH}, got {}", self.depth)));
+            return Err((
+                format!("{key}.depth"),
+                format!("must be in 1..={MAX_DEPTH}, got {}", self.depth),
+            ));
         }
         Ok(())
     }
@@ -184,23 +193,39 @@ impl BridgeConfig {
             }
         }
         if self.mode == ZenohMode::Client && !self.listen.is_empty() {
-            return Err(("bridge.listen".into(), "a Zenoh client listens on nothing: set mode = \"peer\"".into()));
+            return Err((
+                "bridge.listen".into(),
+                "a Zenoh client listens on nothing: set mode = \"peer\"".into(),
+            ));
         }
-        if self.mode == ZenohMode::Client && self.connect.is_empty() && self.zenoh_config.is_none() {
-            return Err(("bridge.connect".into(), "a Zenoh client needs a router to connect to".into()));
+        if self.mode == ZenohMode::Client && self.connect.is_empty() && self.zenoh_config.is_none()
+        {
+            return Err((
+                "bridge.connect".into(),
+                "a Zenoh client needs a router to connect to".into(),
+            ));
         }
         if let Some(p) = &self.zenoh_config {
             if !p.is_absolute() {
-                return Err(("bridge.zenoh_config".into(), "must be an absolute path".into()));
+                return Err((
+                    "bridge.zenoh_config".into(),
+                    "must be an absolute path".into(),
+                ));
             }
         }
         self.plain.validate("bridge.plain", cycle_hz)?;
         let r = &self.ros2;
         if r.domain_id > MAX_DOMAIN_ID {
-            return Err(("bridge.ros2.domain_id".into(), format!("must be in 0..={MAX_DOMAIN_ID}, got {}", r.domain_id)));
+            return Err((
+                "bridge.ros2.domain_id".into(),
+                format!("must be in 0..={MAX_DOMAIN_ID}, got {}", r.domain_id),
+            ));
         }
         if !r.namespace.starts_with('/') || (r.namespace.len() > 1 && r.namespace.ends_with('/')) {
-            return Err(("bridge.ros2.namespace".into(), "must start with `/` and not end with one (\"/\" or \"/lab/uhp1\")".into()));
+            return Err((
+                "bridge.ros2.namespace".into(),
+                "must start with `/` and not end with one (\"/\" or \"/lab/uhp1\")".into(),
+            ));
         }
         for t in r.namespace.split('/').filter(|t| !t.is_empty()) {
             if let Some(m) = ros_token_problem(t) {
@@ -211,7 +236,10 @@ impl BridgeConfig {
             return Err(("bridge.ros2.node_name".into(), m));
         }
         if r.frame_id.is_empty() || r.frame_id.chars().any(|c| c.is_control()) {
-            return Err(("bridge.ros2.frame_id".into(), "must be a non-empty printable name".into()));
+            return Err((
+                "bridge.ros2.frame_id".into(),
+                "must be a non-empty printable name".into(),
+            ));
         }
         r.estimate.validate("bridge.ros2.estimate", cycle_hz)?;
         r.geometry.validate("bridge.ros2.geometry", cycle_hz)?;
@@ -244,11 +272,17 @@ mod tests {
     #[test]
     fn listening_beyond_the_loopback_must_be_asked_for() {
         let base = "[bridge]\nmode = \"peer\"\n";
-        check(&format!("{base}listen = [\"tcp/127.0.0.1:7447\", \"tcp/[::1]:7448\"]")).unwrap();
+        check(&format!(
+            "{base}listen = [\"tcp/127.0.0.1:7447\", \"tcp/[::1]:7448\"]"
+        ))
+        .unwrap();
         let e = check(&format!("{base}listen = [\"tcp/0.0.0.0:7447\"]")).unwrap_err();
         assert_eq!(e.0, "bridge.listen");
         assert!(e.1.contains("listen_beyond_loopback"), "{}", e.1);
-        check(&format!("{base}listen = [\"tcp/0.0.0.0:7447\"]\nlisten_beyond_loopback = true")).unwrap();
+        check(&format!(
+            "{base}listen = [\"tcp/0.0.0.0:7447\"]\nlisten_beyond_loopback = true"
+        ))
+        .unwrap();
         let e = check("[bridge]\nlisten = [\"tcp/127.0.0.1:7447\"]").unwrap_err();
         assert!(e.1.contains("peer"), "{}", e.1);
     }
@@ -257,20 +291,45 @@ mod tests {
     fn bad_values_name_their_key() {
         for (t, key) in [
             ("[bridge]\nconnect = [\"127.0.0.1:7447\"]", "bridge.connect"),
-            ("[bridge]\nconnect = [\"tcp/127.0.0.1:99999\"]", "bridge.connect"),
+            (
+                "[bridge]\nconnect = [\"tcp/127.0.0.1:99999\"]",
+                "bridge.connect",
+            ),
             ("[bridge]\nconnect = [\"http/h:1\"]", "bridge.connect"),
             ("[bridge.plain]\nrate_hz = 0", "bridge.plain.rate_hz"),
             ("[bridge.plain]\nrate_hz = 2000", "bridge.plain.rate_hz"),
             ("[bridge.ros2]\ndomain_id = 233", "bridge.ros2.domain_id"),
-            ("[bridge.ros2]\nnamespace = \"lab\"", "bridge.ros2.namespace"),
-            ("[bridge.ros2]\nnamespace = \"/lab/2uhp\"", "bridge.ros2.namespace"),
-            ("[bridge.ros2]\nnode_name = \"uhp-bridge\"", "bridge.ros2.node_name"),
-            ("[bridge.ros2.geometry]\ndepth = 0", "bridge.ros2.geometry.depth"),
-            ("[bridge]\nzenoh_config = \"zenoh.json5\"", "bridge.zenoh_config"),
+            (
+                "[bridge.ros2]\nnamespace = \"lab\"",
+                "bridge.ros2.namespace",
+            ),
+            (
+                "[bridge.ros2]\nnamespace = \"/lab/2uhp\"",
+                "bridge.ros2.namespace",
+            ),
+            (
+                "[bridge.ros2]\nnode_name = \"uhp-bridge\"",
+                "bridge.ros2.node_name",
+            ),
+            (
+                "[bridge.ros2.geometry]\ndepth = 0",
+                "bridge.ros2.geometry.depth",
+            ),
+            (
+                "[bridge]\nzenoh_config = \"zenoh.json5\"",
+                "bridge.zenoh_config",
+            ),
         ] {
-            let t = if t.starts_with("[bridge]") { t.to_string() } else { format!("[bridge]\n{t}") };
+            let t = if t.starts_with("[bridge]") {
+                t.to_string()
+            } else {
+                format!("[bridge]\n{t}")
+            };
             assert_eq!(check(&t).unwrap_err().0, key, "{t}");
         }
-        assert!(check("[bridge]\nport = 1").unwrap_err().1.contains("unknown field"));
+        assert!(check("[bridge]\nport = 1")
+            .unwrap_err()
+            .1
+            .contains("unknown field"));
     }
 }

@@ -646,8 +646,8 @@ impl Config {
         // The bridge's defaults (full rate at 1 kHz) need not fit a bus of
         // another rate the file never meant for the bridge: only a written
         // [bridge] table is checked against the cycle rate.
-        let has_bridge = toml::from_str::<toml::Table>(&self.text)
-            .map_or(true, |t| t.contains_key("bridge"));
+        let has_bridge =
+            toml::from_str::<toml::Table>(&self.text).map_or(true, |t| t.contains_key("bridge"));
         if has_bridge {
             self.bridge.validate(1e6 / b.period_us as f64)?;
         }

@@ -51,7 +51,9 @@ pub enum DaemonError {
     System(String),
     /// A replay in which not one CAN frame could be read (a file in another
     /// format); no log is kept.
-    #[error("{input}: no CAN frame could be read ({malformed} malformed item(s){first}){expected}")]
+    #[error(
+        "{input}: no CAN frame could be read ({malformed} malformed item(s){first}){expected}"
+    )]
     NoFrames {
         input: String,
         malformed: u64,
@@ -112,10 +114,11 @@ impl Pipeline {
         let root = Iceoryx2Root::from_setting(c.outputs.iceoryx2_root.as_deref());
         crate::ipc_root::check_root(&root)
             .map_err(|e| c.error_at("outputs.iceoryx2_root", e.to_string()))?;
-        if let (SourceKind::Candump | SourceKind::Mcap, Some(path)) = (c.source.kind, c.source_path()) {
-            std::fs::metadata(&path).map_err(|e| {
-                c.error_at("source.path", format!("{}: {e}", path.display()))
-            })?;
+        if let (SourceKind::Candump | SourceKind::Mcap, Some(path)) =
+            (c.source.kind, c.source_path())
+        {
+            std::fs::metadata(&path)
+                .map_err(|e| c.error_at("source.path", format!("{}: {e}", path.display())))?;
         }
         Ok(())
     }
@@ -565,11 +568,17 @@ pub fn run(
                 asm.counters.malformed_input += 1;
                 asm.flag_next(cf::MALFORMED_INPUT);
                 if first_malformed.is_none() {
-                    let at = source.position().map(|p| format!("at {p}: ")).unwrap_or_default();
+                    let at = source
+                        .position()
+                        .map(|p| format!("at {p}: "))
+                        .unwrap_or_default();
                     first_malformed = Some(format!("{at}{why}"));
                 }
                 if malformed_reported < 10 {
-                    let at = source.position().map(|p| format!("{p}: ")).unwrap_or_default();
+                    let at = source
+                        .position()
+                        .map(|p| format!("{p}: "))
+                        .unwrap_or_default();
                     // The first one also says what the input should be.
                     let expected = match source.expected_format() {
                         Some(e) if malformed_reported == 0 => format!(" ({e})"),

@@ -359,7 +359,10 @@ pub fn subscriber_config(root: &Iceoryx2Root) -> Result<Config, PublishError> {
         return Err(error(
             root,
             "no daemon runs in this root",
-            format!("the prefix of {} is gone (the daemon stopped)", file.display()),
+            format!(
+                "the prefix of {} is gone (the daemon stopped)",
+                file.display()
+            ),
         ));
     }
     Ok(config)

@@ -10,8 +10,8 @@ use uhp_daemon::config::{Config, Pacing, SourceKind};
 use uhp_daemon::daemon::{run, DaemonError, Pipeline, RunOptions};
 use uhp_daemon::ipc_root::Iceoryx2Root;
 use uhp_daemon::publish::{EstimateSubscriber, Qos};
-use uhp_daemon::source::SourceError;
 use uhp_daemon::say;
+use uhp_daemon::source::SourceError;
 
 #[derive(Parser)]
 #[command(

@@ -323,7 +323,11 @@ fn a_replay_of_a_file_that_is_not_candump_l_fails_says_why_and_keeps_no_log() {
             let left: Vec<_> = std::fs::read_dir(&logs)
                 .map(|d| d.flatten().map(|e| e.path()).collect())
                 .unwrap_or_default();
-            assert!(left.is_empty(), "{name}: files left in {}: {left:?}", logs.display());
+            assert!(
+                left.is_empty(),
+                "{name}: files left in {}: {left:?}",
+                logs.display()
+            );
         }
     }
     assert_eq!(

@@ -3,8 +3,8 @@
 
 mod common;
 use common::*;
-use std::process::Command;
 use std::os::unix::fs::PermissionsExt;
+use std::process::Command;
 
 fn check(text: &str) -> (bool, String) {
     let dir = scratch(&format!(
@@ -38,7 +38,10 @@ fn shipped_configs_are_valid() {
         let moved = text
             .replace(
                 "iceoryx2_root = \"/run/uhp-daemon/iceoryx2\"",
-                &format!("iceoryx2_root = \"{}\"", scratch_dir.join("iceoryx2").display()),
+                &format!(
+                    "iceoryx2_root = \"{}\"",
+                    scratch_dir.join("iceoryx2").display()
+                ),
             )
             .replace(
                 "dbc = \"uhp.dbc\"",
@@ -49,7 +52,11 @@ fn shipped_configs_are_valid() {
         std::fs::write(&p, moved).unwrap();
         p
     };
-    for f in [root.join("sim.toml"), socketcan, root.join("ident-excitation.toml")] {
+    for f in [
+        root.join("sim.toml"),
+        socketcan,
+        root.join("ident-excitation.toml"),
+    ] {
         let out = Command::new(bin())
             .args(["check-config", f.to_str().unwrap()])
             .output()
@@ -316,9 +323,18 @@ fn check_config_and_run_refuse_the_same_iceoryx2_roots() {
         (p(&group_writable), Some("is writable by group or others")),
         (p(&link), Some("is not a directory")),
         ("relative/iceoryx2".into(), Some("must be an absolute path")),
-        ("/nonexistent-uhp-parent/iceoryx2".into(), Some("cannot create the directory")),
-        (p(&dir.join("a-file/iceoryx2")), Some("cannot create the directory")),
-        ("/proc/uhp-iceoryx2".into(), Some("cannot create the directory")),
+        (
+            "/nonexistent-uhp-parent/iceoryx2".into(),
+            Some("cannot create the directory"),
+        ),
+        (
+            p(&dir.join("a-file/iceoryx2")),
+            Some("cannot create the directory"),
+        ),
+        (
+            "/proc/uhp-iceoryx2".into(),
+            Some("cannot create the directory"),
+        ),
         (p(&fresh), None),
     ];
     if root_user {
@@ -353,7 +369,14 @@ fn check_config_and_run_refuse_the_same_iceoryx2_roots() {
             wrong.push(format!("check-config created {}", fresh.display()));
         }
         let run = Command::new(bin())
-            .args(["run", "--config", cfg.to_str().unwrap(), "--duration", "0.2", "-q"])
+            .args([
+                "run",
+                "--config",
+                cfg.to_str().unwrap(),
+                "--duration",
+                "0.2",
+                "-q",
+            ])
             .output()
             .unwrap();
         let check_err = String::from_utf8_lossy(&check.stderr).to_string();
@@ -408,7 +431,10 @@ fn a_path_that_cannot_be_read_names_its_key() {
             && !err.contains(": :"),
         "{err}"
     );
-    assert!(err.contains("example configuration"), "no pointer to an example: {err}");
+    assert!(
+        err.contains("example configuration"),
+        "no pointer to an example: {err}"
+    );
 
     let dbc = dbc_path();
     let (ok, err) = check(&format!(

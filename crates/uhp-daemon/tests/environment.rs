@@ -137,9 +137,9 @@ fn replay_damaged(tag: &str, damage: impl Fn(&mut Vec<u8>)) -> (Log, Log, Counte
 use uhp_daemon::config::{Config, Pacing};
 use uhp_daemon::daemon::{run, Pipeline, RunOptions};
 use uhp_daemon::diag::{cycle_flags as cf, Counters};
+use uhp_daemon::frame::CanFrame;
 use uhp_daemon::source::mcap_replay::McapFeed;
 use uhp_daemon::source::Paced;
-use uhp_daemon::frame::CanFrame;
 
 fn can_channel(bytes: &[u8]) -> u16 {
     let s = mcap::Summary::read(bytes).unwrap().unwrap();
@@ -187,7 +187,10 @@ fn a_corrupt_chunk_is_skipped_and_the_intact_rest_replayed() {
     // held more cycles than the SYNC counter's span (240).
     let syncs = |f: &[CanFrame]| f.iter().filter(|f| f.id == 0x080 && !f.error).count() as u64;
     let skipped = syncs(&orig.frames) - syncs(&replay.frames);
-    eprintln!("the skipped chunk held {skipped} SYNCs; lost_sync {}", c.lost_sync);
+    eprintln!(
+        "the skipped chunk held {skipped} SYNCs; lost_sync {}",
+        c.lost_sync
+    );
     assert_eq!(c.lost_sync, skipped);
     // The cycles around the gap say so: the one open when the chunk was
     // skipped (or the next) is flagged malformed, the next SYNC a gap.

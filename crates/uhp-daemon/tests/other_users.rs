@@ -29,7 +29,11 @@ fn shm_entries(prefix: &str) -> Vec<(String, u32)> {
 fn prefix_of(root: &Path) -> Option<String> {
     let text = std::fs::read_to_string(root.join("iceoryx2.toml")).ok()?;
     let line = text.lines().find(|l| l.starts_with("prefix = "))?;
-    Some(line.trim_start_matches("prefix = ").trim_matches('"').to_string())
+    Some(
+        line.trim_start_matches("prefix = ")
+            .trim_matches('"')
+            .to_string(),
+    )
 }
 
 #[test]
@@ -51,7 +55,14 @@ fn ten_starts_in_a_private_root_leave_no_shared_memory_and_none_is_open_to_other
     let mut prefixes: Vec<String> = Vec::new();
     for start in 0..10 {
         let mut child = Command::new(bin())
-            .args(["run", "--config", cfg.to_str().unwrap(), "--duration", "1", "-q"])
+            .args([
+                "run",
+                "--config",
+                cfg.to_str().unwrap(),
+                "--duration",
+                "1",
+                "-q",
+            ])
             .stdout(Stdio::null())
             .stderr(Stdio::piped())
             .spawn()
@@ -111,7 +122,10 @@ fn ten_starts_in_a_private_root_leave_no_shared_memory_and_none_is_open_to_other
         left.len()
     );
     let _ = std::fs::remove_dir_all(&root);
-    assert!(left.is_empty(), "left in /dev/shm after 10 starts: {left:?}");
+    assert!(
+        left.is_empty(),
+        "left in /dev/shm after 10 starts: {left:?}"
+    );
 }
 
 /// Which of `paths` the user `uid` can open for reading, and for writing
@@ -129,7 +143,11 @@ done; true"#;
         .gid(uid)
         .output()
         .unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     String::from_utf8_lossy(&out.stdout)
         .lines()
         .map(str::to_string)
@@ -151,7 +169,14 @@ fn another_user_can_open_none_of_the_daemons_shared_memory_nor_its_root() {
         "",
     );
     let child = Command::new(bin())
-        .args(["run", "--config", cfg.to_str().unwrap(), "--duration", "3", "-q"])
+        .args([
+            "run",
+            "--config",
+            cfg.to_str().unwrap(),
+            "--duration",
+            "3",
+            "-q",
+        ])
         .stdout(Stdio::null())
         .stderr(Stdio::piped())
         .spawn()
@@ -161,7 +186,10 @@ fn another_user_can_open_none_of_the_daemons_shared_memory_nor_its_root() {
         if let Some(p) = prefix_of(&root).filter(|p| shm_entries(p).len() >= 3) {
             break p;
         }
-        assert!(t0.elapsed() < Duration::from_secs(10), "no shared memory in the private root");
+        assert!(
+            t0.elapsed() < Duration::from_secs(10),
+            "no shared memory in the private root"
+        );
         std::thread::sleep(Duration::from_millis(20));
     };
     let mut paths: Vec<String> = shm_entries(&prefix)
@@ -177,7 +205,11 @@ fn another_user_can_open_none_of_the_daemons_shared_memory_nor_its_root() {
     let by_owner = opened_as(0, &paths);
     let by_nobody = opened_as(65534, &paths);
     let out = child.wait_with_output().unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     eprintln!(
         "{} objects of the daemon (shared memory, its root, iceoryx2.toml): the owner opened {}, nobody {}",
         paths.len(),
@@ -204,9 +236,20 @@ fn under_umask(cmd: &mut Command, umask: libc::mode_t) -> &mut Command {
 fn run_under_umask(dir: &Path, umask: libc::mode_t) {
     let cfg = write_config(dir, &service("log-mode"), "kind = \"sim\"", "", "");
     let mut cmd = Command::new(bin());
-    cmd.args(["run", "--config", cfg.to_str().unwrap(), "--duration", "0.3", "-q"]);
+    cmd.args([
+        "run",
+        "--config",
+        cfg.to_str().unwrap(),
+        "--duration",
+        "0.3",
+        "-q",
+    ]);
     let out = under_umask(&mut cmd, umask).output().unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
 }
 
 #[test]
@@ -227,6 +270,11 @@ fn log_files_are_0640_and_their_directory_0750_whatever_the_umask() {
         let o = under_umask(&mut cmd, umask).output().unwrap();
         assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
         let mode = std::fs::metadata(&out).unwrap().permissions().mode() & 0o7777;
-        assert_eq!(mode, 0o640, "umask {umask:03o}: recovered {}", out.display());
+        assert_eq!(
+            mode,
+            0o640,
+            "umask {umask:03o}: recovered {}",
+            out.display()
+        );
     }
 }

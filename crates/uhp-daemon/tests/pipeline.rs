@@ -314,7 +314,11 @@ fn simulated_frames_are_stamped_when_made_not_when_the_simulator_was_built() {
     opts.duration = Some(Duration::from_millis(300));
     run_daemon(&p, source, opts).unwrap();
     let log = read_log(&only_log(&dir));
-    assert!(log.estimates.len() > 100, "{} estimates", log.estimates.len());
+    assert!(
+        log.estimates.len() > 100,
+        "{} estimates",
+        log.estimates.len()
+    );
     // Stamps are whole microseconds: up to 1 us before the clock read.
     let early = log
         .estimates

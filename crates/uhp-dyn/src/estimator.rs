@@ -303,7 +303,9 @@ impl EstimatorConfig {
             ));
         }
         let hz = self.force_bank_hz;
-        if !(hz.iter().all(|v| v.is_finite() && *v > 0.0 && v * self.nominal_dt <= 0.2)
+        if !(hz
+            .iter()
+            .all(|v| v.is_finite() && *v > 0.0 && v * self.nominal_dt <= 0.2)
             && hz.windows(2).all(|w| w[0] < w[1]))
         {
             return Err(config_error(
@@ -332,7 +334,10 @@ impl EstimatorConfig {
             return Err(config_error("quasi_static_hz", "finite and >= 0"));
         }
         if let Some(name) = self.drift.invalid() {
-            return Err(config_error(name, "finite and positive, the deadband at most the threshold"));
+            return Err(config_error(
+                name,
+                "finite and positive, the deadband at most the threshold",
+            ));
         }
         if let Some(name) = self.stuck.invalid() {
             return Err(config_error(name, FINITE_POSITIVE));
@@ -682,7 +687,11 @@ fn cable_stiffness(
 /// The 1-sigma of F_Cn = J_Cn (J_Cn^T J_Cn)^-1 M a for independent errors
 /// of a's two coordinates of variances `var_a`: the root of the diagonal of
 /// L M diag(var_a) M^T L^T, L the lift (docs/model.md Sec. 8.4).
-fn f_cn_sigma(j_cn: &JacobianGram, m: &nalgebra::Matrix2<f64>, var_a: &Vector2<f64>) -> Vector3<f64> {
+fn f_cn_sigma(
+    j_cn: &JacobianGram,
+    m: &nalgebra::Matrix2<f64>,
+    var_a: &Vector2<f64>,
+) -> Vector3<f64> {
     let mut var = Vector3::zeros();
     for i in 0..2 {
         match j_cn.lift(&(m.column(i) * libm::sqrt(var_a[i]))) {
@@ -862,7 +871,12 @@ impl Estimator {
                 let b = &mut self.force_bank;
                 if b.is_initialized() {
                     for i in 0..2 {
-                        b.predict(i, dt, self.accel_model.accel[i], self.accel_model.stiffness[i]);
+                        b.predict(
+                            i,
+                            dt,
+                            self.accel_model.accel[i],
+                            self.accel_model.stiffness[i],
+                        );
                     }
                     let mut ok = true;
                     for (q, sigma) in measurements.iter().flatten() {

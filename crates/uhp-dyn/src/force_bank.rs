@@ -392,7 +392,10 @@ mod tests {
         }
         let exact = chain_noise(dt, dt);
         for (a, b) in q.iter().zip(exact.iter()) {
-            assert!((a - b).abs() <= 1e-6 * b.abs().max(1e-30), "{a} against {b}");
+            assert!(
+                (a - b).abs() <= 1e-6 * b.abs().max(1e-30),
+                "{a} against {b}"
+            );
         }
     }
 

@@ -88,7 +88,11 @@ fn the_force_error_bars_cover_the_error() {
             if k < 2000 {
                 continue;
             }
-            assert!(!e.flags().intersects(Flags::UNTRUSTED), "flags {:#x} at {k}", e.flags);
+            assert!(
+                !e.flags().intersects(Flags::UNTRUSTED),
+                "flags {:#x} at {k}",
+                e.flags
+            );
             for j in 0..3 {
                 let d = (e.f_cn[j] - st.truth.f_cn_observable[j]).abs();
                 if e.f_cn_sigma[j].is_nan() {

@@ -12,7 +12,16 @@ fn without_config_the_example_is_used_outside_a_checkout() {
     std::fs::create_dir_all(&dir).unwrap();
     let out = Command::new(env!("CARGO_BIN_EXE_uhp-fleet"))
         .current_dir(&dir)
-        .args(["--out", "fleet", "--robots", "1", "--patients", "1", "--weeks", "1"])
+        .args([
+            "--out",
+            "fleet",
+            "--robots",
+            "1",
+            "--patients",
+            "1",
+            "--weeks",
+            "1",
+        ])
         .args(["--sessions-per-week", "1", "--seconds", "1", "--no-cut"])
         .output()
         .unwrap();

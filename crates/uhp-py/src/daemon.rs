@@ -179,9 +179,7 @@ fn pipeline(config: Option<&Path>) -> PyResult<Pipeline> {
 pub fn write_example_config(directory: PathBuf) -> PyResult<String> {
     uhp_daemon::example::write(&directory)
         .map(|p| p.display().to_string())
-        .map_err(|e| {
-            pyo3::exceptions::PyOSError::new_err(format!("{}: {e}", directory.display()))
-        })
+        .map_err(|e| pyo3::exceptions::PyOSError::new_err(format!("{}: {e}", directory.display())))
 }
 
 /// The `[params]`, `[estimator]` and `[sim]` tables of a daemon configuration

@@ -11,18 +11,39 @@ pub const WRENCH_STAMPED: &str = "geometry_msgs/msg/WrenchStamped";
 /// they are not part of the hash).
 const STANDARD: [(&str, &str); 7] = [
     ("builtin_interfaces/msg/Time", "int32 sec\nuint32 nanosec\n"),
-    ("std_msgs/msg/Header", "builtin_interfaces/Time stamp\nstring frame_id\n"),
-    ("geometry_msgs/msg/Point", "float64 x\nfloat64 y\nfloat64 z\n"),
-    ("geometry_msgs/msg/Vector3", "float64 x\nfloat64 y\nfloat64 z\n"),
-    ("geometry_msgs/msg/Wrench", "geometry_msgs/Vector3 force\ngeometry_msgs/Vector3 torque\n"),
-    (POINT_STAMPED, "std_msgs/Header header\ngeometry_msgs/Point point\n"),
-    (WRENCH_STAMPED, "std_msgs/Header header\ngeometry_msgs/Wrench wrench\n"),
+    (
+        "std_msgs/msg/Header",
+        "builtin_interfaces/Time stamp\nstring frame_id\n",
+    ),
+    (
+        "geometry_msgs/msg/Point",
+        "float64 x\nfloat64 y\nfloat64 z\n",
+    ),
+    (
+        "geometry_msgs/msg/Vector3",
+        "float64 x\nfloat64 y\nfloat64 z\n",
+    ),
+    (
+        "geometry_msgs/msg/Wrench",
+        "geometry_msgs/Vector3 force\ngeometry_msgs/Vector3 torque\n",
+    ),
+    (
+        POINT_STAMPED,
+        "std_msgs/Header header\ngeometry_msgs/Point point\n",
+    ),
+    (
+        WRENCH_STAMPED,
+        "std_msgs/Header header\ngeometry_msgs/Wrench wrench\n",
+    ),
 ];
 
 /// The `.msg` text of `uhp_msgs/msg/Estimate` and `uhp_msgs/msg/Diagnostics`:
 /// the MCAP log's schemas, as shipped in the `uhp_msgs` package.
 pub fn uhp_msgs() -> [(&'static str, String); 2] {
-    [(SCHEMA_ESTIMATE, estimate_msg()), (SCHEMA_DIAGNOSTICS, diagnostics_msg())]
+    [
+        (SCHEMA_ESTIMATE, estimate_msg()),
+        (SCHEMA_DIAGNOSTICS, diagnostics_msg()),
+    ]
 }
 
 /// Every type the bridge publishes and those they refer to.
@@ -75,14 +96,36 @@ mod tests {
     fn standard_type_hashes_are_those_rosidl_computes() {
         let lib = library().unwrap();
         for (name, hash) in [
-            ("builtin_interfaces/msg/Time", "b106235e25a4c5ed35098aa0a61a3ee9c9b18d197f398b0e4206cea9acf9c197"),
-            ("geometry_msgs/msg/Point", "6963084842a9b04494d6b2941d11444708d892da2f4b09843b9c43f42a7f6881"),
-            ("std_msgs/msg/Header", "f49fb3ae2cf070f793645ff749683ac6b06203e41c891e17701b1cb597ce6a01"),
-            ("geometry_msgs/msg/Wrench", "018e8519d57c16adbe97c9fe1460ef21fec7e31bc541de3d653a35895677ce52"),
-            (WRENCH_STAMPED, "8dc3deaf06b2ab281f9f9a742a8961c328ca7cec16e3fd6586d3a5c83fa78f77"),
-            (POINT_STAMPED, "4c0296af86e01e562e9e0405d138a01537247580076c58ea38d7923ac1045897"),
+            (
+                "builtin_interfaces/msg/Time",
+                "b106235e25a4c5ed35098aa0a61a3ee9c9b18d197f398b0e4206cea9acf9c197",
+            ),
+            (
+                "geometry_msgs/msg/Point",
+                "6963084842a9b04494d6b2941d11444708d892da2f4b09843b9c43f42a7f6881",
+            ),
+            (
+                "std_msgs/msg/Header",
+                "f49fb3ae2cf070f793645ff749683ac6b06203e41c891e17701b1cb597ce6a01",
+            ),
+            (
+                "geometry_msgs/msg/Wrench",
+                "018e8519d57c16adbe97c9fe1460ef21fec7e31bc541de3d653a35895677ce52",
+            ),
+            (
+                WRENCH_STAMPED,
+                "8dc3deaf06b2ab281f9f9a742a8961c328ca7cec16e3fd6586d3a5c83fa78f77",
+            ),
+            (
+                POINT_STAMPED,
+                "4c0296af86e01e562e9e0405d138a01537247580076c58ea38d7923ac1045897",
+            ),
         ] {
-            assert_eq!(lib.type_hash(name).unwrap(), format!("RIHS01_{hash}"), "{name}");
+            assert_eq!(
+                lib.type_hash(name).unwrap(),
+                format!("RIHS01_{hash}"),
+                "{name}"
+            );
         }
     }
 
@@ -100,7 +143,12 @@ mod tests {
         assert_eq!(t.fields.len(), record.len());
         for (f, r) in t.fields.iter().zip(&record) {
             assert_eq!(f.name, r.name);
-            assert_eq!(f.ty.capacity, if r.count == 1 { 0 } else { r.count as u64 }, "{}", r.name);
+            assert_eq!(
+                f.ty.capacity,
+                if r.count == 1 { 0 } else { r.count as u64 },
+                "{}",
+                r.name
+            );
             let base = f.ty.type_id % 48;
             let want = match r.elem {
                 uhp_dyn::record::Elem::F64 => 11,
@@ -116,7 +164,8 @@ mod tests {
 
     #[test]
     fn the_shipped_msg_files_are_the_generated_ones() {
-        let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../packaging/ros2/uhp_msgs/msg");
+        let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("../../packaging/ros2/uhp_msgs/msg");
         for (name, text) in uhp_msgs() {
             let file = dir.join(format!("{}.msg", name.rsplit('/').next().unwrap()));
             if std::env::var_os("UHP_WRITE_MSGS").is_some() {
@@ -124,7 +173,12 @@ mod tests {
             }
             let shipped = std::fs::read_to_string(&file)
                 .unwrap_or_else(|e| panic!("{}: {e}", file.display()));
-            assert_eq!(shipped, text, "{} is out of date: UHP_WRITE_MSGS=1 cargo test -p uhp-ros2 rewrites it", file.display());
+            assert_eq!(
+                shipped,
+                text,
+                "{} is out of date: UHP_WRITE_MSGS=1 cargo test -p uhp-ros2 rewrites it",
+                file.display()
+            );
         }
     }
 
@@ -136,18 +190,30 @@ mod tests {
         for (name, _) in uhp_msgs() {
             text += &format!("{name} {}\n", lib.type_hash(name).unwrap());
         }
-        let file = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../packaging/ros2/uhp_msgs/type_hashes.txt");
+        let file = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("../../packaging/ros2/uhp_msgs/type_hashes.txt");
         if std::env::var_os("UHP_WRITE_MSGS").is_some() {
             std::fs::write(&file, &text).unwrap();
         }
-        let shipped = std::fs::read_to_string(&file).unwrap_or_else(|e| panic!("{}: {e}", file.display()));
-        assert_eq!(shipped, text, "{} is out of date: UHP_WRITE_MSGS=1 cargo test -p uhp-ros2 rewrites it", file.display());
+        let shipped =
+            std::fs::read_to_string(&file).unwrap_or_else(|e| panic!("{}: {e}", file.display()));
+        assert_eq!(
+            shipped,
+            text,
+            "{} is out of date: UHP_WRITE_MSGS=1 cargo test -p uhp-ros2 rewrites it",
+            file.display()
+        );
     }
 
     #[test]
     fn geometry_cdr_has_the_header_then_the_values() {
         let mut b = Vec::new();
-        encode_point_stamped(&mut b, 1_700_000_000_123_456_789, "uhp_base", [1.0, 2.0, 3.0]);
+        encode_point_stamped(
+            &mut b,
+            1_700_000_000_123_456_789,
+            "uhp_base",
+            [1.0, 2.0, 3.0],
+        );
         // Encapsulation header (4), then the payload, aligned from its own
         // start: sec(4) + nanosec(4) + len(4) + "uhp_base\0"(9) = 21,
         // padded to 24 for the doubles, 3 x 8.

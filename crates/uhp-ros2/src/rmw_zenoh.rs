@@ -37,8 +37,16 @@ pub struct Qos {
 impl Qos {
     /// The QoS chunk of a liveliness token.
     pub fn key(&self) -> String {
-        let rel = if self.reliable { String::new() } else { RELIABILITY_BEST_EFFORT.to_string() };
-        let depth = if self.depth == DEFAULT_DEPTH { String::new() } else { self.depth.to_string() };
+        let rel = if self.reliable {
+            String::new()
+        } else {
+            RELIABILITY_BEST_EFFORT.to_string()
+        };
+        let depth = if self.depth == DEFAULT_DEPTH {
+            String::new()
+        } else {
+            self.depth.to_string()
+        };
         format!("{rel}::,{depth}:,:,:,,")
     }
 }
@@ -158,14 +166,27 @@ mod tests {
             type_name: "uhp_msgs/msg/Estimate".into(),
             type_hash: "RIHS01_00".into(),
         };
-        assert_eq!(t.data_key(), "3/uhp/estimate/uhp_msgs::msg::dds_::Estimate_/RIHS01_00");
+        assert_eq!(
+            t.data_key(),
+            "3/uhp/estimate/uhp_msgs::msg::dds_::Estimate_/RIHS01_00"
+        );
         assert_eq!(n.token(), "@ros2_lv/3/a1b2/0/0/NN/%/%/uhp_bridge");
         assert_eq!(
             n.publisher_token(2, &t, Qos { reliable: false, depth: 10 }),
             "@ros2_lv/3/a1b2/0/2/MP/%/%/uhp_bridge/%uhp%estimate/uhp_msgs::msg::dds_::Estimate_/RIHS01_00/2::,10:,:,:,,"
         );
-        assert_eq!(Qos { reliable: true, depth: DEFAULT_DEPTH }.key(), "::,:,:,:,,");
-        let ns = Node { namespace: "/lab/uhp1".into(), ..node() };
+        assert_eq!(
+            Qos {
+                reliable: true,
+                depth: DEFAULT_DEPTH
+            }
+            .key(),
+            "::,:,:,:,,"
+        );
+        let ns = Node {
+            namespace: "/lab/uhp1".into(),
+            ..node()
+        };
         assert_eq!(ns.topic_name("uhp/x_cn"), "/lab/uhp1/uhp/x_cn");
         assert_eq!(ns.token(), "@ros2_lv/3/a1b2/0/0/NN/%/%lab%uhp1/uhp_bridge");
     }

@@ -68,8 +68,13 @@ pub enum MsgError {
 impl core::fmt::Display for MsgError {
     fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
         match self {
-            MsgError::Syntax { line, text } => write!(f, "line {line}: `{text}` is not `TYPE NAME` or `TYPE[N] NAME`"),
-            MsgError::Name { line, name } => write!(f, "line {line}: `{name}` is not a ROS 2 field name"),
+            MsgError::Syntax { line, text } => write!(
+                f,
+                "line {line}: `{text}` is not `TYPE NAME` or `TYPE[N] NAME`"
+            ),
+            MsgError::Name { line, name } => {
+                write!(f, "line {line}: `{name}` is not a ROS 2 field name")
+            }
             MsgError::Unknown(t) => write!(f, "type `{t}` is not described"),
         }
     }
@@ -103,18 +108,27 @@ impl TypeDescription {
             if l.is_empty() {
                 continue;
             }
-            let syntax = || MsgError::Syntax { line, text: raw.to_string() };
+            let syntax = || MsgError::Syntax {
+                line,
+                text: raw.to_string(),
+            };
             let mut words = l.split_whitespace();
             let (ty, name) = match (words.next(), words.next(), words.next()) {
                 (Some(t), Some(n), None) => (t, n),
                 _ => return Err(syntax()),
             };
             if !is_name(name) {
-                return Err(MsgError::Name { line, name: name.to_string() });
+                return Err(MsgError::Name {
+                    line,
+                    name: name.to_string(),
+                });
             }
             let (base, capacity) = match ty.split_once('[') {
                 Some((b, n)) => {
-                    let n = n.strip_suffix(']').and_then(|n| n.parse::<u64>().ok()).filter(|n| *n > 0);
+                    let n = n
+                        .strip_suffix(']')
+                        .and_then(|n| n.parse::<u64>().ok())
+                        .filter(|n| *n > 0);
                     (b, n.ok_or_else(syntax)?)
                 }
                 None => (ty, 0),
@@ -132,7 +146,10 @@ impl TypeDescription {
                 },
             });
         }
-        Ok(TypeDescription { type_name: type_name.to_string(), fields })
+        Ok(TypeDescription {
+            type_name: type_name.to_string(),
+            fields,
+        })
     }
 
     /// The JSON object rosidl hashes (without default values).
@@ -147,7 +164,11 @@ impl TypeDescription {
                 )
             })
             .collect();
-        format!("{{\"type_name\": \"{}\", \"fields\": [{}]}}", self.type_name, fields.join(", "))
+        format!(
+            "{{\"type_name\": \"{}\", \"fields\": [{}]}}",
+            self.type_name,
+            fields.join(", ")
+        )
     }
 }
 
@@ -169,9 +190,15 @@ impl TypeLibrary {
 
     /// `name` and every type it refers to, directly or not, sorted by name.
     pub fn referenced(&self, name: &str) -> Result<Vec<&TypeDescription>, MsgError> {
-        let top = self.get(name).ok_or_else(|| MsgError::Unknown(name.into()))?;
+        let top = self
+            .get(name)
+            .ok_or_else(|| MsgError::Unknown(name.into()))?;
         let mut seen: Vec<&TypeDescription> = Vec::new();
-        let mut queue: Vec<String> = top.fields.iter().map(|f| f.ty.nested_type_name.clone()).collect();
+        let mut queue: Vec<String> = top
+            .fields
+            .iter()
+            .map(|f| f.ty.nested_type_name.clone())
+            .collect();
         while let Some(n) = queue.pop() {
             if n.is_empty() || seen.iter().any(|t| t.type_name == n) {
                 continue;
@@ -186,7 +213,9 @@ impl TypeLibrary {
 
     /// The RIHS01 hash of `name`: `RIHS01_` and 64 hex digits.
     pub fn type_hash(&self, name: &str) -> Result<String, MsgError> {
-        let top = self.get(name).ok_or_else(|| MsgError::Unknown(name.into()))?;
+        let top = self
+            .get(name)
+            .ok_or_else(|| MsgError::Unknown(name.into()))?;
         let refs: Vec<String> = self.referenced(name)?.iter().map(|t| t.json()).collect();
         let text = format!(
             "{{\"type_description\": {}, \"referenced_type_descriptions\": [{}]}}",

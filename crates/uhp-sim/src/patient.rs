@@ -130,7 +130,9 @@ impl PatientForce {
                     return Err("patient_force.step_delay");
                 }
                 let [lo, hi] = self.band;
-                if self.kind == ForceKind::Bursts && !(lo.is_finite() && hi.is_finite() && lo > 0.0 && hi >= lo) {
+                if self.kind == ForceKind::Bursts
+                    && !(lo.is_finite() && hi.is_finite() && lo > 0.0 && hi >= lo)
+                {
                     return Err("patient_force.band");
                 }
             }
@@ -369,7 +371,11 @@ mod tests {
             assert!(peak > 4.5 && peak <= 5.0 + 1e-12, "peak {peak}");
         }
         assert_eq!(
-            PatientForce { band: [0.0, 8.0], ..m }.validate(),
+            PatientForce {
+                band: [0.0, 8.0],
+                ..m
+            }
+            .validate(),
             Err("patient_force.band")
         );
     }

@@ -211,10 +211,7 @@ fn setup(v: &Variant, class: Class, seed: u64) -> (String, SimConfig) {
         }
         Class::HeldStill => "handle held at rest".to_string(),
     };
-    let label = format!(
-        "{label} (hand {} N/m, {} N s/m)",
-        v.stiffness, v.damping
-    );
+    let label = format!("{label} (hand {} N/m, {} N s/m)", v.stiffness, v.damping);
     (label, c)
 }
 

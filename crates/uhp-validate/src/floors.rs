@@ -67,12 +67,20 @@ pub fn parse_floors(text: &str) -> Result<HashMap<String, Floor>, FloorsError> {
             f.get(k)
                 .and_then(|v| v.trim().parse::<f64>().ok())
                 .filter(|v| v.is_finite() && *v > 0.0)
-                .ok_or_else(|| FloorsError::Line(i + 1, format!("column {k} is not a positive number")))
+                .ok_or_else(|| {
+                    FloorsError::Line(i + 1, format!("column {k} is not a positive number"))
+                })
         };
         let label = f
             .get(il)
             .ok_or_else(|| FloorsError::Line(i + 1, "no label".into()))?;
-        out.insert(label.clone(), Floor { pose: num(ip)?, all: num(ia)? });
+        out.insert(
+            label.clone(),
+            Floor {
+                pose: num(ip)?,
+                all: num(ia)?,
+            },
+        );
     }
     Ok(out)
 }
@@ -143,7 +151,11 @@ pub fn evaluate(sensor: Sensor, pts: &[ClassPatient], floors: &HashMap<String, F
             let (e, t) = simulate(pt.sim, sensor, SAMPLES);
             // f_cn_sigma is the error bar of f_cn, not of the observer's output.
             let reads_f_cn = !matches!(sensor, Sensor::Observer | Sensor::Custom(_, true));
-            let (cov, n) = if reads_f_cn { coverage(&e, &t, 2.0) } else { (0.0, 0) };
+            let (cov, n) = if reads_f_cn {
+                coverage(&e, &t, 2.0)
+            } else {
+                (0.0, 0)
+            };
             Row {
                 class: pt.class,
                 label: pt.label.clone(),
@@ -172,7 +184,12 @@ pub fn sensors() -> Vec<Sensor> {
         motion_filter: uhp_dyn::MotionFilter::ForceObserver,
         ..Default::default()
     };
-    vec![Sensor::Default, Sensor::Custom(fo, false), Sensor::ModelAided, Sensor::Observer]
+    vec![
+        Sensor::Default,
+        Sensor::Custom(fo, false),
+        Sensor::ModelAided,
+        Sensor::Observer,
+    ]
 }
 
 /// A sensor's name in the report.
@@ -217,7 +234,8 @@ fn table(md: &mut String, rows: &[Row]) {
             or_dash(r.floor.map(|f| f.pose), 3),
             r.rmse,
             or_dash(r.ratio(), 2),
-            r.coverage.map_or("-".into(), |c| format!("{:.1} %", 100.0 * c))
+            r.coverage
+                .map_or("-".into(), |c| format!("{:.1} %", 100.0 * c))
         );
     }
     let _ = match ratios(rows) {
@@ -309,10 +327,19 @@ mod tests {
         let text = "class,label,split,seed,floor_pose_N,floor_all_N\n\
                     slow pull,\"pull, seed 1\",tuning,1,0.30,0.28\n";
         let f = parse_floors(text).unwrap();
-        assert_eq!(f["pull, seed 1"], Floor { pose: 0.30, all: 0.28 });
+        assert_eq!(
+            f["pull, seed 1"],
+            Floor {
+                pose: 0.30,
+                all: 0.28
+            }
+        );
         let bad = "label,floor_pose_N,floor_all_N\nx,abc,1\n";
         assert!(matches!(parse_floors(bad), Err(FloorsError::Line(2, _))));
-        assert!(matches!(parse_floors("label,x\n"), Err(FloorsError::Line(1, _))));
+        assert!(matches!(
+            parse_floors("label,x\n"),
+            Err(FloorsError::Line(1, _))
+        ));
     }
 
     #[test]

@@ -95,8 +95,12 @@ fn real_main() -> Result<(), String> {
     // section gives the errors and the coverage, and says why.
     let (floors, floors_note) = match std::fs::read_to_string(&floors_path) {
         Ok(t) => (
-            uhp_validate::floors::parse_floors(&t).map_err(|e| format!("{}: {e}", floors_path.display()))?,
-            format!("`{}`, made by tools/force_sensor_bound.py.", floors_path.display()),
+            uhp_validate::floors::parse_floors(&t)
+                .map_err(|e| format!("{}: {e}", floors_path.display()))?,
+            format!(
+                "`{}`, made by tools/force_sensor_bound.py.",
+                floors_path.display()
+            ),
         ),
         Err(e) if e.kind() != std::io::ErrorKind::NotFound => {
             return Err(format!("{}: {e}", floors_path.display()))
@@ -111,7 +115,11 @@ fn real_main() -> Result<(), String> {
     let against = uhp_validate::floors::report(&floors);
     let floors_fig = uhp_validate::floors::figure(&against, &fig_dir)?;
     md.push('\n');
-    md.push_str(&uhp_validate::floors::markdown(&against, floors_fig.as_deref(), &floors_note));
+    md.push_str(&uhp_validate::floors::markdown(
+        &against,
+        floors_fig.as_deref(),
+        &floors_note,
+    ));
     eprintln!(" done");
     let path = a.out.join("validation.md");
     // Sections written by hand into the report survive its regeneration.

@@ -20,12 +20,12 @@ pub mod server;
 use std::net::SocketAddr;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
+use uhp_daemon::ipc_root::Iceoryx2Root;
 use uhp_daemon::mcap_schema::{
     decode_diagnostics, diagnostics_msg, encode_estimate, estimate_msg, SCHEMA_DIAGNOSTICS,
     SCHEMA_ESTIMATE, TOPIC_DIAGNOSTICS, TOPIC_ESTIMATE,
 };
 use uhp_daemon::payload::{DiagnosticsMessage, EstimateMessage};
-use uhp_daemon::ipc_root::Iceoryx2Root;
 use uhp_daemon::publish::{
     diagnostics_service, DiagnosticsSubscriber, EstimateSubscriber, PublishError, Qos,
 };

@@ -347,7 +347,8 @@ impl Acceptor {
                         .counters
                         .accept_errors
                         .fetch_add(1, Ordering::Relaxed);
-                    backoff = (backoff * 2).clamp(Duration::from_millis(10), Duration::from_secs(1));
+                    backoff =
+                        (backoff * 2).clamp(Duration::from_millis(10), Duration::from_secs(1));
                     if self.accept_error != Some(e.kind()) {
                         eprintln!(
                             "uhp-view: cannot accept a connection ({e}); backing off up to 1 s and trying again \
@@ -484,7 +485,10 @@ impl Read for Deadline {
             return Err(io::Error::new(io::ErrorKind::TimedOut, "handshake timeout"));
         }
         if left == 0 {
-            return Err(io::Error::new(io::ErrorKind::InvalidData, "upgrade request too long"));
+            return Err(io::Error::new(
+                io::ErrorKind::InvalidData,
+                "upgrade request too long",
+            ));
         }
         self.tcp.set_read_timeout(Some(remaining))?;
         let n = buf.len().min(left);
@@ -510,7 +514,8 @@ fn handshake(
     tcp: TcpStream,
     timeout: Duration,
 ) -> Result<(WebSocket<Deadline>, Subprotocol), String> {
-    tcp.set_write_timeout(Some(timeout)).map_err(|e| e.to_string())?;
+    tcp.set_write_timeout(Some(timeout))
+        .map_err(|e| e.to_string())?;
     let stream = Deadline {
         tcp,
         until: Some((Instant::now() + timeout, MAX_REQUEST)),
@@ -545,11 +550,12 @@ fn handshake(
         .max_write_buffer_size(4 << 20)
         .max_message_size(Some(MAX_CLIENT_MESSAGE))
         .max_frame_size(Some(MAX_CLIENT_MESSAGE));
-    let mut ws = tungstenite::accept_hdr_with_config(stream, callback, Some(config))
-        .map_err(|e| match e {
+    let mut ws = tungstenite::accept_hdr_with_config(stream, callback, Some(config)).map_err(
+        |e| match e {
             tungstenite::HandshakeError::Failure(e) => e.to_string(),
             tungstenite::HandshakeError::Interrupted(_) => "handshake interrupted".into(),
-        })?;
+        },
+    )?;
     let p = chosen.ok_or("no subprotocol")?;
     let s = ws.get_mut();
     s.until = None;
@@ -676,7 +682,9 @@ fn serve(tcp: TcpStream, addr: SocketAddr, shared: &Shared) {
         outbox: outbox.clone(),
     });
     let end = pump(&mut ws, &outbox, shared);
-    shared.clients().retain(|c| !Arc::ptr_eq(&c.outbox, &outbox));
+    shared
+        .clients()
+        .retain(|c| !Arc::ptr_eq(&c.outbox, &outbox));
     if let End::OverCpu(used) = end {
         shared.counters.over_cpu.fetch_add(1, Ordering::Relaxed);
         eprintln!(
@@ -694,7 +702,11 @@ fn serve(tcp: TcpStream, addr: SocketAddr, shared: &Shared) {
 /// Queue a message on the connection. A full socket is not an error: the
 /// frame stays in tungstenite's write buffer (bounded by its
 /// `max_write_buffer_size`; past it the message is dropped and counted).
-fn write(ws: &mut WebSocket<Deadline>, m: Message, counters: &Counters) -> Result<(), tungstenite::Error> {
+fn write(
+    ws: &mut WebSocket<Deadline>,
+    m: Message,
+    counters: &Counters,
+) -> Result<(), tungstenite::Error> {
     match ws.write(m) {
         Ok(()) => Ok(()),
         Err(tungstenite::Error::Io(e)) if e.kind() == io::ErrorKind::WouldBlock => Ok(()),
@@ -832,7 +844,10 @@ mod tests {
             Subprotocol::choose(["foxglove.sdk.v1", "foxglove.sdk.v1.1"]),
             Some(Subprotocol::SdkV1_1)
         );
-        assert_eq!(Subprotocol::choose(["foxglove.sdk.v1.10", "foxglove.websocket"]), None);
+        assert_eq!(
+            Subprotocol::choose(["foxglove.sdk.v1.10", "foxglove.websocket"]),
+            None
+        );
     }
 
     #[test]
@@ -844,12 +859,23 @@ mod tests {
             schema: String::new(),
         }];
         let mut st = OutboxState::default();
-        let sub = r#"{"op":"subscribe","subscriptions":[{"id":7,"channelId":1},{"id":8,"channelId":9}]}"#;
-        assert!(on_client_text(sub, &mut st, &channels).is_some(), "channel 9 is unknown");
+        let sub =
+            r#"{"op":"subscribe","subscriptions":[{"id":7,"channelId":1},{"id":8,"channelId":9}]}"#;
+        assert!(
+            on_client_text(sub, &mut st, &channels).is_some(),
+            "channel 9 is unknown"
+        );
         assert_eq!(st.subscriptions.get(&1), Some(&7));
-        assert!(on_client_text(r#"{"op":"unsubscribe","subscriptionIds":[7]}"#, &mut st, &channels).is_none());
+        assert!(on_client_text(
+            r#"{"op":"unsubscribe","subscriptionIds":[7]}"#,
+            &mut st,
+            &channels
+        )
+        .is_none());
         assert!(st.subscriptions.is_empty());
-        assert!(on_client_text(r#"{"op":"advertise","channels":[]}"#, &mut st, &channels).is_some());
+        assert!(
+            on_client_text(r#"{"op":"advertise","channels":[]}"#, &mut st, &channels).is_some()
+        );
         assert!(on_client_text("not json", &mut st, &channels).is_some());
     }
 }
