@@ -26,6 +26,23 @@ fn shm_entries(prefix: &str) -> Vec<(String, u32)> {
 }
 
 /// The prefix the daemon wrote to `<root>/iceoryx2.toml`.
+/// `uhp-daemon run` on `cfg` for `seconds`, quiet, its stderr kept.
+fn spawn_run(cfg: &Path, seconds: &str) -> std::process::Child {
+    Command::new(bin())
+        .args([
+            "run",
+            "--config",
+            cfg.to_str().unwrap(),
+            "--duration",
+            seconds,
+            "-q",
+        ])
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap()
+}
+
 fn prefix_of(root: &Path) -> Option<String> {
     let text = std::fs::read_to_string(root.join("iceoryx2.toml")).ok()?;
     let line = text.lines().find(|l| l.starts_with("prefix = "))?;
@@ -54,19 +71,7 @@ fn ten_starts_in_a_private_root_leave_no_shared_memory_and_none_is_open_to_other
     let total_before = std::fs::read_dir("/dev/shm").unwrap().count();
     let mut prefixes: Vec<String> = Vec::new();
     for start in 0..10 {
-        let mut child = Command::new(bin())
-            .args([
-                "run",
-                "--config",
-                cfg.to_str().unwrap(),
-                "--duration",
-                "1",
-                "-q",
-            ])
-            .stdout(Stdio::null())
-            .stderr(Stdio::piped())
-            .spawn()
-            .unwrap();
+        let mut child = spawn_run(&cfg, "1");
         // Wait for this start's prefix and its publisher's shared memory.
         let t0 = Instant::now();
         let prefix = loop {
@@ -168,19 +173,7 @@ fn another_user_can_open_none_of_the_daemons_shared_memory_nor_its_root() {
         &format!("iceoryx2_root = \"{}\"", root.display()),
         "",
     );
-    let child = Command::new(bin())
-        .args([
-            "run",
-            "--config",
-            cfg.to_str().unwrap(),
-            "--duration",
-            "3",
-            "-q",
-        ])
-        .stdout(Stdio::null())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
+    let child = spawn_run(&cfg, "3");
     let t0 = Instant::now();
     let prefix = loop {
         if let Some(p) = prefix_of(&root).filter(|p| shm_entries(p).len() >= 3) {
