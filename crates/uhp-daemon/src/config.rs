@@ -374,16 +374,18 @@ impl Config {
         Ok(c)
     }
 
+    /// The table `key` as the file writes it (None where it does not).
+    fn written_table(&self, key: &str) -> Option<toml::Table> {
+        let mut t = toml::from_str::<toml::Table>(&self.text).ok()?;
+        match t.remove(key)? {
+            toml::Value::Table(v) => Some(v),
+            _ => None,
+        }
+    }
+
     /// The `[params]` of a parameter file, checked like the configuration's own.
     fn load_params_file(&self, rel: &Path) -> Result<Params, ConfigError> {
-        let has_params = toml::from_str::<toml::Table>(&self.text)
-            .ok()
-            .and_then(|t| {
-                t.get("params")
-                    .and_then(|p| p.as_table().map(|p| !p.is_empty()))
-            })
-            .unwrap_or(false);
-        if has_params {
+        if self.written_table("params").is_some_and(|p| !p.is_empty()) {
             return Err(self.error_at(
                 "params_file",
                 "give the parameters either in [params] or in params_file, not both".into(),
@@ -646,9 +648,7 @@ impl Config {
         // The bridge's defaults (full rate at 1 kHz) need not fit a bus of
         // another rate the file never meant for the bridge: only a written
         // [bridge] table is checked against the cycle rate.
-        let has_bridge =
-            toml::from_str::<toml::Table>(&self.text).map_or(true, |t| t.contains_key("bridge"));
-        if has_bridge {
+        if self.written_table("bridge").is_some() {
             self.bridge.validate(1e6 / b.period_us as f64)?;
         }
         Ok(())

@@ -692,6 +692,10 @@ fn f_cn_sigma(
     m: &nalgebra::Matrix2<f64>,
     var_a: &Vector2<f64>,
 ) -> Vector3<f64> {
+    if !var_a.iter().all(|v| v.is_finite()) {
+        // The filter keeps no covariance: no lift to make.
+        return Vector3::repeat(f64::NAN);
+    }
     let mut var = Vector3::zeros();
     for i in 0..2 {
         match j_cn.lift(&(m.column(i) * libm::sqrt(var_a[i]))) {
